@@ -1,0 +1,31 @@
+# Each target bootstraps the virtual environment and the FMU by itself.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: demo test bench fmu verify clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+fmu: $(STAMP)
+	$(BIN)/odin-cosim fmu build
+
+demo: fmu
+	$(BIN)/odin-cosim run paper-3d --out reports/paper-3d
+
+test: fmu
+	$(BIN)/python -m pytest -q
+
+bench: fmu
+	$(BIN)/odin-cosim bench --out reports/bench.json
+
+verify: fmu
+	$(BIN)/odin-cosim verify --out reports/verification
+
+clean:
+	rm -rf build reports/*/ $(VENV)

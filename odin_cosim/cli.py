@@ -1,0 +1,114 @@
+"""The ``odin-cosim`` command line.
+
+Subcommands: ``run``, ``verify``, ``fmu build``, ``fmu validate``,
+``linearize``, ``bench``, ``scenarios``.  Invalid input exits with code 2 and a
+one-paragraph message; nothing is half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from odin_cosim.errors import FMUError, InputError
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``odin-cosim``."""
+    parser = argparse.ArgumentParser(prog="odin-cosim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run one scenario closed loop and write its results")
+    run.add_argument("scenario", help="a built-in scenario name or a .toml file")
+    run.add_argument("--out", type=Path, default=None, help="output directory (default reports/NAME)")
+    run.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+
+    verify = sub.add_parser("verify", help="search for scenarios that falsify the safety and tracking properties")
+    verify.add_argument("--max-examples", type=int, default=None, help="examples per property (default: profile)")
+    verify.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    verify.add_argument("--out", type=Path, default=Path("reports/verification"), help="output directory")
+    verify.add_argument("--config", type=Path, default=None, help="TOML file with a [controller] section")
+    verify.add_argument("--profile", choices=("quick", "thorough"), default="quick", help="settings profile")
+    verify.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+
+    fmu = sub.add_parser("fmu", help="build or validate the ODIN plant FMU")
+    fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True)
+    fmu_build = fmu_sub.add_parser("build", help="build ODIN.fmu (only when its sources changed)")
+    fmu_build.add_argument("--out", type=Path, default=None, help="where to write the .fmu")
+    fmu_build.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    fmu_validate = fmu_sub.add_parser("validate", help="validate an FMU with fmpy")
+    fmu_validate.add_argument("path", type=Path)
+
+    lin = sub.add_parser("linearize", help="linear analysis of the model (python-control)")
+    lin.add_argument("--vehicle", default="hydro", help="vehicle preset (default hydro)")
+    lin.add_argument("--out", type=Path, default=None, help="write the analysis as JSON here")
+
+    bench = sub.add_parser("bench", help="benchmark the solvers and the master loop; prints JSON")
+    bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    bench.add_argument("--short", action="store_true", help="a short run that checks every key")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    return parser
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "run":
+        from odin_cosim.cosim.commands import run_command
+
+        return run_command(args.scenario, args.out, progress=not args.no_progress)
+    if args.command == "scenarios":
+        from odin_cosim.cosim.commands import scenarios_command
+
+        return scenarios_command()
+    if args.command == "fmu":
+        from odin_cosim.fmu import build as fmu_build
+
+        if args.fmu_command == "build":
+            path = fmu_build.build_fmu(args.out, force=args.force)
+            print(path)
+            return 0
+        messages = fmu_build.validate_fmu_file(args.path)
+        if messages:
+            print(f"{args.path}: invalid FMU", file=sys.stderr)
+            for m in messages:
+                print(f"  {m}", file=sys.stderr)
+            return 1
+        print(f"{args.path}: valid (fmpy found no problem)")
+        return 0
+    if args.command == "verify":
+        from odin_cosim.verify.commands import verify_command
+
+        return verify_command(args)
+    if args.command == "linearize":
+        from odin_cosim.verify.commands import linearize_command
+
+        return linearize_command(args)
+    if args.command == "bench":
+        from odin_cosim.cosim.bench import bench_command
+
+        return bench_command(args)
+    raise InputError(f"unknown command {args.command!r}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``odin-cosim``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except InputError as exc:
+        print(f"odin-cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except FMUError as exc:
+        print(f"odin-cosim: FMU error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("odin-cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

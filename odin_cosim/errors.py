@@ -1,0 +1,47 @@
+"""Exception types of odin-cosim.
+
+:class:`InputError` and its subclasses are the user's mistakes (a bad scenario
+file, a bad option): the CLI prints their message and exits with code 2.
+:class:`FMUError` is a fault reported by the FMU; :class:`SolverError` a
+failed optimal-control solve.
+"""
+
+from __future__ import annotations
+
+__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError"]
+
+
+class OdinCosimError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InputError(OdinCosimError, ValueError):
+    """Invalid user input; the CLI exits with code 2."""
+
+
+class ScenarioError(InputError):
+    """A scenario file or table is invalid.
+
+    Parameters
+    ----------
+    source : str
+        The file name (or ``<built-in NAME>``, ``<config>``).
+    field : str
+        The offending field, e.g. ``obstacles[2].radius``.
+    problem : str
+        What is wrong, quoting the value, e.g. ``= -0.3 must be > 0``.
+    """
+
+    def __init__(self, source: str, field: str, problem: str) -> None:
+        self.source = source
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{source}: {field} {problem}" if field else f"{source}: {problem}")
+
+
+class FMUError(OdinCosimError, RuntimeError):
+    """The FMU returned an error status; the message carries the FMU's log."""
+
+
+class SolverError(OdinCosimError, RuntimeError):
+    """An optimal-control solve failed."""

@@ -1,0 +1,1 @@
+"""odin_cosim.fmu."""
