@@ -1,0 +1,257 @@
+"""The controllers the co-simulation master drives: our NMPC-APF and the published one.
+
+Both follow a setup-then-step lifecycle: construct from a scenario (builds the
+optimal control problem, the solver, the reference and the APF once), then call
+:meth:`update` every controller period with the measured state; it returns a
+:class:`ControlDecision` (the 8 thruster forces to apply, the reference used,
+the solver status and time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_body_to_inertial
+from odin_cosim.control.lqr import terminal_weight
+from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
+from odin_cosim.control.reference import PaperProgress, ReferencePath
+from odin_cosim.control.solvers import IpoptSolver, make_solver
+from odin_cosim.model.allocation import Allocator
+from odin_cosim.model.dynamics import N_STATES
+from odin_cosim.model.linearization import hover_point
+
+__all__ = ["ControlDecision", "NMPCController", "PaperController", "make_controller", "STATUS_OK"]
+
+STATUS_OK = "ok"
+STATUS_SHIFTED = "fallback_shifted"
+STATUS_HOLD = "fallback_hold"
+
+
+@dataclass
+class ControlDecision:
+    """One controller update.
+
+    Attributes
+    ----------
+    thrust : numpy.ndarray
+        The 8 thruster forces to apply (N).
+    reference : numpy.ndarray
+        The reference pose used at this step (6).
+    status : str
+        ``"ok"``, ``"fallback_shifted"`` or ``"fallback_hold"``.
+    solver_status : str
+        The solver's own return status.
+    solve_ms : float
+        Wall time of the solve (ms).
+    """
+
+    thrust: np.ndarray
+    reference: np.ndarray
+    status: str
+    solver_status: str
+    solve_ms: float
+
+
+def _obstacle_arrays(obstacles) -> tuple[np.ndarray, np.ndarray]:
+    if not obstacles:
+        return np.zeros((0, 3)), np.zeros(0)
+    centers = np.array([o.center for o in obstacles], dtype=float)
+    radii = np.array([o.radius for o in obstacles], dtype=float)
+    return centers, radii
+
+
+class NMPCController:
+    """Our NMPC-APF controller (scenario ``[controller] mode = "nmpc"``).
+
+    Parameters
+    ----------
+    scenario : odin_cosim.cosim.scenario.Scenario
+        Supplies the controller settings, the path, the obstacles, the current
+        and the prediction-model parameters.
+    """
+
+    def __init__(self, scenario) -> None:
+        cfg = scenario.controller
+        self.params = scenario.model_parameters_resolved()
+        self.limit = float(cfg.thrust_limit if cfg.thrust_limit is not None else self.params.thrust_max)
+        self.sample_time = float(cfg.sample_time)
+        self.current = np.asarray(scenario.current, dtype=float)
+        self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
+        self.reference = ReferencePath(scenario.path.waypoints, scenario.path.speed, obstacles=scenario.obstacles)
+        q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
+        p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
+        self.settings = OCPSettings(
+            sample_time=self.sample_time,
+            horizon=cfg.horizon,
+            control_horizon=cfg.control_horizon,
+            position_weight=cfg.position_weight,
+            angle_weight=cfg.angle_weight,
+            input_weight=cfg.input_weight,
+            thrust_limit=self.limit,
+            d_safe=cfg.d_safe,
+            obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
+            terminal_weight=p_term,
+        )
+        self.problem = build_tracking_ocp(self.settings)
+        self.solver = make_solver(cfg.solver, self.problem)
+        self.allocator = Allocator(self.params, self.limit)
+        _, self.u_hover = hover_point(self.params)
+        self.apf = None
+        if cfg.apf and len(self.radii) > 0:
+            kwargs = {"sensor_range": cfg.sensor_range}
+            if cfg.k_rep is not None:
+                kwargs["k_rep"] = cfg.k_rep
+            if cfg.apf_influence is not None:
+                kwargs["influence"] = cfg.apf_influence
+            self.apf = RepulsiveField(self.centers, self.radii, **kwargs)
+        self._w = None
+        self._lam_x = None
+        self._lam_g = None
+        self._plan = None
+        self._plan_age = 0
+        self._u_prev = self.u_hover.copy()
+        self._hold_state = None
+
+    def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        centers = np.full((MAX_OBSTACLES, 3), FAR_AWAY)
+        radii = np.zeros(MAX_OBSTACLES)
+        if len(self.radii):
+            clearance = np.linalg.norm(self.centers - position, axis=1) - self.radii
+            order = np.argsort(clearance, kind="stable")[:MAX_OBSTACLES]
+            centers[: len(order)] = self.centers[order]
+            radii[: len(order)] = self.radii[order]
+        return centers, radii
+
+    def _terminal_target(self, ref: np.ndarray) -> np.ndarray:
+        velocity = (ref[-1, 0:3] - ref[-2, 0:3]) / self.sample_time - self.current
+        rotation = rotation_body_to_inertial(0.0, 0.0, ref[-1, 5])
+        target = np.zeros(N_STATES)
+        target[0:6] = ref[-1]
+        target[6:9] = rotation.T @ velocity
+        return target
+
+    def _initial_guess(self, x: np.ndarray) -> np.ndarray:
+        pr = self.problem
+        w0 = np.zeros(pr.n_w)
+        w0[pr.layout["w"]["X"]] = np.tile(x, pr.n_intervals + 1)
+        w0[pr.layout["w"]["U"]] = np.tile(self.u_hover, pr.n_controls)
+        return w0
+
+    def update(self, t: float, x: np.ndarray) -> ControlDecision:
+        """Solve the OCP from state ``x`` at time ``t`` and return the thrust to apply."""
+        pr = self.problem
+        n = pr.n_intervals
+        ref = self.reference.horizon(t, self.sample_time, n + 1)
+        centers, radii = self._nearest_obstacles(x[0:3])
+        p = pr.pack(
+            x0=x,
+            ref=ref,
+            x_terminal=self._terminal_target(ref),
+            u_ref=self.u_hover,
+            u_prev=self._u_prev,
+            centers=centers,
+            radii=radii,
+            v_c=self.current,
+            params=self.params.to_vector(),
+        )
+        w0 = self._initial_guess(x) if self._w is None else pr.shifted(self._w)
+        w0[pr.layout["w"]["X"].start : pr.layout["w"]["X"].start + N_STATES] = x
+        out = self.solver.solve(p, w0, self._lam_x, self._lam_g)
+        if out.success:
+            self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
+            self._plan = pr.controls(out.w)
+            self._plan_age = 0
+            self._hold_state = None
+            u_nmpc = self._plan[0].copy()
+            status = STATUS_OK
+        elif self._plan is not None and self._plan_age + 1 < len(self._plan):
+            self._plan_age += 1
+            self._w = pr.shifted(self._w)
+            u_nmpc = self._plan[self._plan_age].copy()
+            status = STATUS_SHIFTED
+        else:
+            self._w = None
+            self._lam_x = self._lam_g = None
+            if self._hold_state is None:
+                self._hold_state = np.concatenate([x[0:6], np.zeros(6)])
+            u_nmpc = self.u_hover - self.lqr_gain @ (x - self._hold_state)
+            status = STATUS_HOLD
+        self._u_prev = np.clip(u_nmpc, -self.limit, self.limit)
+        if self.apf is not None:
+            tau_apf = np.zeros(6)
+            tau_apf[0:3] = self.apf.body_force(x[0:6])
+            thrust = self.allocator.bounded(self.allocator.tau(self._u_prev) + tau_apf)
+        else:
+            thrust = self._u_prev.copy()
+        return ControlDecision(thrust, ref[0].copy(), status, out.status, out.solve_ms)
+
+
+class PaperController:
+    """The published NMPC-APF algorithm, flaws included (``mode = "paper"``).
+
+    Tau is the decision variable (with the scenario's ``tau_limit``), the
+    reference is one path sample held over the horizon and advanced by sample
+    counts, the APF uses the nearest obstacle centre and is subtracted from the
+    body-frame forces unrotated, and tau reaches the plant through the
+    minimum-norm allocation without saturation.
+    """
+
+    def __init__(self, scenario) -> None:
+        cfg = scenario.controller
+        self.params = scenario.model_parameters_resolved()
+        self.current = np.asarray(scenario.current, dtype=float)
+        self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
+        self.problem = build_paper_ocp(
+            sample_time=cfg.sample_time,
+            horizon=cfg.horizon,
+            control_horizon=cfg.control_horizon,
+            output_weights=[cfg.position_weight] * 3 + [cfg.angle_weight] * 3,
+            tau_limit=cfg.tau_limit,
+        )
+        self.solver = IpoptSolver(self.problem)
+        self.reference = ReferencePath(scenario.path.waypoints, scenario.path.speed, obstacles=scenario.obstacles)
+        self.progress = PaperProgress(self.reference, self.centers, self.radii)
+        self.allocator = Allocator(self.params)
+        self.apf = bool(cfg.apf) and len(self.radii) > 0
+        self.k_rep = 1.0 if cfg.k_rep is None else float(cfg.k_rep)
+        self.influence = 1.0 if cfg.apf_influence is None else float(cfg.apf_influence)
+        self._w = None
+        self._tau_prev = np.zeros(6)
+
+    def update(self, t: float, x: np.ndarray) -> ControlDecision:
+        """One published control step from state ``x``."""
+        pr = self.problem
+        ref = self.progress.step(x[0:3])
+        p = pr.pack(x0=x, ref=ref, u_prev=self._tau_prev, v_c=self.current, params=self.params.to_vector())
+        if self._w is None:
+            w0 = np.zeros(pr.n_w)
+            w0[pr.layout["w"]["X"]] = np.tile(x, pr.n_intervals + 1)
+        else:
+            w0 = pr.shifted(self._w)
+        out = self.solver.solve(p, w0)
+        if out.success:
+            self._w = out.w
+            tau = pr.controls(out.w)[0].copy()
+            status = STATUS_OK
+        else:
+            self._w = None
+            tau = self._tau_prev.copy()
+            status = STATUS_SHIFTED
+        self._tau_prev = tau.copy()
+        if self.apf:
+            tau[0:3] -= paper_apf_force(x[0:3], self.centers, k_rep=self.k_rep, d=self.influence)
+        thrust = self.allocator.minimum_norm(tau)
+        return ControlDecision(thrust, np.asarray(ref, dtype=float), status, out.status, out.solve_ms)
+
+
+def make_controller(scenario):
+    """The controller the scenario's ``[controller] mode`` asks for."""
+    mode = scenario.controller.mode
+    if mode == "nmpc":
+        return NMPCController(scenario)
+    if mode == "paper":
+        return PaperController(scenario)
+    raise ValueError(f"controller mode={mode!r} is unknown; choose 'nmpc' or 'paper'")
+
