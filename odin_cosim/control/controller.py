@@ -79,7 +79,7 @@ class NMPCController:
         self.sample_time = float(cfg.sample_time)
         self.current = np.asarray(scenario.current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
-        self.reference = ReferencePath(scenario.path.waypoints, scenario.path.speed, obstacles=scenario.obstacles)
+        self.reference = ReferencePath.from_scenario(scenario)
         q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
         p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
         self.settings = OCPSettings(
@@ -100,12 +100,13 @@ class NMPCController:
         _, self.u_hover = hover_point(self.params)
         self.apf = None
         if cfg.apf and len(self.radii) > 0:
-            kwargs = {"sensor_range": cfg.sensor_range}
-            if cfg.k_rep is not None:
-                kwargs["k_rep"] = cfg.k_rep
-            if cfg.apf_influence is not None:
-                kwargs["influence"] = cfg.apf_influence
-            self.apf = RepulsiveField(self.centers, self.radii, **kwargs)
+            self.apf = RepulsiveField(
+                self.centers,
+                self.radii,
+                k_rep=cfg.resolved_k_rep(),
+                influence=cfg.resolved_apf_influence(),
+                sensor_range=cfg.sensor_range,
+            )
         self._w = None
         self._lam_x = None
         self._lam_g = None
@@ -211,19 +212,19 @@ class PaperController:
             tau_limit=cfg.tau_limit,
         )
         self.solver = IpoptSolver(self.problem)
-        self.reference = ReferencePath(scenario.path.waypoints, scenario.path.speed, obstacles=scenario.obstacles)
-        self.progress = PaperProgress(self.reference, self.centers, self.radii)
+        self.reference = ReferencePath.from_scenario(scenario)
+        self.progress = PaperProgress.from_path(self.reference)
         self.allocator = Allocator(self.params)
         self.apf = bool(cfg.apf) and len(self.radii) > 0
-        self.k_rep = 1.0 if cfg.k_rep is None else float(cfg.k_rep)
-        self.influence = 1.0 if cfg.apf_influence is None else float(cfg.apf_influence)
+        self.k_rep = cfg.resolved_k_rep()
+        self.influence = cfg.resolved_apf_influence()
         self._w = None
         self._tau_prev = np.zeros(6)
 
     def update(self, t: float, x: np.ndarray) -> ControlDecision:
         """One published control step from state ``x``."""
         pr = self.problem
-        ref = self.progress.step(x[0:3])
+        ref = self.progress.update(x[0:3])
         p = pr.pack(x0=x, ref=ref, u_prev=self._tau_prev, v_c=self.current, params=self.params.to_vector())
         if self._w is None:
             w0 = np.zeros(pr.n_w)

@@ -1,1 +1,13 @@
-"""odin_cosim.scenarios."""
+"""Built-in scenario files (package data): ``paper-3d``, ``paper-xy``, ``paper-climb``.
+
+The three scenarios of the published simulation (``shared/REFERENCE.md``).
+Load them with :func:`odin_cosim.cosim.scenario.load_scenario` by name, list
+them with :func:`odin_cosim.cosim.scenario.builtin_names`.
+"""
+
+from pathlib import Path
+
+__all__ = ["SCENARIO_DIR"]
+
+SCENARIO_DIR = Path(__file__).resolve().parent
+"""This folder: one ``NAME.toml`` per built-in scenario."""

@@ -1,0 +1,333 @@
+"""Artificial potential field: the repulsive term of paper eq. 19-22.
+
+Two versions live here.
+
+:class:`RepulsiveField` (our ``nmpc`` mode) fixes flaws 1-4 of the published
+implementation (``shared/REFERENCE.md``): the distance is the *hull clearance*
+``c_i = |p - c_i| - r_i - R_hull`` (obstacle and vehicle radius included), the
+barrier is ``rho_i = c_i^2 / 2``, the potential of eq. 19 is exactly zero for
+``rho_i > d``, its gradient is the exact one,
+``dU/drho = -k d (d - rho) / rho^3`` (eq. 21 drops the factor ``d``), the terms
+of every obstacle within sensor range are summed, and :meth:`RepulsiveField.body_force`
+rotates the inertial force into the body frame with ``R1(eta)^T``.
+
+:func:`paper_apf_force` reproduces the published version, flaws included, for
+the ``paper`` mode.
+
+Default gain of our mode
+------------------------
+:data:`DEFAULT_K_REP` is chosen so that the force is :data:`DEFAULT_FORCE_AT_REFERENCE`
+= 5 N at a hull clearance of 0.2 m (the default ``d_safe``) with the default
+influence clearance of 1.0 m: ``|F| = k d (d - rho) c / rho^3`` with
+``c = 0.2``, ``rho = 0.02``, ``d = 0.5`` gives ``|F| = 6000 k``, so
+``k = 5 / 6000 = 8.33e-4`` J.  The force grows like ``c^-5`` below that
+(165 N at 0.1 m), so allocation and saturation bound what the plant sees.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from odin_cosim.model.parameters import HULL_RADIUS
+
+__all__ = [
+    "RepulsiveField",
+    "paper_apf_force",
+    "rotation_body_to_inertial",
+    "force_magnitude",
+    "DEFAULT_K_REP",
+    "DEFAULT_INFLUENCE",
+    "DEFAULT_SENSOR_RANGE",
+    "DEFAULT_FORCE_AT_REFERENCE",
+    "MIN_CLEARANCE",
+    "PAPER_K_REP",
+    "PAPER_INFLUENCE",
+]
+
+MIN_CLEARANCE = 1e-3
+"""Floor of the hull clearance in the barrier (m), so that rho never vanishes."""
+DEFAULT_INFLUENCE = 1.0
+"""Default influence distance of our mode, as a hull clearance (m)."""
+DEFAULT_SENSOR_RANGE = 5.0
+"""Default sensor range (m, vehicle centre to obstacle centre)."""
+DEFAULT_FORCE_AT_REFERENCE = 5.0
+"""Force (N) of the default gain at 0.2 m hull clearance and 1.0 m influence."""
+PAPER_K_REP = 1.0
+"""Gain of the published simulation."""
+PAPER_INFLUENCE = 1.0
+"""Influence distance ``d`` of the published simulation, in rho units (m^2)."""
+
+
+def _positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name}={value!r} must be a number")
+    value = float(value)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be > 0")
+    return value
+
+
+def force_magnitude(clearance: float, influence: float, k_rep: float = 1.0) -> float:
+    """Magnitude of the repulsive force of one obstacle at a given hull clearance.
+
+    Parameters
+    ----------
+    clearance : float
+        Hull clearance ``c`` (m), > 0.
+    influence : float
+        Influence clearance (m), > 0; ``d = influence^2 / 2``.
+    k_rep : float, optional
+        Gain (J).
+
+    Returns
+    -------
+    float
+        ``k d (d - rho) c / rho^3`` for ``rho = c^2 / 2 <= d``, else 0 (N).
+    """
+    if not (math.isfinite(clearance) and clearance > 0):
+        raise ValueError(f"clearance={clearance!r} must be > 0")
+    if not (math.isfinite(influence) and influence > 0):
+        raise ValueError(f"influence={influence!r} must be > 0")
+    k_rep = _positive("k_rep", k_rep)
+    rho = 0.5 * clearance**2
+    d = 0.5 * influence**2
+    if rho > d:
+        return 0.0
+    return k_rep * d * (d - rho) * clearance / rho**3
+
+
+DEFAULT_K_REP = DEFAULT_FORCE_AT_REFERENCE / force_magnitude(0.2, DEFAULT_INFLUENCE)
+"""Default gain of our mode: 5 N at 0.2 m clearance with 1.0 m influence (= 1/1200 J)."""
+
+
+def rotation_body_to_inertial(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R1(eta): the body-to-inertial rotation of paper eq. 3 (Z-Y-X Euler angles).
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        Roll, pitch and yaw (rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (3, 3) rotation; ``v_inertial = R1 @ v_body``.
+    """
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def _centers(centers) -> np.ndarray:
+    c = np.asarray(centers, dtype=float)
+    if c.size == 0:
+        return np.zeros((0, 3))
+    if c.ndim != 2 or c.shape[1] != 3:
+        raise ValueError(f"centers of shape {c.shape} must have shape (n, 3)")
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"centers={c.tolist()!r} must be finite")
+    return c
+
+
+def _unit_vectors(diff: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Rows ``diff / dist``; where ``dist == 0`` the direction +x is used."""
+    out = np.zeros_like(diff)
+    ok = dist > 0
+    out[ok] = diff[ok] / dist[ok, None]
+    out[~ok] = (1.0, 0.0, 0.0)
+    return out
+
+
+class RepulsiveField:
+    """Repulsive potential of eq. 19 on the hull clearance, summed over the seen obstacles.
+
+    For obstacle ``i`` with centre ``c_i`` and radius ``r_i``::
+
+        c_i   = max(|p - c_i| - r_i - R_hull, MIN_CLEARANCE)     hull clearance (m)
+        rho_i = c_i^2 / 2,      d = influence^2 / 2
+        U_i   = k/2 (d / rho_i - 1)^2   if rho_i <= d   else 0
+        dU_i/dp = -k d (d - rho_i) / rho_i^3 * c_i * (p - c_i) / |p - c_i|
+
+    Only obstacles whose centre is within ``sensor_range`` of ``p`` count.
+
+    Parameters
+    ----------
+    centers : array_like, shape (n, 3)
+        Obstacle centres (m, inertial); ``n`` may be 0.
+    radii : array_like, shape (n,)
+        Obstacle radii (m), > 0.
+    k_rep : float, optional
+        Gain (J); default :data:`DEFAULT_K_REP`.
+    influence : float, optional
+        Influence distance as a hull clearance (m); beyond it the field is 0.
+    sensor_range : float, optional
+        Obstacles whose centre is farther than this (m) are not seen.
+    hull_radius : float, optional
+        Vehicle hull radius (m).
+    min_clearance : float, optional
+        Floor of the clearance (m).  Below it the force is held at its value
+        at the floor, pointing away from the centre (not the zero gradient of
+        the floored potential), so a penetrating vehicle is still pushed out.
+
+    Notes
+    -----
+    At ``rho = d`` both ``U`` and its gradient are 0, so the field is C^1.
+    At ``p`` equal to an obstacle centre the direction is taken as +x.
+    """
+
+    def __init__(
+        self,
+        centers,
+        radii,
+        *,
+        k_rep: float = DEFAULT_K_REP,
+        influence: float = DEFAULT_INFLUENCE,
+        sensor_range: float = DEFAULT_SENSOR_RANGE,
+        hull_radius: float = HULL_RADIUS,
+        min_clearance: float = MIN_CLEARANCE,
+    ) -> None:
+        self.k_rep = _positive("k_rep", k_rep)
+        self.influence = _positive("influence", influence)
+        self.sensor_range = _positive("sensor_range", sensor_range)
+        self.min_clearance = _positive("min_clearance", min_clearance)
+        if isinstance(hull_radius, bool) or not math.isfinite(float(hull_radius)) or float(hull_radius) < 0:
+            raise ValueError(f"hull_radius={hull_radius!r} must be >= 0")
+        self.hull_radius = float(hull_radius)
+        self.centers = _centers(centers)
+        r = np.asarray(radii, dtype=float).reshape(-1)
+        if r.shape[0] != self.centers.shape[0]:
+            raise ValueError(f"radii has {r.shape[0]} entries but centers has {self.centers.shape[0]} rows")
+        if not np.all(np.isfinite(r) & (r > 0)):
+            raise ValueError(f"radii={r.tolist()!r} must all be > 0")
+        self.radii = r
+        self.d = 0.5 * self.influence**2
+        """Influence distance in rho units (m^2)."""
+        self._offset = self.radii + self.hull_radius
+
+    @classmethod
+    def from_scenario(cls, scenario) -> "RepulsiveField":
+        """Build the field of a :class:`~odin_cosim.cosim.scenario.Scenario` (``nmpc`` mode)."""
+        ctrl = scenario.controller
+        centers = [o.center for o in scenario.obstacles]
+        radii = [o.radius for o in scenario.obstacles]
+        return cls(
+            centers,
+            radii,
+            k_rep=ctrl.resolved_k_rep(),
+            influence=ctrl.resolved_apf_influence(),
+            sensor_range=ctrl.sensor_range,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"RepulsiveField(n={len(self.radii)}, k_rep={self.k_rep:g}, influence={self.influence:g}, "
+            f"sensor_range={self.sensor_range:g})"
+        )
+
+    def _terms(self, p):
+        """Per-obstacle quantities at position ``p`` (3,)."""
+        p = np.asarray(p, dtype=float).reshape(3)
+        diff = p - self.centers
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        clearance = np.maximum(dist - self._offset, self.min_clearance)
+        rho = 0.5 * clearance**2
+        active = (rho <= self.d) & (dist <= self.sensor_range)
+        return diff, dist, clearance, rho, active
+
+    def potential(self, p) -> float:
+        """Total repulsive potential ``sum_i U_i(p)`` (J) at position ``p`` (3,)."""
+        _, _, _, rho, active = self._terms(p)
+        if not active.any():
+            return 0.0
+        r = rho[active]
+        return float(0.5 * self.k_rep * np.sum((self.d / r - 1.0) ** 2))
+
+    def gradient(self, p) -> np.ndarray:
+        """Exact gradient ``dU/dp`` (N, inertial frame) at position ``p`` (3,)."""
+        diff, dist, clearance, rho, active = self._terms(p)
+        if not active.any():
+            return np.zeros(3)
+        r = rho[active]
+        du_drho = -self.k_rep * self.d * (self.d - r) / r**3
+        drho_dp = clearance[active, None] * _unit_vectors(diff[active], dist[active])
+        return du_drho @ drho_dp
+
+    def force(self, p) -> np.ndarray:
+        """Repulsive force ``-dU/dp`` (N, inertial frame) at position ``p`` (3,)."""
+        return -self.gradient(p)
+
+    def body_force(self, eta) -> np.ndarray:
+        """The force rotated into the body frame, ``R1(eta)^T force(p)`` (N).
+
+        Parameters
+        ----------
+        eta : array_like
+            The pose ``[x, y, z, phi, theta, psi]`` (a full 12-state vector is
+            accepted; only its first 6 entries are used).
+        """
+        eta = np.asarray(eta, dtype=float).ravel()
+        if eta.size < 6:
+            raise ValueError(f"eta of size {eta.size} must have at least 6 entries")
+        f = self.force(eta[:3])
+        if not f.any():
+            return f
+        return rotation_body_to_inertial(eta[3], eta[4], eta[5]).T @ f
+
+    def nearest_clearance(self, p) -> float:
+        """Smallest hull clearance (m) to any obstacle (seen or not); inf without obstacles.
+
+        Negative when the hull overlaps an obstacle (no floor applied).
+        """
+        if self.radii.size == 0:
+            return math.inf
+        p = np.asarray(p, dtype=float).reshape(3)
+        dist = np.linalg.norm(p - self.centers, axis=1)
+        return float(np.min(dist - self._offset))
+
+
+def paper_apf_force(p, centers, k_rep: float = PAPER_K_REP, d: float = PAPER_INFLUENCE) -> np.ndarray:
+    """The published repulsive term (eq. 20-21 as implemented), flaws included.
+
+    Only the obstacle with the smallest ``rho = |p - c|^2 / 2`` (distance to the
+    CENTRE; radii ignored) is used, and ``dV = k (rho - d) / rho^3 (p - c)`` is
+    returned for every ``rho``, also ``rho > d`` where it makes the term
+    attract (flaw 1); the factor ``d`` of the exact gradient is missing (flaw 2).
+
+    Parameters
+    ----------
+    p : array_like, shape (3,)
+        Vehicle position (m).
+    centers : array_like, shape (n, 3)
+        Obstacle centres (m); with none, zeros are returned.
+    k_rep : float, optional
+        Gain (published: 1).
+    d : float, optional
+        Influence distance in rho units (published: 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``dV`` (3,), the vector the published code SUBTRACTS from ``tau[0:3]``
+        without rotating it (flaw 3).  ``rho`` is floored at
+        ``MIN_CLEARANCE^2 / 2`` so that the result stays finite.
+    """
+    k_rep = _positive("k_rep", k_rep)
+    d = _positive("d", d)
+    c = _centers(centers)
+    if c.shape[0] == 0:
+        return np.zeros(3)
+    p = np.asarray(p, dtype=float).reshape(3)
+    diff = p - c
+    rho_all = 0.5 * np.einsum("ij,ij->i", diff, diff)
+    i = int(np.argmin(rho_all))
+    rho = max(rho_all[i], 0.5 * MIN_CLEARANCE**2)
+    return k_rep * (rho - d) / rho**3 * diff[i]

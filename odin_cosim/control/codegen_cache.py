@@ -1,0 +1,299 @@
+"""Compile CasADi functions to a shared library once and cache it on disk.
+
+:func:`load_or_build` turns a list of :class:`casadi.Function` into functions
+loaded with :func:`casadi.external` from a shared library that is generated
+with :class:`casadi.CodeGenerator` and compiled with ``gcc -O2``.  The library
+is cached under a key: the SHA-256 of the generated C text, the CasADi
+version, the compiler's version line and the compiler flags.  Anything that
+changes the code changes the key.
+
+Layout of the cache (default ``~/.cache/odin-cosim/nmpc/``, overridden by
+``$ODIN_COSIM_CACHE`` or an explicit directory)::
+
+    <root>/<name>-<key[:20]>/
+        lib.so          the compiled library
+        source.c        the generated C text (kept for inspection)
+        manifest.json   key, SHA-256 of lib.so, CasADi version, flags
+
+An entry is used only when its manifest names the same key, the library's
+checksum matches the manifest, the library loads, and the key embedded in the
+library (a generated function returning the key's bytes) matches too.
+Otherwise the entry is corrupt or stale and is rebuilt.  Every file is written
+to a temporary name and moved into place with :func:`os.replace`, the manifest
+last, so a crash never leaves a half-written entry that looks valid; a lock
+file serializes concurrent builds of one entry.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from odin_cosim.errors import OdinCosimError
+
+__all__ = [
+    "CompileError",
+    "CacheResult",
+    "CompiledFunctions",
+    "DEFAULT_FLAGS",
+    "cache_root",
+    "compile_count",
+    "load_or_build",
+]
+
+LOG = logging.getLogger(__name__)
+
+DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
+"""Compiler flags of every build (part of the cache key)."""
+_COMPILER = "gcc"
+_KEY_FUNCTION = "cache_key_tag"
+_LIB = "lib.so"
+_SOURCE = "source.c"
+_MANIFEST = "manifest.json"
+_BUILDS = 0
+
+
+class CompileError(OdinCosimError, RuntimeError):
+    """Generating or compiling the C code failed (e.g. no ``gcc``)."""
+
+
+@dataclass(frozen=True)
+class CacheResult:
+    """How the library was obtained.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The cache entry directory.
+    key : str
+        The cache key (hex SHA-256).
+    compiled : bool
+        True when this call ran the compiler.
+    reason : str
+        ``"hit"``, or why it compiled: ``"missing"``, ``"stale"``,
+        ``"corrupt"`` or ``"unloadable"``.
+    compile_s : float
+        Wall time of code generation plus compilation (0 on a hit).
+    """
+
+    path: Path
+    key: str
+    compiled: bool
+    reason: str
+    compile_s: float
+
+
+@dataclass(frozen=True)
+class CompiledFunctions:
+    """The loaded functions by name plus the cache outcome."""
+
+    functions: dict[str, ca.Function]
+    cache: CacheResult
+
+
+def compile_count() -> int:
+    """Number of compiler runs in this process (for tests and diagnostics)."""
+    return _BUILDS
+
+
+def cache_root(cache_dir=None) -> Path:
+    """The cache root: ``cache_dir``, else ``$ODIN_COSIM_CACHE``, else ``~/.cache/odin-cosim/nmpc``."""
+    if cache_dir is not None:
+        if not isinstance(cache_dir, (str, os.PathLike)):
+            raise TypeError(f"cache_dir={cache_dir!r} must be a path")
+        return Path(cache_dir)
+    env = os.environ.get("ODIN_COSIM_CACHE")
+    if env:
+        return Path(env)
+    return Path.home() / ".cache" / "odin-cosim" / "nmpc"
+
+
+def _compiler_version() -> str:
+    try:
+        out = subprocess.run([_COMPILER, "--version"], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise CompileError(f"the C compiler {_COMPILER!r} is not usable: {exc}") from exc
+    return out.stdout.splitlines()[0] if out.stdout else _COMPILER
+
+
+def _generate(functions: list[ca.Function], name: str) -> str:
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False, "mex": False, "verbose": False})
+    for fn in functions:
+        gen.add(fn)
+    return gen.dump()
+
+
+def _key_function(key: str) -> ca.Function:
+    digest = np.frombuffer(bytes.fromhex(key), dtype=np.uint8).astype(float)
+    return ca.Function(_KEY_FUNCTION, [], [ca.DM(digest)])
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _load(entry: Path, names: list[str], key: str, lib_sha256: str) -> dict[str, ca.Function]:
+    """Load every function from a private copy of the entry's library.
+
+    The copy has a unique path, so the dynamic loader never hands back a
+    library loaded earlier under the same name, and a later change to the
+    cache file cannot affect the mapped code.  Raises RuntimeError/ValueError
+    on any mismatch.
+    """
+    tmpdir = Path(tempfile.mkdtemp(prefix="odin-nmpc-"))
+    try:
+        copy = tmpdir / f"{entry.name}.so"
+        shutil.copyfile(entry / _LIB, copy)
+        if _sha256_file(copy) != lib_sha256:
+            raise ValueError("the library's checksum differs from the manifest")
+        importer = ca.Importer(str(copy), "dll")
+        embedded = np.array(ca.external(_KEY_FUNCTION, importer)()["o0"]).ravel()
+        if embedded.size != 32 or bytes(embedded.astype(np.uint8)).hex() != key:
+            raise ValueError("the key embedded in the library differs from the entry's key")
+        return {n: ca.external(n, importer) for n in names}
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _check(entry: Path, key: str, names: list[str]) -> tuple[str, dict[str, ca.Function] | None]:
+    manifest_path = entry / _MANIFEST
+    if not manifest_path.is_file():
+        return "missing", None
+    try:
+        manifest = json.loads(manifest_path.read_text())
+    except (OSError, ValueError):
+        return "corrupt", None
+    if not isinstance(manifest, dict) or manifest.get("key") != key or manifest.get("functions") != names:
+        return "stale", None
+    lib = entry / _LIB
+    expected = manifest.get("lib_sha256")
+    if not lib.is_file() or _sha256_file(lib) != expected:
+        return "corrupt", None
+    try:
+        return "hit", _load(entry, names, key, expected)
+    except (RuntimeError, ValueError) as exc:
+        LOG.warning("cache entry %s does not load (%s); rebuilding", entry, exc)
+        return "unloadable", None
+
+
+def _build(entry: Path, source: str, key: str, flags: tuple[str, ...], names: list[str]) -> str:
+    global _BUILDS
+    entry.mkdir(parents=True, exist_ok=True)
+    (entry / _MANIFEST).unlink(missing_ok=True)  # invalidate first: the entry is rebuilt
+    _write_atomic(entry / _SOURCE, source.encode())
+    fd, tmp_lib = tempfile.mkstemp(dir=entry, prefix=".lib.", suffix=".so")
+    os.close(fd)
+    cmd = [_COMPILER, *flags, str(entry / _SOURCE), "-o", tmp_lib, "-lm"]
+    LOG.info("compiling %s", " ".join(cmd))
+    _BUILDS += 1
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(f"{' '.join(cmd)} failed with code {proc.returncode}:\n{proc.stderr[-4000:]}")
+        os.replace(tmp_lib, entry / _LIB)
+    finally:
+        Path(tmp_lib).unlink(missing_ok=True)
+    manifest = {
+        "key": key,
+        "lib_sha256": _sha256_file(entry / _LIB),
+        "functions": names,
+        "casadi": ca.__version__,
+        "compiler": _compiler_version(),
+        "flags": list(flags),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    _write_atomic(entry / _MANIFEST, json.dumps(manifest, indent=1).encode())
+    return manifest["lib_sha256"]
+
+
+def load_or_build(
+    functions,
+    *,
+    name: str,
+    cache_dir=None,
+    flags: tuple[str, ...] = DEFAULT_FLAGS,
+) -> CompiledFunctions:
+    """Compiled versions of ``functions``, from the cache or freshly built.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The functions to generate into one library (names must be unique).
+    name : str
+        Prefix of the cache entry directory (letters, digits, ``_``, ``-``).
+    cache_dir : path-like, optional
+        Cache root; see :func:`cache_root`.
+    flags : tuple of str
+        Compiler flags (part of the key).
+
+    Returns
+    -------
+    CompiledFunctions
+        The functions loaded with :func:`casadi.external`, by name.
+
+    Raises
+    ------
+    CompileError
+        The compiler is missing or failed.
+    """
+    functions = list(functions)
+    if not functions or not all(isinstance(f, ca.Function) for f in functions):
+        raise TypeError(f"functions={functions!r} must be a non-empty sequence of casadi.Function")
+    if not name or not all(c.isalnum() or c in "_-" for c in name):
+        raise ValueError(f"name={name!r} must be non-empty letters, digits, '_' or '-'")
+    if not isinstance(flags, tuple) or not all(isinstance(f, str) for f in flags):
+        raise TypeError(f"flags={flags!r} must be a tuple of str")
+    names = [f.name() for f in functions]
+    if len(set(names)) != len(names) or _KEY_FUNCTION in names:
+        raise ValueError(f"function names {names!r} must be unique and not {_KEY_FUNCTION!r}")
+    start = time.perf_counter()
+    body = _generate(functions, name)
+    compiler = _compiler_version()
+    key = hashlib.sha256(
+        "\0".join([body, ca.__version__, compiler, " ".join(flags)]).encode()
+    ).hexdigest()
+    entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
+    entry.mkdir(parents=True, exist_ok=True)
+    with open(entry / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        reason, loaded = _check(entry, key, names)
+        if loaded is not None:
+            return CompiledFunctions(loaded, CacheResult(entry, key, False, "hit", 0.0))
+        LOG.info("NMPC code cache %s: %s, building", entry, reason)
+        source = _generate([*functions, _key_function(key)], name)
+        lib_sha256 = _build(entry, source, key, flags, names)
+        try:
+            loaded = _load(entry, names, key, lib_sha256)
+        except (RuntimeError, ValueError) as exc:
+            shutil.rmtree(entry, ignore_errors=True)
+            raise CompileError(f"the freshly built library {entry / _LIB} does not load: {exc}") from exc
+    return CompiledFunctions(loaded, CacheResult(entry, key, True, reason, time.perf_counter() - start))

@@ -1,0 +1,508 @@
+"""The reference path: a centripetal cubic spline through the waypoints, by arc length.
+
+Spline
+------
+Like MATLAB ``cscvn`` (which the published simulation used), the curve is a
+parametric cubic spline with Lee's centripetal knots
+``t_{i+1} - t_i = |P_{i+1} - P_i|^(1/2)`` and **natural** ("variational",
+zero second derivative) end conditions; ``cscvn`` switches to **periodic** end
+conditions when the first and last point coincide, and so does
+:class:`ReferencePath`.  (``cscvn`` also makes corners at repeated points; a
+scenario never has consecutive equal waypoints, but the published sampler
+:meth:`ReferencePath.paper_samples` handles them like ``cscvn``.)
+
+Parametrizations
+----------------
+:class:`ReferencePath` re-parametrizes the spline by arc length ``s`` (m):
+the length of each of ``samples_per_segment`` sub-intervals of every spline
+piece is integrated with 5-point Gauss-Legendre, and ``t(s)`` / ``s(t)`` are
+cubic Hermite interpolants with the exact derivatives ``1/|P'|`` and ``|P'|``
+at the nodes, so ``|dP/ds| = 1`` to about 1e-9.  A time law ``s(t)`` (see
+:meth:`ReferencePath.s_at`) slows down near obstacles.
+
+The published sampler (``paper`` mode) instead samples the spline through the
+waypoints' (x, y) at 10,000 parameter values and lets z grow linearly over the
+samples; :class:`PaperProgress` advances along those samples as the published
+code does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+from odin_cosim.model.parameters import HULL_RADIUS
+
+__all__ = [
+    "ReferencePath",
+    "PaperProgress",
+    "centripetal_knots",
+    "smoothstep",
+    "DEFAULT_SLOW_FACTOR",
+    "DEFAULT_SLOW_DISTANCE",
+    "DEFAULT_SLOW_BLEND",
+    "PAPER_SAMPLES",
+]
+
+DEFAULT_SLOW_FACTOR = 0.5
+"""Speed factor of the time law while the path is near an obstacle."""
+DEFAULT_SLOW_DISTANCE = 1.0
+"""Hull clearance (m) below which the time law runs at the slow factor."""
+DEFAULT_SLOW_BLEND = 0.5
+"""Width (m of clearance) of the smooth ramp from the slow factor back to 1."""
+PAPER_SAMPLES = 10_000
+"""Number of path samples of the published simulation."""
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+_VERTICAL_TOL = 1e-9
+
+
+def centripetal_knots(points) -> np.ndarray:
+    """Lee's centripetal knots: ``t_0 = 0``, ``t_{i+1} - t_i = |P_{i+1} - P_i|^(1/2)``.
+
+    Parameters
+    ----------
+    points : array_like, shape (m, k)
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+    """
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[0] < 1:
+        raise ValueError(f"points of shape {p.shape} must have shape (m, k)")
+    chords = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(np.sqrt(chords))])
+
+
+def smoothstep(x):
+    """C^1 ramp: 0 for ``x <= 0``, ``3x^2 - 2x^3`` on [0, 1], 1 for ``x >= 1``."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _spline(t: np.ndarray, pts: np.ndarray) -> CubicSpline:
+    """cscvn's pieces: natural ends, periodic when the curve closes (3+ points)."""
+    closed = pts.shape[0] >= 3 and np.array_equal(pts[0], pts[-1])
+    return CubicSpline(t, pts, bc_type="periodic" if closed else "natural")
+
+
+class _Cscvn:
+    """MATLAB ``cscvn`` of a point sequence: smooth pieces split at repeated points."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        pts = np.asarray(points, dtype=float)
+        t = centripetal_knots(pts)
+        self.end = float(t[-1])
+        self.dim = pts.shape[1]
+        self.constant = pts[0].copy()
+        cut = np.flatnonzero(np.diff(t) == 0.0) + 1  # a repeated point starts a new piece
+        self.pieces: list[tuple[float, float, CubicSpline]] = []
+        for idx in np.split(np.arange(pts.shape[0]), cut):
+            if idx.size >= 2:
+                self.pieces.append((float(t[idx[0]]), float(t[idx[-1]]), _spline(t[idx], pts[idx])))
+
+    def __call__(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        out = np.zeros((u.size, self.dim)) if nu else np.tile(self.constant, (u.size, 1))
+        for k, (a, b, sp) in enumerate(self.pieces):
+            mask = (u >= a) & ((u <= b) if k == len(self.pieces) - 1 else (u < b))
+            if k == 0:
+                mask |= u < a
+            if mask.any():
+                out[mask] = sp(u[mask], nu)
+        return out
+
+
+def _yaw_from_tangents(tx: np.ndarray, ty: np.ndarray, *, unwrap: bool) -> np.ndarray:
+    """atan2 of the tangents; a vertical tangent keeps the previous yaw (0 at the start)."""
+    yaw = np.arctan2(ty, tx)
+    valid = np.hypot(tx, ty) > _VERTICAL_TOL
+    if not valid.all():
+        idx = np.where(valid, np.arange(yaw.size), -1)
+        idx = np.maximum.accumulate(idx)
+        yaw = np.where(idx >= 0, yaw[np.maximum(idx, 0)], 0.0)
+    return np.unwrap(yaw) if unwrap else yaw
+
+
+def _check_number(name: str, value, *, low: float | None = None, low_open: bool = True, high: float | None = None):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}={value!r} must be a number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}={value!r} must be finite")
+    if low is not None and (v <= low if low_open else v < low):
+        raise ValueError(f"{name}={value!r} must be {'>' if low_open else '>='} {low:g}")
+    if high is not None and v > high:
+        raise ValueError(f"{name}={value!r} must be <= {high:g}")
+    return v
+
+
+def _obstacles(centers, radii) -> tuple[np.ndarray, np.ndarray]:
+    if centers is None and radii is None:
+        return np.zeros((0, 3)), np.zeros(0)
+    c = np.asarray(centers if centers is not None else [], dtype=float).reshape(-1, 3)
+    r = np.asarray(radii if radii is not None else [], dtype=float).reshape(-1)
+    if c.shape[0] != r.shape[0]:
+        raise ValueError(f"centers has {c.shape[0]} rows but radii has {r.shape[0]} entries")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r) & (r > 0))):
+        raise ValueError(f"obstacles centers={c.tolist()!r} radii={r.tolist()!r} must be finite with radii > 0")
+    return c, r
+
+
+class ReferencePath:
+    """Arc-length parametrized centripetal cubic spline with a time law.
+
+    Parameters
+    ----------
+    waypoints : array_like, shape (m, 3)
+        At least 2 points (m, inertial), no two consecutive ones equal.
+    speed : float, optional
+        Nominal speed along the path (m/s), > 0.
+    centers, radii : array_like, optional
+        Obstacles (shapes (n, 3), (n,)) the time law slows down for.
+    slow_factor : float, optional
+        Speed factor in (0, 1] while the path point's hull clearance
+        ``|P(s) - c_i| - r_i - hull_radius`` is at most ``slow_distance``.
+    slow_distance : float, optional
+        Clearance (m) of the slow zone, >= 0.
+    slow_blend : float, optional
+        The factor rises from ``slow_factor`` to 1 over clearances
+        ``[slow_distance, slow_distance + slow_blend]`` with :func:`smoothstep`,
+        so the speed has no jumps; > 0.
+    hull_radius : float, optional
+        Vehicle hull radius (m).
+    samples_per_segment : int, optional
+        Sub-intervals per spline piece of the arc-length and time tables.
+
+    Attributes
+    ----------
+    length : float
+        Arc length of the path (m).
+    end_time : float
+        Time (s) at which the time law reaches the end of the path.
+    waypoint_s : numpy.ndarray
+        Arc length at each waypoint (m).
+    """
+
+    def __init__(
+        self,
+        waypoints,
+        speed: float = 0.5,
+        *,
+        centers=None,
+        radii=None,
+        slow_factor: float = DEFAULT_SLOW_FACTOR,
+        slow_distance: float = DEFAULT_SLOW_DISTANCE,
+        slow_blend: float = DEFAULT_SLOW_BLEND,
+        hull_radius: float = HULL_RADIUS,
+        samples_per_segment: int = 400,
+    ) -> None:
+        pts = np.asarray(waypoints, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"waypoints of shape {pts.shape} must have shape (m, 3) with m >= 2")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError(f"waypoints={pts.tolist()!r} must be finite")
+        chords = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if np.any(chords == 0.0):
+            i = int(np.flatnonzero(chords == 0.0)[0]) + 1
+            raise ValueError(f"waypoints[{i}]={pts[i].tolist()!r} equals waypoints[{i - 1}]")
+        self.speed = _check_number("speed", speed, low=0.0)
+        self.slow_factor = _check_number("slow_factor", slow_factor, low=0.0, high=1.0)
+        self.slow_distance = _check_number("slow_distance", slow_distance, low=0.0, low_open=False)
+        self.slow_blend = _check_number("slow_blend", slow_blend, low=0.0)
+        self.hull_radius = _check_number("hull_radius", hull_radius, low=0.0, low_open=False)
+        if isinstance(samples_per_segment, bool) or not isinstance(samples_per_segment, (int, np.integer)):
+            raise ValueError(f"samples_per_segment={samples_per_segment!r} must be an integer")
+        if samples_per_segment < 4:
+            raise ValueError(f"samples_per_segment={samples_per_segment!r} must be >= 4")
+        self.centers, self.radii = _obstacles(centers, radii)
+        self.waypoints = pts
+
+        knots = centripetal_knots(pts)
+        self._spline = _spline(knots, pts)
+        self._dspline = self._spline.derivative(1)
+        self._d2spline = self._spline.derivative(2)
+
+        # Parameter grid, uniform within each spline piece; Gauss-Legendre arc length.
+        k = int(samples_per_segment)
+        tg = np.concatenate(
+            [np.linspace(a, b, k, endpoint=False) for a, b in zip(knots[:-1], knots[1:])] + [knots[-1:]]
+        )
+        lo, hi = tg[:-1], tg[1:]
+        half = 0.5 * (hi - lo)
+        nodes = (lo + half)[:, None] + half[:, None] * _GL_X[None, :]
+        sp = np.linalg.norm(self._dspline(nodes.ravel()), axis=1).reshape(nodes.shape)
+        seg_len = half * (sp @ _GL_W)
+        sg = np.concatenate([[0.0], np.cumsum(seg_len)])
+        speed_t = np.maximum(np.linalg.norm(self._dspline(tg), axis=1), 1e-12)
+        self._t_grid = tg
+        self._s_grid = sg
+        self._t_of_s = CubicHermiteSpline(sg, tg, 1.0 / speed_t)
+        self._s_of_t = CubicHermiteSpline(tg, sg, speed_t)
+        self.length = float(sg[-1])
+        self.waypoint_s = sg[::k].copy()
+        self._node_points = self._spline(tg)
+
+        tangents = self._dspline(tg) / speed_t[:, None]
+        self._yaw_grid = _yaw_from_tangents(tangents[:, 0], tangents[:, 1], unwrap=True)
+
+        # Time law: dt/ds = 1 / (speed * factor(s)), integrated on the grid.
+        self._factor_grid = self.slow_factor_at(sg)
+        inv = 1.0 / (self.speed * self._factor_grid)
+        self._time_grid = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(sg))])
+        self.end_time = float(self._time_grid[-1])
+        # C^1 in time: Hermite with the exact ds/dt at the nodes, so the speed has no jumps.
+        self._s_of_time = CubicHermiteSpline(self._time_grid, sg, self.speed * self._factor_grid)
+
+    @classmethod
+    def from_scenario(cls, scenario, **kwargs) -> "ReferencePath":
+        """The path of a :class:`~odin_cosim.cosim.scenario.Scenario`, slowing for its obstacles."""
+        centers = [o.center for o in scenario.obstacles]
+        radii = [o.radius for o in scenario.obstacles]
+        return cls(scenario.path.waypoints, scenario.path.speed, centers=centers, radii=radii, **kwargs)
+
+    def __repr__(self) -> str:
+        return (
+            f"ReferencePath({len(self.waypoints)} waypoints, length={self.length:.3f} m, "
+            f"end_time={self.end_time:.2f} s)"
+        )
+
+    # ------------------------------------------------------------------ geometry
+    def _t(self, s):
+        return self._t_of_s(np.clip(s, 0.0, self.length))
+
+    def point(self, s):
+        """Path point(s) at arc length ``s`` (clamped to [0, length]): (3,) or (m, 3)."""
+        return self._spline(self._t(s))
+
+    def tangent(self, s):
+        """Unit tangent(s) at arc length ``s``: (3,) or (m, 3)."""
+        d = self._dspline(self._t(s))
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def yaw(self, s):
+        """Yaw ``atan2(t_y, t_x)`` of the tangent at ``s``, unwrapped (continuous).
+
+        Where the tangent is vertical the previous yaw is kept (0 at the start).
+        """
+        return np.interp(np.clip(s, 0.0, self.length), self._s_grid, self._yaw_grid)
+
+    def points(self, n: int = 500) -> np.ndarray:
+        """``n`` points evenly spaced in arc length, for plots: (n, 3)."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise ValueError(f"n={n!r} must be an integer >= 2")
+        return self.point(np.linspace(0.0, self.length, int(n)))
+
+    def clearance(self, s):
+        """Hull clearance (m) of the path point at ``s`` to the nearest obstacle (inf if none)."""
+        p = np.atleast_2d(self.point(s))
+        if self.radii.size == 0:
+            out = np.full(p.shape[0], np.inf)
+        else:
+            d = np.linalg.norm(p[:, None, :] - self.centers[None, :, :], axis=2)
+            out = np.min(d - self.radii - self.hull_radius, axis=1)
+        return out if np.ndim(s) else float(out[0])
+
+    def closest_s(self, p) -> float:
+        """Arc length of the path point closest to ``p`` (3,).
+
+        A search over the table nodes, refined by Newton's method on the spline
+        parameter.
+        """
+        p = np.asarray(p, dtype=float).reshape(3)
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"p={p.tolist()!r} must be finite")
+        diff = self._node_points - p
+        k = int(np.argmin(np.einsum("ij,ij->i", diff, diff)))
+        tg = self._t_grid
+        a, b = tg[max(k - 1, 0)], tg[min(k + 1, tg.size - 1)]
+        t = tg[k]
+        d2 = self._d2spline
+        for _ in range(30):
+            r = self._spline(t) - p
+            d1 = self._dspline(t)
+            g = r @ d1
+            h = d1 @ d1 + r @ d2(t)
+            step = g / h if h > 0 else g / (d1 @ d1)
+            t_new = min(max(t - step, a), b)
+            if abs(t_new - t) < 1e-13:
+                t = t_new
+                break
+            t = t_new
+        return float(self._s_of_t(t))
+
+    # ------------------------------------------------------------------ time law
+    def slow_factor_at(self, s):
+        """Speed factor of the time law at arc length ``s`` (1 far from obstacles)."""
+        c = self.clearance(s)
+        x = (np.asarray(c) - self.slow_distance) / self.slow_blend
+        f = self.slow_factor + (1.0 - self.slow_factor) * smoothstep(x)
+        return f if np.ndim(s) else float(f)
+
+    def s_at(self, t):
+        """Arc length at time ``t`` (s): ``ds/dt = speed * factor(s)``, 0 before 0, clamped at the end.
+
+        Continuously differentiable in ``t`` (cubic Hermite through the time table).
+        """
+        s = self._s_of_time(np.clip(t, 0.0, self.end_time))
+        return np.minimum(s, self.length) if np.ndim(s) else float(min(s, self.length))
+
+    def speed_at(self, t):
+        """Reference speed ``ds/dt`` (m/s) at time ``t``; 0 before 0 and after :attr:`end_time`."""
+        t = np.asarray(t, dtype=float)
+        v = self.speed * np.asarray(self.slow_factor_at(np.atleast_1d(self.s_at(t))))
+        v = np.where((np.atleast_1d(t) < 0) | (np.atleast_1d(t) > self.end_time), 0.0, v)
+        return v if t.ndim else float(v[0])
+
+    def pose_at(self, t) -> np.ndarray:
+        """Reference pose ``[x, y, z, 0, 0, yaw]`` at time ``t``: (6,) or (m, 6)."""
+        s = self.s_at(t)
+        s1 = np.atleast_1d(s)
+        out = np.zeros((s1.size, 6))
+        out[:, :3] = self.point(s1)
+        out[:, 5] = self.yaw(s1)
+        return out if np.ndim(t) else out[0]
+
+    def horizon(self, t0: float, dt: float, n: int) -> np.ndarray:
+        """Reference poses at ``t0 + k dt`` for ``k = 0 .. n-1``: (n, 6).
+
+        Pass ``t0 = t + Ts`` for the states ``x_1 .. x_N`` of a horizon that
+        starts at ``t``.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n={n!r} must be an integer >= 1")
+        _check_number("dt", dt, low=0.0)
+        return self.pose_at(t0 + dt * np.arange(int(n)))
+
+    # ------------------------------------------------------------------ published sampler
+    def _paper_curve(self, heights: str) -> _Cscvn:
+        if heights not in ("linear", "spline"):
+            raise ValueError(f"heights={heights!r} must be 'linear' or 'spline'")
+        return _Cscvn(self.waypoints[:, :2] if heights == "linear" else self.waypoints)
+
+    def paper_samples(self, n: int = PAPER_SAMPLES, *, heights: str = "linear") -> np.ndarray:
+        """The published path samples: (n, 3).
+
+        ``cscvn`` through the waypoints' (x, y), evaluated at ``n`` parameter
+        values evenly spaced (not evenly in arc length); z grows linearly over
+        the samples from the first waypoint's height to the last's
+        (``heights="linear"``, the published rule, which ignores intermediate
+        heights).  ``heights="spline"`` uses ``cscvn`` of the 3-D waypoints.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise ValueError(f"n={n!r} must be an integer >= 2")
+        curve = self._paper_curve(heights)
+        u = np.linspace(0.0, curve.end, int(n))
+        if heights == "spline":
+            return curve(u)
+        out = np.empty((int(n), 3))
+        out[:, :2] = curve(u)
+        out[:, 2] = np.linspace(self.waypoints[0, 2], self.waypoints[-1, 2], int(n))
+        return out
+
+    def paper_yaw(self, n: int = PAPER_SAMPLES, *, heights: str = "linear", unwrap: bool = False) -> np.ndarray:
+        """Yaw reference at the :meth:`paper_samples`: ``atan2(dy, dx)`` of the tangent, (n,).
+
+        Wrapped to (-pi, pi] as published unless ``unwrap``; a vertical tangent
+        keeps the previous yaw (0 at the start).
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise ValueError(f"n={n!r} must be an integer >= 2")
+        curve = self._paper_curve(heights)
+        d = curve(np.linspace(0.0, curve.end, int(n)), 1)
+        return _yaw_from_tangents(d[:, 0], d[:, 1], unwrap=unwrap)
+
+
+class PaperProgress:
+    """The published progress along the path samples (REFERENCE.md, flaw 6).
+
+    Every control step advances ``step`` samples, or ``slow_step`` while the
+    vehicle is within ``near_distance + r`` of the centre of its nearest
+    obstacle (nearest by centre distance, ``r`` its radius); the reference is
+    that one sample, held constant over the horizon.
+
+    Parameters
+    ----------
+    samples : array_like, shape (n, 3)
+        Path samples, e.g. :meth:`ReferencePath.paper_samples`.
+    yaw : array_like, shape (n,)
+        Yaw at each sample.
+    centers, radii : array_like, optional
+        Obstacles, shapes (k, 3) and (k,).
+    step, slow_step : int, optional
+        Samples per control step, far from and near an obstacle.
+    near_distance : float, optional
+        The 2 m of the published rule.
+
+    Notes
+    -----
+    Order (an assumption): :meth:`update` first picks the increment from the
+    vehicle's current position, advances (clamped at the last sample), then
+    returns the new reference.  The index starts at sample 0.
+    """
+
+    def __init__(self, samples, yaw, centers=None, radii=None, *, step: int = 40, slow_step: int = 20,
+                 near_distance: float = 2.0) -> None:
+        pts = np.asarray(samples, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
+            raise ValueError(f"samples of shape {pts.shape} must have shape (n, 3)")
+        y = np.asarray(yaw, dtype=float).reshape(-1)
+        if y.size != pts.shape[0]:
+            raise ValueError(f"yaw has {y.size} entries but samples has {pts.shape[0]} rows")
+        for name, v in (("step", step), ("slow_step", slow_step)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{name}={v!r} must be an integer >= 0")
+        self.near_distance = _check_number("near_distance", near_distance, low=0.0, low_open=False)
+        self.centers, self.radii = _obstacles(centers, radii)
+        self.step, self.slow_step = int(step), int(slow_step)
+        self._poses = np.zeros((pts.shape[0], 6))
+        self._poses[:, :3] = pts
+        self._poses[:, 5] = y
+        self.index = 0
+
+    @classmethod
+    def from_path(cls, path: ReferencePath, n: int = PAPER_SAMPLES, **kwargs) -> "PaperProgress":
+        """Progress over ``path.paper_samples(n)`` with ``path``'s obstacles."""
+        return cls(path.paper_samples(n), path.paper_yaw(n), path.centers, path.radii, **kwargs)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return self._poses.shape[0]
+
+    @property
+    def done(self) -> bool:
+        """True once the last sample is the reference."""
+        return self.index >= self.n_samples - 1
+
+    def reset(self) -> None:
+        """Back to sample 0."""
+        self.index = 0
+
+    def is_near(self, position) -> bool:
+        """Whether ``position`` is within ``near_distance + r`` of its nearest obstacle centre."""
+        if self.radii.size == 0:
+            return False
+        p = np.asarray(position, dtype=float).reshape(-1)[:3]
+        d = np.linalg.norm(self.centers - p, axis=1)
+        i = int(np.argmin(d))
+        return bool(d[i] < self.near_distance + self.radii[i])
+
+    def update(self, position) -> np.ndarray:
+        """Advance by one control step from the vehicle ``position`` and return the reference (6,)."""
+        inc = self.slow_step if self.is_near(position) else self.step
+        self.index = min(self.index + inc, self.n_samples - 1)
+        return self.reference()
+
+    def reference(self) -> np.ndarray:
+        """The current reference pose ``[x, y, z, 0, 0, yaw]`` (6,)."""
+        return self._poses[self.index].copy()
+
+    def horizon(self, n: int) -> np.ndarray:
+        """The current reference held constant over ``n`` steps: (n, 6)."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n={n!r} must be an integer >= 1")
+        return np.tile(self._poses[self.index], (int(n), 1))

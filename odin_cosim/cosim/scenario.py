@@ -1,0 +1,442 @@
+"""Scenarios: what to simulate, loaded from and written to TOML.
+
+The layout (DESIGN.md, "Scenario file")::
+
+    name = "paper-3d"            # top level: name, duration, vehicle,
+    duration = 55.0              #   communication_step, seed, goal_tolerance
+    [path]                       # waypoints (required), speed
+    [[obstacles]]                # center, radius (any number, also none)
+    [current]                    # velocity
+    [controller]                 # the fields of ControllerSettings, every key optional
+    [vehicle_parameters]         # overrides of the plant preset
+    [model_parameters]           # overrides of the prediction-model preset
+
+Every :class:`Scenario` is validated when it is made (also by
+:meth:`Scenario.replace`); a problem raises
+:class:`~odin_cosim.errors.ScenarioError` naming the file, the field and the
+value.  Loading a file resolves ``controller.model`` (missing means "the
+vehicle's preset"), and :meth:`Scenario.to_toml` writes every value out, so a
+written scenario loads back equal and replays exactly.
+
+The prediction model is ``PRESETS[controller.model]`` plus
+``model_parameters``; ``vehicle_parameters`` change the plant only (a model
+mismatch on purpose).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import tomli_w
+
+from odin_cosim.control.apf import DEFAULT_INFLUENCE, DEFAULT_K_REP, PAPER_INFLUENCE, PAPER_K_REP
+from odin_cosim.cosim import scenario_schema as schema
+from odin_cosim.errors import ScenarioError
+from odin_cosim.model.parameters import PRESETS, VehicleParameters
+
+__all__ = [
+    "Obstacle",
+    "PathSpec",
+    "ControllerSettings",
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+    "apply_controller_overrides",
+    "builtin_names",
+    "builtin_path",
+    "CONTROLLER_KEYS",
+    "SCENARIO_DIR",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+"""Folder of the built-in scenario files (package data)."""
+
+_FLOAT_FIELDS_CONTROLLER = (
+    "sample_time", "d_safe", "thrust_limit", "tau_limit", "k_rep", "apf_influence",
+    "sensor_range", "position_weight", "angle_weight", "input_weight",
+)  # fmt: skip
+
+
+def _tuples(obj, names: tuple[str, ...]) -> None:
+    """Lists to tuples (hashable); numbers are left as given until validated."""
+    for name in names:
+        object.__setattr__(obj, name, schema.as_vector(getattr(obj, name), floats=False))
+
+
+def _floats(obj, names: tuple[str, ...] = (), vectors: tuple[str, ...] = ()) -> dict:
+    """The float-normalized values of some fields (ints to floats)."""
+    out = {n: schema.as_float(getattr(obj, n)) for n in names}
+    out.update({n: schema.as_vector(getattr(obj, n)) for n in vectors})
+    return out
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A spherical obstacle."""
+
+    center: tuple[float, float, float]
+    """Centre (m, inertial frame)."""
+    radius: float
+    """Radius (m), > 0."""
+
+    def __post_init__(self) -> None:
+        _tuples(self, ("center",))
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """The path: waypoints joined by a centripetal cubic spline."""
+
+    waypoints: tuple[tuple[float, float, float], ...]
+    """At least 2 points (m, inertial); the first is the start, the last the goal."""
+    speed: float = 0.5
+    """Nominal speed along the path (m/s), > 0."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.waypoints, (list, tuple)):
+            object.__setattr__(self, "waypoints", tuple(schema.as_vector(w, floats=False) for w in self.waypoints))
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Settings of the controller (the ``[controller]`` table)."""
+
+    mode: str = "nmpc"
+    """``"nmpc"`` (ours) or ``"paper"`` (the published algorithm, flaws included)."""
+    sample_time: float = 0.1
+    """Controller period Ts (s); an integer multiple of the communication step."""
+    horizon: int = 15
+    """Prediction horizon (steps), >= control_horizon."""
+    control_horizon: int = 10
+    """Control horizon (steps), >= 1; inputs are held after it."""
+    d_safe: float = 0.2
+    """Safety distance (m), hull to obstacle surface, >= 0."""
+    apf: bool = True
+    """Whether the APF repulsive term is added."""
+    obstacle_constraints: bool = True
+    """Whether the NMPC has the (soft) obstacle constraints of eq. 15."""
+    solver: str = "fast"
+    """``"fast"`` (real-time) or ``"ipopt"`` (fully converged)."""
+    model: str | None = None
+    """Preset of the prediction model; None means the vehicle's preset (resolved on load)."""
+    thrust_limit: float | None = None
+    """Limit (N) of each thruster force the controller respects; None: the model's ``thrust_max``."""
+    tau_limit: float | None = None
+    """Paper mode: bound on each tau component (N, N m); None: unbounded."""
+    k_rep: float | None = None
+    """APF gain; None: the mode default (paper 1.0, nmpc :data:`~odin_cosim.control.apf.DEFAULT_K_REP`)."""
+    apf_influence: float | None = None
+    """APF influence distance: paper mode d in rho units (default 1.0); nmpc mode a hull clearance (m, default 1.0)."""
+    sensor_range: float = 5.0
+    """Obstacles whose centre is farther (m) are not seen by the APF."""
+    position_weight: float = 5.0
+    """Tracking weight of x, y, z."""
+    angle_weight: float = 1.0
+    """Tracking weight of phi, theta, psi."""
+    input_weight: float = 1e-3
+    """Weight of the inputs."""
+
+
+    def resolved_k_rep(self) -> float:
+        """The APF gain in use: ``k_rep`` or the mode default."""
+        if self.k_rep is not None:
+            return self.k_rep
+        return PAPER_K_REP if self.mode == "paper" else DEFAULT_K_REP
+
+    def resolved_apf_influence(self) -> float:
+        """The APF influence distance in use: ``apf_influence`` or the mode default."""
+        if self.apf_influence is not None:
+            return self.apf_influence
+        return PAPER_INFLUENCE if self.mode == "paper" else DEFAULT_INFLUENCE
+
+
+CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings))
+"""Keys of the ``[controller]`` table, in order."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """One closed-loop simulation: vehicle, path, obstacles, current, controller."""
+
+    name: str
+    """Name: letters, digits, ``-`` and ``_``."""
+    duration: float
+    """Simulated time (s), > 0."""
+    vehicle: str = "paper"
+    """Preset of the plant: ``"paper"`` or ``"hydro"``."""
+    path: PathSpec
+    """The reference path."""
+    obstacles: tuple[Obstacle, ...] = ()
+    """Spherical obstacles."""
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Constant ocean current velocity (m/s, inertial frame)."""
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+    """Controller settings."""
+    communication_step: float = 0.01
+    """Communication step h of the master (s), > 0."""
+    seed: int = 0
+    """Seed of any randomness of the run, >= 0."""
+    goal_tolerance: float = 0.3
+    """Distance (m) to the last waypoint that counts as goal reached, > 0."""
+    vehicle_parameters: tuple[tuple[str, float], ...] = ()
+    """Overrides of the plant preset, sorted ``(name, value)`` pairs (a dict is accepted)."""
+    model_parameters: tuple[tuple[str, float], ...] = ()
+    """Overrides of the prediction-model preset, sorted pairs (a dict is accepted)."""
+    source: str = field(default="<memory>", compare=False)
+    """Where the scenario came from, for messages; not written to TOML, not compared."""
+
+    def __post_init__(self) -> None:
+        # 1. structure (hashable containers), 2. validation on the values as
+        # given (messages quote them as written), 3. ints to floats.
+        _tuples(self, ("current",))
+        if isinstance(self.obstacles, list):
+            object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        for name in ("vehicle_parameters", "model_parameters"):
+            object.__setattr__(self, name, schema.as_pairs(getattr(self, name), floats=False))
+        schema.check_scenario(self)
+        for name, value in _floats(self, ("duration", "communication_step", "goal_tolerance"), ("current",)).items():
+            object.__setattr__(self, name, value)
+        for name in ("vehicle_parameters", "model_parameters"):
+            object.__setattr__(self, name, schema.as_pairs(getattr(self, name)))
+        path = self.path
+        waypoints = tuple(schema.as_vector(w) for w in path.waypoints)
+        object.__setattr__(self, "path", PathSpec(waypoints, schema.as_float(path.speed)))
+        obstacles = tuple(Obstacle(**_floats(o, ("radius",), ("center",))) for o in self.obstacles)
+        object.__setattr__(self, "obstacles", obstacles)
+        ctrl = self.controller
+        object.__setattr__(self, "controller", dataclasses.replace(ctrl, **_floats(ctrl, _FLOAT_FIELDS_CONTROLLER)))
+
+    # ------------------------------------------------------------ derived values
+    @property
+    def model_name(self) -> str:
+        """Preset of the prediction model (``controller.model`` or the vehicle's)."""
+        return self.controller.model or self.vehicle
+
+    def plant_parameters(self) -> VehicleParameters:
+        """The plant's parameters: ``PRESETS[vehicle]`` plus ``vehicle_parameters``."""
+        return PRESETS[self.vehicle].replace(**dict(self.vehicle_parameters))
+
+    def model_parameters_resolved(self) -> VehicleParameters:
+        """The prediction model's parameters: ``PRESETS[model_name]`` plus ``model_parameters``."""
+        return PRESETS[self.model_name].replace(**dict(self.model_parameters))
+
+    def controller_thrust_limit(self) -> float:
+        """Thruster limit (N) the controller respects: ``thrust_limit`` or the model's ``thrust_max``."""
+        if self.controller.thrust_limit is not None:
+            return self.controller.thrust_limit
+        return self.model_parameters_resolved().thrust_max
+
+    @property
+    def start(self) -> tuple[float, float, float]:
+        """The first waypoint."""
+        return self.path.waypoints[0]
+
+    @property
+    def goal(self) -> tuple[float, float, float]:
+        """The last waypoint."""
+        return self.path.waypoints[-1]
+
+    # ------------------------------------------------------------ copies and TOML
+    def replace(self, **changes) -> "Scenario":
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+    def resolved(self) -> "Scenario":
+        """This scenario with ``controller.model`` named (the form a loaded scenario has)."""
+        if self.controller.model is not None:
+            return self
+        return self.replace(controller=dataclasses.replace(self.controller, model=self.vehicle))
+
+    def to_dict(self) -> dict:
+        """The resolved scenario as the TOML table layout (None values left out)."""
+        s = self.resolved()
+        data: dict = {
+            "name": s.name,
+            "duration": s.duration,
+            "vehicle": s.vehicle,
+            "communication_step": s.communication_step,
+            "seed": s.seed,
+            "goal_tolerance": s.goal_tolerance,
+            "path": {"waypoints": [list(w) for w in s.path.waypoints], "speed": s.path.speed},
+        }
+        if s.obstacles:
+            data["obstacles"] = [{"center": list(o.center), "radius": o.radius} for o in s.obstacles]
+        data["current"] = {"velocity": list(s.current)}
+        data["controller"] = {
+            k: getattr(s.controller, k) for k in CONTROLLER_KEYS if getattr(s.controller, k) is not None
+        }
+        if s.vehicle_parameters:
+            data["vehicle_parameters"] = dict(s.vehicle_parameters)
+        if s.model_parameters:
+            data["model_parameters"] = dict(s.model_parameters)
+        return data
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML text: every value written, ``model`` named.
+
+        ``scenario_from_dict(tomllib.loads(s.to_toml()), ...) == s.resolved()``.
+        """
+        data = self.to_dict()
+        raw = tomli_w.dumps(data)
+        compact = _compact_arrays(raw)
+        text = compact if _loads_equal(compact, data) else raw
+        header = f"# Scenario {self.name!r}, resolved by odin-cosim (every default written out).\n"
+        return header + f"# Replay it with: odin-cosim run FILE\n\n{text}"
+
+
+_NUMBER_ARRAY = re.compile(r"\[\n(?:[ \t]*[-+0-9.eEinfa_]+,\n)+[ \t]*\]")
+
+
+def _compact_arrays(text: str) -> str:
+    """Put tomli_w's one-number-per-line arrays on one line."""
+
+    def one_line(m: re.Match) -> str:
+        items = [line.strip().rstrip(",") for line in m.group(0).splitlines()[1:-1]]
+        return "[" + ", ".join(items) + "]"
+
+    return _NUMBER_ARRAY.sub(one_line, text)
+
+
+def _loads_equal(text: str, data: dict) -> bool:
+    try:
+        return tomllib.loads(text) == data
+    except tomllib.TOMLDecodeError:
+        return False
+
+
+def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
+    """Build and validate a :class:`Scenario` from the TOML table layout.
+
+    Parameters
+    ----------
+    data : Mapping
+        The parsed TOML document.
+    source : str
+        File name for messages.
+
+    Raises
+    ------
+    ScenarioError
+        On any unknown key, missing key, wrong type or invalid value.
+    """
+    if not isinstance(source, str):
+        raise TypeError(f"source={source!r} must be a string")
+    schema.require_table(source, "<document>", data)
+    schema.check_keys(source, "", data, schema.TOP_KEYS)
+    for key in ("name", "duration", "path"):
+        if key not in data:
+            raise ScenarioError(source, key, "is missing (required)")
+
+    path = schema.require_table(source, "path", data["path"])
+    schema.check_keys(source, "path.", path, schema.PATH_KEYS)
+    if "waypoints" not in path:
+        raise ScenarioError(source, "path.waypoints", "is missing (required)")
+
+    raw_obstacles = data.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        raise ScenarioError(
+            source, "obstacles", f"= {schema.fmt(raw_obstacles)} must be an array of tables ([[obstacles]])"
+        )
+    obstacles = []
+    for i, ob in enumerate(raw_obstacles):
+        schema.require_table(source, f"obstacles[{i}]", ob)
+        schema.check_keys(source, f"obstacles[{i}].", ob, schema.OBSTACLE_KEYS)
+        for key in schema.OBSTACLE_KEYS:
+            if key not in ob:
+                raise ScenarioError(source, f"obstacles[{i}].{key}", "is missing (required)")
+        obstacles.append(Obstacle(center=ob["center"], radius=ob["radius"]))
+
+    current = schema.require_table(source, "current", data.get("current", {}))
+    schema.check_keys(source, "current.", current, schema.CURRENT_KEYS)
+
+    table = schema.require_table(source, "controller", data.get("controller", {}))
+    schema.check_keys(source, "controller.", table, CONTROLLER_KEYS)
+    table = dict(table)
+    table.setdefault("model", data.get("vehicle", "paper"))
+
+    params = {}
+    for key in ("vehicle_parameters", "model_parameters"):
+        params[key] = schema.require_table(source, key, data.get(key, {}))
+
+    kwargs = {k: data[k] for k in ("vehicle", "communication_step", "seed", "goal_tolerance") if k in data}
+    return Scenario(
+        name=data["name"],
+        duration=data["duration"],
+        path=PathSpec(**path),
+        obstacles=tuple(obstacles),
+        current=current.get("velocity", (0.0, 0.0, 0.0)),
+        controller=ControllerSettings(**table),
+        source=source,
+        **kwargs,
+        **params,
+    )
+
+
+def apply_controller_overrides(scenario: Scenario, table, source: str) -> Scenario:
+    """``scenario`` with the keys of a ``[controller]`` table (e.g. from ``--config``) applied.
+
+    The table is validated like a scenario file's, with ``source`` in messages.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario={scenario!r} must be a Scenario")
+    schema.require_table(source, "controller", table)
+    schema.check_keys(source, "controller.", table, CONTROLLER_KEYS)
+    ctrl = dataclasses.replace(scenario.controller, **table)
+    schema.check_controller(ctrl, scenario.communication_step, source)
+    try:
+        return scenario.replace(controller=ctrl)
+    except ScenarioError as exc:  # e.g. model_parameters invalid on the new model preset
+        raise ScenarioError(source, exc.field, f"{exc.problem} (after applying the [controller] overrides)") from None
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios, sorted."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def builtin_path(name: str) -> Path:
+    """Path of the built-in scenario ``name``."""
+    names = builtin_names()
+    if name not in names:
+        raise ScenarioError(str(name), "", f"is not a built-in scenario (built-in: {', '.join(names)})")
+    return SCENARIO_DIR / f"{name}.toml"
+
+
+def _read_file(path: Path, source: str) -> dict:
+    if not path.exists():
+        raise ScenarioError(source, "", "does not exist")
+    if path.is_dir():
+        raise ScenarioError(source, "", "is a directory, not a scenario file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(source, "", f"is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(source, "", f"cannot be read: {exc.strerror or exc}") from None
+    return schema.parse_toml(text, source)
+
+
+def load_scenario(spec) -> Scenario:
+    """Load a scenario: a built-in name (see :func:`builtin_names`) or a ``.toml`` path.
+
+    Raises
+    ------
+    ScenarioError
+        When the file is missing, unreadable, not TOML, or invalid.
+    """
+    if not isinstance(spec, (str, Path)):
+        raise TypeError(f"spec={spec!r} must be a scenario name or a path")
+    text = str(spec)
+    if isinstance(spec, str) and spec in builtin_names() and not Path(spec).exists():
+        source = f"<built-in {spec}>"
+        return scenario_from_dict(_read_file(builtin_path(spec), source), source)
+    path = Path(spec)
+    if path.suffix != ".toml" and not path.exists():
+        raise ScenarioError(
+            text, "", f"is neither a built-in scenario ({', '.join(builtin_names())}) nor a .toml file"
+        )
+    return scenario_from_dict(_read_file(path, text), text)

@@ -1,0 +1,305 @@
+"""Validation helpers of the scenario schema (see :mod:`odin_cosim.cosim.scenario`).
+
+Every check raises :class:`~odin_cosim.errors.ScenarioError` with the file
+name, the field (``obstacles[2].radius``) and the problem quoting the value
+(``= -0.3 must be > 0``).  This module knows the layout of the TOML file and
+the rules; it works on plain values and on the scenario objects by attribute,
+so it does not import :mod:`odin_cosim.cosim.scenario`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+
+from odin_cosim.errors import ScenarioError
+from odin_cosim.model.parameters import HULL_RADIUS, PARAMETER_NAMES, PRESETS
+
+__all__ = [
+    "TOP_KEYS",
+    "PATH_KEYS",
+    "OBSTACLE_KEYS",
+    "CURRENT_KEYS",
+    "MODES",
+    "SOLVERS",
+    "NAME_PATTERN",
+    "MULTIPLE_TOLERANCE",
+    "fmt",
+    "parse_toml",
+    "check_keys",
+    "require_table",
+    "as_float",
+    "as_vector",
+    "as_pairs",
+    "check_scenario",
+    "check_controller",
+    "check_parameter_overrides",
+]
+
+TOP_KEYS = (
+    "name",
+    "duration",
+    "vehicle",
+    "communication_step",
+    "seed",
+    "goal_tolerance",
+    "path",
+    "obstacles",
+    "current",
+    "controller",
+    "vehicle_parameters",
+    "model_parameters",
+)
+"""Keys allowed at the top level of a scenario file."""
+PATH_KEYS = ("waypoints", "speed")
+"""Keys of the ``[path]`` table."""
+OBSTACLE_KEYS = ("center", "radius")
+"""Keys of each ``[[obstacles]]`` table."""
+CURRENT_KEYS = ("velocity",)
+"""Keys of the ``[current]`` table."""
+MODES = ("nmpc", "paper")
+"""Controller modes: ours, and the published algorithm with its flaws."""
+SOLVERS = ("fast", "ipopt")
+"""NMPC solvers: the fast real-time one and the fully converged IPOPT."""
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
+"""What a scenario name may contain."""
+MULTIPLE_TOLERANCE = 1e-9
+"""Relative tolerance of "sample_time is an integer multiple of communication_step"."""
+
+_TOML_POSITION = re.compile(r"\(at (line \d+, column \d+|end of document)\)\s*$")
+
+
+# ---------------------------------------------------------------- formatting and conversion
+def fmt(value) -> str:
+    """Render a value for a message: tuples as lists, strings quoted."""
+    if isinstance(value, tuple):
+        value = _listify(value)
+    if isinstance(value, list):
+        return repr(_listify(value))
+    return repr(value)
+
+
+def _listify(value):
+    if isinstance(value, (list, tuple)):
+        return [_listify(v) for v in value]
+    return value
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def as_float(value):
+    """``int`` to ``float`` (bools and other types unchanged, for the checks to report)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def as_vector(value, *, floats: bool = True):
+    """A list or tuple to a tuple (ints to floats if ``floats``); other values unchanged."""
+    if isinstance(value, (list, tuple)):
+        return tuple(as_float(v) if floats else v for v in value)
+    return value
+
+
+def as_pairs(value, *, floats: bool = True):
+    """A mapping (or pairs) of parameter overrides to sorted ``(name, value)`` pairs.
+
+    Known names come in :data:`PARAMETER_NAMES` order, unknown ones after them
+    (the checks report them); other values are returned unchanged.
+    """
+    if isinstance(value, Mapping):
+        items = list(value.items())
+    elif isinstance(value, (list, tuple)) and all(isinstance(p, (list, tuple)) and len(p) == 2 for p in value):
+        items = [tuple(p) for p in value]
+    else:
+        return value
+    order = {n: i for i, n in enumerate(PARAMETER_NAMES)}
+    items = sorted(dict(items).items(), key=lambda kv: (order.get(kv[0], len(order)), str(kv[0])))
+    return tuple((k, as_float(v) if floats else v) for k, v in items)
+
+
+# ---------------------------------------------------------------- the TOML text and its tables
+def parse_toml(text: str, source: str) -> dict:
+    """Parse TOML text; a syntax error becomes a ScenarioError with line and column."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = _TOML_POSITION.search(msg)
+        where = m.group(1) if m else "an unknown position"
+        what = msg[: m.start()].strip() if m else msg
+        raise ScenarioError(source, "", f"is not valid TOML: {what} at {where}") from None
+
+
+def check_keys(source: str, prefix: str, table: Mapping, allowed: Sequence[str]) -> None:
+    """Reject keys of ``table`` not in ``allowed``, naming the first unknown one."""
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(
+                source, f"{prefix}{key}", f"is not a known key{hint} (known keys: {', '.join(allowed)})"
+            )
+
+
+def require_table(source: str, field: str, value) -> Mapping:
+    """``value`` must be a TOML table."""
+    if not isinstance(value, Mapping):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be a table")
+    return value
+
+
+# ---------------------------------------------------------------- single values
+def _number(source, field, value, *, gt=None, ge=None) -> float:
+    if not _is_number(value):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be a number")
+    if not math.isfinite(value):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be a finite number")
+    if gt is not None and not value > gt:
+        raise ScenarioError(source, field, f"= {fmt(value)} must be > {gt:g}")
+    if ge is not None and not value >= ge:
+        raise ScenarioError(source, field, f"= {fmt(value)} must be >= {ge:g}")
+    return float(value)
+
+
+def _integer(source, field, value, *, ge=None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be an integer")
+    if ge is not None and value < ge:
+        raise ScenarioError(source, field, f"= {fmt(value)} must be >= {ge}")
+    return value
+
+
+def _boolean(source, field, value) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be true or false")
+    return value
+
+
+def _choice(source, field, value, choices) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be a string, one of {', '.join(map(repr, choices))}")
+    if value not in choices:
+        raise ScenarioError(source, field, f"= {fmt(value)} must be one of {', '.join(map(repr, choices))}")
+    return value
+
+
+def _vec3(source, field, value) -> tuple[float, float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 3 or not all(_is_number(v) for v in value):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be an array of 3 numbers")
+    if not all(math.isfinite(v) for v in value):
+        raise ScenarioError(source, field, f"= {fmt(value)} must be 3 finite numbers")
+    return tuple(float(v) for v in value)
+
+
+# ---------------------------------------------------------------- the scenario
+def check_parameter_overrides(source: str, field: str, pairs, preset_name: str) -> None:
+    """Override names must be parameters and ``PRESETS[preset_name]`` + overrides valid."""
+    if not isinstance(pairs, tuple):
+        raise ScenarioError(source, field, f"= {fmt(pairs)} must be a table of parameter values")
+    base = PRESETS[preset_name]
+    for name, value in pairs:
+        if name not in PARAMETER_NAMES:
+            close = difflib.get_close_matches(str(name), PARAMETER_NAMES, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(source, f"{field}.{name}", f"is not a vehicle parameter{hint}")
+        _number(source, f"{field}.{name}", value)
+        try:
+            base.replace(**{name: value})
+        except ValueError as exc:
+            rest = str(exc).split(" ", 1)[1] if " " in str(exc) else str(exc)
+            raise ScenarioError(source, f"{field}.{name}", f"= {fmt(value)} {rest}") from None
+    try:
+        base.replace(**dict(pairs))
+    except ValueError as exc:
+        raise ScenarioError(source, field, f"is invalid on the {preset_name!r} preset: {exc}") from None
+
+
+def check_controller(ctrl, communication_step: float, source: str, prefix: str = "controller.") -> None:
+    """Check a ``ControllerSettings`` (by attribute) against a communication step."""
+    f = lambda name: f"{prefix}{name}"  # noqa: E731
+    _choice(source, f("mode"), ctrl.mode, MODES)
+    st = _number(source, f("sample_time"), ctrl.sample_time, gt=0)
+    n = round(st / communication_step)
+    if n < 1 or abs(st - n * communication_step) > MULTIPLE_TOLERANCE * st:
+        raise ScenarioError(
+            source,
+            f("sample_time"),
+            f"= {fmt(ctrl.sample_time)} must be an integer multiple of communication_step = {communication_step!r}",
+        )
+    _integer(source, f("control_horizon"), ctrl.control_horizon, ge=1)
+    _integer(source, f("horizon"), ctrl.horizon, ge=1)
+    if ctrl.horizon < ctrl.control_horizon:
+        raise ScenarioError(
+            source, f("horizon"), f"= {ctrl.horizon!r} must be >= control_horizon = {ctrl.control_horizon!r}"
+        )
+    _number(source, f("d_safe"), ctrl.d_safe, ge=0)
+    _boolean(source, f("apf"), ctrl.apf)
+    _boolean(source, f("obstacle_constraints"), ctrl.obstacle_constraints)
+    _choice(source, f("solver"), ctrl.solver, SOLVERS)
+    if ctrl.model is not None:
+        _choice(source, f("model"), ctrl.model, tuple(PRESETS))
+    for name in ("thrust_limit", "tau_limit", "k_rep", "apf_influence"):
+        if getattr(ctrl, name) is not None:
+            _number(source, f(name), getattr(ctrl, name), gt=0)
+    _number(source, f("sensor_range"), ctrl.sensor_range, gt=0)
+    for name in ("position_weight", "angle_weight", "input_weight"):
+        _number(source, f(name), getattr(ctrl, name), ge=0)
+
+
+def _check_path(source: str, path) -> list[tuple[float, float, float]]:
+    wps = path.waypoints
+    if not isinstance(wps, (list, tuple)):
+        raise ScenarioError(source, "path.waypoints", f"= {fmt(wps)} must be an array of [x, y, z] points")
+    if len(wps) < 2:
+        raise ScenarioError(source, "path.waypoints", f"= {fmt(wps)} must have at least 2 points")
+    points = [_vec3(source, f"path.waypoints[{i}]", w) for i, w in enumerate(wps)]
+    for i in range(1, len(points)):
+        if points[i] == points[i - 1]:
+            raise ScenarioError(
+                source, f"path.waypoints[{i}]", f"= {fmt(wps[i])} equals path.waypoints[{i - 1}] (consecutive)"
+            )
+    _number(source, "path.speed", path.speed, gt=0)
+    return points
+
+
+def check_scenario(s) -> None:
+    """Check every rule of a ``Scenario`` (by attribute); the source is ``s.source``."""
+    src = s.source
+    if not isinstance(s.name, str) or not NAME_PATTERN.fullmatch(s.name):
+        raise ScenarioError(src, "name", f"= {fmt(s.name)} must be letters, digits, '-' and '_' (at least one)")
+    _number(src, "duration", s.duration, gt=0)
+    _choice(src, "vehicle", s.vehicle, tuple(PRESETS))
+    h = _number(src, "communication_step", s.communication_step, gt=0)
+    _integer(src, "seed", s.seed, ge=0)
+    _number(src, "goal_tolerance", s.goal_tolerance, gt=0)
+    points = _check_path(src, s.path)
+    written = s.path.waypoints
+    if not isinstance(s.obstacles, tuple):
+        raise ScenarioError(src, "obstacles", f"= {fmt(s.obstacles)} must be an array of tables")
+    obstacles = []
+    for i, ob in enumerate(s.obstacles):
+        c = _vec3(src, f"obstacles[{i}].center", ob.center)
+        r = _number(src, f"obstacles[{i}].radius", ob.radius, gt=0)
+        obstacles.append((c, r))
+    _vec3(src, "current.velocity", s.current)
+    check_controller(s.controller, h, src)
+    check_parameter_overrides(src, "vehicle_parameters", s.vehicle_parameters, s.vehicle)
+    check_parameter_overrides(src, "model_parameters", s.model_parameters, s.controller.model or s.vehicle)
+    for k, role in ((0, "the start"), (len(points) - 1, "the goal")):
+        p = points[k]
+        for i, (c, r) in enumerate(obstacles):
+            dist = math.dist(p, c)
+            if dist <= r + HULL_RADIUS:
+                raise ScenarioError(
+                    src,
+                    f"path.waypoints[{k}]",
+                    f"= {fmt(written[k])} ({role}) is inside obstacles[{i}] "
+                    f"(center {fmt(s.obstacles[i].center)}, radius {r:g}): "
+                    f"distance {dist:.4g} <= radius + hull radius = {r + HULL_RADIUS:.4g}",
+                )

@@ -1,0 +1,244 @@
+"""Property search: hypothesis drives closed-loop runs toward counterexamples.
+
+One search per controller configuration: every generated scenario is run once
+and all properties are evaluated on it; ``hypothesis.target`` is fed each
+property's margin (negated, so the search climbs toward the worst case); a
+falsified property raises its own exception type so that hypothesis shrinks
+each property's failure separately to a minimal example.  Each minimal
+falsifying scenario is written as a replayable scenario file.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hypothesis import HealthCheck, Phase, given, seed, settings, target
+from hypothesis.errors import HypothesisException
+
+from odin_cosim.verify.properties import PROPERTIES, PropertyBounds, evaluate_all
+from odin_cosim.verify.strategies import FieldSettings, scenarios
+
+__all__ = ["PROFILES", "SearchProfile", "PropertyOutcome", "SearchReport", "search", "PropertyFalsified"]
+
+
+@dataclass(frozen=True)
+class SearchProfile:
+    """Settings of one search."""
+
+    max_examples: int
+    """Generated scenarios (before shrinking)."""
+    shrink: bool = True
+    """Shrink each falsifying example to a minimal one."""
+    max_shrink_runs: int = 40
+    """Closed-loop runs allowed for shrinking, summed over properties."""
+
+
+PROFILES = {
+    "quick": SearchProfile(max_examples=6, max_shrink_runs=24),
+    "thorough": SearchProfile(max_examples=60, max_shrink_runs=200),
+}
+"""Named profiles: ``quick`` (CI) and ``thorough``."""
+
+
+class PropertyFalsified(AssertionError):
+    """Base of the per-property failure exceptions raised inside the search."""
+
+    def __init__(self, verdict) -> None:
+        self.verdict = verdict
+        super().__init__(f"{verdict.name} falsified: margin {verdict.margin:.4g} {verdict.unit}")
+
+
+_FALSIFIED = {name: type(f"{name.title().replace('_', '')}Falsified", (PropertyFalsified,), {}) for name in PROPERTIES}
+
+
+@dataclass
+class PropertyOutcome:
+    """What the search found for one property."""
+
+    name: str
+    held: bool = True
+    worst_margin: float = math.inf
+    unit: str = ""
+    worst: object = None
+    """RunResult of the worst example seen."""
+    counterexample: object = None
+    """RunResult of the minimal falsifying example, if any."""
+    counterexample_path: Path | None = None
+    replay_command: str | None = None
+
+
+@dataclass
+class SearchReport:
+    """The outcome of a whole search."""
+
+    outcomes: dict[str, PropertyOutcome]
+    examples_run: int
+    runs: int
+    seed: int
+    profile: str
+    wall_s: float
+    controller: dict = field(default_factory=dict)
+
+    @property
+    def all_held(self) -> bool:
+        """True when no property was falsified."""
+        return all(o.held for o in self.outcomes.values())
+
+
+class _ShrinkBudgetSpent(HypothesisException):
+    pass
+
+
+def _raise_for(verdicts: dict) -> None:
+    # one raise site per property: hypothesis tells the failures apart and shrinks each
+    v = verdicts["safety"]
+    if not v.held:
+        raise _FALSIFIED["safety"](v)
+    v = verdicts["tracking"]
+    if not v.held:
+        raise _FALSIFIED["tracking"](v)
+    v = verdicts["actuators"]
+    if not v.held:
+        raise _FALSIFIED["actuators"](v)
+    v = verdicts["solver_health"]
+    if not v.held:
+        raise _FALSIFIED["solver_health"](v)
+
+
+def search(
+    runner,
+    *,
+    controller: dict | None = None,
+    profile: str = "quick",
+    max_examples: int | None = None,
+    seed_value: int = 0,
+    out_dir: Path | None = None,
+    bounds: PropertyBounds | None = None,
+    field_settings: FieldSettings | None = None,
+    vehicle: str = "hydro",
+    progress=None,
+) -> SearchReport:
+    """Search for scenarios that falsify the properties.
+
+    Parameters
+    ----------
+    runner : callable
+        ``runner(scenario) -> RunResult`` (normally :func:`odin_cosim.cosim.master.run_scenario`).
+    controller : dict, optional
+        ``[controller]`` table applied to every generated scenario.
+    profile : {"quick", "thorough"}
+    max_examples : int, optional
+        Overrides the profile's example count.
+    seed_value : int
+        Seed of the search; the same seed gives the same examples.
+    out_dir : Path, optional
+        Where ``counterexamples/<property>-<n>.toml`` are written.
+    progress : callable, optional
+        Called with ``(runs_so_far, phase)`` after every run.
+    """
+    if profile not in PROFILES:
+        raise ValueError(f"profile={profile!r} is unknown; choose one of {sorted(PROFILES)}")
+    prof = PROFILES[profile]
+    n_examples = prof.max_examples if max_examples is None else int(max_examples)
+    if n_examples < 1:
+        raise ValueError(f"max_examples={n_examples!r} must be >= 1")
+    outcomes = {name: PropertyOutcome(name) for name in PROPERTIES}
+    cache: dict[str, object] = {}
+    counters = {"examples": 0, "runs": 0, "shrink_runs": 0, "failed_once": False}
+    last_failure: dict[str, object] = {}
+
+    strategy = scenarios(controller, vehicle=vehicle, settings=field_settings)
+    phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if prof.shrink else [])
+
+    @settings(
+        max_examples=n_examples,
+        database=None,
+        deadline=None,
+        phases=phases,
+        derandomize=False,
+        print_blob=False,
+        report_multiple_bugs=True,
+        suppress_health_check=list(HealthCheck),
+    )
+    @seed(seed_value)
+    @given(strategy)
+    def check(scenario) -> None:
+        key = scenario.to_toml()
+        if key in cache:
+            result = cache[key]
+        else:
+            if counters["failed_once"]:
+                counters["shrink_runs"] += 1
+                if counters["shrink_runs"] > prof.max_shrink_runs:
+                    raise _ShrinkBudgetSpent("shrink budget spent")
+            else:
+                counters["examples"] += 1
+            result = runner(scenario)
+            cache[key] = result
+            counters["runs"] += 1
+            if progress is not None:
+                progress(counters["runs"], "shrink" if counters["failed_once"] else "generate")
+        verdicts = evaluate_all(result, bounds)
+        for name, v in verdicts.items():
+            target(-v.margin if math.isfinite(v.margin) else -1e6, label=name)
+            outcome = outcomes[name]
+            outcome.unit = v.unit
+            if v.margin < outcome.worst_margin:
+                outcome.worst_margin = v.margin
+                outcome.worst = result
+            if not v.held:
+                outcome.held = False
+                last_failure[name] = result
+        if any(not v.held for v in verdicts.values()):
+            counters["failed_once"] = True
+        _raise_for(verdicts)
+
+    start = time.perf_counter()
+    try:
+        check()
+    except (PropertyFalsified, _ShrinkBudgetSpent, BaseExceptionGroup):
+        pass
+    wall = time.perf_counter() - start
+
+    counter = 0
+    for name, result in last_failure.items():
+        outcome = outcomes[name]
+        outcome.counterexample = result
+        if out_dir is not None:
+            counter += 1
+            outcome.counterexample_path, outcome.replay_command = _write_counterexample(
+                Path(out_dir), name, result, seed_value
+            )
+    return SearchReport(
+        outcomes=outcomes,
+        examples_run=counters["examples"],
+        runs=counters["runs"],
+        seed=seed_value,
+        profile=profile,
+        wall_s=wall,
+        controller=dict(controller or {}),
+    )
+
+
+def _write_counterexample(out_dir: Path, name: str, result, seed_value: int) -> tuple[Path, str]:
+    folder = out_dir / "counterexamples"
+    folder.mkdir(parents=True, exist_ok=True)
+    n = 1
+    while (folder / f"{name}-{n}.toml").exists():
+        n += 1
+    path = folder / f"{name}-{n}.toml"
+    scenario = result.scenario.replace(name=f"{name}-{n}")
+    verdict = PROPERTIES[name](result)
+    command = f"odin-cosim run {path} --out {out_dir / 'replays' / path.stem}"
+    header = (
+        f"# Counterexample to the '{name}' property found by odin-cosim verify (seed {seed_value}).\n"
+        f"# margin {verdict.margin:.6g} {verdict.unit}: {verdict.details}\n"
+        f"# replay: {command}\n"
+    )
+    tmp = path.with_suffix(".toml.tmp")
+    tmp.write_text(header + scenario.to_toml(), encoding="utf-8")
+    tmp.replace(path)
+    return path, command
