@@ -1,0 +1,112 @@
+"""Strategies generate valid, meaningful fields; properties compute the right verdicts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from hypothesis import given, settings
+
+from odin_cosim.cosim.results import TRAJECTORY_COLUMNS, RunResult
+from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.model.allocation import allocation_matrix
+from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.verify.properties import (
+    PropertyBounds,
+    check_actuators,
+    check_safety,
+    check_solver_health,
+    check_tracking,
+)
+from odin_cosim.verify.strategies import FieldSettings, scenarios
+
+
+@settings(max_examples=60, deadline=None)
+@given(scenarios())
+def test_generated_fields_are_valid_and_near_the_path(scenario):
+    cfg = FieldSettings()
+    obstacles = scenario.obstacles
+    assert len(obstacles) <= cfg.max_obstacles
+    start, goal = np.array(scenario.path.waypoints[0]), np.array(scenario.path.waypoints[-1])
+    d_safe = scenario.controller.d_safe
+    for i, o in enumerate(obstacles):
+        c = np.array(o.center)
+        assert cfg.min_radius_m <= o.radius <= cfg.max_radius_m
+        for end in (start, goal):
+            assert np.linalg.norm(c - end) - o.radius - HULL_RADIUS >= d_safe + cfg.endpoint_margin_m - 1e-3
+        for other in obstacles[i + 1 :]:
+            gap = np.linalg.norm(c - np.array(other.center)) - o.radius - other.radius
+            assert gap >= cfg.passage_m - 1e-3
+        # near the path: within radius + hull + 0.3 m of the waypoint polyline
+        wp = np.array(scenario.path.waypoints)
+        dists = []
+        for a, b in zip(wp[:-1], wp[1:]):
+            t = np.clip(np.dot(c - a, b - a) / np.dot(b - a, b - a), 0, 1)
+            dists.append(np.linalg.norm(a + t * (b - a) - c))
+        assert min(dists) <= o.radius + HULL_RADIUS + 0.3 + 1e-3
+
+
+def _result(clearance, thrust_scale=1.0, ref_offset=0.0, statuses=None, limit=25.0):
+    scenario = scenario_from_dict(
+        {
+            "name": "unit",
+            "duration": 1.0,
+            "vehicle": "hydro",
+            "path": {"waypoints": [[0, 0, 0], [1, 0, 0]]},
+            "obstacles": [{"center": [0.5, 2.0, 0.0], "radius": 0.3}],
+            "controller": {"d_safe": 0.2},
+        }
+    )
+    n = len(clearance)
+    frame = pd.DataFrame(0.0, index=range(n), columns=TRAJECTORY_COLUMNS)
+    frame["time"] = np.arange(n) * 0.01
+    frame["x"] = np.linspace(0, 1, n)
+    frame["ref_x"] = frame["x"] + ref_offset
+    thrust = np.tile(np.linspace(-1, 1, 8) * thrust_scale, (n, 1))
+    frame[[f"thrust_{i}" for i in range(1, 9)]] = thrust
+    frame[["tau_x", "tau_y", "tau_z", "tau_roll", "tau_pitch", "tau_yaw"]] = thrust @ allocation_matrix(
+        scenario.plant_parameters()
+    ).T
+    frame["clearance_m"] = clearance
+    frame["solver_status"] = "ok"
+    statuses = statuses or ["ok"] * 10
+    metrics = {
+        "thrust_limit_n": limit,
+        "control_updates": len(statuses),
+        "solver_failures": sum(s != "ok" for s in statuses),
+    }
+    return RunResult(scenario, frame, metrics, np.zeros((2, 3)))
+
+
+def test_safety_margin_is_min_clearance_minus_d_safe():
+    ok = check_safety(_result(np.array([1.0, 0.5, 0.25, 0.6])))
+    assert ok.held and abs(ok.margin - 0.05) < 1e-12
+    bad = check_safety(_result(np.array([1.0, 0.15, 0.6])))
+    assert not bad.held and abs(bad.margin + 0.05) < 1e-12
+    assert bad.details["violating_steps"] == 1
+
+
+def test_tracking_fails_on_offset_and_missed_goal():
+    assert check_tracking(_result(np.full(50, 5.0))).held
+    far = check_tracking(_result(np.full(50, 5.0), ref_offset=0.8), PropertyBounds(tracking_rmse_m=0.5))
+    assert not far.held and abs(far.margin - (0.5 - 0.8)) < 1e-9
+
+
+def test_tracking_excuses_error_near_obstacles():
+    near = check_tracking(_result(np.full(50, 0.5), ref_offset=0.8), PropertyBounds(influence_m=1.0))
+    assert near.details["free_steps"] == 0
+    assert near.held  # final position is still the goal
+
+
+def test_actuators_detect_an_exceeded_limit():
+    assert check_actuators(_result(np.full(5, 5.0), thrust_scale=20.0)).held
+    over = check_actuators(_result(np.full(5, 5.0), thrust_scale=30.0))
+    assert not over.held and abs(over.margin - (25.0 - 30.0)) < 1e-6
+
+
+def test_solver_health_counts_failures_and_nan():
+    assert check_solver_health(_result(np.full(5, 5.0))).held
+    many = check_solver_health(_result(np.full(5, 5.0), statuses=["ok"] * 8 + ["fallback_hold"] * 2))
+    assert not many.held
+    nan_result = _result(np.full(5, 5.0))
+    nan_result.trajectory.loc[2, "x"] = np.nan
+    assert not check_solver_health(nan_result).held
