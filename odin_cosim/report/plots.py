@@ -1,0 +1,614 @@
+"""Plotting helpers shared by the HTML reports.
+
+Layout defaults (one light template, a system font stack, a colour palette),
+downsampling that keeps the envelope of a signal, sphere meshes for
+obstacles, reference lines, and :func:`figure_json`, which serialises a
+figure so it can be embedded in a ``<script type="application/json">`` block
+without any way for a string inside it to end the block.
+
+Every function here works on plain arrays and attributes, so the run report
+and the verification report can both use them.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
+import plotly.graph_objects as go
+import plotly.io as pio
+from plotly.io.json import to_json_plotly
+
+__all__ = [
+    "FONT_FAMILY",
+    "MONO_FAMILY",
+    "PALETTE",
+    "COLORS",
+    "MAX_POINTS",
+    "REPORT_TEMPLATE",
+    "PLOTLY_CONFIG",
+    "new_figure",
+    "finite_or_nan",
+    "stride_indices",
+    "envelope_indices",
+    "downsample",
+    "compact",
+    "sphere_mesh",
+    "spheres_trace",
+    "add_hline",
+    "scene_figure",
+    "figure_json",
+]
+
+FONT_FAMILY = (
+    'system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", '
+    '"Noto Sans", "Liberation Sans", Arial, sans-serif'
+)
+"""System font stack (no web fonts: the reports work offline)."""
+MONO_FAMILY = 'ui-monospace, "SFMono-Regular", "DejaVu Sans Mono", Menlo, Consolas, monospace'
+"""Monospace font stack."""
+
+PALETTE = (
+    "#1f5fa8",  # blue
+    "#e07b1a",  # orange
+    "#2a9d5c",  # green
+    "#c23b3b",  # red
+    "#7b4fb0",  # purple
+    "#8c6d46",  # brown
+    "#d4589f",  # pink
+    "#5f6b7a",  # slate
+)
+"""Qualitative colour cycle (eight colours: one per thruster)."""
+
+COLORS = {
+    "vehicle": "#1f5fa8",
+    "reference": "#6b7280",
+    "obstacle": "#c23b3b",
+    "envelope": "#e07b1a",
+    "start": "#2a9d5c",
+    "goal": "#7b4fb0",
+    "danger": "#c23b3b",
+    "warning": "#d98a00",
+    "grid": "#e5e7eb",
+    "text": "#1f2937",
+    "muted": "#6b7280",
+}
+"""Semantic colours used across the reports."""
+
+MAX_POINTS = 2000
+"""Default upper bound on the number of points in one plotted trace."""
+
+
+def _build_template() -> go.layout.Template:
+    base = pio.templates["plotly_white"].layout
+    template = go.layout.Template(layout=base)
+    template.layout.update(
+        font={"family": FONT_FAMILY, "size": 12, "color": COLORS["text"]},
+        colorway=list(PALETTE),
+        margin={"l": 64, "r": 24, "t": 48, "b": 48},
+        hovermode="x unified",
+        hoverlabel={"font": {"family": FONT_FAMILY}},
+        legend={
+            "orientation": "h",
+            "yanchor": "bottom",
+            "y": 1.02,
+            "xanchor": "left",
+            "x": 0.0,
+            "bgcolor": "rgba(255,255,255,0)",
+        },
+        title={"font": {"size": 14}, "x": 0.0, "xanchor": "left", "pad": {"l": 4}},
+        paper_bgcolor="#ffffff",
+        plot_bgcolor="#ffffff",
+    )
+    template.layout.xaxis.update(gridcolor=COLORS["grid"], zeroline=False, showline=True, linecolor="#9ca3af", ticks="outside")
+    template.layout.yaxis.update(gridcolor=COLORS["grid"], zeroline=False, showline=True, linecolor="#9ca3af", ticks="outside")
+    return template
+
+
+REPORT_TEMPLATE = _build_template()
+"""The plotly template of every report figure (``plotly_white`` layout, no trace defaults)."""
+
+PLOTLY_CONFIG = {
+    "responsive": True,
+    "displaylogo": False,
+    "scrollZoom": False,
+    "modeBarButtonsToRemove": ["select2d", "lasso2d", "sendDataToCloud"],
+    "showSendToCloud": False,
+    "toImageButtonOptions": {"format": "png", "scale": 2},
+}
+"""Default plotly.js config of report figures (no plotly server, no logo)."""
+
+
+def new_figure(*, title: str | None = None, height: int = 420, **layout) -> go.Figure:
+    """An empty figure with the report layout defaults.
+
+    Parameters
+    ----------
+    title : str, optional
+        Figure title; plotly renders it as text, never as HTML.
+    height : int, optional
+        Height in pixels.
+    **layout
+        Further layout properties, applied last.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+    """
+    fig = go.Figure()
+    fig.update_layout(template=REPORT_TEMPLATE, height=height)
+    if title is not None:
+        fig.update_layout(title={"text": title})
+    if layout:
+        fig.update_layout(**layout)
+    return fig
+
+
+def finite_or_nan(values) -> np.ndarray:
+    """Values as a float array with every non-finite entry (inf, None) replaced by NaN.
+
+    Parameters
+    ----------
+    values : array_like
+
+    Returns
+    -------
+    numpy.ndarray
+        1-D float array; plotly draws NaN as a gap.
+    """
+    arr = np.asarray(values, dtype=float).ravel().copy()
+    arr[~np.isfinite(arr)] = np.nan
+    return arr
+
+
+def _check_max_points(max_points: int, minimum: int) -> int:
+    if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)):
+        raise TypeError(f"max_points must be an integer, got {type(max_points).__name__}")
+    if max_points < minimum:
+        raise ValueError(f"max_points must be >= {minimum}, got {max_points}")
+    return int(max_points)
+
+
+def stride_indices(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Evenly spaced indices into ``n`` samples: at most ``max_points``, first and last included.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    max_points : int, optional
+        Upper bound on the number of indices (>= 2).
+
+    Returns
+    -------
+    numpy.ndarray
+        Sorted unique integer indices.
+    """
+    max_points = _check_max_points(max_points, 2)
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    if n <= max_points:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_points).round().astype(np.int64))
+
+
+def envelope_indices(values, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Indices that keep the envelope of a signal: the min and max of each bucket.
+
+    Unlike plain striding this never loses a peak, which matters for a
+    minimum clearance or a saturated thruster.
+
+    Parameters
+    ----------
+    values : array_like
+        1-D signal; NaN entries are allowed (an all-NaN bucket keeps one NaN
+        sample so a gap stays a gap).
+    max_points : int, optional
+        Upper bound on the number of indices (>= 4).
+
+    Returns
+    -------
+    numpy.ndarray
+        Sorted unique integer indices, first and last sample included.
+    """
+    max_points = _check_max_points(max_points, 4)
+    y = finite_or_nan(values)
+    n = y.size
+    if n <= max_points:
+        return np.arange(n)
+    n_buckets = (max_points - 2) // 2
+    edges = np.linspace(0, n, n_buckets + 1).round().astype(np.int64)
+    keep = [0, n - 1]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if hi <= lo:
+            continue
+        chunk = y[lo:hi]
+        finite = ~np.isnan(chunk)
+        if not finite.any():
+            keep.append(lo)
+            continue
+        masked_lo = np.where(finite, chunk, np.inf)
+        masked_hi = np.where(finite, chunk, -np.inf)
+        keep.append(lo + int(np.argmin(masked_lo)))
+        keep.append(lo + int(np.argmax(masked_hi)))
+        if not finite.all():
+            # keep the first gap sample so plotly still breaks the line there
+            keep.append(lo + int(np.argmax(~finite)))
+    idx = np.unique(np.asarray(keep, dtype=np.int64))
+    if idx.size > max_points:  # only when a bucket held gaps: fall back to a stride
+        idx = idx[stride_indices(idx.size, max_points)]
+    return idx
+
+
+def compact(values) -> np.ndarray:
+    """Values as float32, the precision plots need (half the bytes of float64 in the page).
+
+    Parameters
+    ----------
+    values : array_like
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 array; non-finite entries as NaN.
+    """
+    return finite_or_nan(values).astype(np.float32)
+
+
+def downsample(x, y, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` reduced to at most ``max_points`` samples, keeping the envelope of ``y``.
+
+    Parameters
+    ----------
+    x, y : array_like
+        1-D arrays of the same length.
+    max_points : int, optional
+        Upper bound on the number of samples.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The kept ``x`` and ``y`` as float32 (see :func:`compact`; non-finite
+        ``y`` as NaN).
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    y = finite_or_nan(y)
+    if x.shape != y.shape:
+        raise ValueError(f"x and y must have the same length, got {x.size} and {y.size}")
+    idx = envelope_indices(y, max_points)
+    return compact(x[idx]), compact(y[idx])
+
+
+def sphere_mesh(center: Sequence[float], radius: float, *, n_lat: int = 14, n_lon: int = 24):
+    """Vertices and triangles of a UV sphere.
+
+    Parameters
+    ----------
+    center : sequence of 3 floats
+        Sphere centre.
+    radius : float
+        Sphere radius (> 0).
+    n_lat : int, optional
+        Number of latitude bands (>= 2).
+    n_lon : int, optional
+        Number of longitude segments (>= 3).
+
+    Returns
+    -------
+    vertices : numpy.ndarray
+        (V, 3) vertex coordinates.
+    faces : numpy.ndarray
+        (F, 3) vertex indices of each triangle.
+    """
+    c = np.asarray(center, dtype=float).ravel()
+    if c.shape != (3,):
+        raise ValueError(f"center must have 3 coordinates, got {c.size}")
+    radius = float(radius)
+    if not np.isfinite(radius) or radius <= 0.0:
+        raise ValueError(f"radius must be a positive finite number, got {radius}")
+    if n_lat < 2 or n_lon < 3:
+        raise ValueError(f"need n_lat >= 2 and n_lon >= 3, got {n_lat} and {n_lon}")
+    theta = np.linspace(0.0, np.pi, n_lat + 1)[1:-1]  # ring polar angles
+    phi = np.linspace(0.0, 2.0 * np.pi, n_lon, endpoint=False)
+    tt, pp = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.column_stack([(np.sin(tt) * np.cos(pp)).ravel(), (np.sin(tt) * np.sin(pp)).ravel(), np.cos(tt).ravel()])
+    unit = np.vstack([[0.0, 0.0, 1.0], ring, [0.0, 0.0, -1.0]])
+    vertices = c + radius * unit
+    north, south = 0, unit.shape[0] - 1
+    n_rings = theta.size
+
+    def vid(r, k):
+        return 1 + r * n_lon + (k % n_lon)
+
+    faces = []
+    for k in range(n_lon):
+        faces.append((north, vid(0, k), vid(0, k + 1)))
+        faces.append((south, vid(n_rings - 1, k + 1), vid(n_rings - 1, k)))
+    for r in range(n_rings - 1):
+        for k in range(n_lon):
+            a, b = vid(r, k), vid(r, k + 1)
+            c2, d = vid(r + 1, k), vid(r + 1, k + 1)
+            faces.append((a, c2, b))
+            faces.append((b, c2, d))
+    return vertices, np.asarray(faces, dtype=np.int64)
+
+
+def spheres_trace(
+    centers: Iterable[Sequence[float]],
+    radii: Iterable[float],
+    *,
+    name: str,
+    color: str,
+    opacity: float = 0.35,
+    labels: Sequence[str] | None = None,
+    **kwargs,
+) -> go.Mesh3d | None:
+    """One translucent ``Mesh3d`` trace holding several spheres.
+
+    Parameters
+    ----------
+    centers : iterable of 3-sequences
+        Sphere centres.
+    radii : iterable of float
+        Sphere radii, one per centre.
+    name : str
+        Legend name.
+    color : str
+        Mesh colour.
+    opacity : float, optional
+        Mesh opacity in [0, 1].
+    labels : sequence of str, optional
+        Hover text of each sphere.
+    **kwargs
+        Further ``Mesh3d`` properties.
+
+    Returns
+    -------
+    plotly.graph_objects.Mesh3d or None
+        None when there is no sphere.
+    """
+    centers = [tuple(float(v) for v in c) for c in centers]
+    radii = [float(r) for r in radii]
+    if len(centers) != len(radii):
+        raise ValueError(f"got {len(centers)} centres but {len(radii)} radii")
+    if labels is not None and len(labels) != len(centers):
+        raise ValueError(f"got {len(centers)} centres but {len(labels)} labels")
+    if not centers:
+        return None
+    verts, faces, text = [], [], []
+    offset = 0
+    for i, (c, r) in enumerate(zip(centers, radii)):
+        v, f = sphere_mesh(c, r)
+        verts.append(v)
+        faces.append(f + offset)
+        offset += v.shape[0]
+        if labels is not None:
+            text.extend([labels[i]] * v.shape[0])
+    v = np.vstack(verts)
+    f = np.vstack(faces)
+    f = f.astype(np.int32)
+    props = {
+        "x": compact(v[:, 0]),
+        "y": compact(v[:, 1]),
+        "z": compact(v[:, 2]),
+        "i": f[:, 0],
+        "j": f[:, 1],
+        "k": f[:, 2],
+        "name": name,
+        "color": color,
+        "opacity": opacity,
+        "flatshading": False,
+        "showlegend": True,
+        "lighting": {"ambient": 0.55, "diffuse": 0.7, "specular": 0.2, "roughness": 0.6},
+        "lightposition": {"x": 100, "y": 200, "z": 300},
+    }
+    if labels is not None:
+        props["text"] = text
+        props["hovertemplate"] = "%{text}<extra></extra>"
+    else:
+        props["hoverinfo"] = "name"
+    props.update(kwargs)
+    return go.Mesh3d(**props)
+
+
+def add_hline(
+    fig: go.Figure,
+    y: float,
+    *,
+    label: str | None = None,
+    color: str = "#6b7280",
+    dash: str = "dash",
+    label_position: str = "top right",
+    row=None,
+    col=None,
+) -> None:
+    """Add a horizontal reference line across the plot, with an optional label at its right end.
+
+    Parameters
+    ----------
+    fig : plotly.graph_objects.Figure
+    y : float
+        Height of the line.
+    label : str, optional
+        Text written above the line's right end.
+    color : str, optional
+    dash : str, optional
+        Plotly dash style.
+    label_position : str, optional
+        Where the label sits: "top right", "bottom left", ...
+    row, col : int, optional
+        Subplot cell, for figures made with ``make_subplots``.
+    """
+    kwargs = {}
+    if row is not None:
+        kwargs.update(row=row, col=col if col is not None else 1)
+    fig.add_hline(
+        y=float(y),
+        line={"color": color, "dash": dash, "width": 1.5},
+        annotation_text=label,
+        annotation_position=label_position,
+        annotation_font={"color": color, "size": 11},
+        **kwargs,
+    )
+
+
+def scene_figure(
+    path_points,
+    positions,
+    obstacles: Iterable = (),
+    *,
+    hull_radius: float | None = None,
+    d_safe: float | None = None,
+    highlight: Mapping[str, Sequence[float]] | None = None,
+    max_points: int = MAX_POINTS,
+    height: int = 600,
+    title: str | None = None,
+) -> go.Figure:
+    """Interactive 3D view: reference path, vehicle trajectory, obstacles, start and goal.
+
+    Parameters
+    ----------
+    path_points : array_like
+        (N, 3) points of the reference path (may be empty).
+    positions : array_like
+        (M, 3) vehicle positions (may be empty).
+    obstacles : iterable
+        Objects with ``.center`` (3 floats) and ``.radius``.
+    hull_radius : float, optional
+        Vehicle hull radius; with ``d_safe`` it adds the (hidden by default)
+        safety envelope ``radius + hull_radius + d_safe`` of each obstacle:
+        the vehicle centre must stay outside it.
+    d_safe : float, optional
+        Safety distance, hull to obstacle surface.
+    highlight : mapping of str to 3 floats, optional
+        Extra labelled markers, e.g. ``{"minimum clearance": (x, y, z)}``.
+    max_points : int, optional
+        Upper bound on the points per line.
+    height : int, optional
+        Height in pixels.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+    """
+    path = np.asarray(path_points, dtype=float).reshape(-1, 3)
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    obstacles = list(obstacles)
+    fig = new_figure(title=title, height=height, hovermode="closest")
+
+    spheres = spheres_trace(
+        [o.center for o in obstacles],
+        [o.radius for o in obstacles],
+        name="obstacles",
+        color=COLORS["obstacle"],
+        opacity=0.38,
+        labels=[f"obstacle {i + 1}: r = {float(o.radius):.3g} m" for i, o in enumerate(obstacles)],
+    )
+    if spheres is not None:
+        fig.add_trace(spheres)
+        if hull_radius is not None and d_safe is not None:
+            fig.add_trace(
+                spheres_trace(
+                    [o.center for o in obstacles],
+                    [float(o.radius) + float(hull_radius) + float(d_safe) for o in obstacles],
+                    name="safety envelope",
+                    color=COLORS["envelope"],
+                    opacity=0.12,
+                    labels=[f"obstacle {i + 1}: keep-out for the centre" for i in range(len(obstacles))],
+                    visible="legendonly",
+                )
+            )
+    if path.shape[0]:
+        p = path[stride_indices(path.shape[0], max_points)]
+        fig.add_trace(
+            go.Scatter3d(
+                x=compact(p[:, 0]), y=compact(p[:, 1]), z=compact(p[:, 2]), mode="lines", name="reference path",
+                line={"color": COLORS["reference"], "width": 4, "dash": "dash"},
+                hovertemplate="reference<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
+            )
+        )
+    if pos.shape[0]:
+        q = pos[stride_indices(pos.shape[0], max_points)]
+        fig.add_trace(
+            go.Scatter3d(
+                x=compact(q[:, 0]), y=compact(q[:, 1]), z=compact(q[:, 2]), mode="lines", name="vehicle",
+                line={"color": COLORS["vehicle"], "width": 6},
+                hovertemplate="vehicle<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
+            )
+        )
+    markers = []
+    start = path[0] if path.shape[0] else (pos[0] if pos.shape[0] else None)
+    goal = path[-1] if path.shape[0] else None
+    if start is not None:
+        markers.append(("start", start, COLORS["start"], "circle"))
+    if goal is not None:
+        markers.append(("goal", goal, COLORS["goal"], "diamond"))
+    for i, (label, point) in enumerate((highlight or {}).items()):
+        markers.append((label, np.asarray(point, dtype=float), PALETTE[(i + 1) % len(PALETTE)], "x"))
+    for label, point, color, symbol in markers:
+        fig.add_trace(
+            go.Scatter3d(
+                x=[point[0]], y=[point[1]], z=[point[2]], mode="markers", name=label, text=[label],
+                marker={"size": 6, "color": color, "symbol": symbol, "line": {"color": "#ffffff", "width": 1}},
+                hovertemplate="%{text}<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
+            )
+        )
+    axis = {"backgroundcolor": "#f8fafc", "gridcolor": "#dfe3ea", "showbackground": True, "zerolinecolor": "#c7ccd4"}
+    fig.update_layout(
+        scene={
+            "aspectmode": "data",
+            "xaxis": {"title": {"text": "x (m)"}, **axis},
+            "yaxis": {"title": {"text": "y (m)"}, **axis},
+            "zaxis": {"title": {"text": "z (m)"}, **axis},
+            "camera": {"eye": {"x": 1.4, "y": -1.45, "z": 0.85}},
+        },
+        legend={
+            "orientation": "h",
+            "x": 0.5,
+            "y": 0.0,
+            "xanchor": "center",
+            "yanchor": "top",
+            "font": {"size": 11},
+        },
+        margin={"l": 0, "r": 0, "t": 40 if title else 24, "b": 56},
+        uirevision="scene",
+    )
+    return fig
+
+
+_JSON_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
+
+
+def figure_json(fig: go.Figure, config: Mapping | None = None) -> str:
+    """The figure (and its plotly.js config) as JSON that is safe inside an HTML ``<script>``.
+
+    The JSON comes from plotly's own encoder; on top of that every ``<``,
+    ``>``, ``&`` and U+2028/U+2029 is written as a ``\\uXXXX`` escape (valid
+    JSON, the same value), so no string in the figure, e.g. a title of
+    ``</script><script>...``, can end the script block or open a comment.
+
+    Parameters
+    ----------
+    fig : plotly.graph_objects.Figure
+    config : mapping, optional
+        plotly.js config merged over :data:`PLOTLY_CONFIG`.
+
+    Returns
+    -------
+    str
+        JSON of ``{"data": [...], "layout": {...}, "config": {...}}``.
+    """
+    merged = json.loads(json.dumps(PLOTLY_CONFIG))
+    for key, value in (config or {}).items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    spec = fig.to_plotly_json()
+    text = to_json_plotly({"data": spec.get("data", []), "layout": spec.get("layout", {}), "config": merged})
+    for raw, escaped in _JSON_ESCAPES.items():
+        text = text.replace(raw, escaped)
+    return text
