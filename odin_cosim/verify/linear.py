@@ -332,13 +332,20 @@ class FMULinearizer:
         self._unzipdir = tempfile.mkdtemp(prefix="odin_linear_")
         try:
             fmpy.extract(str(self.path), self._unzipdir)
-            fmu = fmi2.FMU2Model(
-                guid=md.guid,
-                unzipDirectory=self._unzipdir,
-                modelIdentifier=md.modelExchange.modelIdentifier,
-                instanceName="odin_linear",
-            )
-            self._call(fmu.instantiate, callbacks=callbacks, loggingOn=False)
+            try:
+                fmu = fmi2.FMU2Model(
+                    guid=md.guid,
+                    unzipDirectory=self._unzipdir,
+                    modelIdentifier=md.modelExchange.modelIdentifier,
+                    instanceName="odin_linear",
+                )
+            except OSError as exc:
+                raise FMUError(f"{self.path}: cannot load the Model-Exchange binary: {exc}") from exc
+            try:
+                fmu.instantiate(callbacks=callbacks, loggingOn=False)
+            except Exception as exc:  # fmpy raises a plain Exception when fmi2Instantiate returns NULL
+                log = "; ".join(self._log[-5:]) or "no log message"
+                raise FMUError(f"{self.path}: fmi2Instantiate failed ({log})") from exc
             self._fmu = fmu
             self._call(fmu.setupExperiment, startTime=0.0)
             self._call(fmu.setReal, self._vr_params, list(params.to_vector()))

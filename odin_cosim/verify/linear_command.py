@@ -108,9 +108,10 @@ def format_summary(analysis) -> str:
             for m in a.margins
         ],
     )
+    nyquist = math.pi / a.sample_time
     lines.append(
-        "  GM: upper gain margin (the phase crossover w_pc = pi/Ts is the Nyquist point z = -1);"
-        " lower GM none: the gain may drop to 0"
+        f"  GM: upper gain margin (w_pc = {nyquist:.4g} rad/s is the Nyquist frequency, z = -1); "
+        "lower GM none: the loop gain may drop to 0"
     )
     lines.append("")
 
