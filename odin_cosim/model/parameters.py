@@ -29,6 +29,8 @@ __all__ = [
     "VehicleParameters",
     "PARAMETER_NAMES",
     "PARAMETER_UNITS",
+    "PARAMETER_SOURCES",
+    "HYDRO_SOURCES",
     "PRESETS",
     "preset",
     "WATER_DENSITY",

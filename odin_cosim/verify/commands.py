@@ -83,13 +83,9 @@ def run_verification(
     )
     if bar is not None:
         bar.close()
-    linear = None
-    try:
-        from odin_cosim.verify.linear import analyze
+    from odin_cosim.verify.linear import analyze
 
-        linear = analyze(vehicle)
-    except ImportError:
-        linear = None
+    linear = analyze(vehicle)
     from odin_cosim.report.verification_report import write_verification_report
 
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,254 @@
+"""Build, cache and validate the ODIN plant FMU (FMI 2.0, Model Exchange + Co-Simulation).
+
+The FMU is made from
+
+* the hand-written C sources in ``fmus/odin/`` (FMI glue ``fmi2*.c``, numerics
+  ``model.c``, the variable layout ``config.h``, the FMI 2.0 headers);
+* C code that CasADi generates from :func:`odin_cosim.model.dynamics.ode_function`
+  (with thruster saturation) and its forward derivative ``f.forward(1)``;
+* a generated ``odin_build.h`` (GUID, the ``paper`` defaults) and
+  ``modelDescription.xml``.
+
+The binary is compiled with the system C compiler (``$CC`` or ``cc``) into
+``binaries/linux64/ODIN.so``; every source goes into ``sources/`` with a
+``buildDescription.xml`` so that fmpy or OpenModelica can rebuild it.
+
+The built FMU lives outside git (``build/fmu/ODIN.fmu`` by default) next to a
+``.stamp`` file holding :func:`sources_digest`; :func:`build_fmu` rebuilds
+only when that digest changes, in a temporary folder renamed into place, so a
+failed or interrupted build leaves the previous FMU untouched.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import casadi as ca
+
+from odin_cosim.errors import FMUError, InputError
+from odin_cosim.fmu import _codegen, _xml
+
+__all__ = ["MODEL_IDENTIFIER", "default_fmu_path", "sources_digest", "build_fmu", "ensure_fmu", "validate_fmu_file"]
+
+MODEL_IDENTIFIER = "ODIN"
+"""Model identifier: the binary is ``binaries/linux64/ODIN.so``."""
+
+_REPO_ROOT = Path(__file__).resolve().parents[2]
+_FMU_SOURCES = _REPO_ROOT / "fmus" / "odin"
+_C_SOURCES = ("fmi2.c", "fmi2_state.c", "fmi2_modes.c", "model.c", "odin_casadi.c")
+_HAND_WRITTEN = ("config.h", "model.h", "model.c", "fmi2_glue.h", "fmi2.c", "fmi2_state.c", "fmi2_modes.c")
+_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_DIGEST_FORMAT = "odin-fmu-digest-1"
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed timestamps: the same sources give the same archive
+
+
+def default_fmu_path() -> Path:
+    """Where the FMU is built and cached: ``<repo root>/build/fmu/ODIN.fmu``."""
+    return _REPO_ROOT / "build" / "fmu" / "ODIN.fmu"
+
+
+def _digest_inputs() -> list[Path]:
+    files = sorted(p for p in _FMU_SOURCES.rglob("*") if p.is_file())
+    model_dir = _REPO_ROOT / "odin_cosim" / "model"
+    files += sorted(model_dir.glob("*.py"))
+    fmu_dir = Path(__file__).resolve().parent
+    files += [fmu_dir / "build.py", fmu_dir / "_codegen.py", fmu_dir / "_xml.py"]
+    return files
+
+
+def sources_digest() -> str:
+    """SHA-256 over everything the FMU is made from.
+
+    That is ``fmus/odin/**``, the model modules ``odin_cosim/model/*.py``,
+    this module and its helpers, and the CasADi version (it writes the code).
+    """
+    h = hashlib.sha256()
+    h.update(_DIGEST_FORMAT.encode())
+    h.update(f"casadi {ca.__version__}".encode())
+    for path in _digest_inputs():
+        rel = path.relative_to(_REPO_ROOT).as_posix()
+        h.update(b"\0" + rel.encode() + b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _guid(digest: str) -> str:
+    d = digest[:32]
+    return "{" + f"{d[0:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
+
+
+def _stamp_path(fmu: Path) -> Path:
+    return fmu.with_name(fmu.name + ".stamp")
+
+
+def _check_platform() -> None:
+    if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
+        raise FMUError(
+            f"the ODIN FMU is built for linux64 only; this is {sys.platform} {platform.machine()}"
+        )
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC", "cc")
+    path = shutil.which(cc)
+    if path is None:
+        raise FMUError(f"no C compiler: {cc!r} is not on PATH (set CC or install gcc)")
+    return path
+
+
+def _compile(sources_dir: Path, library: Path) -> None:
+    cmd = [
+        _compiler(),
+        "-O2",
+        "-fPIC",
+        "-shared",
+        "-std=c99",
+        "-fvisibility=hidden",
+        "-I",
+        str(sources_dir),
+        "-o",
+        str(library),
+        *[str(sources_dir / name) for name in _C_SOURCES],
+        "-lm",
+    ]
+    try:
+        result = subprocess.run(cmd, capture_output=True, text=True, check=False, timeout=300)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise FMUError(f"compiling the FMU failed: {' '.join(cmd)}: {exc}") from exc
+    if result.returncode != 0:
+        raise FMUError(f"compiling the FMU failed ({' '.join(cmd)}):\n{result.stderr.strip()}")
+
+
+def _write_sources(sources_dir: Path, guid: str) -> None:
+    sources_dir.mkdir(parents=True)
+    for name in _HAND_WRITTEN:
+        shutil.copyfile(_FMU_SOURCES / name, sources_dir / name)
+    for name in _FMI_HEADERS:  # flat: importers add sources/ as the only include directory
+        shutil.copyfile(_FMU_SOURCES / "include" / name, sources_dir / name)
+    _codegen.generate_casadi(sources_dir)
+    _codegen.generate_build_header(sources_dir, guid)
+    (sources_dir / "buildDescription.xml").write_text(_xml.build_description(_C_SOURCES), encoding="utf-8")
+
+
+def _zip(root: Path, archive: Path) -> None:
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    with zipfile.ZipFile(archive, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for path in files:
+            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, path.read_bytes())
+
+
+def _build_into(work: Path, digest: str) -> Path:
+    config = _codegen.parse_config(_FMU_SOURCES / "config.h")
+    _codegen.check_config(config)
+    guid = _guid(digest)
+    root = work / "fmu"
+    _write_sources(root / "sources", guid)
+    variables = _codegen.variables()
+    runtime_deps, initial_deps = _codegen.structural_dependencies()
+    (root / "modelDescription.xml").write_text(
+        _xml.model_description(variables, guid, _C_SOURCES, runtime_deps, initial_deps), encoding="utf-8"
+    )
+    binaries = root / "binaries" / "linux64"
+    binaries.mkdir(parents=True)
+    _compile(root / "sources", binaries / f"{MODEL_IDENTIFIER}.so")
+    archive = work / f"{MODEL_IDENTIFIER}.fmu"
+    _zip(root, archive)
+    return archive
+
+
+def _replace_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def build_fmu(out: Path | None = None, *, force: bool = False) -> Path:
+    """Build ``ODIN.fmu`` unless the one at ``out`` is up to date.
+
+    Parameters
+    ----------
+    out : Path, optional
+        Where to write the FMU (a path ending in ``.fmu``); default
+        :func:`default_fmu_path`.  Its folder is created.
+    force : bool
+        Rebuild even when the stamp next to ``out`` matches :func:`sources_digest`.
+
+    Returns
+    -------
+    Path
+        The absolute path of the FMU.
+
+    Raises
+    ------
+    InputError
+        ``out`` does not end in ``.fmu`` or is a directory.
+    FMUError
+        The sources disagree with the model, no C compiler, or compiling failed
+        (the previous FMU, if any, is left untouched).
+    """
+    out = default_fmu_path() if out is None else Path(out)
+    if out.suffix != ".fmu":
+        raise InputError(f"FMU path {str(out)!r} must end in .fmu")
+    if out.is_dir():
+        raise InputError(f"FMU path {str(out)!r} is a directory; give a file name ending in .fmu")
+    out = out.resolve()
+    digest = sources_digest()
+    stamp = _stamp_path(out)
+    if not force and out.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
+        return out
+    _check_platform()
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the folder {str(out.parent)!r} for the FMU: {exc.strerror}") from exc
+    work = Path(tempfile.mkdtemp(prefix=".odin-fmu-build-", dir=out.parent))
+    try:
+        archive = _build_into(work, digest)
+        os.replace(archive, out)
+        _replace_text(stamp, digest + "\n")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return out
+
+
+def ensure_fmu() -> Path:
+    """The FMU at :func:`default_fmu_path`, built first if missing or stale."""
+    return build_fmu(None)
+
+
+def validate_fmu_file(path) -> list[str]:
+    """Problems fmpy finds in the FMU at ``path`` (empty list: valid).
+
+    A missing file, a directory or a file that is not a ZIP archive gives a
+    one-item list naming the file instead of a traceback.
+    """
+    from fmpy.validation import validate_fmu
+
+    p = Path(path)
+    if not p.exists():
+        return [f"{p}: no such file"]
+    if p.is_dir():
+        return [f"{p}: is a directory, not an .fmu file"]
+    if not zipfile.is_zipfile(p):
+        return [f"{p}: not an FMU (an FMU is a ZIP archive; this file is not one)"]
+    try:
+        return [str(m) for m in validate_fmu(str(p))]
+    except (zipfile.BadZipFile, OSError) as exc:
+        return [f"{p}: {exc}"]
