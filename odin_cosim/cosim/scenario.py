@@ -141,6 +141,10 @@ class ControllerSettings:
     """Weight of the inputs."""
 
 
+    def replace(self, **changes) -> "ControllerSettings":
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
     def resolved_k_rep(self) -> float:
         """The APF gain in use: ``k_rep`` or the mode default."""
         if self.k_rep is not None:

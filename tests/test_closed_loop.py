@@ -1,0 +1,73 @@
+"""Closed loop through the FMU: the published scenarios in paper mode and with our controller."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from odin_cosim.cli import main
+from odin_cosim.cosim.master import run_scenario
+from odin_cosim.cosim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+BUILTINS = ("paper-3d", "paper-xy", "paper-climb")
+
+
+@pytest.fixture(scope="session")
+def ours(fmu_path):
+    return {name: run_scenario(load_scenario(name)) for name in BUILTINS}
+
+
+@pytest.fixture(scope="session")
+def paper_xy(fmu_path):
+    base = load_scenario("paper-xy")
+    return run_scenario(base.replace(controller=base.controller.replace(mode="paper")))
+
+
+def test_paper_mode_reproduces_the_published_xy_distance(paper_xy):
+    # published: the centre distance to the nearest obstacle centre falls to about 0.78 m
+    assert abs(paper_xy.metrics["min_centre_distance_m"] - 0.78) <= 0.15
+    # and the vehicle gets to the end of the path
+    assert paper_xy.metrics["time_to_goal_s"] is not None
+    # the published controller gives no clearance guarantee: below d_safe somewhere
+    assert paper_xy.metrics["safety_violations"] > 0
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_our_controller_keeps_clearance_reaches_goal_within_limits(ours, name):
+    result = ours[name]
+    frame = result.trajectory
+    d_safe = result.scenario.controller.d_safe
+    assert len(frame) == round(result.scenario.duration / result.scenario.communication_step) + 1
+    assert np.all(frame["clearance_m"].to_numpy() >= d_safe), frame["clearance_m"].min()
+    assert result.metrics["goal_reached"]
+    limit = result.metrics["thrust_limit_n"]
+    thrust = frame[[f"thrust_{i}" for i in range(1, 9)]].to_numpy()
+    assert np.max(np.abs(thrust)) <= limit + 1e-9
+    assert result.metrics["solver_failures"] == 0
+    assert result.fmu_error is None
+
+
+def test_our_controller_tracks_better_than_paper_mode(ours, paper_xy):
+    assert ours["paper-xy"].metrics["tracking_rmse_m"] < paper_xy.metrics["tracking_rmse_m"]
+
+
+def test_replay_of_resolved_scenario_gives_identical_trajectory(tmp_path, fmu_path):
+    first = tmp_path / "first"
+    second = tmp_path / "second"
+    spec = tmp_path / "short.toml"
+    text = load_scenario("paper-xy").replace(duration=6.0).to_toml()
+    spec.write_text(text)
+    assert main(["run", str(spec), "--out", str(first), "--no-progress"]) == 0
+    assert main(["run", str(first / "scenario.toml"), "--out", str(second), "--no-progress"]) == 0
+    # every column is identical to the last digit but solve_ms, which is a wall-clock measurement
+    a = pd.read_csv(first / "trajectory.csv", dtype=str)
+    b = pd.read_csv(second / "trajectory.csv", dtype=str)
+    assert list(a.columns) == list(b.columns)
+    pd.testing.assert_frame_equal(a.drop(columns="solve_ms"), b.drop(columns="solve_ms"))
+    assert a["solve_ms"].isna().equals(b["solve_ms"].isna())
+    assert (first / "scenario.toml").read_text() == (second / "scenario.toml").read_text()
+    for name in ("metrics.json", "report.html"):
+        assert (second / name).stat().st_size > 0
