@@ -10,6 +10,7 @@ the solver status and time).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -54,6 +55,17 @@ class ControlDecision:
     solve_ms: float
 
 
+@lru_cache(maxsize=8)
+def _tracking_solver(settings: OCPSettings, terminal_key: bytes, solver: str):
+    # Building the OCP and its solver takes about a second; verification runs
+    # hundreds of scenarios with the same settings (obstacles, reference and
+    # current are parameters of the problem), so they share one instance.
+    # Solvers keep no state between solves: the warm start is the controller's.
+    del terminal_key  # part of the cache key only: settings.terminal_weight is not hashed
+    problem = build_tracking_ocp(settings)
+    return problem, make_solver(solver, problem)
+
+
 def _obstacle_arrays(obstacles) -> tuple[np.ndarray, np.ndarray]:
     if not obstacles:
         return np.zeros((0, 3)), np.zeros(0)
@@ -94,8 +106,7 @@ class NMPCController:
             obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
             terminal_weight=p_term,
         )
-        self.problem = build_tracking_ocp(self.settings)
-        self.solver = make_solver(cfg.solver, self.problem)
+        self.problem, self.solver = _tracking_solver(self.settings, p_term.tobytes(), cfg.solver)
         self.allocator = Allocator(self.params, self.limit)
         _, self.u_hover = hover_point(self.params)
         self.apf = None

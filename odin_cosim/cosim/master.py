@@ -75,6 +75,7 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
 
         bar = tqdm(total=n_steps, desc=scenario.name, unit="step", leave=False, mininterval=0.5)
 
+    controller_s = 0.0
     wall_start = time.perf_counter()
     last = 0
     with Plant(fmu_path, scenario.plant_parameters()) as plant:
@@ -83,10 +84,13 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
         u = np.zeros(8)
         ref = np.zeros(6)
         code = 0
+        loop_start = time.perf_counter()
         for k in range(n_steps):
             if k % ratio == 0:
                 t = k * h
+                tick = time.perf_counter()
                 decision = controller.update(t, x)
+                controller_s += time.perf_counter() - tick
                 u = decision.thrust
                 ref = decision.reference
                 solve_ms[k] = decision.solve_ms
@@ -121,6 +125,7 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
                 n_steps = k
                 break
             x = plant.state
+        loop_s = time.perf_counter() - loop_start
         states[n_steps] = x
         thrusts[n_steps] = u
         refs[n_steps] = ref
@@ -146,6 +151,8 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
     frame = pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
     metrics = compute_metrics(frame, scenario, wall_s=wall_s, statuses=statuses, thrust_limit=_limit(controller))
     metrics["fmu_error"] = fmu_error
+    metrics["controller_s"] = controller_s
+    metrics["master_overhead_us_per_step"] = (loop_s - controller_s) / max(n_steps, 1) * 1e6
     return RunResult(
         scenario=scenario,
         trajectory=frame,

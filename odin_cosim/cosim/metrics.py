@@ -66,6 +66,11 @@ def compute_metrics(frame, scenario, *, wall_s: float, statuses, thrust_limit: f
     d_safe = scenario.controller.d_safe
     simulated = float(time[-1] - time[0]) if len(time) > 1 else 0.0
     final_error = float(goal_dist[-1])
+    cfg = scenario.controller
+    angle_err = frame[["phi", "theta", "psi"]].to_numpy() - frame[["ref_phi", "ref_theta", "ref_psi"]].to_numpy()
+    dt = np.diff(time, prepend=time[0])
+    stage = cfg.position_weight * np.sum((pos - ref) ** 2, axis=1) + cfg.angle_weight * np.sum(angle_err**2, axis=1)
+    tracking_cost = float(np.sum(stage * dt))
     return {
         "min_clearance_m": float(np.min(clearance)) if has_obstacles else None,
         "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,
@@ -81,6 +86,7 @@ def compute_metrics(frame, scenario, *, wall_s: float, statuses, thrust_limit: f
         "solve_ms_max": _stat(solve_ms, np.max),
         "wall_s": float(wall_s),
         "real_time_factor": float(simulated / wall_s) if wall_s > 0 else None,
+        "tracking_cost": tracking_cost,
         "min_centre_distance_m": float(np.min(centre)) if has_obstacles else None,
         "thrust_limit_n": float(thrust_limit),
         "simulated_s": simulated,
