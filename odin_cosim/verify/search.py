@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hypothesis import HealthCheck, Phase, given, seed, settings, target
-from hypothesis.errors import HypothesisException
 
 from odin_cosim.verify.properties import PROPERTIES, PropertyBounds, evaluate_all
 from odin_cosim.verify.strategies import FieldSettings, scenarios
@@ -86,10 +85,6 @@ class SearchReport:
     def all_held(self) -> bool:
         """True when no property was falsified."""
         return all(o.held for o in self.outcomes.values())
-
-
-class _ShrinkBudgetSpent(HypothesisException):
-    pass
 
 
 def _raise_for(verdicts: dict) -> None:
@@ -171,9 +166,11 @@ def search(
             result = cache[key]
         else:
             if counters["failed_once"]:
+                if counters["shrink_runs"] >= prof.max_shrink_runs:
+                    # budget spent: an example not run is not known to fail, so the
+                    # shrinker keeps the smallest failure it has and stops improving
+                    return
                 counters["shrink_runs"] += 1
-                if counters["shrink_runs"] > prof.max_shrink_runs:
-                    raise _ShrinkBudgetSpent("shrink budget spent")
             else:
                 counters["examples"] += 1
             result = runner(scenario)
@@ -199,7 +196,7 @@ def search(
     start = time.perf_counter()
     try:
         check()
-    except (PropertyFalsified, _ShrinkBudgetSpent, BaseExceptionGroup):
+    except (PropertyFalsified, BaseExceptionGroup):
         pass
     wall = time.perf_counter() - start
 
