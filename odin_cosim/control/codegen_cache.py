@@ -2,10 +2,11 @@
 
 :func:`load_or_build` turns a list of :class:`casadi.Function` into functions
 loaded with :func:`casadi.external` from a shared library that is generated
-with :class:`casadi.CodeGenerator` and compiled with ``gcc -O2``.  The library
-is cached under a key: the SHA-256 of the generated C text, the CasADi
-version, the compiler's version line and the compiler flags.  Anything that
-changes the code changes the key.
+with :class:`casadi.CodeGenerator` (plus optional hand-written C appended to
+it) and compiled with ``gcc -O2``.  The library is cached under a key: the
+SHA-256 of the whole C text, the CasADi version, the compiler's version line,
+the compiler flags and the link arguments.  Anything that changes the code
+changes the key.
 
 Layout of the cache (default ``~/.cache/odin-cosim/nmpc/``, overridden by
 ``$ODIN_COSIM_CACHE`` or an explicit directory)::
@@ -205,14 +206,16 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, dict[str, ca.F
         return "unloadable", None
 
 
-def _build(entry: Path, source: str, key: str, flags: tuple[str, ...], names: list[str]) -> str:
+def _build(
+    entry: Path, source: str, key: str, flags: tuple[str, ...], libraries: tuple[str, ...], names: list[str]
+) -> str:
     global _BUILDS
     entry.mkdir(parents=True, exist_ok=True)
     (entry / _MANIFEST).unlink(missing_ok=True)  # invalidate first: the entry is rebuilt
     _write_atomic(entry / _SOURCE, source.encode())
     fd, tmp_lib = tempfile.mkstemp(dir=entry, prefix=".lib.", suffix=".so")
     os.close(fd)
-    cmd = [_COMPILER, *flags, str(entry / _SOURCE), "-o", tmp_lib, "-lm"]
+    cmd = [_COMPILER, *flags, str(entry / _SOURCE), "-o", tmp_lib, *libraries, "-lm"]
     LOG.info("compiling %s", " ".join(cmd))
     _BUILDS += 1
     try:
@@ -229,6 +232,7 @@ def _build(entry: Path, source: str, key: str, flags: tuple[str, ...], names: li
         "casadi": ca.__version__,
         "compiler": _compiler_version(),
         "flags": list(flags),
+        "libraries": list(libraries),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     _write_atomic(entry / _MANIFEST, json.dumps(manifest, indent=1).encode())
@@ -241,6 +245,9 @@ def load_or_build(
     name: str,
     cache_dir=None,
     flags: tuple[str, ...] = DEFAULT_FLAGS,
+    extra_source: str = "",
+    extra_functions: tuple[str, ...] = (),
+    libraries: tuple[str, ...] = (),
 ) -> CompiledFunctions:
     """Compiled versions of ``functions``, from the cache or freshly built.
 
@@ -253,7 +260,16 @@ def load_or_build(
     cache_dir : path-like, optional
         Cache root; see :func:`cache_root`.
     flags : tuple of str
-        Compiler flags (part of the key).
+        Compiler flags (part of the key), placed before the source file.
+    extra_source : str
+        Hand-written C appended to the generated code (part of the key); it
+        may call the generated functions and define further functions with
+        CasADi's external calling convention.
+    extra_functions : tuple of str
+        Names of functions defined in ``extra_source`` to load as well.
+    libraries : tuple of str
+        Linker arguments placed after the source file (part of the key),
+        e.g. ``("-L/dir", "-lhpipm")``.
 
     Returns
     -------
@@ -272,14 +288,18 @@ def load_or_build(
         raise ValueError(f"name={name!r} must be non-empty letters, digits, '_' or '-'")
     if not isinstance(flags, tuple) or not all(isinstance(f, str) for f in flags):
         raise TypeError(f"flags={flags!r} must be a tuple of str")
-    names = [f.name() for f in functions]
+    if not isinstance(extra_source, str):
+        raise TypeError(f"extra_source={type(extra_source).__name__!r} must be str")
+    if not isinstance(libraries, tuple) or not all(isinstance(f, str) for f in libraries):
+        raise TypeError(f"libraries={libraries!r} must be a tuple of str")
+    names = [f.name() for f in functions] + list(extra_functions)
     if len(set(names)) != len(names) or _KEY_FUNCTION in names:
         raise ValueError(f"function names {names!r} must be unique and not {_KEY_FUNCTION!r}")
     start = time.perf_counter()
-    body = _generate(functions, name)
+    body = _generate(functions, name) + extra_source
     compiler = _compiler_version()
     key = hashlib.sha256(
-        "\0".join([body, ca.__version__, compiler, " ".join(flags)]).encode()
+        "\0".join([body, ca.__version__, compiler, " ".join(flags), " ".join(libraries)]).encode()
     ).hexdigest()
     entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
     entry.mkdir(parents=True, exist_ok=True)
@@ -289,8 +309,8 @@ def load_or_build(
         if loaded is not None:
             return CompiledFunctions(loaded, CacheResult(entry, key, False, "hit", 0.0))
         LOG.info("NMPC code cache %s: %s, building", entry, reason)
-        source = _generate([*functions, _key_function(key)], name)
-        lib_sha256 = _build(entry, source, key, flags, names)
+        source = _generate([*functions, _key_function(key)], name) + extra_source
+        lib_sha256 = _build(entry, source, key, flags, libraries, names)
         try:
             loaded = _load(entry, names, key, lib_sha256)
         except (RuntimeError, ValueError) as exc:

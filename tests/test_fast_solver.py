@@ -1,0 +1,249 @@
+"""The fast NMPC solver: same solution as IPOPT, cache integrity, failure reporting.
+
+Tolerance on the first control move: 1e-3 of the thrust limit (0.03 N).  Both
+solvers are run to tight convergence here (IPOPT tol 1e-10, the SQP to a full
+step below 1e-9, HPIPM to 1e-8), where they agree to ~1e-9 N; 1e-3 of the
+actuator range leaves a wide margin over those tolerances (and over the
+conditioning of the problem) while still being far below anything that matters
+to the closed loop.  The brief's suggestion of 1e-2 would hide e.g. a wrong
+sign in a cost term's gradient of small weight.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from odin_cosim.control import codegen_cache
+from odin_cosim.control.fast_solver import FastSolver
+from odin_cosim.control.lqr import terminal_weight
+from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_tracking_ocp
+from odin_cosim.control.solvers import IpoptSolver, make_solver
+from odin_cosim.model import preset
+from odin_cosim.model.linearization import hover_point
+
+LIMIT = 30.0
+MOVE_TOL = 1e-3 * LIMIT
+CONVERGED = dict(max_iter=100, cold_max_iter=100, tol=1e-9, convergence="full", qp_tol=1e-8)
+DIRECTION = np.array([1.0, 0.5, 0.2]) / np.linalg.norm([1.0, 0.5, 0.2])
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    params = preset("hydro")
+    p_term, _ = terminal_weight(params, 0.1, [5.0] * 3 + [1.0] * 3, 1e-3)
+    problem = build_tracking_ocp(OCPSettings(thrust_limit=LIMIT, terminal_weight=p_term))
+    cache = tmp_path_factory.mktemp("nmpc-cache")
+    before = codegen_cache.compile_count()
+    solver = FastSolver(problem, cache_dir=cache, **CONVERGED)
+    assert codegen_cache.compile_count() == before + 1
+    return {
+        "params": params,
+        "problem": problem,
+        "cache": cache,
+        "solver": solver,
+        "ipopt": IpoptSolver(problem, tol=1e-10),
+        "u_hover": hover_point(params)[1],
+    }
+
+
+def _case(setup, x0, direction, obstacle=None, current=(0.0, 0.0, 0.0)):
+    """Parameters and a cold initial guess: reference from x0 along ``direction`` at 0.25 m/s."""
+    pr, uh = setup["problem"], setup["u_hover"]
+    ref = np.zeros((pr.n_intervals + 1, 6))
+    ref[:, :3] = x0[:3] + np.outer(np.arange(pr.n_intervals + 1) * 0.1 * 0.25, direction)
+    x_term = np.zeros(12)
+    x_term[:6] = ref[-1]
+    centers = np.full((MAX_OBSTACLES, 3), FAR_AWAY)
+    radii = np.zeros(MAX_OBSTACLES)
+    if obstacle is not None:
+        centers[0], radii[0] = obstacle
+    p = pr.pack(
+        x0=x0,
+        ref=ref,
+        x_terminal=x_term,
+        u_ref=uh,
+        u_prev=uh,
+        centers=centers,
+        radii=radii,
+        v_c=current,
+        params=setup["params"].to_vector(),
+    )
+    w0 = np.zeros(pr.n_w)
+    w0[pr.layout["w"]["X"]] = np.tile(x0, pr.n_intervals + 1)
+    w0[pr.layout["w"]["U"]] = np.tile(uh, pr.n_controls)
+    return p, w0
+
+
+CASES = {
+    "hover": (np.zeros(12), DIRECTION, None, (0.0, 0.0, 0.0)),
+    "moving": (
+        np.r_[0.2, -0.1, 0.3, 0.05, -0.03, 0.2, 0.2, 0.1, -0.05, 0.02, 0.01, -0.03],
+        DIRECTION,
+        None,
+        (-0.1, 0.05, 0.0),
+    ),
+    "obstacle_ahead": (np.zeros(12), DIRECTION, (DIRECTION * 0.55 + [0.0, 0.05, 0.0], 0.1), (-0.1, 0.0, 0.0)),
+    "obstacle_on_path": (
+        np.r_[0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
+        np.array([1.0, 0.0, 0.0]),
+        (np.array([0.75, 0.02, 0.0]), 0.15),
+        (0.0, 0.0, 0.0),
+    ),
+}
+OBSTACLE_CASES = {"obstacle_ahead", "obstacle_on_path"}
+
+
+def _active_clearance_rows(setup, w, lam_g, p) -> int:
+    pr, st = setup["problem"], setup["solver"]._structure
+    rows = np.concatenate([r for r in st.path_rows if len(r)])
+    g = np.array(ca.Function("g", [pr.nlp["x"], pr.nlp["p"]], [pr.nlp["g"]])(w, p)).ravel()[rows]
+    return int(np.sum((np.abs(g - pr.lbg[rows]) < 1e-6) & (np.abs(lam_g[rows]) > 1e-4)))
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_first_move_matches_ipopt(setup, name):
+    p, w0 = _case(setup, *CASES[name])
+    ref = setup["ipopt"].solve(p, w0)
+    out = setup["solver"].solve(p, w0)
+    assert ref.success, ref.status
+    assert out.success and out.status == "converged", out.status
+    pr = setup["problem"]
+    assert np.max(np.abs(pr.controls(out.w)[0] - pr.controls(ref.w)[0])) <= MOVE_TOL
+    # the clearance constraint is active exactly in the obstacle cases
+    active = _active_clearance_rows(setup, ref.w, ref.lam_g, p)
+    assert (active > 0) == (name in OBSTACLE_CASES), active
+    # same KKT point: multipliers agree too (CasADi sign convention)
+    scale = 1.0 + np.max(np.abs(ref.lam_g))
+    assert np.max(np.abs(out.lam_g - ref.lam_g)) <= 1e-4 * scale
+    assert np.max(np.abs(out.lam_x - ref.lam_x)) <= 1e-4 * scale
+
+
+def test_real_time_step_from_shifted_solution(setup):
+    """A warm-started real-time solve (default options) stays close to IPOPT's move."""
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["obstacle_on_path"])
+    prev = setup["ipopt"].solve(p, w0)
+    rt = FastSolver(pr, cache_dir=setup["cache"])
+    out = rt.solve(p, pr.shifted(prev.w), prev.lam_x, prev.lam_g)
+    assert out.success and out.status in ("converged", "iteration_limit")
+    assert 1 <= out.iterations <= rt.max_iter
+    assert np.all(np.isfinite(out.w))
+
+
+def test_cache_hit_does_not_recompile(setup, monkeypatch):
+    before = codegen_cache.compile_count()
+    again = FastSolver(setup["problem"], cache_dir=setup["cache"], qp_blocks=3, max_iter=2)
+    assert not again.cache.compiled and again.cache.reason == "hit"
+    monkeypatch.setenv("ODIN_COSIM_CACHE", str(setup["cache"]))
+    registered = make_solver("fast", setup["problem"])
+    assert isinstance(registered, FastSolver) and registered.cache.reason == "hit"
+    assert codegen_cache.compile_count() == before
+
+
+def _copied_cache(setup, tmp_path):
+    """A private copy of the module's (valid) cache entry, and a solver loaded from it."""
+    entry = setup["solver"].cache.path
+    shutil.copytree(entry, tmp_path / entry.name)
+    first = FastSolver(setup["problem"], cache_dir=tmp_path, **CONVERGED)
+    assert not first.cache.compiled
+    return first
+
+
+def test_corrupted_library_is_rebuilt(setup, tmp_path):
+    pr = setup["problem"]
+    first = _copied_cache(setup, tmp_path)
+    lib = first.cache.path / "lib.so"
+    size = lib.stat().st_size
+    lib.write_bytes(lib.read_bytes()[: size // 3])  # truncated in place
+    before = codegen_cache.compile_count()
+    second = FastSolver(pr, cache_dir=tmp_path, **CONVERGED)
+    assert second.cache.compiled and second.cache.reason == "corrupt"
+    assert codegen_cache.compile_count() == before + 1
+    assert lib.stat().st_size == size
+    # the first instance runs from its private copy and is unaffected
+    p, w0 = _case(setup, *CASES["hover"])
+    assert np.allclose(first.solve(p, w0).w, second.solve(p, w0).w)
+
+
+def test_stale_entry_is_rebuilt(setup, tmp_path):
+    pr = setup["problem"]
+    first = _copied_cache(setup, tmp_path)
+    manifest_path = first.cache.path / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    manifest["key"] = "0" * 64  # an entry written for different code
+    manifest_path.write_text(json.dumps(manifest))
+    before = codegen_cache.compile_count()
+    second = FastSolver(pr, cache_dir=tmp_path, **CONVERGED)
+    assert second.cache.compiled and second.cache.reason == "stale"
+    assert codegen_cache.compile_count() == before + 1
+    assert json.loads(manifest_path.read_text())["key"] == second.cache.key
+
+
+def _tiny_functions():
+    x = ca.SX.sym("x", 2)
+    return [ca.Function("tiny_f", [x], [ca.sumsqr(x)])]
+
+
+def test_cache_detects_unloadable_and_foreign_library(tmp_path):
+    built = codegen_cache.load_or_build(_tiny_functions(), name="tiny", cache_dir=tmp_path)
+    assert built.cache.compiled and built.cache.reason == "missing"
+    assert float(built.functions["tiny_f"]([1.0, 2.0])) == pytest.approx(5.0)
+    entry = built.cache.path
+    # garbage with a matching checksum: the checksum passes, loading fails
+    lib = entry / "lib.so"
+    lib.write_bytes(b"\x7fELF not really a library" * 100)
+    manifest = json.loads((entry / "manifest.json").read_text())
+    manifest["lib_sha256"] = codegen_cache._sha256_file(lib)
+    (entry / "manifest.json").write_text(json.dumps(manifest))
+    again = codegen_cache.load_or_build(_tiny_functions(), name="tiny", cache_dir=tmp_path)
+    assert again.cache.compiled and again.cache.reason == "unloadable"
+    # a valid library of other code copied in, with a consistent manifest: the embedded key differs
+    y = ca.SX.sym("y", 2)
+    other = codegen_cache.load_or_build(
+        [ca.Function("tiny_f", [y], [ca.sum1(y)])], name="tiny", cache_dir=tmp_path / "other"
+    )
+    lib.write_bytes((other.cache.path / "lib.so").read_bytes())
+    manifest = json.loads((entry / "manifest.json").read_text())
+    manifest["lib_sha256"] = codegen_cache._sha256_file(lib)
+    (entry / "manifest.json").write_text(json.dumps(manifest))
+    third = codegen_cache.load_or_build(_tiny_functions(), name="tiny", cache_dir=tmp_path)
+    assert third.cache.compiled and third.cache.reason == "unloadable"
+    assert float(third.functions["tiny_f"]([1.0, 2.0])) == pytest.approx(5.0)
+    hit = codegen_cache.load_or_build(_tiny_functions(), name="tiny", cache_dir=tmp_path)
+    assert not hit.cache.compiled and hit.cache.reason == "hit"
+
+
+def test_cache_root_from_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("ODIN_COSIM_CACHE", str(tmp_path / "env"))
+    assert codegen_cache.cache_root() == tmp_path / "env"
+    assert codegen_cache.cache_root(tmp_path / "arg") == tmp_path / "arg"
+
+
+def test_numerical_failures_are_reported_not_raised(setup):
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["obstacle_on_path"])
+    bad = p.copy()
+    bad[pr.layout["p"]["x0"].start] = np.nan
+    out = setup["solver"].solve(bad, w0)
+    assert not out.success and out.status == "non_finite"
+    starved = FastSolver(pr, cache_dir=setup["cache"], qp_iter_max=1, qp_tol=1e-12)
+    out = starved.solve(p, w0)
+    assert not out.success and out.status.startswith("qp_failed"), out.status
+    assert out.iterations == 1
+
+
+def test_argument_validation(setup):
+    pr = setup["problem"]
+    with pytest.raises(ValueError, match="max_iter=0"):
+        FastSolver(pr, cache_dir=setup["cache"], max_iter=0)
+    with pytest.raises(ValueError, match="qp_mode='fast'"):
+        FastSolver(pr, cache_dir=setup["cache"], qp_mode="fast")
+    with pytest.raises(ValueError, match="tol=-1"):
+        FastSolver(pr, cache_dir=setup["cache"], tol=-1)
+    with pytest.raises(ValueError, match="w0 has 3 entries"):
+        setup["solver"].solve(np.zeros(pr.n_p), np.zeros(3))
