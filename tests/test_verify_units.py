@@ -27,12 +27,11 @@ def test_generated_fields_are_valid_and_near_the_path(scenario):
     obstacles = scenario.obstacles
     assert len(obstacles) <= cfg.max_obstacles
     start, goal = np.array(scenario.path.waypoints[0]), np.array(scenario.path.waypoints[-1])
-    d_safe = scenario.controller.d_safe
     for i, o in enumerate(obstacles):
         c = np.array(o.center)
         assert cfg.min_radius_m <= o.radius <= cfg.max_radius_m
         for end in (start, goal):
-            assert np.linalg.norm(c - end) - o.radius - HULL_RADIUS >= d_safe + cfg.endpoint_margin_m - 1e-3
+            assert np.linalg.norm(c - end) - o.radius - HULL_RADIUS >= cfg.endpoint_clearance_m - 1e-3
         for other in obstacles[i + 1 :]:
             gap = np.linalg.norm(c - np.array(other.center)) - o.radius - other.radius
             assert gap >= cfg.passage_m - 1e-3

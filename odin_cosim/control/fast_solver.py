@@ -1123,9 +1123,16 @@ class FastSolver:
         HPIPM's tolerance on the stationarity, equality and inequality
         residuals (the complementarity tolerance is the same).
     qp_mode : str
-        HPIPM mode: ``"speed_abs"``, ``"speed"``, ``"balance"`` or ``"robust"``.
+        HPIPM mode: ``"speed_abs"``, ``"speed"``, ``"balance"`` (default) or
+        ``"robust"``.  ``"speed"`` stalled at its iteration cap on one QP of
+        ``paper-3d`` (t = 5.2 s, an obstacle row becoming active); ``"balance"``
+        solves every QP of the built-in scenarios at the same speed.
     qp_mu0 : float
         HPIPM's initial barrier parameter.
+    retry_mode : str or None
+        When a QP fails, the solve is attempted once more, cold, by a second
+        instance in this HPIPM mode (same compiled code) with twice the QP
+        iteration cap; its status is prefixed ``retried_<mode>:``.
 
     Notes
     -----
@@ -1167,13 +1174,27 @@ class FastSolver:
         tol: float = 0.05,
         convergence: str = "first_move",
         qp_blocks: int = 5,
-        qp_iter_max: int = 50,
+        qp_iter_max: int = 100,
         qp_tol: float = 1e-6,
-        qp_mode: str = "speed",
+        qp_mode: str = "balance",
         qp_mu0: float = 100.0,
+        retry_mode: str | None = "robust",
     ) -> None:
         if not isinstance(problem, NLPProblem):
             raise TypeError(f"problem={type(problem).__name__!r} must be an NLPProblem")
+        if retry_mode is not None and retry_mode not in _MODES:
+            raise ValueError(f"retry_mode={retry_mode!r} must be None or one of {sorted(_MODES)}")
+        retry_options = dict(
+            cache_dir=cache_dir,
+            max_iter=max_iter,
+            cold_max_iter=cold_max_iter,
+            tol=tol,
+            convergence=convergence,
+            qp_blocks=qp_blocks,
+            qp_iter_max=2 * qp_iter_max,
+            qp_tol=qp_tol,
+            qp_mu0=qp_mu0,
+        )
         self.max_iter = _positive_int("max_iter", max_iter)
         self.cold_max_iter = _positive_int("cold_max_iter", cold_max_iter)
         self.tol = _positive_float("tol", tol)
@@ -1230,6 +1251,12 @@ class FastSolver:
             _CONVERGENCE[convergence],
             0,
         ]
+        self.retry_mode = retry_mode
+        """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
+        self._retry = None
+        if retry_mode is not None and retry_mode != qp_mode:
+            # built now, not at the first failure, so no solve pays for a construction
+            self._retry = FastSolver(problem, qp_mode=retry_mode, retry_mode=None, **retry_options)
         self.last_info: dict = {}
         """Details of the last solve: QP iterations (total and largest), QP status, final step."""
         LOG.info(
@@ -1284,6 +1311,14 @@ class FastSolver:
             "qp_ms": float(info[7]),
             "c_ms": float(info[8]),
         }
+        if code == 2 and self._retry is not None:
+            # a QP the fast mode could not solve: one cold attempt in the robust mode
+            again = self._retry.solve(p, w0)
+            again.status = f"retried_{self.retry_mode}:{again.status}"
+            again.solve_ms += solve_ms
+            again.iterations += int(info[1])
+            self.last_info["retry"] = self._retry.last_info
+            return again
         return SolveOutput(
             w=w,
             lam_x=lam_x,

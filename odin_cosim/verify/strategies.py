@@ -40,8 +40,11 @@ class FieldSettings:
     """Smallest obstacle radius (m)."""
     max_radius_m: float = 0.8
     """Largest obstacle radius (m)."""
-    endpoint_margin_m: float = 0.6
-    """Hull clearance from the start and the goal to every obstacle, beyond d_safe (m)."""
+    endpoint_clearance_m: float = 0.8
+    """Hull clearance from the start and the goal to every obstacle (m).
+
+    A property of the field, not of the controller under test: a controller
+    whose d_safe exceeds it starts (or ends) inside its own safety distance."""
     passage_m: float = 1.0
     """Smallest gap between two obstacle surfaces (m): the hull with d_safe fits through."""
     max_current_mps: float = 0.15
@@ -84,7 +87,7 @@ def waypoint_paths(draw, settings: FieldSettings | None = None) -> np.ndarray:
 
 
 @st.composite
-def obstacle_fields(draw, waypoints: np.ndarray, d_safe: float, settings: FieldSettings | None = None):
+def obstacle_fields(draw, waypoints: np.ndarray, settings: FieldSettings | None = None):
     """0..max_obstacles non-overlapping spheres near the path, start and goal free.
 
     Returns a list of ``(center, radius)``.  Candidates that would overlap
@@ -108,7 +111,7 @@ def obstacle_fields(draw, waypoints: np.ndarray, d_safe: float, settings: FieldS
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(direction, e1)
         center = np.round(point + lateral * (np.cos(angle) * e1 + np.sin(angle) * e2), 3)
-        need = radius + HULL_RADIUS + d_safe + cfg.endpoint_margin_m
+        need = radius + HULL_RADIUS + cfg.endpoint_clearance_m
         if np.linalg.norm(center - start) < need or np.linalg.norm(center - goal) < need:
             continue
         if any(np.linalg.norm(center - c) - radius - r < cfg.passage_m for c, r in placed):
@@ -141,9 +144,8 @@ def scenarios(
     """
     cfg = settings or FieldSettings()
     controller = dict(controller or {})
-    d_safe = float(controller.get("d_safe", 0.2))
     waypoints = draw(waypoint_paths(cfg))
-    field = draw(obstacle_fields(waypoints, d_safe, cfg))
+    field = draw(obstacle_fields(waypoints, cfg))
     speed = draw(st.sampled_from([0.3, 0.4, 0.5]))
     length = float(_polyline(waypoints)[1][-1])
     data = {
