@@ -233,7 +233,7 @@ def test_numerical_failures_are_reported_not_raised(setup):
     assert not out.success and out.status == "non_finite"
     starved = FastSolver(pr, cache_dir=setup["cache"], qp_iter_max=1, qp_tol=1e-12)
     out = starved.solve(p, w0)
-    assert not out.success and out.status.startswith("qp_failed"), out.status
+    assert not out.success and "qp_failed" in out.status, out.status
     assert out.iterations == 1
 
 

@@ -1,11 +1,11 @@
 """Property search: hypothesis drives closed-loop runs toward counterexamples.
 
-One search per controller configuration: every generated scenario is run once
-and all properties are evaluated on it; ``hypothesis.target`` is fed each
-property's margin (negated, so the search climbs toward the worst case); a
-falsified property raises its own exception type so that hypothesis shrinks
-each property's failure separately to a minimal example.  Each minimal
-falsifying scenario is written as a replayable scenario file.
+One hypothesis search per property, all drawing from the same strategy with the
+same seed, and sharing one cache of closed-loop runs (a scenario is run once,
+every property is evaluated on it).  ``hypothesis.target`` is fed the
+property's margin, negated, so the search climbs toward the worst case; a
+falsified property is shrunk to a minimal example within a budget of new runs,
+and written as a replayable scenario file.
 """
 
 from __future__ import annotations
@@ -32,11 +32,11 @@ class SearchProfile:
     shrink: bool = True
     """Shrink each falsifying example to a minimal one."""
     max_shrink_runs: int = 40
-    """Closed-loop runs allowed for shrinking, summed over properties."""
+    """New closed-loop runs allowed for shrinking one property's failure."""
 
 
 PROFILES = {
-    "quick": SearchProfile(max_examples=6, max_shrink_runs=24),
+    "quick": SearchProfile(max_examples=8, max_shrink_runs=12),
     "thorough": SearchProfile(max_examples=60, max_shrink_runs=200),
 }
 """Named profiles: ``quick`` (CI) and ``thorough``."""
@@ -48,9 +48,6 @@ class PropertyFalsified(AssertionError):
     def __init__(self, verdict) -> None:
         self.verdict = verdict
         super().__init__(f"{verdict.name} falsified: margin {verdict.margin:.4g} {verdict.unit}")
-
-
-_FALSIFIED = {name: type(f"{name.title().replace('_', '')}Falsified", (PropertyFalsified,), {}) for name in PROPERTIES}
 
 
 @dataclass
@@ -67,6 +64,8 @@ class PropertyOutcome:
     """RunResult of the minimal falsifying example, if any."""
     counterexample_path: Path | None = None
     replay_command: str | None = None
+    examples_run: int = 0
+    """Examples this property's search evaluated (before shrinking)."""
 
 
 @dataclass
@@ -87,20 +86,13 @@ class SearchReport:
         return all(o.held for o in self.outcomes.values())
 
 
-def _raise_for(verdicts: dict) -> None:
-    # one raise site per property: hypothesis tells the failures apart and shrinks each
-    v = verdicts["safety"]
-    if not v.held:
-        raise _FALSIFIED["safety"](v)
-    v = verdicts["tracking"]
-    if not v.held:
-        raise _FALSIFIED["tracking"](v)
-    v = verdicts["actuators"]
-    if not v.held:
-        raise _FALSIFIED["actuators"](v)
-    v = verdicts["solver_health"]
-    if not v.held:
-        raise _FALSIFIED["solver_health"](v)
+@dataclass
+class _Budget:
+    """Closed-loop runs of one property's search."""
+
+    examples: int = 0
+    shrink_runs: int = 0
+    failed: bool = False
 
 
 def search(
@@ -142,62 +134,72 @@ def search(
         raise ValueError(f"max_examples={n_examples!r} must be >= 1")
     outcomes = {name: PropertyOutcome(name) for name in PROPERTIES}
     cache: dict[str, object] = {}
-    counters = {"examples": 0, "runs": 0, "shrink_runs": 0, "failed_once": False}
+    verdict_cache: dict[str, dict] = {}
     last_failure: dict[str, object] = {}
-
+    examples_seen: set[str] = set()
     strategy = scenarios(controller, vehicle=vehicle, settings=field_settings)
     phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if prof.shrink else [])
 
-    @settings(
-        max_examples=n_examples,
-        database=None,
-        deadline=None,
-        phases=phases,
-        derandomize=False,
-        print_blob=False,
-        report_multiple_bugs=True,
-        suppress_health_check=list(HealthCheck),
-    )
-    @seed(seed_value)
-    @given(strategy)
-    def check(scenario) -> None:
+    def evaluate(scenario, budget: _Budget):
         key = scenario.to_toml()
-        if key in cache:
-            result = cache[key]
-        else:
-            if counters["failed_once"]:
-                if counters["shrink_runs"] >= prof.max_shrink_runs:
-                    # budget spent: an example not run is not known to fail, so the
-                    # shrinker keeps the smallest failure it has and stops improving
-                    return
-                counters["shrink_runs"] += 1
-            else:
-                counters["examples"] += 1
-            result = runner(scenario)
-            cache[key] = result
-            counters["runs"] += 1
+        if key not in cache:
+            if budget.failed:
+                if budget.shrink_runs >= prof.max_shrink_runs:
+                    return None  # budget spent: not run, so not known to fail
+                budget.shrink_runs += 1
+            cache[key] = runner(scenario)
+            verdict_cache[key] = evaluate_all(cache[key], bounds)
             if progress is not None:
-                progress(counters["runs"], "shrink" if counters["failed_once"] else "generate")
-        verdicts = evaluate_all(result, bounds)
+                progress(len(cache), "shrink" if budget.failed else "generate")
+        if not budget.failed:
+            examples_seen.add(key)
+            budget.examples += 1
+        verdicts = verdict_cache[key]
         for name, v in verdicts.items():
-            target(-v.margin if math.isfinite(v.margin) else -1e6, label=name)
             outcome = outcomes[name]
             outcome.unit = v.unit
             if v.margin < outcome.worst_margin:
                 outcome.worst_margin = v.margin
-                outcome.worst = result
-            if not v.held:
-                outcome.held = False
+                outcome.worst = cache[key]
+        return cache[key], verdicts
+
+    def search_one(name: str) -> None:
+        # one search per property: each shrinks its own failure; runs are shared via the cache
+        budget = _Budget()
+
+        @settings(
+            max_examples=n_examples,
+            database=None,
+            deadline=None,
+            phases=phases,
+            derandomize=False,
+            print_blob=False,
+            suppress_health_check=list(HealthCheck),
+        )
+        @seed(seed_value)
+        @given(strategy)
+        def check(scenario) -> None:
+            found = evaluate(scenario, budget)
+            if found is None:
+                return
+            result, verdicts = found
+            verdict = verdicts[name]
+            target(-verdict.margin if math.isfinite(verdict.margin) else -1e6, label=name)
+            if not verdict.held:
+                budget.failed = True
+                outcomes[name].held = False
                 last_failure[name] = result
-        if any(not v.held for v in verdicts.values()):
-            counters["failed_once"] = True
-        _raise_for(verdicts)
+                raise PropertyFalsified(verdict)
+
+        try:
+            check()
+        except (PropertyFalsified, BaseExceptionGroup):
+            pass
+        outcomes[name].examples_run = budget.examples
 
     start = time.perf_counter()
-    try:
-        check()
-    except (PropertyFalsified, BaseExceptionGroup):
-        pass
+    for name in PROPERTIES:
+        search_one(name)
     wall = time.perf_counter() - start
 
     counter = 0
@@ -211,8 +213,8 @@ def search(
             )
     return SearchReport(
         outcomes=outcomes,
-        examples_run=counters["examples"],
-        runs=counters["runs"],
+        examples_run=len(examples_seen),
+        runs=len(cache),
         seed=seed_value,
         profile=profile,
         wall_s=wall,
