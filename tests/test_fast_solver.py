@@ -231,10 +231,15 @@ def test_numerical_failures_are_reported_not_raised(setup):
     bad[pr.layout["p"]["x0"].start] = np.nan
     out = setup["solver"].solve(bad, w0)
     assert not out.success and out.status == "non_finite"
-    starved = FastSolver(pr, cache_dir=setup["cache"], qp_iter_max=1, qp_tol=1e-12)
+    starved = FastSolver(pr, cache_dir=setup["cache"], qp_iter_max=1, qp_tol=1e-12, retry_mode=None)
     out = starved.solve(p, w0)
-    assert not out.success and "qp_failed" in out.status, out.status
+    assert not out.success and out.status.startswith("qp_failed"), out.status
     assert out.iterations == 1
+    # with a retry (the default) the second attempt is reported, and still fails when starved
+    retried = FastSolver(pr, cache_dir=setup["cache"], qp_iter_max=1, qp_tol=1e-12)
+    out = retried.solve(p, w0)
+    assert not out.success and out.status.startswith("retried_robust:qp_failed"), out.status
+    assert out.iterations == 2
 
 
 def test_argument_validation(setup):

@@ -1,0 +1,491 @@
+"""Structure analysis of the tracking NLP for the fast solver.
+
+Classifies the NLP's rows and cost terms by stage, lifts the coupled inputs
+into stage states, and builds the CasADi functions of the QP data that the
+compiled driver evaluates (see :mod:`odin_cosim.control.fast_solver`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from odin_cosim.control.ocp import NLPProblem
+
+# --------------------------------------------------------------------------- structure
+
+
+@dataclass
+class _Structure:
+    """The stage-wise lifted layout of the NLP."""
+
+    n: int  # horizon N
+    nxs: list  # lifted state size per stage, N+1
+    nus: list  # lifted control size per stage, N+1 (last 0)
+    ngs: list  # path rows per stage, N+1
+    x_off: list  # z offset of stage k's state
+    u_off: list  # z offset of stage k's control
+    n_z: int
+    z_src: np.ndarray  # w index held by each z entry
+    w_primary: np.ndarray  # z index of each w entry's primary location
+    loc: list  # per stage: dict w index -> z index
+    init_rows: np.ndarray  # g rows X_0[i] - x0[i]
+    init_vars: np.ndarray  # their w variables
+    dyn_rows: list  # per stage k: g rows of X_{k+1} in state order (nx_plant)
+    dyn_vars: list  # per stage k: sorted w deps except X_{k+1}
+    next_vars: list  # per stage k: w indices of X_{k+1}
+    copy_src: list  # per stage k: z indices (stage k) copied into xi_{k+1}, or []
+    path_rows: list  # per stage k: g rows placed at stage k
+    path_vars: list  # per stage k: sorted w deps at stage k
+    path_subst: list  # per stage k: bool, rows also depend on X_{k+1}
+    terms: list  # per stage: list of SX cost terms
+
+
+def _dependencies(expr: ca.SX, w: ca.SX) -> list[np.ndarray]:
+    sp = ca.jacobian_sparsity(expr, w)
+    spt = sp.T
+    colind, row = np.array(spt.colind()), np.array(spt.row())
+    return [row[colind[i] : colind[i + 1]] for i in range(expr.numel())]
+
+
+def _additive_terms(expr: ca.SX) -> list[ca.SX]:
+    terms, stack = [], [(expr, 1.0)]
+    while stack:
+        e, sign = stack.pop()
+        if e.is_op(ca.OP_ADD):
+            stack += [(e.dep(0), sign), (e.dep(1), sign)]
+        elif e.is_op(ca.OP_SUB):
+            stack += [(e.dep(0), sign), (e.dep(1), -sign)]
+        elif e.is_op(ca.OP_NEG):
+            stack.append((e.dep(0), -sign))
+        else:
+            terms.append(e if sign > 0 else -e)
+    return terms
+
+
+def _unsupported(what: str) -> ValueError:
+    return ValueError(f"FastSolver supports the tracking OCP's structure only: {what}")
+
+
+def _analyse(problem: NLPProblem) -> _Structure:
+    """Stage-wise lifted layout of ``problem``; ValueError if it does not fit."""
+    lay = problem.layout["w"]
+    if set(lay) != {"X", "U", "S"}:
+        raise _unsupported(f"variable blocks {sorted(lay)!r} are not ['S', 'U', 'X']")
+    n, n_c, n_in = problem.n_intervals, problem.n_controls, problem.n_input
+    x_sl, u_sl, s_sl = lay["X"], lay["U"], lay["S"]
+    nx = (x_sl.stop - x_sl.start) // (n + 1)
+    if (x_sl.stop - x_sl.start) != nx * (n + 1) or (u_sl.stop - u_sl.start) != n_c * n_in:
+        raise _unsupported("block sizes do not match the horizon")
+    if (s_sl.stop - s_sl.start) != n:
+        raise _unsupported(f"{s_sl.stop - s_sl.start} slacks for {n} intervals")
+    X = lambda k: np.arange(x_sl.start + k * nx, x_sl.start + (k + 1) * nx)  # noqa: E731
+    U = lambda j: np.arange(u_sl.start + j * n_in, u_sl.start + (j + 1) * n_in)  # noqa: E731
+    S = lambda k: np.array([s_sl.start + k])  # noqa: E731
+    held = lambda k: min(k, n_c - 1)  # noqa: E731  (input used on interval k)
+
+    # lifted layout
+    nxs, nus, x_off, u_off, loc, z_src = [], [], [], [], [], []
+    off = 0
+    for k in range(n + 1):
+        stage = {}
+        x_off.append(off)
+        for v in X(k):
+            stage[int(v)] = off
+            z_src.append(int(v))
+            off += 1
+        if 1 <= k <= n - 1:
+            for v in U(held(k - 1)):
+                stage[int(v)] = off
+                z_src.append(int(v))
+                off += 1
+        nxs.append(off - x_off[-1])
+        u_off.append(off)
+        if k < n:
+            if k < n_c:
+                for v in U(k):
+                    stage[int(v)] = off
+                    z_src.append(int(v))
+                    off += 1
+            for v in S(k):
+                stage[int(v)] = off
+                z_src.append(int(v))
+                off += 1
+        nus.append(off - u_off[-1])
+        loc.append(stage)
+    z_src = np.array(z_src)
+    # primary location: the first one, i.e. the stage of the variable's own block
+    # (X_k, U_j, S_k at stages k, j, k); the copies xi come later
+    w_primary = np.full(problem.n_w, -1)
+    for z in range(len(z_src) - 1, -1, -1):
+        w_primary[z_src[z]] = z
+    if np.any(w_primary < 0):
+        raise _unsupported("a variable has no stage")
+
+    # copy dynamics: xi_{k+1} copies U_k (primary at k) or xi_k
+    copy_src = []
+    for k in range(n):
+        if 1 <= k + 1 <= n - 1:
+            copy_src.append([loc[k][int(v)] for v in U(held(k))])
+        else:
+            copy_src.append([])
+
+    # rows of g
+    nlp = problem.nlp
+    w, g = nlp["x"], nlp["g"]
+    deps = _dependencies(g, w)
+    eq = problem.lbg == problem.ubg
+    jac = ca.jacobian(g, w)
+    x_of = {int(v): (k, i) for k in range(n + 1) for i, v in enumerate(X(k))}
+
+    def unit(row: int, var: int) -> bool:
+        entry = jac[row, var]
+        return entry.is_constant() and float(ca.DM(entry)) == 1.0
+
+    init_rows, init_vars = [], []
+    dyn = [dict() for _ in range(n)]
+    others = []
+    for r, d in enumerate(deps):
+        d = [int(v) for v in d]
+        xs = [x_of[v] for v in d if v in x_of]
+        top = max((k for k, _ in xs), default=-1)
+        if eq[r] and len(d) == 1 and top == 0 and unit(r, d[0]):
+            init_rows.append(r)
+            init_vars.append(d[0])
+            continue
+        if eq[r] and top >= 1:
+            nxt = [v for v in d if v in x_of and x_of[v][0] == top]
+            rest = [v for v in d if v not in nxt]
+            if len(nxt) == 1 and unit(r, nxt[0]) and all(v in loc[top - 1] for v in rest):
+                i = x_of[nxt[0]][1]
+                if i in dyn[top - 1]:
+                    raise _unsupported(f"two dynamics rows for state {i} of stage {top}")
+                dyn[top - 1][i] = r
+                continue
+        others.append((r, d))
+    if sorted(init_vars) != sorted(int(v) for v in X(0)):
+        raise _unsupported("the initial-state rows X_0 = x0 were not found")
+    if np.any(np.isfinite(problem.lbw[init_vars])) or np.any(np.isfinite(problem.ubw[init_vars])):
+        raise _unsupported("X_0 has variable bounds besides the initial-state rows")
+    dyn_rows, dyn_vars, next_vars = [], [], []
+    for k in range(n):
+        if sorted(dyn[k]) != list(range(nx)):
+            raise _unsupported(f"the dynamics rows of interval {k} were not found")
+        rows = [dyn[k][i] for i in range(nx)]
+        dv = sorted({int(v) for r in rows for v in deps[r]} - set(int(v) for v in X(k + 1)))
+        dyn_rows.append(np.array(rows))
+        dyn_vars.append(np.array(dv, dtype=int))
+        next_vars.append(X(k + 1))
+
+    path_rows = [[] for _ in range(n + 1)]
+    path_subst = [False] * (n + 1)
+    for r, d in others:
+        placed = False
+        for k in range(n + 1):
+            if all(v in loc[k] for v in d):
+                if path_subst[k]:
+                    raise _unsupported(f"row {r} mixes direct and substituted rows at stage {k}")
+                path_rows[k].append(r)
+                placed = True
+                break
+        if not placed:
+            for k in range(n):
+                nxt = set(int(v) for v in X(k + 1))
+                if all(v in loc[k] or v in nxt for v in d):
+                    if path_rows[k] and not path_subst[k]:
+                        raise _unsupported(f"row {r} mixes direct and substituted rows at stage {k}")
+                    path_rows[k].append(r)
+                    path_subst[k] = True
+                    placed = True
+                    break
+        if not placed:
+            raise _unsupported(f"constraint row {r} couples more than two stages")
+    path_vars = []
+    for k in range(n + 1):
+        nxt = set(int(v) for v in X(k + 1)) if k < n else set()
+        pv = sorted({int(v) for r in path_rows[k] for v in deps[r]} - nxt)
+        path_vars.append(np.array(pv, dtype=int))
+
+    # cost terms by stage
+    terms = _additive_terms(nlp["f"])
+    term_deps = _dependencies(ca.vertcat(*terms), w) if terms else []
+    stage_terms = [[] for _ in range(n + 1)]
+    for t, d in zip(terms, term_deps):
+        if len(d) == 0:
+            continue
+        for k in range(n + 1):
+            if all(int(v) in loc[k] for v in d):
+                stage_terms[k].append(t)
+                break
+        else:
+            raise _unsupported("a cost term couples variables of non-adjacent stages")
+
+    ngs = [len(r) for r in path_rows]
+    return _Structure(
+        n=n,
+        nxs=nxs,
+        nus=nus,
+        ngs=ngs,
+        x_off=x_off,
+        u_off=u_off,
+        n_z=len(z_src),
+        z_src=z_src,
+        w_primary=w_primary,
+        loc=loc,
+        init_rows=np.array(init_rows),
+        init_vars=np.array(init_vars),
+        dyn_rows=dyn_rows,
+        dyn_vars=dyn_vars,
+        next_vars=next_vars,
+        copy_src=copy_src,
+        path_rows=[np.array(r, dtype=int) for r in path_rows],
+        path_vars=path_vars,
+        path_subst=path_subst,
+        terms=stage_terms,
+    )
+
+
+# --------------------------------------------------------------------------- functions
+
+
+def _dedupe(fns: list[ca.Function]) -> list[ca.Function]:
+    """Replace functions whose serialization is equal by one shared object."""
+    seen: dict[str, ca.Function] = {}
+    out = []
+    for fn in fns:
+        key = fn.serialize()
+        out.append(seen.setdefault(key, fn))
+    return out
+
+
+def _renamed(fns: list[ca.Function], prefix: str) -> list[ca.Function]:
+    """Give every distinct function a unique name ``prefix_i`` (shared objects stay shared)."""
+    names: dict[int, ca.Function] = {}
+    out = []
+    for fn in fns:
+        if id(fn) not in names:
+            sx_in = fn.sx_in()
+            names[id(fn)] = ca.Function(f"{prefix}_{len(names)}", sx_in, fn.call(sx_in), fn.name_in(), fn.name_out())
+        out.append(names[id(fn)])
+    return out
+
+
+def _selection(rows: int, cols: int, pairs) -> ca.DM:
+    """Constant sparse matrix with ones at ``pairs`` (row, col)."""
+    r = [int(a) for a, _ in pairs]
+    c = [int(b) for _, b in pairs]
+    return ca.DM(ca.Sparsity.triplet(rows, cols, r, c), 1.0)
+
+
+def _hoisted_core(
+    name: str, inputs: list, outputs: list, p: ca.SX, in_names, out_names
+) -> tuple[ca.Function, ca.Function | None]:
+    """Core function with its parameter-only subexpressions hoisted into a separate function.
+
+    Returns ``(core, pre)``: ``pre(p) -> s`` is evaluated once per QP and
+    ``core(*inputs, p, s)`` per stage; ``pre`` is None when nothing is hoisted.
+    """
+    flat = ca.vertcat(*[ca.vec(o) for o in outputs])
+    try:
+        flat2, syms, pars = ca.extract_parametric(flat, p)
+    except (AttributeError, RuntimeError):  # older CasADi
+        syms, pars = [], []
+    if not syms:
+        return ca.Function(name, [*inputs, p], outputs, [*in_names, "p"], out_names), None
+    s = ca.vertcat(*syms)
+    outs, start = [], 0
+    for o in outputs:
+        n = o.numel()
+        outs.append(ca.reshape(flat2[start : start + n], o.size1(), o.size2()))
+        start += n
+    core = ca.Function(name, [*inputs, p, s], outs, [*in_names, "p", "s"], out_names)
+    pre = ca.Function(name + "_pre", [p], [ca.vertcat(*pars)], ["p"], ["s"])
+    return core, pre
+
+
+@dataclass
+class _Layout:
+    """Offsets of the per-stage QP blocks in the flat vector ``qp_data`` returns."""
+
+    A: list
+    B: list
+    b: list
+    C: list
+    D: list
+    lg: list
+    ug: list
+    q: int
+    lbz: int
+    ubz: int
+    gx: int
+    size: int
+
+
+@dataclass
+class _Functions:
+    qp_data: ca.Function  # (w, p) -> flat QP data, see _Layout
+    layout: _Layout
+    hessian: np.ndarray  # constant QP Hessian in z order (dense)
+    core_instructions: int
+
+
+def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
+    nlp = problem.nlp
+    w, p, g = nlp["x"], nlp["p"], nlp["g"]
+    n = st.n
+    nx = len(st.next_vars[0])
+
+    # dynamics cores, one per interval, shared when identical
+    dyn = []
+    for k in range(n):
+        v = ca.SX.sym("v", len(st.dyn_vars[k]))
+        xn = ca.SX.sym("xn", nx)
+        rows = st.dyn_rows[k]
+        expr = ca.substitute(
+            g[rows.tolist()] - ca.DM(problem.lbg[rows]),
+            ca.vertcat(w[st.dyn_vars[k].tolist()], w[st.next_vars[k].tolist()]),
+            ca.vertcat(v, xn),
+        )
+        jn = ca.jacobian(expr, xn)
+        if not (jn.is_constant() and np.allclose(np.array(ca.DM(jn)), np.eye(nx))):
+            raise _unsupported(f"the dynamics of interval {k} are not explicit in X_{k + 1}")
+        jac = ca.jacobian(expr, v, {"allow_forward": False})
+        dyn.append(ca.Function("dyn", [v, xn, p], [expr, jac], ["v", "xn", "p"], ["r", "j"]))
+    dyn = _dedupe(dyn)
+    cores: dict[int, tuple] = {}
+    for fn in dyn:
+        if id(fn) not in cores:
+            sx_in = fn.sx_in()
+            cores[id(fn)] = _hoisted_core(
+                f"odin_dyn_{len(cores)}", sx_in[:2], fn.call(sx_in), sx_in[2], ["v", "xn"], ["r", "j"]
+            )
+
+    path = []
+    for k in range(n + 1):
+        rows = st.path_rows[k]
+        if len(rows) == 0:
+            path.append(None)
+            continue
+        v = ca.SX.sym("v", len(st.path_vars[k]))
+        xn = ca.SX.sym("xn", nx if st.path_subst[k] else 0)
+        old = [w[st.path_vars[k].tolist()]]
+        if st.path_subst[k]:
+            old.append(w[st.next_vars[k].tolist()])
+        expr = ca.substitute(g[rows.tolist()], ca.vertcat(*old), ca.vertcat(v, xn))
+        path.append(
+            ca.Function(
+                "path",
+                [v, xn, p],
+                [expr, ca.jacobian(expr, v), ca.jacobian(expr, xn)],
+                ["v", "xn", "p"],
+                ["h", "gv", "gx"],
+            )
+        )
+    present = _renamed(_dedupe([f for f in path if f is not None]), "odin_path")
+    it = iter(present)
+    path = [next(it) if f is not None else None for f in path]
+
+    # lifted cost: sum of stage terms with stage-local variables
+    z = ca.SX.sym("z", st.n_z)
+    f_lift = ca.SX(0)
+    for k in range(n + 1):
+        if not st.terms[k]:
+            continue
+        vars_k = sorted(st.loc[k])
+        f_lift += ca.substitute(ca.sum1(ca.vertcat(*st.terms[k])), w[vars_k], z[[st.loc[k][v] for v in vars_k]])
+    hess, grad = ca.hessian(f_lift, z)
+    if not hess.is_constant():
+        raise _unsupported("the cost is not quadratic (its Hessian depends on the variables)")
+    hess = np.array(ca.densify(ca.DM(hess)))
+    cost_grad = ca.Function("odin_cost_grad", [z, p], [grad], ["z", "p"], ["q"])
+
+    order = np.argsort(st.init_vars)
+    init_rows, init_vars = st.init_rows[order], st.init_vars[order]
+    if not np.array_equal([st.w_primary[v] for v in init_vars], np.arange(nx)):
+        raise _unsupported("X_0 is not the first stage state")
+    v0 = ca.SX.sym("x0", nx)
+    init_fn = ca.Function(
+        "odin_init", [v0, p], [ca.substitute(g[init_rows.tolist()], w[init_vars.tolist()], v0)], ["x0", "p"], ["g"]
+    )
+
+    # the flat QP data in MX, calling the cores
+    W = ca.MX.sym("w", problem.n_w)
+    P = ca.MX.sym("p", problem.n_p)
+    Z = W[st.z_src.tolist()]
+    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in cores.items()}
+    pieces, size = [], 0
+    lay = {name: [None] * (n + 1) for name in ("A", "B", "b", "C", "D", "lg", "ug")}
+
+    def put(name: str | None, k: int, expr) -> int:
+        nonlocal size
+        vec = ca.vec(ca.densify(expr))
+        if name is not None:
+            lay[name][k] = size
+        pieces.append(vec)
+        size += vec.numel()
+        return size - vec.numel()
+
+    q_off = put(None, 0, cost_grad(Z, P))
+    gx_parts = []
+    for k in range(n + 1):
+        ncol = st.nxs[k] + st.nus[k]
+        c0 = st.x_off[k]
+        jac = r = xn = None
+        if k < n:
+            nxn = st.nxs[k + 1]
+            xn = W[st.next_vars[k].tolist()]
+            core, _ = cores[id(dyn[k])]
+            extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
+            r, jv = core(W[st.dyn_vars[k].tolist()], xn, P, *extra)
+            sel = _selection(
+                len(st.dyn_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.dyn_vars[k])]
+            )
+            jac = ca.mtimes(jv, sel)  # d r / d z_k
+            n_copy = nxn - nx
+            gap = jac
+            rhs = -r
+            if n_copy:
+                copy = -_selection(n_copy, ncol, [(i, zi - c0) for i, zi in enumerate(st.copy_src[k])])
+                gap = ca.vertcat(jac, ca.MX(copy))
+                rhs = ca.vertcat(-r, ca.MX.zeros(n_copy))
+            # gap dz_k + dx_{k+1} = rhs  ->  dx_{k+1} = A dx_k + B du_k + b
+            put("A", k, -gap[:, : st.nxs[k]])
+            put("B", k, -gap[:, st.nxs[k] :])
+            put("b", k, rhs)
+        if path[k] is not None:
+            rows = st.path_rows[k]
+            sel = _selection(
+                len(st.path_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.path_vars[k])]
+            )
+            h, gv, gx = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
+            row = ca.mtimes(gv, sel)
+            shift = 0
+            if st.path_subst[k]:
+                row = row - ca.mtimes(gx, jac)
+                shift = ca.mtimes(gx, r)
+                gx_parts.append(ca.vec(ca.densify(gx)))
+            lo = ca.DM(np.where(np.isfinite(problem.lbg[rows]), problem.lbg[rows], 0.0)) - h + shift
+            hi = ca.DM(np.where(np.isfinite(problem.ubg[rows]), problem.ubg[rows], 0.0)) - h + shift
+            put("C", k, row[:, : st.nxs[k]])
+            put("D", k, row[:, st.nxs[k] :])
+            put("lg", k, lo)
+            put("ug", k, hi)
+    lb_const = np.full(st.n_z, 0.0)
+    ub_const = np.full(st.n_z, 0.0)
+    for v, zi in enumerate(st.w_primary):
+        lb_const[zi] = problem.lbw[v] if np.isfinite(problem.lbw[v]) else 0.0
+        ub_const[zi] = problem.ubw[v] if np.isfinite(problem.ubw[v]) else 0.0
+    g0 = init_fn(W[init_vars.tolist()], P)
+    lbz_off = put(None, 0, ca.vertcat(ca.DM(problem.lbg[init_rows]) - g0, ca.DM(lb_const[nx:]) - Z[nx:]))
+    ubz_off = put(None, 0, ca.vertcat(ca.DM(problem.ubg[init_rows]) - g0, ca.DM(ub_const[nx:]) - Z[nx:]))
+    gx_off = put(None, 0, ca.vertcat(*gx_parts) if gx_parts else ca.MX(0, 1))
+    qp_data = ca.Function("odin_qp_data", [W, P], [ca.vertcat(*pieces)], ["w", "p"], ["qp"])
+    layout = _Layout(q=q_off, lbz=lbz_off, ubz=ubz_off, gx=gx_off, size=size, **lay)
+    instr = sum(c.n_instructions() for c, _ in cores.values())
+    return _Functions(qp_data=qp_data, layout=layout, hessian=hess, core_instructions=instr)
+
+
+# --------------------------------------------------------------------------- C driver
+
