@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from hypothesis import strategies as st
 
+from odin_cosim.control.reference import ReferencePath
 from odin_cosim.cosim.scenario import scenario_from_dict
 from odin_cosim.model.parameters import HULL_RADIUS
 
@@ -52,7 +53,7 @@ class FieldSettings:
     mismatch: float = 0.2
     """Relative plant/model mismatch of mass, added mass and damping (+-)."""
     slack_time_s: float = 12.0
-    """Time beyond the path's nominal duration to reach the goal (s)."""
+    """Time beyond the reference's arrival at the goal (s)."""
 
 
 def _polyline(waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,10 +148,9 @@ def scenarios(
     waypoints = draw(waypoint_paths(cfg))
     field = draw(obstacle_fields(waypoints, cfg))
     speed = draw(st.sampled_from([0.3, 0.4, 0.5]))
-    length = float(_polyline(waypoints)[1][-1])
     data = {
         "name": "verify-example",
-        "duration": float(np.ceil(length / speed * 1.3 + cfg.slack_time_s)),
+        "duration": 1.0,  # replaced below: the reference's end time plus the slack
         "vehicle": vehicle,
         "path": {"waypoints": waypoints.tolist(), "speed": speed},
         "obstacles": [{"center": c.tolist(), "radius": r} for c, r in field],
@@ -162,7 +162,10 @@ def scenarios(
         data["current"] = {"velocity": [round(magnitude * np.cos(heading), 4), round(magnitude * np.sin(heading), 4), 0.0]}
     if with_mismatch and draw(st.booleans()):
         data["vehicle_parameters"] = _mismatch(draw, vehicle, cfg.mismatch)
-    return scenario_from_dict(data, source="<hypothesis example>")
+    scenario = scenario_from_dict(data, source="<hypothesis example>")
+    # the spline is longer than the polyline and slows near obstacles: time it exactly
+    end_time = ReferencePath.from_scenario(scenario).end_time
+    return scenario.replace(duration=float(np.ceil(end_time + cfg.slack_time_s)))
 
 
 def _mismatch(draw, vehicle: str, spread: float) -> dict[str, float]:
