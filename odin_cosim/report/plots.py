@@ -21,6 +21,7 @@ import plotly.io as pio
 from plotly.io.json import to_json_plotly
 
 __all__ = [
+    "mark_clearance_minimum",
     "FONT_FAMILY",
     "MONO_FAMILY",
     "PALETTE",
@@ -612,3 +613,38 @@ def figure_json(fig: go.Figure, config: Mapping | None = None) -> str:
     for raw, escaped in _JSON_ESCAPES.items():
         text = text.replace(raw, escaped)
     return text
+
+
+def mark_clearance_minimum(fig, t, c, d_safe=None, *, alarm_below: float = 0.0, size: int = 9, ay: int = -46):
+    """Mark the minimum of a clearance trace and draw the d_safe and contact lines.
+
+    Parameters
+    ----------
+    fig : plotly.graph_objects.Figure
+    t, c : array_like
+        Time (s) and hull clearance (m); ``c`` must have a finite entry.
+    d_safe : float, optional
+        Safety distance (m); a dashed line when given.
+    alarm_below : float
+        The minimum marker turns red below this clearance (m).
+    size : int
+        Marker size.
+    ay : int
+        Vertical offset of the annotation (px).
+    """
+    i = int(np.nanargmin(c))
+    fig.add_trace(
+        go.Scatter(
+            x=[t[i]], y=[c[i]], mode="markers", name="minimum",
+            marker={"color": COLORS["danger"] if c[i] < alarm_below else COLORS["text"], "size": size, "symbol": "x"},
+            hovertemplate="minimum %{y:.3f} m at %{x:.2f} s<extra></extra>",
+        )
+    )
+    fig.add_annotation(
+        x=float(t[i]), y=float(c[i]), text=f"min {c[i]:.3f} m at {t[i]:.1f} s", showarrow=True, arrowhead=0,
+        arrowcolor=COLORS["muted"], ax=0, ay=ay, font={"size": 11}, bgcolor="rgba(255,255,255,0.85)",
+    )
+    if d_safe is not None:
+        add_hline(fig, d_safe, label=f"d_safe = {d_safe:g} m", color=COLORS["warning"], label_position="top left")
+    add_hline(fig, 0.0, label="contact", color=COLORS["danger"], dash="solid", label_position="bottom left")
+    return i

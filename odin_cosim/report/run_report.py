@@ -39,6 +39,7 @@ from odin_cosim.report.plots import (
     add_hline,
     downsample,
     finite_or_nan,
+    mark_clearance_minimum,
     new_figure,
     scene_figure,
 )
@@ -291,21 +292,7 @@ def _clearance_figure(df: pd.DataFrame, d_safe: float | None, max_points: int) -
             hovertemplate="clearance %{y:.3f} m<extra></extra>",
         )
     )
-    i = int(np.nanargmin(c))
-    fig.add_trace(
-        go.Scatter(
-            x=[t[i]], y=[c[i]], mode="markers", name="minimum",
-            marker={"color": COLORS["danger"] if c[i] < 0 else COLORS["text"], "size": 9, "symbol": "x"},
-            hovertemplate="minimum %{y:.3f} m at %{x:.2f} s<extra></extra>",
-        )
-    )
-    fig.add_annotation(
-        x=float(t[i]), y=float(c[i]), text=f"min {c[i]:.3f} m at {t[i]:.1f} s", showarrow=True, arrowhead=0,
-        arrowcolor=COLORS["muted"], ax=0, ay=-46, font={"size": 11}, bgcolor="rgba(255,255,255,0.85)",
-    )
-    if d_safe is not None:
-        add_hline(fig, d_safe, label=f"d_safe = {d_safe:g} m", color=COLORS["warning"], label_position="top left")
-    add_hline(fig, 0.0, label="contact", color=COLORS["danger"], dash="solid", label_position="bottom left")
+    mark_clearance_minimum(fig, t, c, d_safe, alarm_below=0.0, size=9, ay=-46)
     y_lo, y_hi = _clearance_range(c, d_safe)
     fig.update_yaxes(range=[y_lo, y_hi])
     fig.update_xaxes(title_text="time (s)")

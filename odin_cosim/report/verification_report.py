@@ -55,6 +55,7 @@ from odin_cosim.report.plots import (
     downsample,
     envelope_indices,
     finite_or_nan,
+    mark_clearance_minimum,
     new_figure,
     scene_figure,
 )
@@ -332,19 +333,7 @@ def _clearance_figure(df: pd.DataFrame, d_safe: float | None, max_points: int, h
                 x=tc, y=compact(inside), mode="lines", name="inside d_safe",
                 line={"color": COLORS["danger"], "width": 3}, hovertemplate="inside d_safe %{y:.3f} m<extra></extra>",
             ))
-    i = int(np.nanargmin(c))
-    fig.add_trace(go.Scatter(
-        x=[t[i]], y=[c[i]], mode="markers", name="minimum",
-        marker={"color": COLORS["danger"] if d_safe is not None and c[i] < d_safe else COLORS["text"], "size": 10, "symbol": "x"},
-        hovertemplate="minimum %{y:.3f} m at %{x:.2f} s<extra></extra>",
-    ))
-    fig.add_annotation(
-        x=float(t[i]), y=float(c[i]), text=f"min {c[i]:.3f} m at {t[i]:.1f} s", showarrow=True, arrowhead=0,
-        arrowcolor=COLORS["muted"], ax=0, ay=-44, font={"size": 11}, bgcolor="rgba(255,255,255,0.85)",
-    )
-    if d_safe is not None:
-        add_hline(fig, d_safe, label=f"d_safe = {d_safe:g} m", color=COLORS["warning"], label_position="top left")
-    add_hline(fig, 0.0, label="contact", color=COLORS["danger"], dash="solid", label_position="bottom left")
+    mark_clearance_minimum(fig, t, c, d_safe, alarm_below=d_safe if d_safe is not None else 0.0, size=10, ay=-44)
     c_min, c_max = float(np.nanmin(c)), float(np.nanmax(c))
     span = max(1.0, 6.0 * (d_safe or 0.0), 3.0 * abs(c_min) + 4.0 * (d_safe or 0.0))
     hi = min(c_max, max(c_min, 0.0) + span)
