@@ -7,7 +7,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import InputError, ScenarioError
 
 __all__ = ["verify_command", "linearize_command", "load_config", "run_verification"]
 
@@ -118,7 +118,7 @@ def run_verification(
 def verify_command(args) -> int:
     """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
     if args.max_examples is not None and args.max_examples < 1:
-        raise ScenarioError("--max-examples", "", f"= {args.max_examples} must be >= 1")
+        raise InputError(f"--max-examples={args.max_examples} must be >= 1")
     controller, vehicle = load_config(args.config)
     report = run_verification(
         controller=controller,
