@@ -87,6 +87,7 @@ class NMPCController:
     def __init__(self, scenario) -> None:
         cfg = scenario.controller
         self.params = scenario.model_parameters_resolved()
+        self._param_vector = self.params.to_vector()
         self.limit = float(cfg.thrust_limit if cfg.thrust_limit is not None else self.params.thrust_max)
         self.sample_time = float(cfg.sample_time)
         self.current = np.asarray(scenario.current, dtype=float)
@@ -166,7 +167,7 @@ class NMPCController:
             centers=centers,
             radii=radii,
             v_c=self.current,
-            params=self.params.to_vector(),
+            params=self._param_vector,
         )
         w0 = self._initial_guess(x) if self._w is None else pr.shifted(self._w)
         w0[pr.layout["w"]["X"].start : pr.layout["w"]["X"].start + N_STATES] = x
@@ -213,6 +214,7 @@ class PaperController:
     def __init__(self, scenario) -> None:
         cfg = scenario.controller
         self.params = scenario.model_parameters_resolved()
+        self._param_vector = self.params.to_vector()
         self.current = np.asarray(scenario.current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
         self.problem = build_paper_ocp(
@@ -236,7 +238,7 @@ class PaperController:
         """One published control step from state ``x``."""
         pr = self.problem
         ref = self.progress.update(x[0:3])
-        p = pr.pack(x0=x, ref=ref, u_prev=self._tau_prev, v_c=self.current, params=self.params.to_vector())
+        p = pr.pack(x0=x, ref=ref, u_prev=self._tau_prev, v_c=self.current, params=self._param_vector)
         if self._w is None:
             w0 = np.zeros(pr.n_w)
             w0[pr.layout["w"]["X"]] = np.tile(x, pr.n_intervals + 1)

@@ -88,6 +88,9 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
         for k in range(n_steps):
             if k % ratio == 0:
                 t = k * h
+                if stop_at_goal and t >= end_time and np.linalg.norm(x[0:3] - goal) <= scenario.goal_tolerance:
+                    n_steps = k
+                    break
                 tick = time.perf_counter()
                 decision = controller.update(t, x)
                 controller_s += time.perf_counter() - tick
@@ -110,9 +113,6 @@ def run_scenario(scenario, *, fmu_path=None, progress: bool = False, stop_at_goa
                     bar.update(k - last)
                     last = k
                 plant.set_thrust(u)
-                if stop_at_goal and t >= end_time and np.linalg.norm(x[0:3] - goal) <= scenario.goal_tolerance:
-                    n_steps = k
-                    break
             states[k] = x
             thrusts[k] = u
             refs[k] = ref

@@ -202,12 +202,10 @@ def search(
         search_one(name)
     wall = time.perf_counter() - start
 
-    counter = 0
     for name, result in last_failure.items():
         outcome = outcomes[name]
         outcome.counterexample = result
         if out_dir is not None:
-            counter += 1
             outcome.counterexample_path, outcome.replay_command = _write_counterexample(
                 Path(out_dir), name, result, seed_value
             )
