@@ -17,11 +17,13 @@ import pytest
 from scipy.stats import binomtest
 
 from odin_cosim.cli import main
+from odin_cosim.model.parameters import preset
 from odin_cosim.verify.campaign.command import run_campaign
 from odin_cosim.verify.campaign.fields import RandomFieldSettings, random_field
 from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS
 from odin_cosim.verify.campaign.verdicts import campaign_verdicts, clopper_pearson
+from odin_cosim.verify.currents import current_bound
 
 REPO = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
@@ -97,7 +99,9 @@ def test_random_fields_cover_the_widened_space():
     assert max(len(f["obstacles"]) for f in fields) >= 7
     assert any(max(abs(c) for c in f["path"]["waypoints"][0]) > 1.0 for f in fields)  # starts away from the origin
     speeds = [sum(v * v for v in f["current"]["velocity"]) ** 0.5 for f in fields]
-    assert max(speeds) > 1.0  # currents up to what the hydro thrusters hold (about 1.64 m/s)
+    assert max(speeds) > 0.7  # currents up to what the thrusters hold at the path speed (0.73-0.93 m/s)
+    bounds = {(f["vehicle"], f["path"]["speed"]): current_bound(preset(f["vehicle"]), path_speed=f["path"]["speed"]) for f in fields}
+    assert all(s <= bounds[(f["vehicle"], f["path"]["speed"])] + 1e-3 for f, s in zip(fields, speeds))
 
 
 # ---------------------------------------------------------------- the same table on every executor

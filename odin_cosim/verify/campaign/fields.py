@@ -7,8 +7,10 @@ any order.  The space is the one of the hypothesis strategies in
 :mod:`odin_cosim.verify.strategies` (paths of 2-4 waypoints in a cube,
 non-overlapping spheres on or beside the path, start and goal kept free,
 an optional current, an optional plant/model mismatch), widened as issue 8
-asks: both plant presets, currents up to what the thrusters can hold, starts
-away from the origin and 0-10 obstacles.  Shared defaults come from
+asks: both plant presets, currents up to what the thrusters can hold while
+the vehicle makes its path speed against them (the strategies' bound,
+:func:`odin_cosim.verify.currents.current_bound`), starts away from the
+origin and 0-10 obstacles.  Shared defaults come from
 :class:`~odin_cosim.verify.strategies.FieldSettings` where the two agree.
 """
 
@@ -22,9 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS
+from odin_cosim.verify.currents import current_bound
 from odin_cosim.verify.strategies import FieldSettings
 
-__all__ = ["RandomFieldSettings", "FIELD_KEYS", "random_field", "holdable_current_mps", "draw_rng"]
+__all__ = ["RandomFieldSettings", "FIELD_KEYS", "random_field", "draw_rng"]
 
 _BASE = FieldSettings()
 _ATTEMPTS_PER_OBSTACLE = 6
@@ -61,8 +64,11 @@ class RandomFieldSettings:
     """Smallest gap between two obstacle surfaces (m)."""
     current_probability: float = 0.5
     """Probability that a field has an ocean current."""
+    current_force_fraction: float = _BASE.current_force_fraction
+    """Share of the plant's thrust (weakest horizontal direction) the strongest drawn current may take
+    while the vehicle makes its path speed against it (:func:`~odin_cosim.verify.currents.current_bound`)."""
     max_current_mps: float | None = None
-    """Largest current speed drawn (m/s); None: what the hydro thrusters hold (:func:`holdable_current_mps`)."""
+    """A fixed cap on the current speed (m/s); None: only the bound from ``current_force_fraction``."""
     mismatch_probability: float = 0.5
     """Probability that the plant's mass, added mass and damping differ from the model's."""
     mismatch: float = _BASE.mismatch
@@ -133,6 +139,7 @@ def _check_settings(s: RandomFieldSettings) -> None:
     number("endpoint_clearance_m", ge=0)
     number("passage_m", ge=0)
     number("current_probability", ge=0, le=1)
+    number("current_force_fraction", gt=0, le=1)
     number("max_current_mps", ge=0, optional=True)
     number("mismatch_probability", ge=0, le=1)
     number("mismatch", ge=0, le=0.9)
@@ -144,37 +151,10 @@ def _check_settings(s: RandomFieldSettings) -> None:
     number("duration_s", gt=0, optional=True)
 
 
-@functools.lru_cache(maxsize=4)
-def holdable_current_mps(vehicle: str = "hydro") -> float:
-    """The horizontal current speed the vehicle's thrusters can just hold station against (m/s).
-
-    The largest surge (and sway) force the 8 thrusters make within
-    ``thrust_max`` with no other force or moment (a linear programme over the
-    allocation matrix) equals the drag ``d_lin v + d_quad v^2`` at that speed.
-    A preset without drag (``paper``) holds any current; it gets the hydro value.
-    """
-    from scipy.optimize import linprog
-
-    from odin_cosim.model.allocation import allocation_matrix
-
-    if vehicle not in PRESETS:
-        raise ValueError(f"vehicle={vehicle!r} must be one of {sorted(PRESETS)}")
-    p = PRESETS[vehicle]
-    e = allocation_matrix(p)
-    speeds = []
-    for axis, name in ((0, "x"), (1, "y")):
-        d_lin = getattr(p, f"damping_linear_{name}")
-        d_quad = getattr(p, f"damping_quadratic_{name}")
-        if d_lin <= 0 and d_quad <= 0:
-            return holdable_current_mps("hydro") if vehicle != "hydro" else math.inf
-        others = np.delete(e, axis, axis=0)
-        res = linprog(-e[axis], A_eq=others, b_eq=np.zeros(len(others)), bounds=[(-p.thrust_max, p.thrust_max)] * 8)
-        force = -float(res.fun)
-        if d_quad > 0:
-            speeds.append((-d_lin + math.sqrt(d_lin * d_lin + 4.0 * d_quad * force)) / (2.0 * d_quad))
-        else:
-            speeds.append(force / d_lin)
-    return float(min(speeds))
+@functools.lru_cache(maxsize=64)
+def _current_bound(vehicle: str, speed: float, force_fraction: float) -> float:
+    """The strongest current of a field on ``vehicle`` at path ``speed`` (the verification strategies' bound)."""
+    return current_bound(PRESETS[vehicle], path_speed=speed, force_fraction=force_fraction)
 
 
 def draw_rng(seed: int, index: int) -> np.random.Generator:
@@ -302,7 +282,9 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
         "current": {"velocity": [0.0, 0.0, 0.0]},
     }
     if has_current:
-        top = cfg.max_current_mps if cfg.max_current_mps is not None else holdable_current_mps("hydro")
+        top = _current_bound(vehicle, speed, cfg.current_force_fraction)
+        if cfg.max_current_mps is not None:
+            top = min(top, cfg.max_current_mps)
         magnitude = float(magnitude_u) * top
         angle = float(heading) * 2.0 * np.pi
         data["current"] = {"velocity": [round(magnitude * math.cos(angle), 4), round(magnitude * math.sin(angle), 4), 0.0]}
