@@ -75,6 +75,8 @@ _MANIFEST = "manifest.json"
 _BUILDS = 0
 _LOADED: dict[tuple[str, str], "CompiledFunctions"] = {}  # (entry, lib SHA-256) -> loaded once per process
 _COMPILER_VERSIONS: dict[tuple[str, ...], str] = {}
+_HASHED: dict[str, tuple[int, int, int, str]] = {}
+"""SHA-256 of library files this process has read, by path, with the (inode, size, mtime) they had then."""
 
 
 class CompileError(OdinCosimError, RuntimeError):
@@ -183,6 +185,17 @@ def _sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def _library_sha256(path: Path) -> str:
+    """SHA-256 of a cache entry's library, read again only when its inode, size or mtime changed."""
+    st = path.stat()
+    known = _HASHED.get(str(path))
+    if known is not None and known[:3] == (st.st_ino, st.st_size, st.st_mtime_ns):
+        return known[3]
+    digest = _sha256_file(path)
+    _HASHED[str(path)] = (st.st_ino, st.st_size, st.st_mtime_ns, digest)
+    return digest
+
+
 def _write_atomic(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -242,7 +255,7 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, CompiledFuncti
         return "stale", None
     lib = entry / _LIB
     expected = manifest.get("lib_sha256")
-    if not lib.is_file() or _sha256_file(lib) != expected:
+    if not lib.is_file() or _library_sha256(lib) != expected:
         return "corrupt", None
     try:
         return "hit", _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))

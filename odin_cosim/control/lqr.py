@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
@@ -19,6 +21,13 @@ def terminal_weight(params, sample_time: float, q_diag, input_weight: float) -> 
     ``solve_discrete_are``, the same numbers to the last bit), without
     importing python-control, which costs about 1.5 s (it imports matplotlib).
     """
+    p, k = _riccati(params, float(sample_time), tuple(float(v) for v in q_diag), float(input_weight))
+    return p.copy(), k.copy()
+
+
+@lru_cache(maxsize=32)
+def _riccati(params, sample_time: float, q_diag: tuple[float, ...], input_weight: float):
+    # A campaign worker builds hundreds of controllers for a few (plant, weights) pairs.
     lin = discretize(params, sample_time)
     q = np.diag(np.concatenate([np.asarray(q_diag, dtype=float), np.full(6, 1e-3)]))
     r = input_weight * np.eye(lin.b.shape[1])
