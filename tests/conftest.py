@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+import os
 from pathlib import Path
 
 import pytest
@@ -13,3 +15,23 @@ from odin_cosim.fmu.build import ensure_fmu
 def fmu_path() -> Path:
     """The ODIN FMU at the default path, built first if stale."""
     return ensure_fmu()
+
+
+@pytest.fixture(scope="session")
+def ecospy():
+    """The ecospy module (Ecos), or a skip where it cannot load.
+
+    ecospy loads its C++ library when imported, and that needs Debian's
+    libtbb12: without it the import raises OSError, which
+    ``pytest.importorskip`` does not catch.  On CI (``CI=true``, where
+    ``.ci/run`` installs libtbb12) a failed load is a test failure.
+    """
+    try:
+        return importlib.import_module("ecospy")
+    except ImportError as exc:
+        why = f"ecospy is not installed: {exc}"
+    except OSError as exc:
+        why = f"ecospy's library does not load (install Debian's libtbb12): {exc}"
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{why} (on CI, .ci/run installs libtbb12)")
+    pytest.skip(why)

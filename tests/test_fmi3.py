@@ -748,8 +748,7 @@ def _daebuilder_ode(directory):
     return _DAE_CACHE[key]
 
 
-def test_ecos_runs_the_fmi3_fmu_like_the_plant(fmu3_path):
-    ecospy = pytest.importorskip("ecospy")
+def test_ecos_runs_the_fmi3_fmu_like_the_plant(fmu3_path, ecospy):
     thrust = [5.0, -3.0, 2.0, 1.0, 0.5, -0.5, 0.0, 0.0]
     structure = ecospy.EcosSimulationStructure()
     structure.add_model("odin", str(fmu3_path))

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -189,12 +188,6 @@ def run_importer(script: str, fmu_path, tmp_path) -> tuple[np.ndarray, str]:
     return np.array(json.loads(result.read_text())["states"]), log
 
 
-def _ecospy_loads() -> str | None:
-    """None when ecospy imports, else why not (it needs Debian's libtbb12)."""
-    proc = subprocess.run([sys.executable, "-c", "import ecospy.EcosSimulation"], capture_output=True, text=True)
-    return None if proc.returncode == 0 else (proc.stderr.strip().splitlines() or ["?"])[-1]
-
-
 def test_libcosim_runs_the_fmu_like_fmpy_and_fmi_library_parses_it_clean(fmu_path, unzipped, tmp_path):
     pytest.importorskip("libcosimpy")
     states, log = run_importer(_LIBCOSIM, fmu_path, tmp_path)
@@ -208,13 +201,8 @@ def test_libcosim_runs_the_fmu_like_fmpy_and_fmi_library_parses_it_clean(fmu_pat
     assert np.ptp(reference[:, 0]) > 0.1  # the vehicle did move
 
 
-def test_ecos_runs_the_fmu_like_fmpy(fmu_path, unzipped, tmp_path):
-    pytest.importorskip("ecospy")
-    why = _ecospy_loads()
-    if why is not None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"ecospy does not load on CI (.ci/run installs libtbb12): {why}")
-        pytest.skip(f"ecospy does not load (install Debian's libtbb12): {why}")
+def test_ecos_runs_the_fmu_like_fmpy(fmu_path, unzipped, tmp_path, ecospy):
+    del ecospy  # the fixture only checks that Ecos loads here; the run is in a child process
     states, log = run_importer(_ECOS, fmu_path, tmp_path)
     assert not _error_lines(log, r"\[(error|critical)\]"), log
     reference = fmpy_cosimulation(unzipped, THRUSTS)
