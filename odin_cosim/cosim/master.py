@@ -319,6 +319,8 @@ def run_scenario(
     metrics["error"] = error
     metrics["fmu_error"] = fmu_error
     metrics["setup_s"] = setup_s
+    # the controller's first solve, made before t = 0 (in setup_s): the first update's work, done early
+    metrics["warm_up_s"] = float(getattr(controller, "warm_up_ms", 0.0)) * 1e-3
     metrics["loop_s"] = loop_s
     metrics["controller_s"] = controller_s
     steps_run = max(recorded, 1)

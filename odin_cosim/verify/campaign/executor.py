@@ -191,7 +191,12 @@ def _outcome(result, task: RunTask) -> dict:
     goal = np.asarray(scenario.path.waypoints[-1], dtype=float)
     final_error = float(np.linalg.norm(states[-1, 0:3] - goal))
     n_steps = max(len(frame) - 1, 1)
-    loop_s = float(metrics.get("controller_s", 0.0)) + float(metrics.get("master_overhead_us_per_step", 0.0)) * n_steps * 1e-6
+    # the closed loop: the controller (its warm-up solve before t = 0 included) and the plant steps
+    loop_s = (
+        float(metrics.get("warm_up_s", 0.0))
+        + float(metrics.get("controller_s", 0.0))
+        + float(metrics.get("master_overhead_us_per_step", 0.0)) * n_steps * 1e-6
+    )
     row = {
         "min_clearance_m": _finite_or_none(np.min(clearance)) if has_obstacles else None,
         "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,

@@ -48,8 +48,9 @@ COLUMNS: tuple[tuple[str, str], ...] = (
 ``min_clearance_m`` is NULL for a field without obstacles; ``collisions`` and
 ``safety_violations`` count communication steps with hull clearance < 0 and
 < ``requirements.min_clearance_m``; ``loop_s`` is the closed loop's wall time
-and ``overhead_ms`` the rest of the task (scenario set-up, controller
-construction, metrics) on the worker.
+(the controller's solves, its warm-up solve before t = 0 included, and the
+plant steps) and ``overhead_ms`` the rest of the task (scenario parsing,
+controller construction, reference path, trajectory and metrics) on the worker.
 """
 
 WALL_CLOCK_COLUMNS = ("solve_ms_median", "solve_ms_max", "wall_s", "worker", "loop_s", "overhead_ms")
