@@ -253,7 +253,10 @@ class FastSolver:
         ``2**-max_backtracks``).
     qp_blocks : int
         Stages of the partially condensed QP HPIPM factorizes (``>= horizon``:
-        no condensing).
+        no condensing).  8 (pairs of stages) costs the same per QP as 5 (and
+        as none, within 5 %) on the bench fields; with 5, two QPs of the
+        bench suite (field-00, field-09) and one of dense-8 stalled at the
+        iteration cap that 8 and 15 solve in 4-5 iterations.
     qp_iter_max : int
         Iteration cap of one HPIPM solve.
     qp_tol : float
@@ -271,7 +274,13 @@ class FastSolver:
     retry_mode : str or None
         When a QP fails, the solve is attempted once more, cold, by a second
         instance in this HPIPM mode (same compiled code) with twice the QP
-        iteration cap; its status is prefixed ``retried_<mode>:``.
+        iteration cap and without partial condensing (HPIPM factorizes the
+        stage-wise QP); its status is prefixed ``retried_<mode>:``.  The QPs
+        the fast mode failed on in the bench suite (field-00 at t = 12 s,
+        field-09 at t = 0.1 s: 8 obstacles, the condensed QP stalling at the
+        iteration cap in every HPIPM mode) take 4-5 interior-point iterations
+        uncondensed, where the condensed retry failed too and IPOPT had to
+        rescue the update (~100 ms).
 
     Notes
     -----
@@ -318,7 +327,7 @@ class FastSolver:
         convergence: str = "first_move",
         line_search: bool = True,
         max_backtracks: int = 6,
-        qp_blocks: int = 5,
+        qp_blocks: int = 8,
         qp_iter_max: int = 100,
         qp_tol: float = 1e-6,
         qp_mode: str = "speed",
@@ -369,7 +378,7 @@ class FastSolver:
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
-        if retry_mode is not None and retry_mode != qp_mode:
+        if retry_mode is not None and (retry_mode != qp_mode or n2):
             self._retry = FastSolver(
                 problem,
                 cache_dir=cache_dir,
@@ -379,7 +388,7 @@ class FastSolver:
                 convergence=convergence,
                 line_search=line_search,
                 max_backtracks=max_backtracks,
-                qp_blocks=qp_blocks,
+                qp_blocks=problem.n_intervals,
                 qp_iter_max=2 * qp_iter_max,
                 qp_tol=qp_tol,
                 qp_mode=retry_mode,
