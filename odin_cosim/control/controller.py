@@ -85,17 +85,18 @@ class ControlDecision:
     solve_ms: float
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=32)
 def _tracking_problem(settings: OCPSettings, terminal_key: bytes):
     # Building the OCP takes a few tens of ms; verification runs hundreds of
     # scenarios with the same settings (obstacles, reference and current are
-    # parameters of the problem), so they share it.  The problem is immutable:
+    # parameters of the problem; the number of obstacle slots, 1-8, is a
+    # setting), so they share it.  The problem is immutable:
     # it holds no iterate, and every controller makes its own solver for it.
     del terminal_key  # part of the cache key only: settings.terminal_weight is not hashed
     return build_tracking_ocp(settings)
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=16)
 def _shared_ipopt(settings: OCPSettings, terminal_key: bytes) -> IpoptSolver:
     # Constructing IPOPT takes about a second.  IpoptSolver keeps no iterate
     # between calls (every solve starts from the guess and multipliers passed
@@ -159,6 +160,7 @@ class NMPCController:
             cfg,
             thrust_limit=self.limit,
             obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
+            obstacle_slots=min(len(self.radii), MAX_OBSTACLES) or MAX_OBSTACLES,
             terminal_weight=p_term,
         )
         self._solver_key = (self.settings, p_term.tobytes())
@@ -224,11 +226,12 @@ class NMPCController:
         return p, ref
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        centers = np.full((MAX_OBSTACLES, 3), FAR_AWAY)
-        radii = np.zeros(MAX_OBSTACLES)
+        slots = self.problem.obstacle_slots
+        centers = np.full((slots, 3), FAR_AWAY)
+        radii = np.zeros(slots)
         if len(self.radii):
             clearance = np.linalg.norm(self.centers - position, axis=1) - self.radii
-            order = np.argsort(clearance, kind="stable")[:MAX_OBSTACLES]
+            order = np.argsort(clearance, kind="stable")[:slots]
             centers[: len(order)] = self.centers[order]
             radii[: len(order)] = self.radii[order]
         return centers, radii

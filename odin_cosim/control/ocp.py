@@ -40,8 +40,8 @@ from odin_cosim.model.parameters import HULL_RADIUS
 
 __all__ = ["OCPSettings", "NLPProblem", "build_tracking_ocp", "build_paper_ocp", "MAX_OBSTACLES", "FAR_AWAY"]
 
-MAX_OBSTACLES = 8
-"""Obstacles the tracking OCP can constrain at once (the nearest are chosen)."""
+MAX_OBSTACLES = OCPSettings.obstacle_slots
+"""Obstacles the tracking OCP constrains at once by default (the nearest are chosen; see ``OCPSettings.obstacle_slots``)."""
 FAR_AWAY = 1.0e4
 """Centre coordinate of an unused obstacle slot (its constraint never binds)."""
 
@@ -97,6 +97,12 @@ class NLPProblem:
         """Number of parameters."""
         return int(self.nlp["p"].numel())
 
+    @property
+    def obstacle_slots(self) -> int:
+        """Obstacles the problem's parameters hold (the ``radii`` block; 0 without one)."""
+        sl = self.layout["p"].get("radii")
+        return 0 if sl is None else sl.stop - sl.start
+
     def pack(self, **values) -> np.ndarray:
         """Parameter vector from named blocks (see ``layout["p"]``)."""
         out = np.zeros(self.n_p)
@@ -145,6 +151,9 @@ def _validate(settings: OCPSettings) -> None:
         )
     if not settings.thrust_limit > 0:
         raise ValueError(f"thrust_limit={settings.thrust_limit!r} must be > 0")
+    slots = settings.obstacle_slots
+    if isinstance(slots, bool) or not isinstance(slots, (int, np.integer)) or slots < 1:
+        raise ValueError(f"obstacle_slots={slots!r} must be an integer >= 1")
 
 
 def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
@@ -153,12 +162,12 @@ def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
     Variables ``w = [X (N+1)x12, U n_c x 8, S N]`` (row-major blocks).
     Parameters: ``x0`` (12), ``ref`` ((N+1) x 6 poses), ``x_terminal`` (12, the
     terminal target incl. velocity), ``u_ref`` (8, hover thrust), ``u_prev`` (8),
-    ``centers`` (MAX_OBSTACLES x 3), ``radii`` (MAX_OBSTACLES), ``v_c`` (3),
+    ``centers`` (obstacle_slots x 3), ``radii`` (obstacle_slots), ``v_c`` (3),
     ``params`` (vehicle model parameters).
     """
     _validate(settings)
     n, n_c = settings.horizon, settings.control_horizon
-    nx, nu, m = N_STATES, N_THRUSTERS, MAX_OBSTACLES
+    nx, nu, m = N_STATES, N_THRUSTERS, int(settings.obstacle_slots)
     w_layout = _blocks([("X", (n + 1) * nx), ("U", n_c * nu), ("S", n)])
     p_layout = _blocks(
         [

@@ -42,6 +42,14 @@ class OCPSettings:
     """Added to d_safe in the prediction, covering motion between samples (m)."""
     obstacle_constraints: bool = True
     """Whether the clearance constraints are part of the problem."""
+    obstacle_slots: int = 8
+    """Obstacles constrained at once (the nearest; a clearance row per slot and stage, unused slots far away).
+
+    The controller sets it to the scenario's obstacle count when that is
+    smaller: a slot that never holds an obstacle is a row that can never bind,
+    yet every QP carries it (about a fifth of the solve time of paper-3d's
+    three obstacles in eight slots).
+    """
     slack_l1: float = 1.0e3
     """Exact-penalty weight on the clearance slack (per m)."""
     slack_l2: float = 1.0e2
