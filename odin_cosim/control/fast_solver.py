@@ -302,10 +302,16 @@ class FastSolver:
     backtracks and a timing split (QP data evaluation, HPIPM, whole C call).
 
     The defaults are the real-time setting: up to 6 iterations per control
-    step, stopping when the first move changes by less than 0.02 N (most steps
-    take one or two; near an active clearance constraint Gauss-Newton
-    contracts slowly and uses the budget: closed-loop tracking cost within
-    ~4 % of IPOPT's in a tight passage, within 0.1 % on open water).
+    step, stopping when the first move changes by less than 0.1 N (most steps
+    take one; near an active clearance constraint Gauss-Newton contracts
+    slowly and uses the budget: closed-loop tracking cost within ~4 % of
+    IPOPT's in a tight passage, within 0.1 % on open water).  The threshold
+    bounds the step just taken, and Gauss-Newton contracts by ~0.03 per
+    iteration away from obstacles, so the returned first move is within a few
+    mN of the fixed point; 0.02 N made most updates of the hydro plant (model
+    mismatch, current: the shifted plan is off by more) take a second QP
+    only to confirm the first, for a closed-loop cost 0.003-0.04 % lower on
+    six bench runs (paper-3d, dense-8, four suite fields).
 
     Construction compiles the problem's code once (~6 s with gcc -O2, cached
     on disk), otherwise it loads it from the cache (the first time in a
@@ -323,7 +329,7 @@ class FastSolver:
         cache_dir=None,
         max_iter: int = 6,
         cold_max_iter: int = 30,
-        tol: float = 0.02,
+        tol: float = 0.1,
         convergence: str = "first_move",
         line_search: bool = True,
         max_backtracks: int = 6,
