@@ -169,6 +169,18 @@ def test_controller_and_ocp_settings_share_one_set_of_defaults():
     assert copied.thrust_limit == 7.0 and copied.rate_weight == ocp.rate_weight
 
 
+def test_obstacle_slots_follow_the_scenario():
+    """As many clearance rows per stage as obstacles (at most 8): an empty slot is a row that never binds."""
+    from odin_cosim.control.ocp import OCPSettings, build_tracking_ocp
+
+    c = ctl.NMPCController(_scenario("slots", 5.0))
+    assert c.problem.obstacle_slots == 2
+    centers, radii = c._nearest_obstacles(np.array([2.5, 0.6, 0.9]))
+    assert radii.tolist() == [0.2, 0.3] and centers[0].tolist() == [2.5, 0.6, 0.5]
+    with pytest.raises(ValueError, match="obstacle_slots=0"):
+        build_tracking_ocp(OCPSettings(obstacle_slots=0))
+
+
 def test_first_update_is_warm():
     """The solver is warmed before t = 0: the first update starts from a solution of its own problem."""
     c = ctl.NMPCController(_scenario("warm", 5.0))
