@@ -56,14 +56,14 @@ def test_a_failing_run_leaves_later_runs_unchanged(fmu_path, monkeypatch):
     original = FastSolver.solve
     seen = []
 
-    def poisoned(self, p, w0, lam_x0=None, lam_g0=None):
+    def poisoned(self, p, w0, lam_x0=None, lam_g0=None, **options):
         seen.append(self)
         if len(seen) == 10:
             with monkeypatch.context() as m:
                 m.setattr(fast_solver, "MAX_MAGNITUDE", np.inf)
                 out = original(self, recorded["p"], recorded["w0"])
             assert not out.success and self.last_info["workspace_reset"], out.status
-        return original(self, p, w0, lam_x0, lam_g0)
+        return original(self, p, w0, lam_x0, lam_g0, **options)
 
     monkeypatch.setattr(FastSolver, "solve", poisoned)
     failing = run_scenario(_scenario("field_a", 3.0, vehicle="paper"))
@@ -188,8 +188,8 @@ def test_first_update_is_warm():
     calls = []
     solve = c.solver.solve
 
-    def spy(p, w0, lam_x0=None, lam_g0=None):
-        out = solve(p, w0, lam_x0, lam_g0)
+    def spy(p, w0, lam_x0=None, lam_g0=None, **options):
+        out = solve(p, w0, lam_x0, lam_g0, **options)
         calls.append((lam_g0 is not None, out.iterations))
         return out
 

@@ -136,6 +136,22 @@ def test_real_time_step_from_shifted_solution(setup):
     assert np.all(np.isfinite(out.w))
 
 
+def test_path_rows_drop_rows_that_cannot_bind(setup):
+    """HPIPM given only the first clearance row (the obstacle; the other slots are far away) solves the same problem."""
+    p, w0 = _case(setup, *CASES["obstacle_on_path"])
+    full = setup["solver"].solve(p, w0)
+    one = setup["solver"].solve(p, w0, path_rows=1)
+    assert full.success and one.success
+    assert np.allclose(one.w, full.w, atol=1e-5)
+    assert np.allclose(one.lam_g, full.lam_g, atol=1e-3)
+    none = setup["solver"].solve(p, w0, path_rows=0)  # the obstacle left out: the plan goes through it
+    assert none.success and not np.allclose(none.w, full.w, atol=1e-3)
+    again = setup["solver"].solve(p, w0)  # every row again (the workspaces follow the row count)
+    assert np.allclose(again.w, full.w, atol=1e-9)
+    with pytest.raises(ValueError, match="path_rows=-1"):
+        setup["solver"].solve(p, w0, path_rows=-1)
+
+
 def test_cache_hit_does_not_recompile(setup, monkeypatch):
     before = codegen_cache.compile_count()
     again = FastSolver(setup["problem"], cache_dir=setup["cache"], qp_blocks=3, max_iter=2)

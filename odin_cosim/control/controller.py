@@ -26,6 +26,7 @@ from odin_cosim.errors import SolverError
 from odin_cosim.model.allocation import Allocator
 from odin_cosim.model.dynamics import N_STATES
 from odin_cosim.model.linearization import hover_point
+from odin_cosim.model.parameters import HULL_RADIUS
 
 __all__ = [
     "ControlDecision",
@@ -251,9 +252,30 @@ class NMPCController:
         w0[pr.layout["w"]["U"]] = np.tile(self.u_hover, pr.n_controls)
         return w0
 
-    def _solve(self, p: np.ndarray, w0: np.ndarray) -> tuple[SolveOutput, str]:
+    def _rows_in_reach(self, x: np.ndarray, w0: np.ndarray, p: np.ndarray) -> int | None:
+        """Obstacle slots whose clearance rows the fast solver needs at this update (None: all).
+
+        The slots hold the nearest obstacles first; one is in reach when its
+        hull clearance from ``x`` is below the required clearance plus the
+        warm start's largest predicted travel plus ``obstacle_reach``.
+        """
+        pr, st = self.problem, self.settings
+        if getattr(self.solver, "name", None) != "fast" or not st.obstacle_constraints:
+            return None
+        lay = pr.layout["p"]
+        centers = p[lay["centers"]].reshape(-1, 3)
+        radii = p[lay["radii"]]
+        pos = np.nan_to_num(x[0:3])
+        travel = np.max(np.linalg.norm(pr.states(w0)[:, 0:3] - pos, axis=1))
+        reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
+        clearance = np.linalg.norm(centers - pos, axis=1) - radii - HULL_RADIUS
+        if not np.isfinite(reach):
+            return None
+        return int(np.sum((radii > 0) & (clearance <= reach)))
+
+    def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> tuple[SolveOutput, str]:
         """The configured solver, then IPOPT on the same problem when it fails; never raises."""
-        out = self._call(self.solver, p, w0)
+        out = self._call(self.solver, p, w0, rows)
         if out.success or self._rescue is None:
             return out, STATUS_OK
         if self._rescue is False:
@@ -263,9 +285,11 @@ class NMPCController:
         again.status = f"{out.status}; ipopt:{again.status}"
         return again, STATUS_RESCUED
 
-    def _call(self, solver, p: np.ndarray, w0: np.ndarray) -> SolveOutput:
+    def _call(self, solver, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> SolveOutput:
         start = time.perf_counter()
         try:
+            if rows is not None:
+                return solver.solve(p, w0, self._lam_x, self._lam_g, path_rows=rows)
             return solver.solve(p, w0, self._lam_x, self._lam_g)
         except _SOLVER_ERRORS as exc:
             LOG.warning("solver %s raised %s: %s", getattr(solver, "name", solver), type(exc).__name__, exc)
@@ -324,7 +348,7 @@ class NMPCController:
         else:
             w0 = pr.shifted(self._w)
         w0[pr.layout["w"]["X"].start : pr.layout["w"]["X"].start + N_STATES] = x
-        out, status = self._solve(p, w0)
+        out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p))
         solver_status = out.status
         thrust = None
         if out.success:

@@ -127,7 +127,7 @@ _CONVERGENCE = {"full": 0, "first_move": 1}
 _STATUS = {0: STATUS_CONVERGED, 1: STATUS_MAX_ITER, 2: STATUS_QP_FAILED, 3: STATUS_NON_FINITE}
 _PI_SIGN = -1.0  # HPIPM's pi is minus CasADi's multiplier of the dynamics rows
 _FUNCTIONS = ("odin_qp_data", "odin_merit")
-_N_SETUP, _N_RUN, _N_INFO = 7, 8, 12
+_N_SETUP, _N_RUN, _N_INFO = 7, 9, 12
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
@@ -374,7 +374,7 @@ class FastSolver:
         self._w0 = np.zeros(problem.n_w)
         self._p = np.zeros(problem.n_p)
         self._run = np.array(
-            [max_iter, self.tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2]
+            [max_iter, self.tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2, -1]
         )
         self._w = np.zeros(problem.n_w)
         self._lam_x = np.zeros(problem.n_w)
@@ -407,9 +407,20 @@ class FastSolver:
         """Details of the last solve: QP iterations (total and largest), QP status, final step, backtracks."""
         LOG.debug("FastSolver ready in %.3f s (cache %s)", self.setup_s, self.cache.reason)
 
-    def solve(self, p, w0, lam_x0=None, lam_g0=None) -> SolveOutput:
-        """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes)."""
+    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None) -> SolveOutput:
+        """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
+
+        ``path_rows`` (optional) gives HPIPM only the first ``path_rows`` path
+        constraints of every stage (for the tracking OCP: the clearance rows of
+        the nearest obstacles, which come first); the others get no
+        multiplier and are not linearized, but still count in the merit
+        function.  For rows that cannot bind (an obstacle out of reach over the
+        horizon) the solution is the same, for less work per QP.  None: every
+        row.  A retry after a failed QP uses every row.
+        """
         pr = self.problem
+        if path_rows is not None and (isinstance(path_rows, bool) or not isinstance(path_rows, (int, np.integer)) or path_rows < 0):
+            raise ValueError(f"path_rows={path_rows!r} must be None or an integer >= 0")
         p = np.asarray(p, dtype=float).ravel()
         w0 = np.asarray(w0, dtype=float).ravel()
         if p.size != pr.n_p:
@@ -428,6 +439,7 @@ class FastSolver:
         self._w0[:] = w0
         self._p[:] = p
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter
+        self._run[8] = -1 if path_rows is None else int(path_rows)
         code = self._lib.odin_sqp_solve(*self._args)
         if code != 0:
             raise SolverError(f"the compiled NMPC driver returned {code} (bad argument or out of memory)")

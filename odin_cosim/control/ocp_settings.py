@@ -54,6 +54,14 @@ class OCPSettings:
     """Exact-penalty weight on the clearance slack (per m)."""
     slack_l2: float = 1.0e2
     """Quadratic weight on the clearance slack (per m2), keeps the Hessian regular."""
+    obstacle_reach: float = field(default=1.5, compare=False)
+    """Margin (m) of the obstacles whose clearance rows the fast solver's QPs carry at an update.
+
+    A slot's rows go to HPIPM when the obstacle's hull clearance at the update
+    is below the required clearance plus the warm start's largest predicted
+    travel plus this margin; the others (obstacles the horizon cannot reach)
+    can never bind.  Not part of the problem (``compare=False``).
+    """
     rk4_substeps: int = 1
     """RK4 steps per shooting interval in the prediction model."""
     terminal_weight: np.ndarray | None = field(default=None, compare=False)

@@ -36,7 +36,8 @@
 #include "hpipm_d_part_cond.h"
 
 #define ODIN_N_SETUP 7 /* qp_iter_max, qp_tol, qp_tol_comp, n2, mode, ric_alg, mu0 */
-#define ODIN_N_RUN 8   /* max_iter, tol, min_iter, convergence, line_search, max_backtracks, armijo, rho_factor */
+#define ODIN_N_RUN 9   /* max_iter, tol, min_iter, convergence, line_search, max_backtracks, armijo, rho_factor,
+                        path_rows (rows of every stage's path constraints HPIPM gets: the first ones; < 0 all) */
 #define ODIN_N_INFO 12
 #define ODIN_MAX_BLOCKS 24
 
@@ -51,6 +52,7 @@ typedef struct odin_solver {
   struct d_part_cond_qp_ws pc_ws;
   void *blocks[ODIN_MAX_BLOCKS];
   int n_blocks, n2;
+  int rows; /* path rows per stage given to HPIPM (at most odin_ng[k]); < 0: all */
   int block[ODIN_N + 1];
   int nx[ODIN_N + 1], nu[ODIN_N + 1], nbx[ODIN_N + 1], nbu[ODIN_N + 1], ng[ODIN_N + 1], ns[ODIN_N + 1];
   double setup[ODIN_N_SETUP];
@@ -104,7 +106,7 @@ static int odin_create_hpipm(odin_solver *s) {
   odin_free_hpipm(s);
   for (k = 0; k <= ODIN_N; ++k) {
     s->nx[k] = odin_nx[k]; s->nu[k] = odin_nu[k]; s->nbx[k] = odin_nbx[k]; s->nbu[k] = odin_nbu[k];
-    s->ng[k] = odin_ng[k]; s->ns[k] = 0;
+    s->ng[k] = (s->rows >= 0 && s->rows < odin_ng[k]) ? s->rows : odin_ng[k]; s->ns[k] = 0;
   }
   ODIN_NEED(mem = odin_block(s, d_ocp_qp_dim_memsize(ODIN_N)));
   d_ocp_qp_dim_create(ODIN_N, &s->dim, mem);
@@ -188,6 +190,7 @@ CASADI_SYMBOL_EXPORT void *odin_sqp_create(const double *setup) {
   s = (odin_solver *) odin_alloc(sizeof(odin_solver));
   if (!s) return 0;
   memcpy(s->setup, setup, sizeof(s->setup));
+  s->rows = -1;
   odin_qp_data_work(&a1, &r1, &i1, &w1);
   odin_merit_work(&a2, &r2, &i2, &w2);
   sz_arg = a1 > a2 ? a1 : a2; sz_res = r1 > r2 ? r1 : r2;
@@ -235,9 +238,21 @@ static void odin_set_qp(odin_solver *s) {
       if (odin_nu[k]) d_ocp_qp_set_B(k, (double *) (d + odin_off_B[k]), &s->qp);
       d_ocp_qp_set_b(k, (double *) (d + odin_off_b[k]), &s->qp);
     }
-    if (odin_ng[k]) {
+    if (s->ng[k] && s->ng[k] < odin_ng[k]) {
+      /* the first s->ng[k] rows of the column-major C (ng x nx) and D (ng x nu) */
+      int i, j, m = s->ng[k], ng = odin_ng[k];
+      double *sub = s->tmp;
+      for (j = 0; j < odin_nx[k]; ++j) for (i = 0; i < m; ++i) sub[j * m + i] = d[odin_off_C[k] + j * ng + i];
+      d_ocp_qp_set_C(k, sub, &s->qp);
+      if (odin_nu[k]) {
+        for (j = 0; j < odin_nu[k]; ++j) for (i = 0; i < m; ++i) sub[j * m + i] = d[odin_off_D[k] + j * ng + i];
+        d_ocp_qp_set_D(k, sub, &s->qp);
+      }
+    } else if (s->ng[k]) {
       d_ocp_qp_set_C(k, (double *) (d + odin_off_C[k]), &s->qp);
       if (odin_nu[k]) d_ocp_qp_set_D(k, (double *) (d + odin_off_D[k]), &s->qp);
+    }
+    if (s->ng[k]) {
       d_ocp_qp_set_lg(k, (double *) (d + odin_off_lg[k]), &s->qp);
       d_ocp_qp_set_ug(k, (double *) (d + odin_off_ug[k]), &s->qp);
       d_ocp_qp_set_lg_mask(k, (double *) (odin_lg_mask + odin_off_gm[k]), &s->qp);
@@ -308,12 +323,14 @@ static void odin_multipliers(odin_solver *s, double *lam_x, double *lam_g) {
   {
     int goff = 0;
     for (k = 0; k <= ODIN_N; ++k) {
-      int j, ngk = odin_ng[k];
+      int j, ngk = odin_ng[k], m = s->ng[k];
       if (ngk) {
-        d_ocp_qp_sol_get_lam_lg(k, &s->sol, lg);
-        d_ocp_qp_sol_get_lam_ug(k, &s->sol, ug);
+        if (m) {
+          d_ocp_qp_sol_get_lam_lg(k, &s->sol, lg);
+          d_ocp_qp_sol_get_lam_ug(k, &s->sol, ug);
+        }
         for (j = 0; j < ngk; ++j) {
-          mu[j] = ug[j] - lg[j];
+          mu[j] = j < m ? ug[j] - lg[j] : 0.0; /* a row HPIPM did not get has no multiplier */
           lam_g[odin_path_row[odin_off_gm[k] + j]] = mu[j];
         }
       }
@@ -360,6 +377,14 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
   max_back = (int) run[5];
   armijo = run[6];
   rho_factor = run[7];
+  {
+    int rows = (int) run[8];
+    if (rows < 0) rows = -1;
+    if (rows != s->rows) { /* other dimensions: HPIPM's objects for them */
+      s->rows = rows;
+      if (odin_create_hpipm(s)) return 2;
+    }
+  }
   memcpy(x, w0, sizeof(double) * ODIN_NW);
   for (it = 0; it < max_iter; ++it) {
     double alpha = 1.0, dfd = 0.0, lam_max = 0.0;
