@@ -56,14 +56,14 @@ def test_a_failing_run_leaves_later_runs_unchanged(fmu_path, monkeypatch):
     original = FastSolver.solve
     seen = []
 
-    def poisoned(self, p, w0, lam_x0=None, lam_g0=None):
+    def poisoned(self, p, w0, lam_x0=None, lam_g0=None, **options):
         seen.append(self)
         if len(seen) == 10:
             with monkeypatch.context() as m:
                 m.setattr(fast_solver, "MAX_MAGNITUDE", np.inf)
                 out = original(self, recorded["p"], recorded["w0"])
             assert not out.success and self.last_info["workspace_reset"], out.status
-        return original(self, p, w0, lam_x0, lam_g0)
+        return original(self, p, w0, lam_x0, lam_g0, **options)
 
     monkeypatch.setattr(FastSolver, "solve", poisoned)
     failing = run_scenario(_scenario("field_a", 3.0, vehicle="paper"))
@@ -169,6 +169,18 @@ def test_controller_and_ocp_settings_share_one_set_of_defaults():
     assert copied.thrust_limit == 7.0 and copied.rate_weight == ocp.rate_weight
 
 
+def test_obstacle_slots_follow_the_scenario():
+    """As many clearance rows per stage as obstacles (at most 8): an empty slot is a row that never binds."""
+    from odin_cosim.control.ocp import OCPSettings, build_tracking_ocp
+
+    c = ctl.NMPCController(_scenario("slots", 5.0))
+    assert c.problem.obstacle_slots == 2
+    centers, radii = c._nearest_obstacles(np.array([2.5, 0.6, 0.9]))
+    assert radii.tolist() == [0.2, 0.3] and centers[0].tolist() == [2.5, 0.6, 0.5]
+    with pytest.raises(ValueError, match="obstacle_slots=0"):
+        build_tracking_ocp(OCPSettings(obstacle_slots=0))
+
+
 def test_first_update_is_warm():
     """The solver is warmed before t = 0: the first update starts from a solution of its own problem."""
     c = ctl.NMPCController(_scenario("warm", 5.0))
@@ -176,8 +188,8 @@ def test_first_update_is_warm():
     calls = []
     solve = c.solver.solve
 
-    def spy(p, w0, lam_x0=None, lam_g0=None):
-        out = solve(p, w0, lam_x0, lam_g0)
+    def spy(p, w0, lam_x0=None, lam_g0=None, **options):
+        out = solve(p, w0, lam_x0, lam_g0, **options)
         calls.append((lam_g0 is not None, out.iterations))
         return out
 

@@ -127,7 +127,7 @@ _CONVERGENCE = {"full": 0, "first_move": 1}
 _STATUS = {0: STATUS_CONVERGED, 1: STATUS_MAX_ITER, 2: STATUS_QP_FAILED, 3: STATUS_NON_FINITE}
 _PI_SIGN = -1.0  # HPIPM's pi is minus CasADi's multiplier of the dynamics rows
 _FUNCTIONS = ("odin_qp_data", "odin_merit")
-_N_SETUP, _N_RUN, _N_INFO = 7, 8, 12
+_N_SETUP, _N_RUN, _N_INFO = 7, 9, 12
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
@@ -253,7 +253,10 @@ class FastSolver:
         ``2**-max_backtracks``).
     qp_blocks : int
         Stages of the partially condensed QP HPIPM factorizes (``>= horizon``:
-        no condensing).
+        no condensing).  8 (pairs of stages) costs the same per QP as 5 (and
+        as none, within 5 %) on the bench fields; with 5, two QPs of the
+        bench suite (field-00, field-09) and one of dense-8 stalled at the
+        iteration cap that 8 and 15 solve in 4-5 iterations.
     qp_iter_max : int
         Iteration cap of one HPIPM solve.
     qp_tol : float
@@ -271,7 +274,13 @@ class FastSolver:
     retry_mode : str or None
         When a QP fails, the solve is attempted once more, cold, by a second
         instance in this HPIPM mode (same compiled code) with twice the QP
-        iteration cap; its status is prefixed ``retried_<mode>:``.
+        iteration cap and without partial condensing (HPIPM factorizes the
+        stage-wise QP); its status is prefixed ``retried_<mode>:``.  The QPs
+        the fast mode failed on in the bench suite (field-00 at t = 12 s,
+        field-09 at t = 0.1 s: 8 obstacles, the condensed QP stalling at the
+        iteration cap in every HPIPM mode) take 4-5 interior-point iterations
+        uncondensed, where the condensed retry failed too and IPOPT had to
+        rescue the update (~100 ms).
 
     Notes
     -----
@@ -293,10 +302,16 @@ class FastSolver:
     backtracks and a timing split (QP data evaluation, HPIPM, whole C call).
 
     The defaults are the real-time setting: up to 6 iterations per control
-    step, stopping when the first move changes by less than 0.02 N (most steps
-    take one or two; near an active clearance constraint Gauss-Newton
-    contracts slowly and uses the budget: closed-loop tracking cost within
-    ~4 % of IPOPT's in a tight passage, within 0.1 % on open water).
+    step, stopping when the first move changes by less than 0.1 N (most steps
+    take one; near an active clearance constraint Gauss-Newton contracts
+    slowly and uses the budget: closed-loop tracking cost within ~4 % of
+    IPOPT's in a tight passage, within 0.1 % on open water).  The threshold
+    bounds the step just taken, and Gauss-Newton contracts by ~0.03 per
+    iteration away from obstacles, so the returned first move is within a few
+    mN of the fixed point; 0.02 N made most updates of the hydro plant (model
+    mismatch, current: the shifted plan is off by more) take a second QP
+    only to confirm the first, for a closed-loop cost 0.003-0.04 % lower on
+    six bench runs (paper-3d, dense-8, four suite fields).
 
     Construction compiles the problem's code once (~6 s with gcc -O2, cached
     on disk), otherwise it loads it from the cache (the first time in a
@@ -314,11 +329,11 @@ class FastSolver:
         cache_dir=None,
         max_iter: int = 6,
         cold_max_iter: int = 30,
-        tol: float = 0.02,
+        tol: float = 0.1,
         convergence: str = "first_move",
         line_search: bool = True,
         max_backtracks: int = 6,
-        qp_blocks: int = 5,
+        qp_blocks: int = 8,
         qp_iter_max: int = 100,
         qp_tol: float = 1e-6,
         qp_mode: str = "speed",
@@ -359,7 +374,7 @@ class FastSolver:
         self._w0 = np.zeros(problem.n_w)
         self._p = np.zeros(problem.n_p)
         self._run = np.array(
-            [max_iter, self.tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2]
+            [max_iter, self.tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2, -1]
         )
         self._w = np.zeros(problem.n_w)
         self._lam_x = np.zeros(problem.n_w)
@@ -369,7 +384,7 @@ class FastSolver:
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
-        if retry_mode is not None and retry_mode != qp_mode:
+        if retry_mode is not None and (retry_mode != qp_mode or n2):
             self._retry = FastSolver(
                 problem,
                 cache_dir=cache_dir,
@@ -379,7 +394,7 @@ class FastSolver:
                 convergence=convergence,
                 line_search=line_search,
                 max_backtracks=max_backtracks,
-                qp_blocks=qp_blocks,
+                qp_blocks=problem.n_intervals,
                 qp_iter_max=2 * qp_iter_max,
                 qp_tol=qp_tol,
                 qp_mode=retry_mode,
@@ -392,9 +407,20 @@ class FastSolver:
         """Details of the last solve: QP iterations (total and largest), QP status, final step, backtracks."""
         LOG.debug("FastSolver ready in %.3f s (cache %s)", self.setup_s, self.cache.reason)
 
-    def solve(self, p, w0, lam_x0=None, lam_g0=None) -> SolveOutput:
-        """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes)."""
+    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None) -> SolveOutput:
+        """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
+
+        ``path_rows`` (optional) gives HPIPM only the first ``path_rows`` path
+        constraints of every stage (for the tracking OCP: the clearance rows of
+        the nearest obstacles, which come first); the others get no
+        multiplier and are not linearized, but still count in the merit
+        function.  For rows that cannot bind (an obstacle out of reach over the
+        horizon) the solution is the same, for less work per QP.  None: every
+        row.  A retry after a failed QP uses every row.
+        """
         pr = self.problem
+        if path_rows is not None and (isinstance(path_rows, bool) or not isinstance(path_rows, (int, np.integer)) or path_rows < 0):
+            raise ValueError(f"path_rows={path_rows!r} must be None or an integer >= 0")
         p = np.asarray(p, dtype=float).ravel()
         w0 = np.asarray(w0, dtype=float).ravel()
         if p.size != pr.n_p:
@@ -413,6 +439,7 @@ class FastSolver:
         self._w0[:] = w0
         self._p[:] = p
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter
+        self._run[8] = -1 if path_rows is None else int(path_rows)
         code = self._lib.odin_sqp_solve(*self._args)
         if code != 0:
             raise SolverError(f"the compiled NMPC driver returned {code} (bad argument or out of memory)")
