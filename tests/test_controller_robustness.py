@@ -170,8 +170,13 @@ def test_controller_and_ocp_settings_share_one_set_of_defaults():
 
 
 def test_obstacle_slots_follow_the_scenario():
-    """As many clearance rows per stage as obstacles (at most 8): an empty slot is a row that never binds."""
+    """Clearance rows per stage for the obstacles there are (a power of two, at most 8): an empty slot never binds."""
     from odin_cosim.control.ocp import OCPSettings, build_tracking_ocp
+    from odin_cosim.control.ocp_settings import obstacle_slots_for
+
+    assert [obstacle_slots_for(n) for n in (0, 1, 2, 3, 4, 5, 9)] == [8, 1, 2, 4, 4, 8, 8]
+    with pytest.raises(ValueError, match="n_obstacles=-1"):
+        obstacle_slots_for(-1)
 
     c = ctl.NMPCController(_scenario("slots", 5.0))
     assert c.problem.obstacle_slots == 2

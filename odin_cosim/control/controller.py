@@ -19,6 +19,7 @@ import numpy as np
 from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_body_to_inertial
 from odin_cosim.control.lqr import terminal_weight
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
+from odin_cosim.control.ocp_settings import obstacle_slots_for
 from odin_cosim.control.reference import PaperProgress, ReferencePath
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.control.solvers import IpoptSolver, make_solver
@@ -161,7 +162,7 @@ class NMPCController:
             cfg,
             thrust_limit=self.limit,
             obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
-            obstacle_slots=min(len(self.radii), MAX_OBSTACLES) or MAX_OBSTACLES,
+            obstacle_slots=obstacle_slots_for(len(self.radii), MAX_OBSTACLES),
             terminal_weight=p_term,
         )
         self._solver_key = (self.settings, p_term.tobytes())

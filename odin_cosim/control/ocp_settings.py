@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["OCPSettings", "SHARED_FIELDS"]
+__all__ = ["OCPSettings", "SHARED_FIELDS", "obstacle_slots_for"]
 
 
 @dataclass(frozen=True)
@@ -45,10 +45,13 @@ class OCPSettings:
     obstacle_slots: int = 8
     """Obstacles constrained at once (the nearest; a clearance row per slot and stage, unused slots far away).
 
-    The controller sets it to the scenario's obstacle count when that is
-    smaller: a slot that never holds an obstacle is a row that can never bind,
-    yet every QP carries it (about a fifth of the solve time of paper-3d's
-    three obstacles in eight slots).
+    The controller sets it from the scenario's obstacle count
+    (:func:`obstacle_slots_for`: the next power of two, 1, 2, 4 or 8): a slot
+    that never holds an obstacle is a row that can never bind, yet every QP
+    carries it (about a fifth of the solve time of paper-3d's three obstacles
+    in eight slots).  Powers of two keep the compiled variants few (each is
+    compiled once per machine); the fast solver leaves the rows of slots out
+    of reach out of the QP anyway.
     """
     slack_l1: float = 1.0e3
     """Exact-penalty weight on the clearance slack (per m)."""
@@ -86,3 +89,24 @@ SHARED_FIELDS = (
     "obstacle_constraints",
 )
 """Fields that the scenario's ``[controller]`` table sets directly (same name, same default)."""
+
+
+def obstacle_slots_for(n_obstacles: int, most: int = OCPSettings.obstacle_slots) -> int:
+    """Obstacle slots of the OCP for a scenario with ``n_obstacles``: the next power of two, at most ``most``.
+
+    A scenario without obstacles gets ``most`` (its clearance constraints are
+    off, and the default problem is the one already compiled).
+
+    >>> [obstacle_slots_for(n) for n in (0, 1, 2, 3, 5, 8, 10)]
+    [8, 1, 2, 4, 8, 8, 8]
+    """
+    if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, int) or n_obstacles < 0:
+        raise ValueError(f"n_obstacles={n_obstacles!r} must be an integer >= 0")
+    if isinstance(most, bool) or not isinstance(most, int) or most < 1:
+        raise ValueError(f"most={most!r} must be an integer >= 1")
+    if n_obstacles == 0:
+        return most
+    slots = 1
+    while slots < n_obstacles:
+        slots *= 2
+    return min(slots, most)
