@@ -269,9 +269,9 @@ class NMPCController:
         pos = np.nan_to_num(x[0:3])
         travel = np.max(np.linalg.norm(pr.states(w0)[:, 0:3] - pos, axis=1))
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
-        clearance = np.linalg.norm(centers - pos, axis=1) - radii - HULL_RADIUS
         if not np.isfinite(reach):
             return None
+        clearance = np.linalg.norm(centers - pos, axis=1) - radii - HULL_RADIUS
         return int(np.sum((radii > 0) & (clearance <= reach)))
 
     def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> tuple[SolveOutput, str]:

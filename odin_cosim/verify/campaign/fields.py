@@ -17,7 +17,6 @@ origin and 0-10 obstacles.  Shared defaults come from
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
 
@@ -151,12 +150,6 @@ def _check_settings(s: RandomFieldSettings) -> None:
     number("duration_s", gt=0, optional=True)
 
 
-@functools.lru_cache(maxsize=64)
-def _current_bound(vehicle: str, speed: float, force_fraction: float) -> float:
-    """The strongest current of a field on ``vehicle`` at path ``speed`` (the verification strategies' bound)."""
-    return current_bound(PRESETS[vehicle], path_speed=speed, force_fraction=force_fraction)
-
-
 def draw_rng(seed: int, index: int) -> np.random.Generator:
     """The generator of scenario ``index`` of a campaign with ``seed`` (independent streams)."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -282,7 +275,7 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
         "current": {"velocity": [0.0, 0.0, 0.0]},
     }
     if has_current:
-        top = _current_bound(vehicle, speed, cfg.current_force_fraction)
+        top = current_bound(PRESETS[vehicle], path_speed=speed, force_fraction=cfg.current_force_fraction)
         if cfg.max_current_mps is not None:
             top = min(top, cfg.max_current_mps)
         magnitude = float(magnitude_u) * top
