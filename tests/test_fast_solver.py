@@ -235,6 +235,38 @@ def test_cache_detects_unloadable_and_foreign_library(tmp_path):
     assert not hit.cache.compiled and hit.cache.reason == "hit"
 
 
+def test_cache_key_names_aliased_directories_not_their_path(tmp_path):
+    # two installs of the same CasADi (two virtual environments): the same key, one build
+    (tmp_path / "venv-a").mkdir()
+    (tmp_path / "venv-b").mkdir()
+    first = codegen_cache.load_or_build(
+        _tiny_functions(), name="tiny", cache_dir=tmp_path / "cache",
+        flags=(*codegen_cache.DEFAULT_FLAGS, f"-I{tmp_path / 'venv-a'}"),
+        key_aliases=((str(tmp_path / "venv-a"), "casadi"),),
+    )  # fmt: skip
+    second = codegen_cache.load_or_build(
+        _tiny_functions(), name="tiny", cache_dir=tmp_path / "cache",
+        flags=(*codegen_cache.DEFAULT_FLAGS, f"-I{tmp_path / 'venv-b'}"),
+        key_aliases=((str(tmp_path / "venv-b"), "casadi"),),
+    )  # fmt: skip
+    assert first.cache.compiled and not second.cache.compiled
+    assert second.cache.key == first.cache.key
+    # without the alias the path is part of the key
+    third = codegen_cache.load_or_build(
+        _tiny_functions(), name="tiny", cache_dir=tmp_path / "cache",
+        flags=(*codegen_cache.DEFAULT_FLAGS, f"-I{tmp_path / 'venv-b'}"),
+    )  # fmt: skip
+    assert third.cache.key != first.cache.key
+    with pytest.raises(TypeError, match="key_aliases"):
+        codegen_cache.load_or_build(_tiny_functions(), name="tiny", cache_dir=tmp_path, key_aliases=(("", "x"),))
+
+
+def test_driver_library_holds_no_path_of_this_environment(setup):
+    # a run path into this venv would tie the cached library to it (the key does not name the venv)
+    library = (setup["solver"].cache.path / "lib.so").read_bytes()
+    assert str(Path(ca.__file__).parent).encode() not in library
+
+
 def test_cache_root_from_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("ODIN_COSIM_CACHE", str(tmp_path / "env"))
     assert codegen_cache.cache_root() == tmp_path / "env"

@@ -8,7 +8,10 @@ FMU).  The library is cached under a key: the SHA-256 of the whole C text (or,
 when the caller can describe the code more cheaply than by generating it, of
 its ``key_material``), the CasADi version, the compiler's command and version
 line, the compiler flags and the link arguments.  Anything that changes the
-code changes the key.
+code changes the key.  Install directories that the CasADi version already
+pins (its headers and bundled libraries) enter the key by a name, not by their
+path (``key_aliases``): a new virtual environment with the same CasADi reuses
+the libraries built in another one.
 
 A library is loaded once per process and entry (from a private copy, see
 :func:`_load`) and shared by every caller, also through :mod:`ctypes`: it must
@@ -315,6 +318,7 @@ def load_or_build(
     libraries: tuple[str, ...] = (),
     key_material: str | None = None,
     function_names: tuple[str, ...] = (),
+    key_aliases: tuple[tuple[str, str], ...] = (),
 ) -> CompiledFunctions:
     """Compiled versions of ``functions``, from the cache or freshly built.
 
@@ -347,6 +351,13 @@ def load_or_build(
         hit generates nothing.
     function_names : tuple of str
         With ``key_material``: the names of the generated functions.
+    key_aliases : tuple of (str, str)
+        ``(directory, name)`` pairs: in the flags and link arguments, the
+        directory is replaced by its name before they enter the key.  Only for
+        directories whose content the rest of the key already determines
+        (e.g. CasADi's install, pinned by the CasADi version), and whose
+        libraries are not found through a run path (which would tie the
+        library to that directory).
 
     Returns
     -------
@@ -379,15 +390,20 @@ def load_or_build(
         raise TypeError(f"extra_source={type(extra_source).__name__!r} must be str")
     if not isinstance(libraries, tuple) or not all(isinstance(f, str) for f in libraries):
         raise TypeError(f"libraries={libraries!r} must be a tuple of str")
+    if not isinstance(key_aliases, tuple) or not all(
+        isinstance(a, tuple) and len(a) == 2 and all(isinstance(v, str) and v for v in a) for a in key_aliases
+    ):
+        raise TypeError(f"key_aliases={key_aliases!r} must be a tuple of (directory, name) pairs of non-empty str")
     if not names or len(set(names)) != len(names) or _KEY_FUNCTION in names:
         raise ValueError(f"function names {names!r} must be unique, non-empty and not {_KEY_FUNCTION!r}")
     start = time.perf_counter()
     compiler = compiler_command()
     version = _compiler_version(compiler)
     body = key_material if lazy else _generate(functions, name) + extra_source
-    key = hashlib.sha256(
-        "\0".join([body, ca.__version__, version, " ".join(compiler), " ".join(flags), " ".join(libraries)]).encode()
-    ).hexdigest()
+    build_args = " ".join(flags) + "\0" + " ".join(libraries)
+    for directory, alias in key_aliases:
+        build_args = build_args.replace(directory, f"<{alias}>")
+    key = hashlib.sha256("\0".join([body, ca.__version__, version, " ".join(compiler), build_args]).encode()).hexdigest()
     entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
     entry.mkdir(parents=True, exist_ok=True)
     with open(entry / ".lock", "w") as lock:

@@ -244,24 +244,38 @@ class Detour:
         db = np.where((self.length - s > 0) & (self.length - s < ell), -6 * b * (1 - b) / ell, 0.0)
         return fa * fb, da * fb + fa * db
 
+    def _support(self, s: np.ndarray) -> np.ndarray:
+        """Indices of ``s`` inside some bump (everywhere else ``D`` and ``dD/ds`` are exactly 0)."""
+        inside = np.zeros(s.size, dtype=bool)
+        for s0, w, _, _ in self.bumps:
+            inside |= np.abs((s - s0) / w) < 1.0
+        return np.flatnonzero(inside)
+
     def offset(self, s) -> np.ndarray:
         """``D(s)`` (m, inertial) at arc lengths ``s``: (m, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         out = np.zeros((s.size, 3))
-        if not self.bumps:
+        idx = self._support(s) if self.bumps else np.zeros(0, dtype=int)
+        if idx.size == 0:
             return out
+        s = s[idx]
         t = self._tangent(s)
+        acc = np.zeros((s.size, 3))
         for s0, w, a, n in self.bumps:
             phi, _ = _bump((s - s0) / w)
             across = n - (t @ n)[:, None] * t
-            out += (a * phi)[:, None] * across
-        return out * self._taper(s)[0][:, None]
+            acc += (a * phi)[:, None] * across
+        out[idx] = acc * self._taper(s)[0][:, None]
+        return out
 
     def derivative(self, s) -> np.ndarray:
         """``dD/ds`` at arc lengths ``s``: (m, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
-        if not self.bumps:
-            return np.zeros((s.size, 3))
+        out = np.zeros((s.size, 3))
+        idx = self._support(s) if self.bumps else np.zeros(0, dtype=int)
+        if idx.size == 0:
+            return out
+        s = s[idx]
         t = self._tangent(s)
         k = self._curvature(s)
         raw = np.zeros((s.size, 3))
@@ -274,4 +288,5 @@ class Detour:
             raw += (a * phi)[:, None] * across
             draw += (a * dphi / w)[:, None] * across + (a * phi)[:, None] * d_across
         tau, dtau = self._taper(s)
-        return dtau[:, None] * raw + tau[:, None] * draw
+        out[idx] = dtau[:, None] * raw + tau[:, None] * draw
+        return out

@@ -131,11 +131,34 @@ _N_SETUP, _N_RUN, _N_INFO = 7, 9, 12
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
+def _casadi_root() -> Path:
+    return Path(ca.__file__).parent
+
+
 def _hpipm_flags() -> tuple[tuple[str, ...], tuple[str, ...]]:
-    root = Path(ca.__file__).parent
+    """Compiler flags and link arguments against CasADi's bundled HPIPM and BLASFEO.
+
+    No run path: the driver's library finds HPIPM and BLASFEO among the
+    libraries already loaded (:func:`_load_hpipm`), so one built in another
+    virtual environment with the same CasADi works here too.
+    """
+    root = _casadi_root()
     flags = ("-O2", "-fPIC", "-shared", f"-I{root / 'include'}")
-    libs = (f"-L{root}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{root}")
+    libs = (f"-L{root}", "-lhpipm", "-lblasfeo")
     return flags, libs
+
+
+def _load_hpipm() -> None:
+    """Load this CasADi's HPIPM (and with it BLASFEO) into the process, before a driver library.
+
+    The dynamic loader then resolves the driver's ``libhpipm.so`` and
+    ``libblasfeo.so.0`` to these already-loaded libraries (by their soname).
+    """
+    path = _casadi_root() / "libhpipm.so"
+    try:
+        ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise SolverError(f"CasADi's HPIPM library {path} does not load: {exc}") from exc
 
 
 def _generator_digest() -> str:
@@ -197,6 +220,7 @@ def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
         return [functions.qp_data, functions.merit], "\n" + tables + driver_source()
 
     flags, libs = _hpipm_flags()
+    _load_hpipm()
     compiled = load_or_build(
         generate,
         name="odin_nmpc",
@@ -205,6 +229,7 @@ def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
         libraries=libs,
         key_material=f"odin_nmpc fast solver\0{problem.fingerprint()}\0{_GENERATOR_DIGEST}",
         function_names=_FUNCTIONS,
+        key_aliases=((str(_casadi_root()), "casadi"),),
     )
     library = _bind(compiled.library)
     dims = (ctypes.c_int * 6)()

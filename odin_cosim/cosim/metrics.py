@@ -6,7 +6,7 @@ import numpy as np
 
 from odin_cosim.model.parameters import HULL_RADIUS
 
-__all__ = ["obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
+__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
 
 RESOLVED_STATUSES = ("ok", "ok_ipopt")
 """Update statuses that are not failures: solved, or rescued by IPOPT after the fast solver failed.
@@ -37,6 +37,15 @@ def obstacle_distances(positions: np.ndarray, obstacles) -> tuple[np.ndarray, np
     dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)
     clearance = (dist - radii[None, :] - HULL_RADIUS).min(axis=1)
     return clearance, dist.min(axis=1)
+
+
+def columns_of(frame, names) -> np.ndarray:
+    """The columns ``names`` of ``frame`` as one (n, len(names)) float array.
+
+    Column by column: selecting a list of columns makes pandas build an index
+    and copy a sub-frame, several times slower on a run's table.
+    """
+    return np.column_stack([frame[name].to_numpy(dtype=float) for name in names])
 
 
 def _stat(values: np.ndarray, fn) -> float | None:
@@ -133,14 +142,14 @@ def compute_metrics(
     if n == 0:
         out = _empty_metrics(wall_s)
     else:
-        pos = frame[["x", "y", "z"]].to_numpy()
-        ref = frame[["ref_x", "ref_y", "ref_z"]].to_numpy()
+        pos = columns_of(frame, ["x", "y", "z"])
+        ref = columns_of(frame, ["ref_x", "ref_y", "ref_z"])
         clearance = frame["clearance_m"].to_numpy()
         goal = np.asarray(scenario.path.waypoints[-1], dtype=float)
         goal_dist = np.linalg.norm(pos - goal, axis=1)
         solve_ms = frame["solve_ms"].to_numpy()
         solve_ms = solve_ms[np.isfinite(solve_ms)]
-        thrust = frame[[f"thrust_{i}" for i in range(1, 9)]].to_numpy()
+        thrust = columns_of(frame, [f"thrust_{i}" for i in range(1, 9)])
         has_obstacles = bool(scenario.obstacles)
         simulated = round(float(time[-1] - time[0]), 9) if n > 1 else 0.0
         final_error = float(goal_dist[-1])
@@ -198,14 +207,14 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
                     "max_thrust_cmd_n": None, "saturated_steps": 0})  # fmt: skip
         return out
     time = frame["time"].to_numpy()
-    pos = frame[["x", "y", "z"]].to_numpy()
-    ref = frame[["ref_x", "ref_y", "ref_z"]].to_numpy()
+    pos = columns_of(frame, ["x", "y", "z"])
+    ref = columns_of(frame, ["ref_x", "ref_y", "ref_z"])
     centre = frame["centre_distance_m"].to_numpy()
-    angle_err = frame[["phi", "theta", "psi"]].to_numpy() - frame[["ref_phi", "ref_theta", "ref_psi"]].to_numpy()
+    angle_err = columns_of(frame, ["phi", "theta", "psi"]) - columns_of(frame, ["ref_phi", "ref_theta", "ref_psi"])
     dt = np.diff(time, prepend=time[0])
     stage = cfg.position_weight * np.sum((pos - ref) ** 2, axis=1) + cfg.angle_weight * np.sum(angle_err**2, axis=1)
     cmd_cols = [f"thrust_cmd_{i}" for i in range(1, 9)]
-    commands = frame[cmd_cols].to_numpy() if all(c in frame.columns for c in cmd_cols) else None
+    commands = columns_of(frame, cmd_cols) if all(c in frame.columns for c in cmd_cols) else None
     out.update(
         {
             "tracking_cost": float(np.sum(stage * dt)),

@@ -182,11 +182,14 @@ def _finite_or_none(value):
 
 def _outcome(result, task: RunTask) -> dict:
     """The row's measured columns, computed from the trajectory against the requirements."""
+    from odin_cosim.cosim.metrics import columns_of
+    from odin_cosim.cosim.results import STATE_COLUMNS
+
     frame = result.trajectory
     metrics = result.metrics
     scenario = result.scenario
     clearance = frame["clearance_m"].to_numpy()
-    states = frame[["x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"]].to_numpy()
+    states = columns_of(frame, STATE_COLUMNS)
     has_obstacles = bool(scenario.obstacles)
     goal = np.asarray(scenario.path.waypoints[-1], dtype=float)
     final_error = float(np.linalg.norm(states[-1, 0:3] - goal))
