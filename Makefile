@@ -18,8 +18,9 @@ fmu: $(STAMP)
 demo: fmu
 	$(BIN)/odin-cosim run paper-3d --out reports/paper-3d
 
+# one pytest worker per core; the FMU is built before, so no two workers build it at once
 test: fmu
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json
