@@ -255,7 +255,7 @@ class Detour:
         """``D(s)`` (m, inertial) at arc lengths ``s``: (m, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         out = np.zeros((s.size, 3))
-        idx = self._support(s) if self.bumps else np.zeros(0, dtype=int)
+        idx = self._support(s)
         if idx.size == 0:
             return out
         s = s[idx]
@@ -272,7 +272,7 @@ class Detour:
         """``dD/ds`` at arc lengths ``s``: (m, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         out = np.zeros((s.size, 3))
-        idx = self._support(s) if self.bumps else np.zeros(0, dtype=int)
+        idx = self._support(s)
         if idx.size == 0:
             return out
         s = s[idx]

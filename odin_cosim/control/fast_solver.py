@@ -78,6 +78,7 @@ to NaN used to leave values behind that made every later solve fail).
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import logging
 import time
@@ -148,8 +149,9 @@ def _hpipm_flags() -> tuple[tuple[str, ...], tuple[str, ...]]:
     return flags, libs
 
 
+@functools.lru_cache(maxsize=None)
 def _load_hpipm() -> None:
-    """Load this CasADi's HPIPM (and with it BLASFEO) into the process, before a driver library.
+    """Load this CasADi's HPIPM (and with it BLASFEO) into the process, once, before a driver library.
 
     The dynamic loader then resolves the driver's ``libhpipm.so`` and
     ``libblasfeo.so.0`` to these already-loaded libraries (by their soname).
