@@ -190,6 +190,32 @@ def test_a_task_that_kills_its_worker_is_stored_failed_and_the_campaign_complete
     assert (tmp_path / "out" / "failing" / "ours-00001.toml").is_file()
 
 
+def _malloc_trim_of_worker(task):
+    """A task function that reports its worker's MALLOC_TRIM_THRESHOLD_ in the row's error field."""
+    from odin_cosim.verify.campaign.executor import failed_row
+
+    return failed_row(task, "MALLOC_TRIM_THRESHOLD_=" + os.environ.get("MALLOC_TRIM_THRESHOLD_", "unset"))
+
+
+@pytest.mark.slow
+def test_local_cluster_workers_run_without_dask_malloc_trim_threshold(reference, fmu_path):
+    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 by default, which slows every run; ours does not."""
+    import cloudpickle
+
+    from odin_cosim.verify.campaign.command import build_tasks
+    from odin_cosim.verify.campaign.executor import run_dask
+
+    tasks = build_tasks(load_campaign(reference["campaign"]))[:2]
+    rows = []
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        run_dask(tasks, rows.append, fmu_bytes=Path(fmu_path).read_bytes(), workers=2, progress=False,
+                 task_function=_malloc_trim_of_worker)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert [r["error"] for r in rows] == ["MALLOC_TRIM_THRESHOLD_=unset"] * 2
+
+
 def _wait_for(path: Path, timeout: float) -> None:
     deadline = time.monotonic() + timeout
     while not path.exists():

@@ -40,23 +40,38 @@ __all__ = [
     "run_serial",
     "run_dask",
     "DASK_CONFIG",
+    "WORKER_ENVIRON",
 ]
 
 LOG = logging.getLogger(__name__)
 
+WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+"""Environment of the LocalCluster's worker processes, set before they start.
+
+Dask's default (``distributed.nanny.pre-spawn-environ``) also sets
+``MALLOC_TRIM_THRESHOLD_=65536``, which makes glibc hand freed memory back
+to the system at every turn: a closed-loop run, which allocates small arrays
+at every step, then takes 1.1-1.2x as long (measured serially: 30 paper-mode
+runs 151 s with it, 124 s without).  Ours leaves glibc's adaptive threshold.
+"""
+
 DASK_CONFIG = {
     "distributed.scheduler.allowed-failures": 0,
     "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
 }
-"""Scheduler settings of the campaign's own LocalCluster.
+"""Scheduler and worker settings of the campaign's own LocalCluster.
 
 No retry of a task whose worker died (it is stored as failed), and one task
 per single-threaded worker at a time, so a worker's death takes only its own
-task.  For ``--scheduler``, start ``dask scheduler`` with the same settings
+task; workers without Dask's malloc trim threshold (:data:`WORKER_ENVIRON`).
+For ``--scheduler``, start ``dask scheduler`` with the same settings
 (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``,
 ``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``): with Dask's defaults
 a task that kills its worker is retried three times first, and a task queued
-behind it on the same worker may be marked failed with it.
+behind it on the same worker may be marked failed with it.  Start
+``dask worker`` with ``--no-nanny`` (or a nanny whose ``pre-spawn-environ``
+omits ``MALLOC_TRIM_THRESHOLD_``) for the same speed per run.
 """
 
 
