@@ -3,6 +3,7 @@ Dask scheduler, exact intervals, the acceptance gate and bad campaign files."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -152,6 +153,18 @@ def test_kill_minus_nine_then_resume_gives_the_uninterrupted_table(reference, tm
         assert con.execute("SELECT COUNT(*), COUNT(DISTINCT config || '/' || idx) FROM runs").fetchone() == (6, 6)
 
 
+@contextlib.contextmanager
+def _pickled_by_value():
+    """Ship this module's task functions to the workers by value: they cannot import a test module."""
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        yield
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+
+
 def _kill_on_ours_1(task):
     """A task function that kills its worker process on one run and runs the others normally."""
     if task.config == "ours" and task.idx == 1:
@@ -163,14 +176,9 @@ def _kill_on_ours_1(task):
 
 @pytest.mark.slow
 def test_a_task_that_kills_its_worker_is_stored_failed_and_the_campaign_completes(reference, tmp_path):
-    import cloudpickle
-
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test module
-    try:
+    with _pickled_by_value():
         doc = run_campaign(load_campaign(reference["campaign"]), out=tmp_path / "out", workers=2,
                            task_function=_kill_on_ours_1)
-    finally:
-        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     with sqlite3.connect(tmp_path / "out" / "campaign.db") as con:
         con.row_factory = sqlite3.Row
         rows = {(r["config"], r["idx"]): dict(r) for r in con.execute("SELECT * FROM runs")}
@@ -200,19 +208,14 @@ def _malloc_trim_of_worker(task):
 @pytest.mark.slow
 def test_local_cluster_workers_run_without_dask_malloc_trim_threshold(reference, fmu_path):
     """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 by default, which slows every run; ours does not."""
-    import cloudpickle
-
     from odin_cosim.verify.campaign.command import build_tasks
     from odin_cosim.verify.campaign.executor import run_dask
 
     tasks = build_tasks(load_campaign(reference["campaign"]))[:2]
     rows = []
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    try:
+    with _pickled_by_value():
         run_dask(tasks, rows.append, fmu_bytes=Path(fmu_path).read_bytes(), workers=2, progress=False,
                  task_function=_malloc_trim_of_worker)
-    finally:
-        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     assert [r["error"] for r in rows] == ["MALLOC_TRIM_THRESHOLD_=unset"] * 2
 
 

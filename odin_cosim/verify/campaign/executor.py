@@ -40,31 +40,40 @@ __all__ = [
     "run_serial",
     "run_dask",
     "DASK_CONFIG",
-    "WORKER_ENVIRON",
+    "SLOW_WORKER_ENVIRON",
 ]
 
 LOG = logging.getLogger(__name__)
 
-WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
-"""Environment of the LocalCluster's worker processes, set before they start.
+SLOW_WORKER_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
+"""Variables of Dask's ``distributed.nanny.pre-spawn-environ`` the LocalCluster's workers do without.
 
-Dask's default (``distributed.nanny.pre-spawn-environ``) also sets
-``MALLOC_TRIM_THRESHOLD_=65536``, which makes glibc hand freed memory back
-to the system at every turn: a closed-loop run, which allocates small arrays
-at every step, then takes 1.1-1.2x as long (measured serially: 30 paper-mode
-runs 151 s with it, 124 s without).  Ours leaves glibc's adaptive threshold.
+Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` by default, which makes
+glibc hand freed memory back to the system at every turn: a closed-loop run,
+which allocates small arrays at every step, then takes 1.1-1.2x as long
+(measured serially: 30 paper-mode runs 151 s with it, 124 s without).  The
+workers keep the rest of that setting (one BLAS/OpenMP thread) and glibc's
+adaptive threshold.
 """
+
+
+def _worker_environ() -> dict:
+    """Dask's pre-spawn environment of worker processes, without :data:`SLOW_WORKER_ENVIRON`."""
+    import dask
+
+    environ = dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {}
+    return {k: v for k, v in environ.items() if k not in SLOW_WORKER_ENVIRON}
+
 
 DASK_CONFIG = {
     "distributed.scheduler.allowed-failures": 0,
     "distributed.scheduler.worker-saturation": 1.0,
-    "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
 }
-"""Scheduler and worker settings of the campaign's own LocalCluster.
+"""Scheduler settings of the campaign's own LocalCluster.
 
 No retry of a task whose worker died (it is stored as failed), and one task
 per single-threaded worker at a time, so a worker's death takes only its own
-task; workers without Dask's malloc trim threshold (:data:`WORKER_ENVIRON`).
+task.  The local cluster's workers also start without :data:`SLOW_WORKER_ENVIRON`.
 For ``--scheduler``, start ``dask scheduler`` with the same settings
 (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``,
 ``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``): with Dask's defaults
@@ -342,7 +351,7 @@ def run_dask(
         raise ValueError(f"workers={workers!r} must be an integer >= 1")
     tasks = list(tasks)
     cluster = None
-    with dask.config.set(DASK_CONFIG):
+    with dask.config.set({**DASK_CONFIG, "distributed.nanny.pre-spawn-environ": _worker_environ()}):
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout=connect_timeout_s)
