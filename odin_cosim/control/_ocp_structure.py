@@ -355,11 +355,13 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
         jac = ca.jacobian(expr, v, {"allow_forward": False})
         dyn.append(ca.Function("dyn", [v, xn, p], [expr, jac], ["v", "xn", "p"], ["r", "j"]))
     dyn = _dedupe(dyn)
-    residuals: dict[int, ca.Function] = {}
+    residuals: dict[int, tuple] = {}
     for fn in dyn:
         if id(fn) not in residuals:
             sx_in = fn.sx_in()
-            residuals[id(fn)] = ca.Function(f"odin_res_{len(residuals)}", sx_in, [fn.call(sx_in)[0]], ["v", "xn", "p"], ["r"])
+            residuals[id(fn)] = _hoisted_core(
+                f"odin_res_{len(residuals)}", sx_in[:2], [fn.call(sx_in)[0]], sx_in[2], ["v", "xn"], ["r"]
+            )
     cores: dict[int, tuple] = {}
     for fn in dyn:
         if id(fn) not in cores:
@@ -392,10 +394,10 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     present = _renamed(_dedupe([f for f in path if f is not None]), "odin_path")
     it = iter(present)
     path = [next(it) if f is not None else None for f in path]
-    path_h: dict[int, ca.Function] = {}
+    path_h_fns: dict[int, ca.Function] = {}
     for fn in present:
         sx_in = fn.sx_in()
-        path_h[id(fn)] = ca.Function(fn.name() + "_h", sx_in, [fn.call(sx_in)[0]], ["v", "xn", "p"], ["h"])
+        path_h_fns[id(fn)] = ca.Function(fn.name() + "_h", sx_in, [fn.call(sx_in)[0]], ["v", "xn", "p"], ["h"])
 
     # lifted cost: sum of stage terms with stage-local variables
     z = ca.SX.sym("z", st.n_z)
@@ -440,6 +442,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
 
     q_off = put(None, 0, cost_grad(Z, P))
     gx_parts = []
+    dyn_res, path_h = [None] * n, [None] * (n + 1)
     for k in range(n + 1):
         ncol = st.nxs[k] + st.nus[k]
         c0 = st.x_off[k]
@@ -450,6 +453,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
             core, _ = cores[id(dyn[k])]
             extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
             r, jv = core(W[st.dyn_vars[k].tolist()], xn, P, *extra)
+            dyn_res[k] = r
             sel = _selection(
                 len(st.dyn_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.dyn_vars[k])]
             )
@@ -471,6 +475,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
                 len(st.path_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.path_vars[k])]
             )
             h, gv, gx = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
+            path_h[k] = h
             row = ca.mtimes(gv, sel)
             shift = 0
             if st.path_subst[k]:
@@ -492,31 +497,28 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     lbz_off = put(None, 0, ca.vertcat(ca.DM(problem.lbg[init_rows]) - g0, ca.DM(lb_const[nx:]) - Z[nx:]))
     ubz_off = put(None, 0, ca.vertcat(ca.DM(problem.ubg[init_rows]) - g0, ca.DM(ub_const[nx:]) - Z[nx:]))
     gx_off = put(None, 0, ca.vertcat(*gx_parts) if gx_parts else ca.MX(0, 1))
-    qp_data = ca.Function("odin_qp_data", [W, P], [ca.vertcat(*pieces)], ["w", "p"], ["qp"])
-    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h, g0, init_rows)
+    # the merit function's value at w comes with the QP data, from the residuals computed above
+    merit_at_w = ca.vertcat(cost_value(Z, P), _violation(problem, st, g0, init_rows, dyn_res, path_h))
+    qp_data = ca.Function("odin_qp_data", [W, P], [ca.vertcat(*pieces), merit_at_w], ["w", "p"], ["qp", "merit"])
+    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows)
     layout = _Layout(q=q_off, lbz=lbz_off, ubz=ubz_off, gx=gx_off, size=size, **lay)
     instr = sum(c.n_instructions() for c, _ in cores.values())
     return _Functions(qp_data=qp_data, merit=merit, layout=layout, hessian=hess, core_instructions=instr)
 
 
-def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h, g0, init_rows) -> ca.Function:
-    """``odin_merit(w, p) -> (f, v)``: the NLP's cost and the l1 norm of its constraint violation.
+def _violation(problem, st, g0, init_rows, dyn_res, path_h):
+    """l1 norm of the NLP's constraint violation from its residuals.
 
-    Built from the same per-stage functions as the QP data (residual-only
-    variants), so its code stays small.
+    ``dyn_res[k]`` are the dynamics residuals of interval k, ``path_h[k]`` the
+    path-constraint values placed at stage k (None where there are none).
     """
-    n = st.n
     viol = ca.sum1(ca.fabs(g0 - ca.DM(problem.lbg[init_rows])))
-    for k in range(n):
-        xn = W[st.next_vars[k].tolist()]
-        r = residuals[id(dyn[k])](W[st.dyn_vars[k].tolist()], xn, P)
+    for r in dyn_res:
         viol += ca.sum1(ca.fabs(r))
-    for k in range(n + 1):
-        if path[k] is None:
+    for k, h in enumerate(path_h):
+        if h is None:
             continue
         rows = st.path_rows[k]
-        xn = W[st.next_vars[k].tolist()] if st.path_subst[k] else ca.MX(0, 1)
-        h = path_h[id(path[k])](W[st.path_vars[k].tolist()], xn, P)
         lo, hi = problem.lbg[rows], problem.ubg[rows]
         for i in range(len(rows)):
             if np.isfinite(lo[i]) and lo[i] == hi[i]:
@@ -526,6 +528,30 @@ def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path
                 viol += ca.fmax(lo[i] - h[i], 0.0)
             if np.isfinite(hi[i]):
                 viol += ca.fmax(h[i] - hi[i], 0.0)
+    return viol
+
+
+def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows) -> ca.Function:
+    """``odin_merit(w, p) -> (f, v)``: the NLP's cost and the l1 norm of its constraint violation.
+
+    Built from residual-only variants of the per-stage functions (their
+    parameter-only subexpressions hoisted and evaluated once per call), so its
+    code stays small; the same formula as the ``merit`` output of the QP data.
+    """
+    n = st.n
+    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in residuals.items()}
+    dyn_res = []
+    for k in range(n):
+        core, _ = residuals[id(dyn[k])]
+        extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
+        dyn_res.append(core(W[st.dyn_vars[k].tolist()], W[st.next_vars[k].tolist()], P, *extra))
+    path_h = [None] * (n + 1)
+    for k in range(n + 1):
+        if path[k] is None:
+            continue
+        xn = W[st.next_vars[k].tolist()] if st.path_subst[k] else ca.MX(0, 1)
+        path_h[k] = path_h_fns[id(path[k])](W[st.path_vars[k].tolist()], xn, P)
+    viol = _violation(problem, st, g0, init_rows, dyn_res, path_h)
     return ca.Function("odin_merit", [W, P], [cost_value(Z, P), viol], ["w", "p"], ["f", "v"])
 
 

@@ -459,12 +459,13 @@ class FastSolver:
         if lam_g0 is not None and np.size(lam_g0) != pr.lbg.size:
             raise ValueError(f"lam_g0 has {np.size(lam_g0)} entries, expected {pr.lbg.size}")
         start = time.perf_counter()
-        finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
-        if not finite or max(np.max(np.abs(w0)), np.max(np.abs(p))) > MAX_MAGNITUDE:
+        # one pass per vector: NaN fails the comparison too
+        if not (np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
+            finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
             self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
             return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
-        self._w0[:] = w0
-        self._p[:] = p
+        np.copyto(self._w0, w0)
+        np.copyto(self._p, p)
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter
         self._run[8] = -1 if path_rows is None else int(path_rows)
         code = self._lib.odin_sqp_solve(*self._args)

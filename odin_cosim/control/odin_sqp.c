@@ -4,9 +4,10 @@
  * condensed).
  *
  * This file is compiled as one translation unit together with
- *   - the CasADi-generated functions odin_qp_data(w, p) -> qp (the QP data of
- *     the current iterate, see _ocp_structure._Layout) and
- *     odin_merit(w, p) -> (f, violation) (cost and l1 constraint violation),
+ *   - the CasADi-generated functions odin_qp_data(w, p) -> (qp, merit) (the QP
+ *     data of the current iterate, see _ocp_structure._Layout, and the merit
+ *     terms [f, violation] there) and odin_merit(w, p) -> (f, violation) (cost
+ *     and l1 constraint violation alone, for the line search's trial points),
  *   - the problem tables (macros ODIN_* and static const arrays odin_*)
  *     written by odin_cosim.control._hpipm_driver.problem_tables,
  * which come first in the file.  The tables are constant; every piece of
@@ -67,6 +68,7 @@ typedef struct odin_solver {
   double *trial; /* ODIN_NW: line-search trial point */
   double *tmp;   /* 8 * ODIN_NZ + 64 scratch */
   double *lam;   /* ODIN_NG: multipliers of the current QP (penalty weight) */
+  double merit[2]; /* cost and constraint violation at the current iterate (from odin_qp_data) */
 } odin_solver;
 
 static double odin_now(void) {
@@ -391,6 +393,7 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
     s->argv[0] = x;
     s->argv[1] = p;
     s->resv[0] = s->data;
+    s->resv[1] = s->merit;
     t0 = odin_now();
     if (odin_qp_data(s->argv, s->resv, s->iwk, s->wk, 0)) { status = 3; break; }
     t_data += odin_now() - t0;
@@ -425,8 +428,10 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
       odin_multipliers(s, 0, s->lam);
       for (i = 0; i < ODIN_NG; ++i) if (fabs(s->lam[i]) > lam_max) lam_max = fabs(s->lam[i]);
       if (rho_factor * lam_max > rho) rho = rho_factor * lam_max;
-      if (!have_merit) {
-        if (odin_eval_merit(s, x, p, &f0, &v0)) { status = 3; break; }
+      if (!have_merit) { /* later iterates are accepted trial points: their merit is known */
+        f0 = s->merit[0];
+        v0 = s->merit[1];
+        if (!(isfinite(f0) && isfinite(v0))) { status = 3; break; }
         have_merit = 1.0;
       }
       for (i = 0; i < ODIN_NZ; ++i) dfd += s->data[ODIN_OFF_Q + i] * s->dz[i];
