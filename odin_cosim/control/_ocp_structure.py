@@ -332,6 +332,54 @@ class _Functions:
     core_instructions: int
 
 
+def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsities: list) -> ca.Function:
+    """The dense QP blocks of stage ``k`` from its core outputs, as straight-line SX code.
+
+    Inputs: the dynamics residual and Jacobian (``k < N``), then the path
+    functions' values and Jacobians (where stage ``k`` has path rows), with the
+    sparsities given.  Outputs, dense and column-major: ``A, B, b`` of
+    ``dx_{k+1} = A dx_k + B du_k + b`` (the lifted input copies included),
+    then ``C, D, lg, ug`` of the path rows (moved to stage ``k`` by
+    substituting the linearized dynamics) and, when substituted, their
+    Jacobian ``gx`` in ``X_{k+1}`` (for the multipliers).  Selecting the
+    variables, negating and densifying here, instead of in the MX graph,
+    leaves no sparse products or copies between the core calls.
+    """
+    ins = [ca.SX.sym(f"in{i}", sp) for i, sp in enumerate(sparsities)]
+    ncol = st.nxs[k] + st.nus[k]
+    c0 = st.x_off[k]
+    outs, it = [], iter(ins)
+    jac = r = None
+    if k < st.n:
+        r, jv = next(it), next(it)
+        sel = _selection(len(st.dyn_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.dyn_vars[k])])
+        jac = ca.mtimes(jv, sel)  # d r / d z_k
+        n_copy = st.nxs[k + 1] - nx
+        gap, rhs = jac, -r
+        if n_copy:
+            copy = -_selection(n_copy, ncol, [(i, zi - c0) for i, zi in enumerate(st.copy_src[k])])
+            gap = ca.vertcat(jac, ca.SX(copy))
+            rhs = ca.vertcat(-r, ca.SX.zeros(n_copy))
+        # gap dz_k + dx_{k+1} = rhs  ->  dx_{k+1} = A dx_k + B du_k + b
+        outs += [-gap[:, : st.nxs[k]], -gap[:, st.nxs[k] :], rhs]
+    if len(st.path_rows[k]):
+        rows = st.path_rows[k]
+        h, gv, gx = next(it), next(it), next(it)
+        sel = _selection(len(st.path_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.path_vars[k])])
+        row = ca.mtimes(gv, sel)
+        shift = 0
+        if st.path_subst[k]:
+            row = row - ca.mtimes(gx, jac)
+            shift = ca.mtimes(gx, r)
+        lo = ca.DM(np.where(np.isfinite(problem.lbg[rows]), problem.lbg[rows], 0.0)) - h + shift
+        hi = ca.DM(np.where(np.isfinite(problem.ubg[rows]), problem.ubg[rows], 0.0)) - h + shift
+        outs += [row[:, : st.nxs[k]], row[:, st.nxs[k] :], lo, hi]
+        if st.path_subst[k]:
+            outs.append(gx)
+    outs = [ca.vec(ca.densify(o)) for o in outs]
+    return ca.Function("stage", ins, outs)
+
+
 def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     nlp = problem.nlp
     w, p, g = nlp["x"], nlp["p"], nlp["g"]
@@ -443,51 +491,30 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     q_off = put(None, 0, cost_grad(Z, P))
     gx_parts = []
     dyn_res, path_h = [None] * n, [None] * (n + 1)
+    stage_fns, stage_args = [], []
     for k in range(n + 1):
-        ncol = st.nxs[k] + st.nus[k]
-        c0 = st.x_off[k]
-        jac = r = xn = None
+        args, xn = [], None
         if k < n:
-            nxn = st.nxs[k + 1]
             xn = W[st.next_vars[k].tolist()]
             core, _ = cores[id(dyn[k])]
             extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
             r, jv = core(W[st.dyn_vars[k].tolist()], xn, P, *extra)
             dyn_res[k] = r
-            sel = _selection(
-                len(st.dyn_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.dyn_vars[k])]
-            )
-            jac = ca.mtimes(jv, sel)  # d r / d z_k
-            n_copy = nxn - nx
-            gap = jac
-            rhs = -r
-            if n_copy:
-                copy = -_selection(n_copy, ncol, [(i, zi - c0) for i, zi in enumerate(st.copy_src[k])])
-                gap = ca.vertcat(jac, ca.MX(copy))
-                rhs = ca.vertcat(-r, ca.MX.zeros(n_copy))
-            # gap dz_k + dx_{k+1} = rhs  ->  dx_{k+1} = A dx_k + B du_k + b
-            put("A", k, -gap[:, : st.nxs[k]])
-            put("B", k, -gap[:, st.nxs[k] :])
-            put("b", k, rhs)
+            args += [(r, core.sparsity_out(0)), (jv, core.sparsity_out(1))]
         if path[k] is not None:
-            rows = st.path_rows[k]
-            sel = _selection(
-                len(st.path_vars[k]), ncol, [(j, st.loc[k][int(v)] - c0) for j, v in enumerate(st.path_vars[k])]
-            )
-            h, gv, gx = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
-            path_h[k] = h
-            row = ca.mtimes(gv, sel)
-            shift = 0
-            if st.path_subst[k]:
-                row = row - ca.mtimes(gx, jac)
-                shift = ca.mtimes(gx, r)
-                gx_parts.append(ca.vec(ca.densify(gx)))
-            lo = ca.DM(np.where(np.isfinite(problem.lbg[rows]), problem.lbg[rows], 0.0)) - h + shift
-            hi = ca.DM(np.where(np.isfinite(problem.ubg[rows]), problem.ubg[rows], 0.0)) - h + shift
-            put("C", k, row[:, : st.nxs[k]])
-            put("D", k, row[:, st.nxs[k] :])
-            put("lg", k, lo)
-            put("ug", k, hi)
+            outs = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
+            path_h[k] = outs[0]
+            args += [(o, path[k].sparsity_out(i)) for i, o in enumerate(outs)]
+        stage_fns.append(_stage_function(problem, st, k, nx, [sp for _, sp in args]))
+        stage_args.append([a for a, _ in args])
+    stage_fns = _renamed(_dedupe(stage_fns), "odin_stage")
+    for k in range(n + 1):
+        blocks = stage_fns[k](*stage_args[k])
+        names = (["A", "B", "b"] if k < n else []) + (["C", "D", "lg", "ug"] if path[k] is not None else [])
+        for name, block in zip(names, blocks):
+            put(name, k, block)
+        if path[k] is not None and st.path_subst[k]:
+            gx_parts.append(blocks[-1])
     lb_const = np.full(st.n_z, 0.0)
     ub_const = np.full(st.n_z, 0.0)
     for v, zi in enumerate(st.w_primary):
