@@ -288,7 +288,13 @@ class FastSolver:
         Iteration cap of one HPIPM solve.
     qp_tol : float
         HPIPM's tolerance on the stationarity, equality and inequality
-        residuals (the complementarity tolerance is the same).
+        residuals (the complementarity tolerance is the same).  1e-4 (the
+        default) takes 4-13 % fewer interior-point iterations per QP than
+        1e-6 on the 22 bench scenarios (paper-3d: 3.0 -> 2.6) for the same
+        closed loop: tracking cost equal to 4 digits and the same clearance
+        in all 22.  The SQP step of a real-time update is judged at 0.1 N,
+        far above what a QP solved to 1e-4 leaves; fully converged solves
+        (``convergence="full"``) should pass a tighter one.
     qp_mode : str
         HPIPM mode: ``"speed_abs"``, ``"speed"`` (default), ``"balance"`` or
         ``"robust"``.  ``"speed"`` takes fewer and cheaper interior-point
@@ -362,7 +368,7 @@ class FastSolver:
         max_backtracks: int = 6,
         qp_blocks: int = 8,
         qp_iter_max: int = 100,
-        qp_tol: float = 1e-6,
+        qp_tol: float = 1e-4,
         qp_mode: str = "speed",
         qp_mu0: float = 100.0,
         retry_mode: str | None = "robust",
