@@ -61,9 +61,12 @@ their Jacobian sparsity, the cost is split into its additive terms and each
 term assigned to the earliest stage holding all its variables, and the
 per-interval dynamics are checked to be the same function so that one compiled
 copy (parameter-only subexpressions hoisted, reverse-mode Jacobian) serves
-every interval.  The function the iteration evaluates (``odin_qp_data``: the
-QP gradient, the constraint Jacobians, residuals and bounds, stage by stage)
-and the merit function ``odin_merit`` are generated to C with CasADi's
+every interval; each stage's blocks (variable selection, input copies, the
+substituted clearance rows) are assembled by one straight-line SX function.
+The function the iteration evaluates (``odin_qp_data``: the QP gradient, the
+constraint Jacobians, residuals and bounds, stage by stage, and the merit
+terms at the iterate) and the merit function ``odin_merit`` of the line
+search's trial points are generated to C with CasADi's
 CodeGenerator, compiled together with the driver by ``$CC -O2`` against the
 HPIPM/BLASFEO shipped with CasADi and cached on disk
 (:mod:`odin_cosim.control.codegen_cache`) under a key computed from the
