@@ -61,9 +61,12 @@ their Jacobian sparsity, the cost is split into its additive terms and each
 term assigned to the earliest stage holding all its variables, and the
 per-interval dynamics are checked to be the same function so that one compiled
 copy (parameter-only subexpressions hoisted, reverse-mode Jacobian) serves
-every interval.  The function the iteration evaluates (``odin_qp_data``: the
-QP gradient, the constraint Jacobians, residuals and bounds, stage by stage)
-and the merit function ``odin_merit`` are generated to C with CasADi's
+every interval; each stage's blocks (variable selection, input copies, the
+substituted clearance rows) are assembled by one straight-line SX function.
+The function the iteration evaluates (``odin_qp_data``: the QP gradient, the
+constraint Jacobians, residuals and bounds, stage by stage, and the merit
+terms at the iterate) and the merit function ``odin_merit`` of the line
+search's trial points are generated to C with CasADi's
 CodeGenerator, compiled together with the driver by ``$CC -O2`` against the
 HPIPM/BLASFEO shipped with CasADi and cached on disk
 (:mod:`odin_cosim.control.codegen_cache`) under a key computed from the
@@ -288,7 +291,13 @@ class FastSolver:
         Iteration cap of one HPIPM solve.
     qp_tol : float
         HPIPM's tolerance on the stationarity, equality and inequality
-        residuals (the complementarity tolerance is the same).
+        residuals (the complementarity tolerance is the same).  1e-4 (the
+        default) takes 4-13 % fewer interior-point iterations per QP than
+        1e-6 on the 22 bench scenarios (paper-3d: 3.0 -> 2.6) for the same
+        closed loop: tracking cost equal to 4 digits and the same clearance
+        in all 22.  The SQP step of a real-time update is judged at 0.1 N,
+        far above what a QP solved to 1e-4 leaves; fully converged solves
+        (``convergence="full"``) should pass a tighter one.
     qp_mode : str
         HPIPM mode: ``"speed_abs"``, ``"speed"`` (default), ``"balance"`` or
         ``"robust"``.  ``"speed"`` takes fewer and cheaper interior-point
@@ -362,7 +371,7 @@ class FastSolver:
         max_backtracks: int = 6,
         qp_blocks: int = 8,
         qp_iter_max: int = 100,
-        qp_tol: float = 1e-6,
+        qp_tol: float = 1e-4,
         qp_mode: str = "speed",
         qp_mu0: float = 100.0,
         retry_mode: str | None = "robust",
@@ -459,12 +468,13 @@ class FastSolver:
         if lam_g0 is not None and np.size(lam_g0) != pr.lbg.size:
             raise ValueError(f"lam_g0 has {np.size(lam_g0)} entries, expected {pr.lbg.size}")
         start = time.perf_counter()
-        finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
-        if not finite or max(np.max(np.abs(w0)), np.max(np.abs(p))) > MAX_MAGNITUDE:
+        # one pass per vector: NaN fails the comparison too
+        if not (np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
+            finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
             self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
             return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
-        self._w0[:] = w0
-        self._p[:] = p
+        np.copyto(self._w0, w0)
+        np.copyto(self._p, p)
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter
         self._run[8] = -1 if path_rows is None else int(path_rows)
         code = self._lib.odin_sqp_solve(*self._args)
