@@ -16,6 +16,17 @@ from odin_cosim.errors import FMUError, InputError
 __all__ = ["main", "build_parser"]
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (the message quotes the value)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``odin-cosim``."""
     parser = argparse.ArgumentParser(prog="odin-cosim", description=__doc__.splitlines()[0])
@@ -60,6 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmark the solvers and the master loop; prints JSON")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--short", action="store_true", help="a short run that checks every key")
+    bench.add_argument(
+        "--repeat",
+        type=_positive_int,
+        default=3,
+        help="closed-loop runs of the fast solver per scenario; its solve times are per-update minima (default 3)",
+    )
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
 

@@ -33,6 +33,14 @@ def test_bench_short_emits_every_key(tmp_path, capsys, fmu_path):
         assert suite[key] is not None and suite[key] >= 0, key
     assert suite["solve_ms_median"] <= suite["solve_ms_p99"] <= suite["solve_ms_max"]
     assert suite["fast_ipopt_rescues"] >= 0
+    # per-update minima over the repetitions: no order statistic above the first run's
+    assert written["fast_repeats"] == 3
+    for key in ("median", "p99", "max"):
+        assert suite[f"solve_ms_{key}"] <= suite[f"single_run_solve_ms_{key}"], key
+    for name, runs in written["scenarios"].items():
+        assert runs["fast"]["repeats"] == 3 and runs["ipopt"]["repeats"] == 1
+        for key in ("median", "p95", "p99", "max"):
+            assert runs["fast"][f"solve_ms_{key}"] <= runs["fast"][f"single_run_solve_ms_{key}"], (name, key)
 
 
 def test_suite_is_seeded_and_as_specified():
@@ -47,3 +55,35 @@ def test_suite_is_seeded_and_as_specified():
     from odin_cosim.model.parameters import preset
 
     assert all(any(f.current) and dict(f.vehicle_parameters)["mass"] != preset("hydro").mass for f in hydro)
+
+
+def _frame(solve_ms, x=(0.0, 1.0, 2.0)):
+    import pandas as pd
+
+    return pd.DataFrame({"time": [0.0, 0.1, 0.2], "x": list(x), "solve_ms": solve_ms})
+
+
+def test_per_update_minimum_takes_each_updates_fastest_run():
+    import numpy as np
+
+    from odin_cosim.cosim.bench import per_update_minimum
+
+    runs = [_frame([1.0, np.nan, 5.0]), _frame([2.0, np.nan, 0.5]), _frame([0.7, np.nan, 9.0])]
+    assert per_update_minimum(runs).tolist() == [0.7, 0.5]
+    assert per_update_minimum(runs[:1]).tolist() == [1.0, 5.0]
+
+
+def test_per_update_minimum_refuses_runs_that_solved_other_problems():
+    from odin_cosim.cosim.bench import per_update_minimum
+
+    with pytest.raises(ValueError, match="run 1 .* differs from run 0 outside solve_ms"):
+        per_update_minimum([_frame([1.0, 2.0, 3.0]), _frame([1.0, 2.0, 3.0], x=(0.0, 1.0, 2.5))])
+    with pytest.raises(ValueError, match="at least one run"):
+        per_update_minimum([])
+
+
+def test_bench_repeat_must_be_positive(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--repeat", "0"])
+    assert exc.value.code == 2
+    assert "0 must be >= 1" in capsys.readouterr().err
