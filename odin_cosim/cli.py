@@ -74,8 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--repeat",
         type=_positive_int,
-        default=3,
-        help="closed-loop runs of the fast solver per scenario; its solve times are per-update minima (default 3)",
+        default=None,
+        help="closed-loop runs of the fast solver per scenario; its solve times are per-update minima "
+        "(default: odin_cosim.cosim.bench.FAST_REPEATS, 4)",
     )
 
     sub.add_parser("scenarios", help="list the built-in scenarios")

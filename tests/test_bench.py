@@ -34,11 +34,11 @@ def test_bench_short_emits_every_key(tmp_path, capsys, fmu_path):
     assert suite["solve_ms_median"] <= suite["solve_ms_p99"] <= suite["solve_ms_max"]
     assert suite["fast_ipopt_rescues"] >= 0
     # per-update minima over the repetitions: no order statistic above the first run's
-    assert written["fast_repeats"] == 3
+    assert written["fast_repeats"] == 4
     for key in ("median", "p99", "max"):
         assert suite[f"solve_ms_{key}"] <= suite[f"single_run_solve_ms_{key}"], key
     for name, runs in written["scenarios"].items():
-        assert runs["fast"]["repeats"] == 3 and runs["ipopt"]["repeats"] == 1
+        assert runs["fast"]["repeats"] == 4 and runs["ipopt"]["repeats"] == 1
         for key in ("median", "p95", "p99", "max"):
             assert runs["fast"][f"solve_ms_{key}"] <= runs["fast"][f"single_run_solve_ms_{key}"], (name, key)
 

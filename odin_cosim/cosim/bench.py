@@ -19,8 +19,9 @@ the same problems (checked: the trajectories must agree in every column but
 ``solve_ms``), and the reported solve times are each update's minimum over the
 repetitions -- the solver's own time, without the moments the machine was
 busy elsewhere (a shared host slows single runs by up to 2x for seconds at a
-time).  A spike the solver itself causes (more iterations) is in every
-repetition and stays.  The first repetition's figures are reported beside
+time).  Half of the repetitions run before the scenario's IPOPT run and half
+after it, a minute apart.  A spike the solver itself causes (more iterations)
+is in every repetition and stays.  The first repetition's figures are reported beside
 them (``single_run_solve_ms_*``).  IPOPT runs once.
 
 Timings depend on the machine and its load; the JSON names the machine.
@@ -46,8 +47,8 @@ SUITE_SIZE = 20
 """Random fields of the bench suite."""
 SUITE_SEED = 2026
 """Seed of the bench suite's fields (same seed, same fields)."""
-FAST_REPEATS = 3
-"""Closed-loop runs of the fast solver per scenario; solve times are per-update minima over them."""
+FAST_REPEATS = 4
+"""Closed-loop runs of the fast solver per scenario, half before and half after its IPOPT run; solve times are per-update minima over them."""
 
 RUN_KEYS = (
     "solve_ms_median",
@@ -212,11 +213,15 @@ def _time_keys(solve_ms: np.ndarray, prefix: str = "") -> dict:
     }
 
 
-def _run(scenario, solver: str, repeat: int = 1) -> dict:
+def _closed_loops(scenario, solver: str, count: int) -> list:
     from odin_cosim.cosim.master import run_scenario
 
     sc = scenario.replace(controller=scenario.controller.replace(solver=solver))
-    results = [run_scenario(sc) for _ in range(repeat)]
+    return [run_scenario(sc) for _ in range(count)]
+
+
+def _summary(results: list) -> dict:
+    """The RUN_KEYS of the first run, with solve times as per-update minima over all of them."""
     result = results[0]
     out = {k: result.metrics.get(k) for k in RUN_KEYS}
     single = result.trajectory["solve_ms"].to_numpy(dtype=float)
@@ -226,7 +231,7 @@ def _run(scenario, solver: str, repeat: int = 1) -> dict:
     out["ipopt_rescues"] = int(np.sum(result.trajectory["solver_status"].to_numpy()[updates] == "ok_ipopt"))
     solve_ms = per_update_minimum([r.trajectory for r in results])
     out.update(_time_keys(solve_ms))
-    out["repeats"] = repeat
+    out["repeats"] = len(results)
     out.update(_time_keys(single, "single_run_"))
     out["_solve_ms"] = solve_ms
     out["_single_ms"] = single
@@ -262,7 +267,11 @@ def bench(*, short: bool = False, repeat: int = FAST_REPEATS) -> dict:
     suite = suite_scenarios(size=3 if short else SUITE_SIZE, duration=duration)
     pooled, pooled_single = [], []
     for name, sc in [*scenarios.items(), *((f.name, f) for f in suite)]:
-        runs = {"fast": _run(sc, "fast", repeat), "ipopt": _run(sc, "ipopt")}
+        # the fast solver's repetitions on both sides of the IPOPT run (a minute apart), so that
+        # one busy stretch of the machine does not cover all of them
+        before = _closed_loops(sc, "fast", (repeat + 1) // 2)
+        ipopt_runs = _closed_loops(sc, "ipopt", 1)
+        runs = {"fast": _summary(before + _closed_loops(sc, "fast", repeat // 2)), "ipopt": _summary(ipopt_runs)}
         fast, ipopt = runs["fast"], runs["ipopt"]
         if name.startswith("field-"):
             pooled.append(fast["_solve_ms"])
@@ -326,7 +335,7 @@ def _plant_step_us(n: int = 5000) -> float:
 
 def bench_command(args) -> int:
     """Print the benchmark JSON (and write it to ``--out``)."""
-    result = bench(short=args.short, repeat=args.repeat)
+    result = bench(short=args.short, repeat=FAST_REPEATS if args.repeat is None else args.repeat)
     text = json.dumps(result, indent=2)
     print(text)
     if args.out is not None:
