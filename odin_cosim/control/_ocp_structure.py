@@ -348,7 +348,7 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
     ins = [ca.SX.sym(f"in{i}", sp) for i, sp in enumerate(sparsities)]
     ncol = st.nxs[k] + st.nus[k]
     c0 = st.x_off[k]
-    outs, it = [], iter(ins)
+    outs, names, it = [], [], iter(ins)
     jac = r = None
     if k < st.n:
         r, jv = next(it), next(it)
@@ -362,6 +362,7 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
             rhs = ca.vertcat(-r, ca.SX.zeros(n_copy))
         # gap dz_k + dx_{k+1} = rhs  ->  dx_{k+1} = A dx_k + B du_k + b
         outs += [-gap[:, : st.nxs[k]], -gap[:, st.nxs[k] :], rhs]
+        names += ["A", "B", "b"]
     if len(st.path_rows[k]):
         rows = st.path_rows[k]
         h, gv, gx = next(it), next(it), next(it)
@@ -374,10 +375,12 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
         lo = ca.DM(np.where(np.isfinite(problem.lbg[rows]), problem.lbg[rows], 0.0)) - h + shift
         hi = ca.DM(np.where(np.isfinite(problem.ubg[rows]), problem.ubg[rows], 0.0)) - h + shift
         outs += [row[:, : st.nxs[k]], row[:, st.nxs[k] :], lo, hi]
+        names += ["C", "D", "lg", "ug"]
         if st.path_subst[k]:
             outs.append(gx)
+            names.append("gx")
     outs = [ca.vec(ca.densify(o)) for o in outs]
-    return ca.Function("stage", ins, outs)
+    return ca.Function("stage", ins, outs, [f"in{i}" for i in range(len(ins))], names)
 
 
 def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
@@ -510,11 +513,11 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     stage_fns = _renamed(_dedupe(stage_fns), "odin_stage")
     for k in range(n + 1):
         blocks = stage_fns[k](*stage_args[k])
-        names = (["A", "B", "b"] if k < n else []) + (["C", "D", "lg", "ug"] if path[k] is not None else [])
-        for name, block in zip(names, blocks):
-            put(name, k, block)
-        if path[k] is not None and st.path_subst[k]:
-            gx_parts.append(blocks[-1])
+        for name, block in zip(stage_fns[k].name_out(), blocks):
+            if name == "gx":
+                gx_parts.append(block)
+            else:
+                put(name, k, block)
     lb_const = np.full(st.n_z, 0.0)
     ub_const = np.full(st.n_z, 0.0)
     for v, zi in enumerate(st.w_primary):

@@ -213,6 +213,13 @@ def _time_keys(solve_ms: np.ndarray, prefix: str = "") -> dict:
     }
 
 
+def _pooled_keys(solve_ms: np.ndarray, prefix: str = "") -> dict:
+    """Median, p99 and max of the suite's pooled solve times (no p95, unlike a single run)."""
+    keys = _time_keys(solve_ms, prefix)
+    del keys[f"{prefix}solve_ms_p95"]
+    return keys
+
+
 def _closed_loops(scenario, solver: str, count: int) -> list:
     from odin_cosim.cosim.master import run_scenario
 
@@ -292,9 +299,7 @@ def bench(*, short: bool = False, repeat: int = FAST_REPEATS) -> dict:
     out["suite"] = {
         "fields": len(fields),
         "seed": SUITE_SEED,
-        "solve_ms_median": float(np.median(times)) if times.size else None,
-        "solve_ms_p99": float(np.percentile(times, 99)) if times.size else None,
-        "solve_ms_max": float(np.max(times)) if times.size else None,
+        **_pooled_keys(times),
         "worst_field_median_ms": max(f["fast"]["solve_ms_median"] for f in fields),
         "worst_field_p99_ms": max(f["fast"]["solve_ms_p99"] for f in fields),
         "worst_field_max_ms": max(f["fast"]["solve_ms_max"] for f in fields),
@@ -302,9 +307,7 @@ def bench(*, short: bool = False, repeat: int = FAST_REPEATS) -> dict:
         "fast_solver_failures": sum(f["fast"]["solver_failures"] for f in fields),
         "fast_ipopt_rescues": sum(f["fast"]["ipopt_rescues"] for f in fields),
         "ipopt_solver_failures": sum(f["ipopt"]["solver_failures"] for f in fields),
-        "single_run_solve_ms_median": float(np.median(single)) if single.size else None,
-        "single_run_solve_ms_p99": float(np.percentile(single, 99)) if single.size else None,
-        "single_run_solve_ms_max": float(np.max(single)) if single.size else None,
+        **_pooled_keys(single, "single_run_"),
     }
     out["plant_step_us"] = _plant_step_us()
     return out
