@@ -205,4 +205,6 @@ def test_first_update_is_warm():
     assert warm and iterations <= 2, calls
     cold = ctl.NMPCController(_scenario("warm", 5.0))
     cold._warm = None
-    assert np.allclose(cold.update(0.0, np.zeros(12)).thrust, d.thrust, atol=0.05)
+    # both stop once the first move changes by less than the solver's tol; the two
+    # moves are then well within it of each other (0.085 N apart at tol = 1 N)
+    assert np.allclose(cold.update(0.0, np.zeros(12)).thrust, d.thrust, atol=0.2 * c.solver.tol)

@@ -291,13 +291,14 @@ class FastSolver:
         Iteration cap of one HPIPM solve.
     qp_tol : float
         HPIPM's tolerance on the stationarity, equality and inequality
-        residuals (the complementarity tolerance is the same).  1e-4 (the
-        default) takes 4-13 % fewer interior-point iterations per QP than
-        1e-6 on the 22 bench scenarios (paper-3d: 3.0 -> 2.6) for the same
-        closed loop: tracking cost equal to 4 digits and the same clearance
-        in all 22.  The SQP step of a real-time update is judged at 0.1 N,
-        far above what a QP solved to 1e-4 leaves; fully converged solves
-        (``convergence="full"``) should pass a tighter one.
+        residuals (the complementarity tolerance is the same).  1e-3 (the
+        default) against 1e-4 over the 22 bench scenarios in closed loop:
+        4 % fewer interior-point iterations in all, the median update of most
+        hydro fields 3 instead of 4, tracking cost within 0.01 %, the same
+        clearance (to 0.05 mm) in all 22 (1e-4 against 1e-6 had taken 4-13 % fewer).  A
+        real-time update's step is judged at ``tol`` (N), far above what such
+        a QP leaves; fully converged solves (``convergence="full"``) should
+        pass a tighter one.
     qp_mode : str
         HPIPM mode: ``"speed_abs"``, ``"speed"`` (default), ``"balance"`` or
         ``"robust"``.  ``"speed"`` takes fewer and cheaper interior-point
@@ -338,16 +339,19 @@ class FastSolver:
     backtracks and a timing split (QP data evaluation, HPIPM, whole C call).
 
     The defaults are the real-time setting: up to 6 iterations per control
-    step, stopping when the first move changes by less than 0.1 N (most steps
-    take one; near an active clearance constraint Gauss-Newton contracts
-    slowly and uses the budget: closed-loop tracking cost within ~4 % of
-    IPOPT's in a tight passage, within 0.1 % on open water).  The threshold
-    bounds the step just taken, and Gauss-Newton contracts by ~0.03 per
-    iteration away from obstacles, so the returned first move is within a few
-    mN of the fixed point; 0.02 N made most updates of the hydro plant (model
-    mismatch, current: the shifted plan is off by more) take a second QP
-    only to confirm the first, for a closed-loop cost 0.003-0.04 % lower on
-    six bench runs (paper-3d, dense-8, four suite fields).
+    step, stopping when the first move changes by less than 1 N (of a 30 N
+    limit; most steps take one QP; near an active clearance constraint
+    Gauss-Newton contracts slowly and takes a second or third).  The
+    threshold bounds the step just taken, and Gauss-Newton contracts by
+    ~0.03 per iteration away from obstacles, so the returned first move is
+    within ~30 mN of the fixed point there.  Against 0.1 N, on the 22 bench
+    scenarios in closed loop (``qp_tol`` 1e-3 in both): the 99th percentile
+    of the QP iterations per update fell from 12 to 7 and the largest from
+    21 to 11 (the stretches along an obstacle where every update took two
+    SQP iterations of 6-9 QP iterations now take one), the tracking cost
+    moved by -0.29 to +0.04 % and the smallest clearance by less than 1 mm
+    in every scenario.  0.02 N (tried earlier) made most hydro updates take
+    a second QP only to confirm the first.
 
     Construction compiles the problem's code once (~6 s with gcc -O2, cached
     on disk), otherwise it loads it from the cache (the first time in a
@@ -365,13 +369,13 @@ class FastSolver:
         cache_dir=None,
         max_iter: int = 6,
         cold_max_iter: int = 30,
-        tol: float = 0.1,
+        tol: float = 1.0,
         convergence: str = "first_move",
         line_search: bool = True,
         max_backtracks: int = 6,
         qp_blocks: int = 8,
         qp_iter_max: int = 100,
-        qp_tol: float = 1e-4,
+        qp_tol: float = 1e-3,
         qp_mode: str = "speed",
         qp_mu0: float = 100.0,
         retry_mode: str | None = "robust",
