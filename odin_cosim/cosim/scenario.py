@@ -53,6 +53,7 @@ from odin_cosim.control.ocp_settings import OCPSettings as _OCP  # the defaults 
 from odin_cosim.cosim import scenario_schema as schema
 from odin_cosim.cosim.requirements import Requirements, RequirementsError
 from odin_cosim.errors import ScenarioError
+from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
 
 if TYPE_CHECKING:
@@ -578,17 +579,7 @@ def builtin_path(name: str) -> Path:
 
 
 def _read_file(path: Path, source: str) -> dict:
-    if not path.exists():
-        raise ScenarioError(source, "", "does not exist")
-    if path.is_dir():
-        raise ScenarioError(source, "", "is a directory, not a scenario file")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(source, "", f"is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(source, "", f"cannot be read: {exc.strerror or exc}") from None
-    return schema.parse_toml(text, source)
+    return read_toml(path, source, what="scenario file")
 
 
 def load_scenario(spec) -> Scenario:

@@ -12,10 +12,10 @@ from __future__ import annotations
 import difflib
 import math
 import re
-import tomllib
 from collections.abc import Mapping, Sequence
 
 from odin_cosim.errors import ScenarioError
+from odin_cosim.files import parse_toml
 from odin_cosim.model.parameters import HULL_RADIUS, PARAMETER_NAMES, PRESETS
 
 __all__ = [
@@ -78,7 +78,6 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 MULTIPLE_TOLERANCE = 1e-9
 """Relative tolerance of "sample_time is an integer multiple of communication_step"."""
 
-_TOML_POSITION = re.compile(r"\(at (line \d+, column \d+|end of document)\)\s*$")
 
 
 # ---------------------------------------------------------------- formatting and conversion
@@ -133,18 +132,6 @@ def as_pairs(value, *, floats: bool = True):
 
 
 # ---------------------------------------------------------------- the TOML text and its tables
-def parse_toml(text: str, source: str) -> dict:
-    """Parse TOML text; a syntax error becomes a ScenarioError with line and column."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        m = _TOML_POSITION.search(msg)
-        where = m.group(1) if m else "an unknown position"
-        what = msg[: m.start()].strip() if m else msg
-        raise ScenarioError(source, "", f"is not valid TOML: {what} at {where}") from None
-
-
 def check_keys(source: str, prefix: str, table: Mapping, allowed: Sequence[str]) -> None:
     """Reject keys of ``table`` not in ``allowed``, naming the first unknown one."""
     for key in table:

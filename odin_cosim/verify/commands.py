@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import sys
-import tomllib
 from pathlib import Path
 
 from odin_cosim.cosim.requirements import Requirements, RequirementsError
 from odin_cosim.errors import InputError, ScenarioError
+from odin_cosim.files import read_toml
 
 __all__ = ["verify_command", "linearize_command", "load_config", "load_requirements", "run_verification"]
 
@@ -25,12 +25,7 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
     if path is None:
         return {}, None
     source = str(path)
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(source, "", "file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "", f"is not valid TOML: {exc}") from None
+    data = read_toml(path, source, what="config file")
     unknown = sorted(set(data) - _CONFIG_KEYS)
     if unknown:
         raise ScenarioError(source, unknown[0], f"is not a config key; allowed: {sorted(_CONFIG_KEYS)}")
@@ -74,14 +69,7 @@ def load_requirements(path: Path | None) -> Requirements:
     if path is None:
         return Requirements()
     source = str(path)
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(source, "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(source, "", f"cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "", f"is not valid TOML: {exc}") from None
+    data = read_toml(path, source, what="requirements file")
     unknown = sorted(set(data) - {"requirements"})
     if unknown:
         raise ScenarioError(source, unknown[0], "is not allowed here; the file holds one [requirements] table")

@@ -26,7 +26,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from odin_cosim.cosim.scenario import (
     scenario_from_dict,
 )
 from odin_cosim.errors import ScenarioError
+from odin_cosim.files import read_toml
 from odin_cosim.verify.campaign.fields import FIELD_KEYS, RandomFieldSettings, random_field
 
 __all__ = [
@@ -180,7 +180,7 @@ class CampaignSpec:
         if self.kind == "grid":
             return self.grid.table(index)
         path = self.folder.files[index]
-        return schema.parse_toml(path.read_text(encoding="utf-8"), str(path))
+        return read_toml(path)
 
     def scenario(self, config: ConfigSpec, index: int) -> Scenario:
         """Scenario ``index`` with configuration ``config`` applied (validated)."""
@@ -482,18 +482,5 @@ def load_campaign(path) -> CampaignSpec:
         raise TypeError(f"path={path!r} must be a path")
     p = Path(path)
     source = str(path)
-    if not p.exists():
-        raise ScenarioError(source, "", "does not exist")
-    if p.is_dir():
-        raise ScenarioError(source, "", "is a directory, not a campaign file")
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(source, "", f"is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(source, "", f"cannot be read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, "", f"is not valid TOML: {exc}") from None
+    data = read_toml(p, source, what="campaign file")
     return campaign_from_dict(data, source, source_file=p.resolve())
