@@ -32,12 +32,12 @@ __all__ = [
 ]
 
 _LAZY = {
-    "load_scenario": ("odin_cosim.cosim.scenario", "load_scenario"),
-    "scenario_from_dict": ("odin_cosim.cosim.scenario", "scenario_from_dict"),
-    "Scenario": ("odin_cosim.cosim.scenario", "Scenario"),
+    "load_scenario": ("odin_cosim.scenario.definition", "load_scenario"),
+    "scenario_from_dict": ("odin_cosim.scenario.definition", "scenario_from_dict"),
+    "Scenario": ("odin_cosim.scenario.definition", "Scenario"),
     "run_scenario": ("odin_cosim.cosim.master", "run_scenario"),
     "RunResult": ("odin_cosim.cosim.results", "RunResult"),
-    "Requirements": ("odin_cosim.cosim.requirements", "Requirements"),
+    "Requirements": ("odin_cosim.scenario.requirements", "Requirements"),
     "write_run_outputs": ("odin_cosim.report.run_report", "write_run_outputs"),
 }
 

@@ -16,7 +16,7 @@ from odin_cosim.control.apf import (
     paper_apf_force,
     rotation_body_to_inertial,
 )
-from odin_cosim.cosim.scenario import load_scenario
+from odin_cosim.scenario.definition import load_scenario
 from odin_cosim.model.dynamics import rotation_linear
 from odin_cosim.model.parameters import HULL_RADIUS
 

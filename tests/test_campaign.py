@@ -417,7 +417,7 @@ def test_report_json_and_failing_files(reference):
         ).fetchone()[0]
     assert len(failing) == flagged >= expected
     for path in failing:  # each one is a scenario file `odin-cosim run` accepts
-        from odin_cosim.cosim.scenario import load_scenario
+        from odin_cosim.scenario.definition import load_scenario
 
         assert load_scenario(path).name.startswith("tiny-")
         assert f"odin-cosim run {path}" in html
@@ -425,7 +425,7 @@ def test_report_json_and_failing_files(reference):
 
 def test_a_failing_run_replays_from_its_scenario_file(reference):
     from odin_cosim.cosim.master import run_scenario
-    from odin_cosim.cosim.scenario import load_scenario
+    from odin_cosim.scenario.definition import load_scenario
 
     failing = sorted((reference["folder"] / "out" / "failing").glob("ours-*.toml"))
     assert failing, "3 s at <= 0.4 m/s on legs >= 1.5 m end short of the goal: every run is listed as failing"

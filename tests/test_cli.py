@@ -92,7 +92,7 @@ from odin_cosim.cosim import master  # noqa: E402
 from odin_cosim.cosim.master import DivergenceLimits, run_scenario  # noqa: E402
 from odin_cosim.cosim.metrics import time_to_goal  # noqa: E402
 from odin_cosim.cosim.results import THRUST_CMD_COLUMNS, THRUST_COLUMNS  # noqa: E402
-from odin_cosim.cosim.scenario import load_scenario, scenario_from_dict  # noqa: E402
+from odin_cosim.scenario.definition import load_scenario, scenario_from_dict  # noqa: E402
 from odin_cosim.errors import FMUError  # noqa: E402
 from odin_cosim.fmu.plant import Plant  # noqa: E402
 from odin_cosim.model.allocation import allocation_matrix  # noqa: E402

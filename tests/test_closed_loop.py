@@ -9,7 +9,7 @@ import pytest
 from odin_cosim.cli import main
 from odin_cosim.cosim.master import run_scenario
 from odin_cosim.cosim.compare import PAPER_TAU_LIMIT
-from odin_cosim.cosim.scenario import load_scenario, with_mode
+from odin_cosim.scenario.definition import load_scenario, with_mode
 
 pytestmark = pytest.mark.slow
 

@@ -16,7 +16,7 @@ from odin_cosim.control import fast_solver
 from odin_cosim.control.fast_solver import FastSolver
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.definition import scenario_from_dict
 
 
 def _scenario(name: str, duration: float, vehicle: str = "hydro"):
@@ -158,7 +158,7 @@ def test_failed_fast_solve_is_rescued_by_ipopt_and_recorded():
 
 def test_controller_and_ocp_settings_share_one_set_of_defaults():
     from odin_cosim.control.ocp_settings import SHARED_FIELDS, OCPSettings
-    from odin_cosim.cosim.scenario import ControllerSettings
+    from odin_cosim.scenario.definition import ControllerSettings
 
     cfg, ocp = ControllerSettings(), OCPSettings()
     for name in SHARED_FIELDS:

@@ -705,7 +705,7 @@ def test_plant_refuses_a_version_mismatch(fmu_path, fmu3_path):
 
 def test_master_gives_the_same_trajectory_with_fmi2_and_fmi3(fmu_path, fmu3_path):
     from odin_cosim.cosim.master import run_scenario
-    from odin_cosim.cosim.scenario import load_scenario
+    from odin_cosim.scenario.definition import load_scenario
 
     scenario = load_scenario("paper-xy").replace(duration=3.0)
     r2 = run_scenario(scenario, fmu_path=fmu_path, fmi_version=2)
@@ -770,7 +770,7 @@ def test_ecos_runs_the_fmi3_fmu_like_the_plant(fmu3_path, ecospy):
 
 def test_cli_run_fmi3_writes_the_fmi2_trajectory(tmp_path, fmu_path, fmu3_path, monkeypatch):
     from odin_cosim.cli import main
-    from odin_cosim.cosim.scenario import load_scenario
+    from odin_cosim.scenario.definition import load_scenario
 
     asked: list[int] = []
     original = build.ensure_fmu

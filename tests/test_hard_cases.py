@@ -18,7 +18,7 @@ from __future__ import annotations
 import pytest
 
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.definition import scenario_from_dict
 
 COST_TOLERANCE = 0.05
 """Largest relative difference of the closed-loop tracking costs, fast vs IPOPT."""

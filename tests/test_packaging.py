@@ -53,7 +53,7 @@ def test_wheel_carries_the_c_sources_and_license_metadata(wheel):
     assert expected and expected <= names, sorted(expected - names)
     assert {"odin_cosim/fmu/csrc/fmi2.c", "odin_cosim/fmu/csrc/include/fmi2Functions.h"} <= names
     assert not any(n.endswith("/config.h") for n in names)  # generated at build time
-    assert "odin_cosim/scenarios/paper-xy.toml" in names
+    assert "odin_cosim/scenario/builtin/paper-xy.toml" in names
     assert "odin_cosim/report/templates/run_report.html" in names
     assert not any("__pycache__" in n or n.startswith(("tests/", "fmus/")) for n in names)
     assert metadata["License-Expression"] == "MIT AND BSD-2-Clause"

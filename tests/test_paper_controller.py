@@ -10,7 +10,7 @@ import pytest
 import odin_cosim.control.controller as controller_module
 from odin_cosim.control.controller import STATUS_OK, PaperController, matlab_cost_weights
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.fmu.plant import Plant
 
 

@@ -10,7 +10,7 @@ from scipy.interpolate import CubicSpline
 
 from odin_cosim.control.detour import DETOUR_MAX_AMPLITUDE
 from odin_cosim.control.reference import PaperProgress, ReferencePath, centripetal_knots
-from odin_cosim.cosim.scenario import builtin_names, load_scenario
+from odin_cosim.scenario.definition import builtin_names, load_scenario
 
 BUILTINS = {name: load_scenario(name) for name in builtin_names()}
 PATHS = {name: ReferencePath.from_scenario(s) for name, s in BUILTINS.items()}

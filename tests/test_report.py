@@ -57,7 +57,7 @@ class _Controller:
 
 @dataclass
 class _Scenario:
-    """Stand-in for odin_cosim.cosim.scenario.Scenario with what the report uses."""
+    """Stand-in for odin_cosim.scenario.definition.Scenario with what the report uses."""
 
     name: str
     obstacles: list

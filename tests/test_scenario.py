@@ -11,7 +11,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from odin_cosim.cosim.scenario import (
+from odin_cosim.scenario.definition import (
     CONTROLLER_KEYS,
     ControllerSettings,
     Obstacle,
@@ -24,7 +24,7 @@ from odin_cosim.cosim.scenario import (
     scenario_from_dict,
     with_mode,
 )
-from odin_cosim.cosim.scenario_schema import inapplicable_reason
+from odin_cosim.scenario.schema import inapplicable_reason
 from odin_cosim.errors import InputError, ScenarioError
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS
 

@@ -12,8 +12,8 @@ import pytest
 
 from odin_cosim.control.reference import ReferencePath
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.requirements import Requirements
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.requirements import Requirements
+from odin_cosim.scenario.definition import scenario_from_dict
 
 pytestmark = pytest.mark.slow
 

@@ -12,7 +12,7 @@ import tomli_w
 
 from odin_cosim.cli import main
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.scenario import builtin_path, load_scenario, scenario_from_dict
+from odin_cosim.scenario.definition import builtin_path, load_scenario, scenario_from_dict
 from odin_cosim.errors import InputError, ScenarioError
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
 from odin_cosim.fmu.plant import Plant

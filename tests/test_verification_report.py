@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from odin_cosim import __version__
-from odin_cosim.cosim.requirements import Requirements
+from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.cosim.results import TAU_COLUMNS, THRUST_COLUMNS, RunResult
-from odin_cosim.cosim.scenario import ControllerSettings, Obstacle, PathSpec, Scenario
+from odin_cosim.scenario.definition import ControllerSettings, Obstacle, PathSpec, Scenario
 from odin_cosim.model.allocation import allocation_matrix
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.report import verification_report as vr

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 from hypothesis import given, settings
 
-from odin_cosim.cosim.requirements import Requirements
+from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.cosim.results import TRAJECTORY_COLUMNS, RunResult
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.model.allocation import allocation_matrix
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.verify.properties import (

@@ -19,7 +19,7 @@ import pytest
 
 from odin_cosim.cli import main
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.cosim.scenario import load_scenario
+from odin_cosim.scenario.definition import load_scenario
 from odin_cosim.verify.properties import PROPERTIES
 
 pytestmark = pytest.mark.slow
@@ -124,7 +124,7 @@ def test_bad_requirements_file_exits_2_and_writes_nothing(tmp_path, capsys, text
 
 
 def test_replay_in_a_fresh_process_judges_against_the_given_requirement(tmp_path, fmu_ready):
-    from odin_cosim.cosim.requirements import Requirements
+    from odin_cosim.scenario.requirements import Requirements
     from odin_cosim.verify.replay import replay_in_fresh_process
 
     path = tmp_path / "near.toml"

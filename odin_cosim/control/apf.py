@@ -218,7 +218,7 @@ class RepulsiveField:
 
     @classmethod
     def from_scenario(cls, scenario) -> "RepulsiveField":
-        """Build the field of a :class:`~odin_cosim.cosim.scenario.Scenario` (``nmpc`` mode)."""
+        """Build the field of a :class:`~odin_cosim.scenario.definition.Scenario` (``nmpc`` mode)."""
         ctrl = scenario.controller
         centers = [o.center for o in scenario.obstacles]
         radii = [o.radius for o in scenario.obstacles]

@@ -142,7 +142,7 @@ class NMPCController:
 
     Parameters
     ----------
-    scenario : odin_cosim.cosim.scenario.Scenario
+    scenario : odin_cosim.scenario.definition.Scenario
         Supplies the controller settings, the path, the obstacles, the current
         and the prediction-model parameters.
     """

@@ -2,7 +2,7 @@
 
 Kept free of CasADi so that the scenario module can take the controller's
 defaults from here without importing the optimization stack:
-:class:`~odin_cosim.cosim.scenario.ControllerSettings` declares the shared
+:class:`~odin_cosim.scenario.definition.ControllerSettings` declares the shared
 fields with these defaults, and :meth:`OCPSettings.from_controller` copies
 every shared field by name.
 """

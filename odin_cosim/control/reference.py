@@ -284,7 +284,7 @@ class ReferencePath:
 
     @classmethod
     def from_scenario(cls, scenario, **kwargs) -> "ReferencePath":
-        """The path of a :class:`~odin_cosim.cosim.scenario.Scenario`, detouring around its obstacles.
+        """The path of a :class:`~odin_cosim.scenario.definition.Scenario`, detouring around its obstacles.
 
         The detour keeps ``d_safe +`` :data:`DETOUR_MARGIN` of hull clearance
         unless ``keep_out`` is given.

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from odin_cosim.cosim.scenario import load_scenario, scenario_from_dict
+from odin_cosim.scenario.definition import load_scenario, scenario_from_dict
 
 __all__ = ["dense_scenario", "suite_scenarios", "bench", "bench_command", "per_update_minimum", "RUN_KEYS", "SUITE_SIZE", "FAST_REPEATS"]
 

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from odin_cosim.cosim.metrics import summary_notes
-from odin_cosim.cosim.scenario import builtin_names, load_scenario
+from odin_cosim.scenario.definition import builtin_names, load_scenario
 from odin_cosim.errors import InputError
 
 __all__ = ["run_command", "scenarios_command", "format_summary", "check_output_dir"]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from odin_cosim.cosim.scenario import builtin_names, load_scenario, with_mode
+from odin_cosim.scenario.definition import builtin_names, load_scenario, with_mode
 
 __all__ = [
     "PUBLISHED",

@@ -144,7 +144,7 @@ def run_scenario(
         step, time, message) and the trajectory ends at that step.
     """
     from odin_cosim.control.controller import STATUS_OK, make_controller  # casadi: imported when a run starts
-    from odin_cosim.cosim.scenario import Scenario
+    from odin_cosim.scenario.definition import Scenario
 
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario={scenario!r} must be a Scenario (see odin_cosim.load_scenario)")

@@ -84,7 +84,7 @@ class RunResult:
 
     Attributes
     ----------
-    scenario : odin_cosim.cosim.scenario.Scenario
+    scenario : odin_cosim.scenario.definition.Scenario
         The scenario as run (all defaults resolved).
     trajectory : pandas.DataFrame
         One row per communication step, columns :data:`TRAJECTORY_COLUMNS`.

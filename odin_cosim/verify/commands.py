@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from odin_cosim.cosim.requirements import Requirements, RequirementsError
+from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.errors import InputError, ScenarioError
 from odin_cosim.files import read_toml
 
@@ -42,7 +42,7 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
 
 
 def _check_config(source: str, controller: dict, vehicle) -> None:
-    from odin_cosim.cosim.scenario import scenario_from_dict
+    from odin_cosim.scenario.definition import scenario_from_dict
 
     scenario_from_dict(
         {

@@ -2,7 +2,7 @@
 
 Every property is evaluated on every communication step of a
 :class:`~odin_cosim.cosim.results.RunResult` against the run's
-:class:`~odin_cosim.cosim.requirements.Requirements` (what the user needs),
+:class:`~odin_cosim.scenario.requirements.Requirements` (what the user needs),
 never against a controller setting: the controller's ``d_safe`` is a design
 parameter, recorded beside the requirement in the verdict's details but never
 its pass mark.  Each returns a :class:`Verdict` whose ``margin`` says how far
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from odin_cosim.cosim.requirements import Requirements
+from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.cosim.results import TAU_COLUMNS, THRUST_COLUMNS
 from odin_cosim.model.allocation import allocation_matrix
 

@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from odin_cosim.cosim.requirements import Requirements
+from odin_cosim.scenario.requirements import Requirements
 
 __all__ = ["ReplayOutcome", "replay_in_fresh_process", "main"]
 
@@ -93,7 +93,7 @@ def replay_in_fresh_process(
 def main(argv: list[str] | None = None) -> int:
     """Child process: run FILE, evaluate PROPERTY against the REQUIREMENTS JSON, print the verdict."""
     from odin_cosim.cosim.master import run_scenario
-    from odin_cosim.cosim.scenario import load_scenario
+    from odin_cosim.scenario.definition import load_scenario
     from odin_cosim.verify.properties import PROPERTIES
 
     args = sys.argv[1:] if argv is None else argv

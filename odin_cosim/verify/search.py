@@ -18,7 +18,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, Phase, given, seed, settings, target
 
-from odin_cosim.cosim.requirements import Requirements
+from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.verify.properties import PROPERTIES, evaluate_all
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
@@ -324,7 +324,7 @@ def search(
 
 def controller_d_safe(controller: dict | None) -> float | None:
     """The d_safe a ``[controller]`` table gives (its own value or the default)."""
-    from odin_cosim.cosim.scenario import ControllerSettings
+    from odin_cosim.scenario.definition import ControllerSettings
 
     value = (controller or {}).get("d_safe", ControllerSettings.d_safe)
     return float(value) if value is not None else None

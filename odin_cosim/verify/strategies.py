@@ -17,7 +17,7 @@ The search space covers what users run (see ``docs/verification.md``):
 * ocean currents up to what the thrusters can hold while the vehicle makes
   its path speed against them (:func:`odin_cosim.verify.currents.current_bound`).
 
-Every example becomes an ordinary :class:`~odin_cosim.cosim.scenario.Scenario`
+Every example becomes an ordinary :class:`~odin_cosim.scenario.definition.Scenario`
 through the same validation as a scenario file.  Strategies draw only from
 hypothesis, so a search seed fixes every example.
 """
@@ -30,8 +30,8 @@ import numpy as np
 from hypothesis import strategies as st
 
 from odin_cosim.control.reference import ReferencePath
-from odin_cosim.cosim.requirements import Requirements
-from odin_cosim.cosim.scenario import scenario_from_dict
+from odin_cosim.scenario.requirements import Requirements
+from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.errors import ScenarioError
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS, preset
 from odin_cosim.verify.currents import current_bound

@@ -247,11 +247,11 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
     Returns
     -------
     dict
-        A table :func:`~odin_cosim.cosim.scenario.scenario_from_dict` accepts;
+        A table :func:`~odin_cosim.scenario.definition.scenario_from_dict` accepts;
         the same ``(seed, index, settings)`` always gives the same table.
     """
     from odin_cosim.control.reference import ReferencePath
-    from odin_cosim.cosim.scenario import scenario_from_dict
+    from odin_cosim.scenario.definition import scenario_from_dict
 
     cfg = settings if settings is not None else RandomFieldSettings()
     if not isinstance(cfg, RandomFieldSettings):

@@ -8,7 +8,7 @@ The layout (docs/file-formats.md, "Campaigns")::
     [fields]                       # seeded random fields (keys of RandomFieldSettings), or
     # [grid]                       #   base = "paper-3d" (or a .toml path) and "dotted.key" = [values...], or
     # scenarios = "folder/"        #   a folder of scenario files (sorted by name)
-    [requirements]                 # odin_cosim.cosim.requirements.Requirements
+    [requirements]                 # odin_cosim.scenario.requirements.Requirements
     [acceptance]                   # optional: max_collision_rate, max_violation_rate, ...
     [[configs]]                    # one or more: name plus keys of a scenario's [controller] table
     name = "ours"
@@ -29,9 +29,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from odin_cosim.cosim import scenario_schema as schema
-from odin_cosim.cosim.requirements import REQUIREMENT_KEYS, Requirements, RequirementsError
-from odin_cosim.cosim.scenario import (
+from odin_cosim.scenario import schema
+from odin_cosim.scenario.requirements import REQUIREMENT_KEYS, Requirements, RequirementsError
+from odin_cosim.scenario.definition import (
     CONTROLLER_KEYS,
     Scenario,
     apply_controller_overrides,

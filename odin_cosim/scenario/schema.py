@@ -1,10 +1,10 @@
-"""Validation helpers of the scenario schema (see :mod:`odin_cosim.cosim.scenario`).
+"""Validation helpers of the scenario schema (see :mod:`odin_cosim.scenario.definition`).
 
 Every check raises :class:`~odin_cosim.errors.ScenarioError` with the file
 name, the field (``obstacles[2].radius``) and the problem quoting the value
 (``= -0.3 must be > 0``).  This module knows the layout of the TOML file and
 the rules; it works on plain values and on the scenario objects by attribute,
-so it does not import :mod:`odin_cosim.cosim.scenario`.
+so it does not import :mod:`odin_cosim.scenario.definition`.
 """
 
 from __future__ import annotations

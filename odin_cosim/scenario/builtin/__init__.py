@@ -1,8 +1,8 @@
 """Built-in scenario files (package data): ``paper-3d``, ``paper-xy``, ``paper-climb``.
 
 The three scenarios of the published simulation (``docs/published-method.md``).
-Load them with :func:`odin_cosim.cosim.scenario.load_scenario` by name, list
-them with :func:`odin_cosim.cosim.scenario.builtin_names`.
+Load them with :func:`odin_cosim.scenario.definition.load_scenario` by name, list
+them with :func:`odin_cosim.scenario.definition.builtin_names`.
 """
 
 from pathlib import Path

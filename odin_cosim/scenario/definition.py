@@ -26,7 +26,7 @@ written scenario loads back equal and replays exactly.
 Every key takes effect or is refused: a ``[controller]`` key that has no
 effect with the chosen settings (``thrust_limit`` with ``mode = "paper"``,
 ``tau_limit`` with ``mode = "nmpc"``, ... see
-:func:`~odin_cosim.cosim.scenario_schema.inapplicable_reason`) is a
+:func:`~odin_cosim.scenario.schema.inapplicable_reason`) is a
 :class:`~odin_cosim.errors.ScenarioError`; :func:`with_mode` switches a
 scenario's mode and resets what the new mode cannot use.
 
@@ -50,8 +50,8 @@ import tomli_w
 
 from odin_cosim.control.apf import DEFAULT_INFLUENCE, DEFAULT_K_REP, PAPER_INFLUENCE, PAPER_K_REP
 from odin_cosim.control.ocp_settings import OCPSettings as _OCP  # the defaults shared with the OCP
-from odin_cosim.cosim import scenario_schema as schema
-from odin_cosim.cosim.requirements import Requirements, RequirementsError
+from odin_cosim.scenario import schema
+from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
@@ -75,7 +75,7 @@ __all__ = [
     "SCENARIO_DIR",
 ]
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent / "builtin"
 """Folder of the built-in scenario files (package data)."""
 
 _FLOAT_FIELDS_CONTROLLER = (
@@ -521,7 +521,7 @@ def with_mode(scenario: Scenario, mode: str, **changes) -> Scenario:
     """``scenario`` with ``[controller] mode`` switched, the settings the new mode cannot use reset.
 
     The keys that would have no effect in ``mode`` (see
-    :func:`~odin_cosim.cosim.scenario_schema.inapplicable_reason`) go back to
+    :func:`~odin_cosim.scenario.schema.inapplicable_reason`) go back to
     their defaults; ``changes`` are further controller settings.
     """
     if not isinstance(scenario, Scenario):
