@@ -55,6 +55,9 @@ def test_wheel_carries_the_c_sources_and_license_metadata(wheel):
     assert not any(n.endswith("/config.h") for n in names)  # generated at build time
     assert "odin_cosim/scenario/builtin/paper-xy.toml" in names
     assert "odin_cosim/report/templates/run_report.html" in names
+    templates = REPO / "odin_cosim" / "fmu" / "templates"
+    expected_templates = {f"odin_cosim/fmu/templates/{p.name}" for p in templates.glob("*.xml")}
+    assert expected_templates and expected_templates <= names, sorted(expected_templates - names)
     assert not any("__pycache__" in n or n.startswith(("tests/", "fmus/")) for n in names)
     assert metadata["License-Expression"] == "MIT AND BSD-2-Clause"
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)

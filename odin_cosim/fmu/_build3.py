@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 
 from odin_cosim.errors import FMUError
-from odin_cosim.fmu import _codegen, _xml, _xml3
+from odin_cosim.fmu import _codegen, _description
 
 __all__ = ["C_SOURCES", "PLATFORM", "digest_3", "finish"]
 
@@ -105,7 +105,7 @@ def finish(work: Path, root: Path, token: str, variables, runtime_deps, initial_
     token : str
         The instantiation token (the GUID compiled into the binary).
     variables, runtime_deps, initial_deps
-        As for :func:`odin_cosim.fmu._xml3.model_description_3`.
+        As for :func:`odin_cosim.fmu._description.model_description`.
     fmu_sources : Path
         The hand-written C sources (``fmus/odin``).
     compiler : str
@@ -121,13 +121,13 @@ def finish(work: Path, root: Path, token: str, variables, runtime_deps, initial_
     for name in _FMI3_HEADERS:  # flat: importers add sources/ as the only include directory
         shutil.copyfile(fmu_sources / "include" / name, sources / name)
     _generate_adjoint(sources)
-    (sources / "buildDescription.xml").write_text(_xml.build_description(C_SOURCES), encoding="utf-8")
+    (sources / "buildDescription.xml").write_text(_description.build_description(C_SOURCES), encoding="utf-8")
     (root / "modelDescription.xml").write_text(
-        _xml3.model_description_3(variables, token, runtime_deps, initial_deps), encoding="utf-8"
+        _description.model_description(3, variables, token, runtime_deps, initial_deps), encoding="utf-8"
     )
     binaries = root / "binaries" / PLATFORM
     binaries.mkdir(parents=True)
-    _compile(compiler, sources, binaries / f"{_xml.MODEL_IDENTIFIER}.so")
-    archive = work / f"{_xml.MODEL_IDENTIFIER}.fmu"
+    _compile(compiler, sources, binaries / f"{_description.MODEL_IDENTIFIER}.so")
+    archive = work / f"{_description.MODEL_IDENTIFIER}.fmu"
     zip_dir(root, archive)
     return archive

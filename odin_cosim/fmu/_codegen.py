@@ -68,7 +68,7 @@ class Variable:
 
     ``time`` (kind ``"time"``, vr 0) is the independent variable: the C code
     answers ``fmi2GetReal`` on it, but the FMI 2.0 ``modelDescription.xml``
-    leaves it implicit (see :func:`odin_cosim.fmu._xml.model_description`).
+    leaves it implicit (see :func:`odin_cosim.fmu._description.model_description`).
     """
 
     name: str

@@ -9,7 +9,7 @@ The FMU is made from
 * C code that CasADi generates from :func:`odin_cosim.model.dynamics.ode_function`
   (with thruster saturation) and its forward derivative ``f.forward(1)``;
 * a generated ``odin_build.h`` (GUID, the ``paper`` defaults) and
-  ``modelDescription.xml``.
+  ``modelDescription.xml`` (from the templates in ``odin_cosim/fmu/templates/``).
 
 The binary is compiled with the system C compiler (``$CC`` or ``cc``) into
 ``binaries/linux64/ODIN.so``; every source goes into ``sources/`` with a
@@ -41,7 +41,7 @@ from pathlib import Path
 import casadi as ca
 
 from odin_cosim.errors import FMUError, InputError
-from odin_cosim.fmu import _build3, _codegen, _xml
+from odin_cosim.fmu import _build3, _codegen, _description
 
 __all__ = [
     "MODEL_IDENTIFIER",
@@ -54,7 +54,7 @@ __all__ = [
     "validate_fmu_file",
 ]
 
-MODEL_IDENTIFIER = "ODIN"
+MODEL_IDENTIFIER = _description.MODEL_IDENTIFIER
 """Model identifier: the binary is ``binaries/linux64/ODIN.so``."""
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # odin_cosim/
@@ -125,8 +125,9 @@ def _digest_inputs() -> list[tuple[str, Path]]:
     files = [(f"c/{p.relative_to(src).as_posix()}", p) for p in sorted(src.rglob("*")) if p.is_file()]
     files += [(f"model/{p.name}", p) for p in sorted((_PACKAGE_DIR / "model").glob("*.py"))]
     fmu_dir = Path(__file__).resolve().parent
-    names = ("build.py", "_codegen.py", "_xml.py", "_build3.py", "_xml3.py")
+    names = ("build.py", "_codegen.py", "_description.py", "_build3.py")
     files += [(f"fmu/{name}", fmu_dir / name) for name in names]
+    files += [(f"fmu/templates/{p.name}", p) for p in sorted((fmu_dir / "templates").glob("*.xml"))]
     return files
 
 
@@ -134,7 +135,8 @@ def sources_digest() -> str:
     """SHA-256 over everything the FMU is made from.
 
     That is the C sources (:func:`sources_dir`), the model modules
-    ``odin_cosim/model/*.py``, this module and its helpers, and the CasADi
+    ``odin_cosim/model/*.py``, this module, its helpers and the
+    ``modelDescription.xml`` templates, and the CasADi
     version (it writes the code).  A checkout and an installed wheel of the
     same sources give the same digest.
     """
@@ -204,7 +206,7 @@ def _write_sources(out: Path, guid: str) -> None:
     _codegen.generate_config(out)
     _codegen.generate_casadi(out)
     _codegen.generate_build_header(out, guid)
-    (out / "buildDescription.xml").write_text(_xml.build_description(_C_SOURCES), encoding="utf-8")
+    (out / "buildDescription.xml").write_text(_description.build_description(_C_SOURCES), encoding="utf-8")
 
 
 def _zip(root: Path, archive: Path) -> None:
@@ -227,7 +229,7 @@ def _build_into(work: Path, digest: str, fmi_version: int = 2) -> Path:
         return _build3.finish(work, root, guid, variables, runtime_deps, initial_deps,
                               fmu_sources=sources_dir(), compiler=_compiler(), zip_dir=_zip)
     (root / "modelDescription.xml").write_text(
-        _xml.model_description(variables, guid, _C_SOURCES, runtime_deps, initial_deps), encoding="utf-8"
+        _description.model_description(2, variables, guid, runtime_deps, initial_deps, _C_SOURCES), encoding="utf-8"
     )
     binaries = root / "binaries" / "linux64"
     binaries.mkdir(parents=True)
