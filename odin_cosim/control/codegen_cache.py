@@ -4,7 +4,7 @@
 loaded with :func:`casadi.external` from a shared library that is generated
 with :class:`casadi.CodeGenerator` (plus optional hand-written C appended to
 it) and compiled with ``$CC -O2`` (``cc`` when ``CC`` is not set, as for the
-FMU).  The library is cached under a key: the SHA-256 of the whole C text (or,
+FMU: :mod:`odin_cosim.compiler` finds and runs it).  The library is cached under a key: the SHA-256 of the whole C text (or,
 when the caller can describe the code more cheaply than by generating it, of
 its ``key_material``), the CasADi version, the compiler's command and version
 line, the compiler flags and the link arguments.  Anything that changes the
@@ -43,9 +43,7 @@ import hashlib
 import json
 import logging
 import os
-import shlex
 import shutil
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
@@ -54,7 +52,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from odin_cosim.errors import OdinCosimError
+from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
+from odin_cosim.files import atomic_write_bytes, temporary_name
 
 __all__ = [
     "CompileError",
@@ -77,13 +76,12 @@ _SOURCE = "source.c"
 _MANIFEST = "manifest.json"
 _BUILDS = 0
 _LOADED: dict[tuple[str, str], "CompiledFunctions"] = {}  # (entry, lib SHA-256) -> loaded once per process
-_COMPILER_VERSIONS: dict[tuple[str, ...], str] = {}
 _HASHED: dict[str, tuple[int, int, int, str]] = {}
 """SHA-256 of library files this process has read, by path, with the (inode, size, mtime) they had then."""
 
 
-class CompileError(OdinCosimError, RuntimeError):
-    """Generating or compiling the C code failed (e.g. no ``gcc``)."""
+CompileError = CompilerError
+"""Generating or compiling the C code failed (e.g. no ``gcc``): :class:`odin_cosim.compiler.CompilerError`."""
 
 
 @dataclass(frozen=True)
@@ -148,26 +146,6 @@ def cache_root(cache_dir=None) -> Path:
     return Path.home() / ".cache" / "odin-cosim" / "nmpc"
 
 
-def compiler_command() -> tuple[str, ...]:
-    """The C compiler: ``$CC`` split like a shell word list, else ``cc`` (``gcc`` if there is no ``cc``)."""
-    env = os.environ.get("CC", "").strip()
-    if env:
-        return tuple(shlex.split(env))
-    return ("cc",) if shutil.which("cc") else ("gcc",)
-
-
-def _compiler_version(compiler: tuple[str, ...]) -> str:
-    if compiler in _COMPILER_VERSIONS:
-        return _COMPILER_VERSIONS[compiler]
-    try:
-        out = subprocess.run([*compiler, "--version"], capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError) as exc:
-        raise CompileError(f"the C compiler {' '.join(compiler)!r} (from $CC or the default) is not usable: {exc}") from exc
-    version = out.stdout.splitlines()[0] if out.stdout else " ".join(compiler)
-    _COMPILER_VERSIONS[compiler] = version
-    return version
-
-
 def _generate(functions: list[ca.Function], name: str) -> str:
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False, "mex": False, "verbose": False})
     for fn in functions:
@@ -197,19 +175,6 @@ def _library_sha256(path: Path) -> str:
     digest = _sha256_file(path)
     _HASHED[str(path)] = (st.st_ino, st.st_size, st.st_mtime_ns, digest)
     return digest
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _load(entry: Path, names: list[str], key: str, lib_sha256: str, result: CacheResult) -> CompiledFunctions:
@@ -279,31 +244,28 @@ def _build(
     global _BUILDS
     entry.mkdir(parents=True, exist_ok=True)
     (entry / _MANIFEST).unlink(missing_ok=True)  # invalidate first: the entry is rebuilt
-    _write_atomic(entry / _SOURCE, source.encode())
-    fd, tmp_lib = tempfile.mkstemp(dir=entry, prefix=".lib.", suffix=".so")
-    os.close(fd)
-    cmd = [*compiler, *flags, str(entry / _SOURCE), "-o", tmp_lib, *libraries, "-lm"]
-    LOG.info("compiling %s", " ".join(cmd))
+    atomic_write_bytes(entry / _SOURCE, source.encode())
+    tmp_lib = temporary_name(entry / _LIB)  # the compiler writes it; moved into place when complete
+    args = [*flags, str(entry / _SOURCE), "-o", str(tmp_lib), *libraries, "-lm"]
+    LOG.info("compiling %s", " ".join([*compiler, *args]))
     _BUILDS += 1
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompileError(f"{' '.join(cmd)} failed with code {proc.returncode}:\n{proc.stderr[-4000:]}")
+        run_compiler(args, compiler=compiler, what=f"compiling {entry.name}")
         os.replace(tmp_lib, entry / _LIB)
     finally:
-        Path(tmp_lib).unlink(missing_ok=True)
+        tmp_lib.unlink(missing_ok=True)
     manifest = {
         "key": key,
         "lib_sha256": _sha256_file(entry / _LIB),
         "functions": names,
         "casadi": ca.__version__,
-        "compiler": _compiler_version(compiler),
+        "compiler": compiler_version(compiler),
         "compiler_command": list(compiler),
         "flags": list(flags),
         "libraries": list(libraries),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    _write_atomic(entry / _MANIFEST, json.dumps(manifest, indent=1).encode())
+    atomic_write_bytes(entry / _MANIFEST, json.dumps(manifest, indent=1).encode())
     return manifest["lib_sha256"]
 
 
@@ -398,7 +360,7 @@ def load_or_build(
         raise ValueError(f"function names {names!r} must be unique, non-empty and not {_KEY_FUNCTION!r}")
     start = time.perf_counter()
     compiler = compiler_command()
-    version = _compiler_version(compiler)
+    version = compiler_version(compiler)
     body = key_material if lazy else _generate(functions, name) + extra_source
     build_args = " ".join(flags) + "\0" + " ".join(libraries)
     for directory, alias in key_aliases:

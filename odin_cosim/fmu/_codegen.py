@@ -17,17 +17,9 @@ from pathlib import Path
 import casadi as ca
 
 from odin_cosim.errors import FMUError
-from odin_cosim.model import dynamics, parameters
-from odin_cosim.model.dynamics import (
-    CURRENT_NAMES,
-    N_CURRENT,
-    N_PARAMS,
-    N_STATES,
-    N_THRUSTERS,
-    STATE_NAMES,
-    THRUSTER_NAMES,
-)
-from odin_cosim.model.parameters import PARAMETER_NAMES, PARAMETER_SOURCES, PARAMETER_UNITS, PRESETS
+from odin_cosim.model import (CURRENT_NAMES, N_CURRENT, N_PARAMS, N_STATES, N_THRUSTERS, PARAMETER_NAMES,
+                              PARAMETER_UNITS, PRESETS, STATE_NAMES, THRUSTER_NAMES, dynamics, parameters)
+from odin_cosim.model.parameters import PARAMETER_SOURCES
 
 __all__ = [
     "Variable",

@@ -11,19 +11,21 @@ The FMU is made from
 * a generated ``odin_build.h`` (GUID, the ``paper`` defaults) and
   ``modelDescription.xml`` (from the templates in ``odin_cosim/fmu/templates/``).
 
-The binary is compiled with the system C compiler (``$CC`` or ``cc``) into
-``binaries/linux64/ODIN.so``; every source goes into ``sources/`` with a
-``buildDescription.xml`` so that fmpy or OpenModelica can rebuild it.
+The binary is compiled with the system C compiler (``$CC``, else ``cc``, else
+``gcc``: :mod:`odin_cosim.compiler`) into ``binaries/linux64/ODIN.so``; every
+source goes into ``sources/`` with a ``buildDescription.xml`` so that fmpy or
+OpenModelica can rebuild it.
 
 ``build_fmu(fmi_version=3)`` (``odin-cosim fmu build --fmi 3``) makes the FMI 3.0
-variant from the same model instead, ``ODIN3.fmu`` beside ``ODIN.fmu`` (see
-:mod:`odin_cosim.fmu._build3`).
+variant from the same model instead, ``ODIN3.fmu`` beside ``ODIN.fmu``: the
+same build with what :mod:`odin_cosim.fmu._build3` lists for FMI 3.0.
 
 The built FMU lives outside git (by default ``build/fmu/ODIN.fmu`` in a source
 checkout, ``$XDG_CACHE_HOME/odin-cosim/ODIN.fmu`` when installed) next to a
 ``.stamp`` file holding :func:`sources_digest`; :func:`build_fmu` rebuilds
-only when that digest changes, in a temporary folder renamed into place, so a
-failed or interrupted build leaves the previous FMU untouched.
+only when that digest changes, in a temporary folder, zipped to a unique
+temporary name that is renamed into place, so a failed or interrupted build
+leaves the previous FMU untouched.
 """
 
 from __future__ import annotations
@@ -32,15 +34,18 @@ import hashlib
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
+from odin_cosim.compiler import CompilerError, run_compiler
 from odin_cosim.errors import FMUError, InputError
+from odin_cosim.files import atomic_write_text, temporary_name
 from odin_cosim.fmu import _build3, _codegen, _description
 
 __all__ = [
@@ -61,9 +66,11 @@ _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # odin_cosim/
 _REPO_ROOT = _PACKAGE_DIR.parent
 _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc"  # package data of the wheel (pyproject.toml)
 _CHECKOUT_SOURCES = _REPO_ROOT / "fmus" / "odin"
+_SHARED_HAND_WRITTEN = ("model.h", "model.c")
+_FMI2_HAND_WRITTEN = ("fmi2_glue.h", "fmi2.c", "fmi2_state.c", "fmi2_modes.c")
 _C_SOURCES = ("fmi2.c", "fmi2_state.c", "fmi2_modes.c", "model.c", "odin_casadi.c")
-_HAND_WRITTEN = ("model.h", "model.c", "fmi2_glue.h", "fmi2.c", "fmi2_state.c", "fmi2_modes.c")
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_COMPILE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fvisibility=hidden")
 _DIGEST_FORMAT = "odin-fmu-digest-2"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed timestamps: the same sources give the same archive
 _CACHE_NAME = "odin-cosim"
@@ -165,48 +172,56 @@ def _check_platform() -> None:
         )
 
 
-def _compiler() -> str:
-    cc = os.environ.get("CC", "cc")
-    path = shutil.which(cc)
-    if path is None:
-        raise FMUError(f"no C compiler: {cc!r} is not on PATH (set CC or install gcc)")
-    return path
+@dataclass(frozen=True)
+class _Variant:
+    """What one FMI version of the FMU adds to the sources both share (model, config, CasADi code)."""
+
+    fmi_version: int
+    """2 or 3."""
+    platform: str
+    """The folder of the binary under ``binaries/``."""
+    c_sources: tuple[str, ...]
+    """The C files compiled into the binary (and listed in ``buildDescription.xml``)."""
+    hand_written: tuple[str, ...]
+    """The version's glue files from :func:`sources_dir`."""
+    fmi_headers: tuple[str, ...]
+    """The FMI headers from ``include/``, copied flat into ``sources/``."""
+    generate: Callable[[Path], None] | None
+    """Writes further generated sources into ``sources/`` (FMI 3.0: the adjoint), or None."""
+    what: str
+    """The FMU, as messages name it."""
 
 
-def _compile(sources_dir: Path, library: Path) -> None:
-    cmd = [
-        _compiler(),
-        "-O2",
-        "-fPIC",
-        "-shared",
-        "-std=c99",
-        "-fvisibility=hidden",
-        "-I",
-        str(sources_dir),
-        "-o",
-        str(library),
-        *[str(sources_dir / name) for name in _C_SOURCES],
-        "-lm",
-    ]
+_VARIANTS = {
+    2: _Variant(2, "linux64", _C_SOURCES, _FMI2_HAND_WRITTEN, _FMI_HEADERS, None, "the FMU"),
+    3: _Variant(3, _build3.PLATFORM, _build3.C_SOURCES, _build3.HAND_WRITTEN,
+                # model.h still needs the FMI 2.0 headers for its types
+                _FMI_HEADERS + _build3.FMI_HEADERS, _build3.generate_adjoint, "the FMI 3.0 FMU"),
+}
+
+
+def _compile(sources_dir: Path, library: Path, variant: _Variant) -> None:
+    args = [*_COMPILE_FLAGS, "-I", str(sources_dir), "-o", str(library),
+            *[str(sources_dir / name) for name in variant.c_sources], "-lm"]
     try:
-        result = subprocess.run(cmd, capture_output=True, text=True, check=False, timeout=300)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise FMUError(f"compiling the FMU failed: {' '.join(cmd)}: {exc}") from exc
-    if result.returncode != 0:
-        raise FMUError(f"compiling the FMU failed ({' '.join(cmd)}):\n{result.stderr.strip()}")
+        run_compiler(args, what=f"compiling {variant.what}", timeout=300)
+    except CompilerError as exc:
+        raise FMUError(str(exc)) from exc
 
 
-def _write_sources(out: Path, guid: str) -> None:
+def _write_sources(out: Path, guid: str, variant: _Variant) -> None:
     src = sources_dir()
     out.mkdir(parents=True)
-    for name in _HAND_WRITTEN:
+    for name in (*_SHARED_HAND_WRITTEN, *variant.hand_written):
         shutil.copyfile(src / name, out / name)
-    for name in _FMI_HEADERS:  # flat: importers add sources/ as the only include directory
+    for name in variant.fmi_headers:  # flat: importers add sources/ as the only include directory
         shutil.copyfile(src / "include" / name, out / name)
     _codegen.generate_config(out)
     _codegen.generate_casadi(out)
     _codegen.generate_build_header(out, guid)
-    (out / "buildDescription.xml").write_text(_description.build_description(_C_SOURCES), encoding="utf-8")
+    if variant.generate is not None:
+        variant.generate(out)
+    (out / "buildDescription.xml").write_text(_description.build_description(variant.c_sources), encoding="utf-8")
 
 
 def _zip(root: Path, archive: Path) -> None:
@@ -219,36 +234,24 @@ def _zip(root: Path, archive: Path) -> None:
             zf.writestr(info, path.read_bytes())
 
 
-def _build_into(work: Path, digest: str, fmi_version: int = 2) -> Path:
-    guid = _guid(digest)
+def _build_into(work: Path, archive: Path, digest: str, fmi_version: int) -> None:
+    """Make the FMU's folder in ``work`` and zip it into ``archive``."""
+    variant = _VARIANTS[fmi_version]
+    guid = _guid(digest)  # FMI 3.0: the instantiation token
     root = work / "fmu"
-    _write_sources(root / "sources", guid)
+    sources = root / "sources"
+    _write_sources(sources, guid, variant)
     variables = _codegen.variables()
     runtime_deps, initial_deps = _codegen.structural_dependencies()
-    if fmi_version == 3:  # the FMI 3.0 glue on the same sources (odin_cosim/fmu/_build3.py)
-        return _build3.finish(work, root, guid, variables, runtime_deps, initial_deps,
-                              fmu_sources=sources_dir(), compiler=_compiler(), zip_dir=_zip)
+    listed = variant.c_sources if fmi_version == 2 else ()  # FMI 3.0 lists them in buildDescription.xml only
     (root / "modelDescription.xml").write_text(
-        _description.model_description(2, variables, guid, runtime_deps, initial_deps, _C_SOURCES), encoding="utf-8"
+        _description.model_description(fmi_version, variables, guid, runtime_deps, initial_deps, listed),
+        encoding="utf-8",
     )
-    binaries = root / "binaries" / "linux64"
+    binaries = root / "binaries" / variant.platform
     binaries.mkdir(parents=True)
-    _compile(root / "sources", binaries / f"{MODEL_IDENTIFIER}.so")
-    archive = work / f"{MODEL_IDENTIFIER}.fmu"
+    _compile(sources, binaries / f"{MODEL_IDENTIFIER}.so", variant)
     _zip(root, archive)
-    return archive
-
-
-def _replace_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def build_fmu(out: Path | None = None, *, force: bool = False, fmi_version: int = 2) -> Path:
@@ -296,11 +299,13 @@ def build_fmu(out: Path | None = None, *, force: bool = False, fmi_version: int 
     except OSError as exc:
         raise InputError(f"cannot create the folder {str(out.parent)!r} for the FMU: {exc.strerror}") from exc
     work = Path(tempfile.mkdtemp(prefix=".odin-fmu-build-", dir=out.parent))
+    archive = temporary_name(out)
     try:
-        archive = _build_into(work, digest, fmi_version)
+        _build_into(work, archive, digest, fmi_version)
         os.replace(archive, out)
-        _replace_text(stamp, digest + "\n")
+        atomic_write_text(stamp, digest + "\n")
     finally:
+        archive.unlink(missing_ok=True)
         shutil.rmtree(work, ignore_errors=True)
     return out
 

@@ -24,20 +24,20 @@ The reference run drives the FMU through a fixed manoeuvre
 (:data:`MANOEUVRE`: surge, heave, yaw, brake with pitch, then drift in a
 current) with every parameter at its start value, as an importer will, by
 Co-Simulation with :class:`~odin_cosim.fmu.plant.Plant` at ``StepSize``.
-Everything is written into a temporary folder first and moved into ``out``
-when complete.
+Everything is computed before anything is written into ``out``; then each
+file is written to a temporary name and moved into place.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from odin_cosim.errors import InputError
+from odin_cosim.files import atomic_write_text, temporary_name
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.model.parameters import preset
 
@@ -98,10 +98,10 @@ def _csv_time(value: float) -> str:
     return repr(round(float(value), 12))
 
 
-def _write_csv(path: Path, names, rows) -> None:
+def _csv(names, rows) -> str:
     lines = [",".join(f'"{n}"' for n in ("time", *names))]
     lines += [",".join([_csv_time(t), *(_csv_number(v) for v in values)]) for t, values in rows]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return "\n".join(lines) + "\n"
 
 
 def _input_rows() -> list[tuple[float, list[float]]]:
@@ -225,21 +225,24 @@ def export_fmu(out, *, fmi_version: int = 2, fmu_path=None) -> dict[str, Path]:
         "opt": f"{_MODEL_NAME}_ref.opt",
         "readme": "README.md",
     }
-    work = Path(tempfile.mkdtemp(prefix=".odin-export-", dir=out))
-    try:
-        shutil.copyfile(fmu_path, work / names["fmu"])
-        _write_csv(work / names["in"], _INPUTS, _input_rows())
-        _write_csv(work / names["ref"], REFERENCE_VARIABLES, _reference_run(work / names["fmu"]))
-        (work / names["opt"]).write_text(
-            f"StartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\nStepSize, {STEP_SIZE!r}\nRelTol, {REL_TOL!r}\n",
-            encoding="utf-8",
-        )
-        (work / names["readme"]).write_text(_readme(fmi_version), encoding="utf-8")
-        written = {}
-        for key, name in names.items():
-            os.replace(work / name, out / name)
-            written[key] = out / name
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
+    texts = {
+        "in": _csv(_INPUTS, _input_rows()),
+        "ref": _csv(REFERENCE_VARIABLES, _reference_run(fmu_path)),
+        "opt": f"StartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\nStepSize, {STEP_SIZE!r}\nRelTol, {REL_TOL!r}\n",
+        "readme": _readme(fmi_version),
+    }
+    written = {"fmu": _copy_into(fmu_path, out / names["fmu"])}
+    for key, text in texts.items():
+        written[key] = atomic_write_text(out / names[key], text)
     return written
 
+
+def _copy_into(source: Path, target: Path) -> Path:
+    """Copy ``source`` to ``target`` through a unique temporary name, so ``target`` is never half-written."""
+    tmp = temporary_name(target)
+    try:
+        shutil.copyfile(source, tmp)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return target

@@ -56,6 +56,7 @@ __all__ = [
     "Calls",
     "LogSink",
     "FMUInstance",
+    "Closable",
     "closed_call",
 ]
 
@@ -102,6 +103,16 @@ _LOG = logging.getLogger(__name__)
 def closed_call(*args) -> int:
     """Stands in for the FMU's functions once the library is unloaded: reports fmi2Error."""
     return 3
+
+
+class Closable:
+    """``with`` support for a class with a ``close()`` method: leaving the block closes the object."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
 
 
 class LogSink:
@@ -196,7 +207,7 @@ class _Resources:
                 self.unzipdir = None
 
 
-class FMUInstance:
+class FMUInstance(Closable):
     """An instantiated FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange).
 
     Parameters
@@ -406,12 +417,6 @@ class FMUInstance:
     def closed(self) -> bool:
         """Whether :meth:`close` was called."""
         return self.component is None
-
-    def __enter__(self) -> "FMUInstance":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return (f"FMUInstance({str(self.path)!r}, {self.interface}, FMI {self.fmi_version}, "

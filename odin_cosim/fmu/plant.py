@@ -34,7 +34,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
 from odin_cosim.errors import FMUError, InputError
-from odin_cosim.fmu.instance import CO_SIMULATION, Calls, FMUInstance, closed_call
+from odin_cosim.fmu.instance import CO_SIMULATION, Calls, Closable, FMUInstance, closed_call
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
 from odin_cosim.model.dynamics import N_CURRENT, N_STATES, N_THRUSTERS
 from odin_cosim.model.parameters import PARAMETER_NAMES, VehicleParameters
@@ -77,7 +77,7 @@ class SavedState:
         return f"SavedState(time={self.time!r}, {'live' if alive else 'freed'})"
 
 
-class Plant:
+class Plant(Closable):
     """The ODIN vehicle FMU, stepped by a co-simulation master.
 
     Parameters
@@ -294,12 +294,6 @@ class Plant:
     def closed(self) -> bool:
         """Whether :meth:`close` was called."""
         return self._component is None
-
-    def __enter__(self) -> "Plant":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"Plant({str(self.fmu_path)!r}, t={self._time!r}, {'closed' if self.closed else 'open'})"

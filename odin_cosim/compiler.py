@@ -1,0 +1,138 @@
+"""The system C compiler: found by one rule, run by one function.
+
+Both things the toolkit compiles -- the plant FMU's binary
+(:mod:`odin_cosim.fmu.build`) and the NMPC's generated code
+(:mod:`odin_cosim.control.codegen_cache`) -- go through :func:`run_compiler`,
+so they find the same compiler and fail alike:
+
+* the compiler is ``$CC`` split into words as a shell would (``CC="gcc -O1"``
+  runs ``gcc -O1 ...``), else ``cc``, else ``gcc`` (:func:`compiler_command`);
+* a compiler that is not on ``PATH``, one that fails, and one that does not
+  finish within the timeout each raise :class:`CompilerError`, which names the
+  compiler (and where it came from), the command, and quotes the compiler's
+  standard error.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+from collections.abc import Sequence
+
+from odin_cosim.errors import OdinCosimError
+
+__all__ = ["CompilerError", "DEFAULT_TIMEOUT_S", "compiler_command", "compiler_version", "run_compiler"]
+
+DEFAULT_TIMEOUT_S = 600.0
+"""How long one compiler run may take (s) before it is stopped and reported."""
+
+_DEFAULT_COMPILERS = ("cc", "gcc")
+_STDERR_TAIL = 4000  # characters of the compiler's standard error quoted in an error
+_VERSIONS: dict[tuple[str, ...], str] = {}
+
+
+class CompilerError(OdinCosimError, RuntimeError):
+    """The C compiler is missing, failed or timed out (the message names it and quotes its stderr)."""
+
+
+def compiler_command() -> tuple[str, ...]:
+    """The C compiler as command words: ``$CC`` split like a shell word list, else ``cc`` (``gcc`` if no ``cc``).
+
+    Raises
+    ------
+    CompilerError
+        ``$CC`` cannot be split (an unclosed quote).
+    """
+    env = os.environ.get("CC", "").strip()
+    if env:
+        try:
+            return tuple(shlex.split(env))
+        except ValueError as exc:
+            raise CompilerError(f"CC={env!r} is not a valid command: {exc}") from None
+    return (_DEFAULT_COMPILERS[0],) if shutil.which(_DEFAULT_COMPILERS[0]) else (_DEFAULT_COMPILERS[1],)
+
+
+def _origin() -> str:
+    return "from $CC" if os.environ.get("CC", "").strip() else "the default"
+
+
+def _require(compiler: tuple[str, ...]) -> None:
+    if not compiler or shutil.which(compiler[0]) is None:
+        name = compiler[0] if compiler else ""
+        raise CompilerError(f"no C compiler: {name!r} ({_origin()}) is not on PATH (set CC or install gcc)")
+
+
+def _tail(text: str) -> str:
+    text = (text or "").strip()
+    return text[-_STDERR_TAIL:]
+
+
+def _run(cmd: list[str], what: str, timeout: float) -> subprocess.CompletedProcess:
+    name = cmd[0]
+    try:
+        result = subprocess.run(cmd, capture_output=True, text=True, check=False, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        stderr = exc.stderr.decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else exc.stderr
+        raise CompilerError(f"the C compiler {name!r} did not finish {what} within {timeout:g} s "
+                            f"({' '.join(cmd)}):\n{_tail(stderr)}") from None
+    except OSError as exc:
+        raise CompilerError(f"the C compiler {name!r} ({_origin()}) cannot be run {what}: "
+                            f"{exc.strerror or exc} ({' '.join(cmd)})") from None
+    if result.returncode != 0:
+        raise CompilerError(f"the C compiler {name!r} failed with exit code {result.returncode} {what} "
+                            f"({' '.join(cmd)}):\n{_tail(result.stderr)}")
+    return result
+
+
+def compiler_version(compiler: tuple[str, ...] | None = None) -> str:
+    """The first line of ``COMPILER --version`` (the words themselves if it prints none); run once per process.
+
+    Raises
+    ------
+    CompilerError
+        The compiler is missing or fails.
+    """
+    compiler = compiler_command() if compiler is None else tuple(compiler)
+    if compiler not in _VERSIONS:
+        _require(compiler)
+        out = _run([*compiler, "--version"], "asked for its version", DEFAULT_TIMEOUT_S).stdout
+        _VERSIONS[compiler] = out.splitlines()[0] if out else " ".join(compiler)
+    return _VERSIONS[compiler]
+
+
+def run_compiler(
+    args: Sequence[str],
+    *,
+    compiler: tuple[str, ...] | None = None,
+    what: str = "compiling",
+    timeout: float = DEFAULT_TIMEOUT_S,
+) -> subprocess.CompletedProcess:
+    """Run the C compiler with ``args`` (flags, sources, ``-o`` ...).
+
+    Parameters
+    ----------
+    args : sequence of str
+        Everything after the compiler's own words.
+    compiler : tuple of str, optional
+        The compiler's words; default :func:`compiler_command`.
+    what : str
+        What the run does, for the messages (e.g. ``"compiling the FMU"``).
+    timeout : float
+        Seconds before the run is stopped.
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+        The finished run (text output captured).
+
+    Raises
+    ------
+    CompilerError
+        The compiler is not on ``PATH``, cannot be run, exits with an error
+        (its standard error is quoted) or takes longer than ``timeout``.
+    """
+    compiler = compiler_command() if compiler is None else tuple(compiler)
+    _require(compiler)
+    return _run([*compiler, *args], what, timeout)
