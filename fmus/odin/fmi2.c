@@ -1,125 +1,140 @@
 /*
- * fmi2.c -- FMI 2.0 interface of the ODIN plant: logging, state checks, the
- * common functions (instantiate ... reset), get/set values and directional
- * derivatives.  See fmi2_glue.h for the error policy.
+ * fmi2.c -- the FMI 2.0 interface of the ODIN plant: the fmi2* functions over
+ * the version-neutral core (cosimulation.h, which has the error policy).
+ *
+ * Each function first checks that it may be called in the instance's state
+ * (the MASK_* bit sets below, after the state machines of FMI 2.0 sections
+ * 3.2.3 and 4.2.4), then converts its arguments for the core.
  */
 #include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <string.h>
 
-#include "fmi2_glue.h"
-#include "odin_build.h"
+#include "cosimulation.h"
+#include "fmi2Functions.h"
 
 /* ---------------------------------------------------------------------------
- * Logging and state checks
+ * The FMI 2.0 state machine and what the core needs to know of FMI 2.0
  * ------------------------------------------------------------------------- */
 
-const char *const odin_category_names[N_CATEGORIES] = {"logStatusError", "logStatusWarning", "logCalls"};
+enum {
+    StartAndEnd        = 1 << 0,
+    Instantiated       = 1 << 1,
+    InitializationMode = 1 << 2,
+    EventMode          = 1 << 3,
+    ContinuousTimeMode = 1 << 4,
+    StepComplete       = 1 << 5,
+    StepInProgress     = 1 << 6,
+    StepFailed         = 1 << 7,
+    StepCanceled       = 1 << 8,
+    Terminated         = 1 << 9,
+    ModelError         = 1 << 10
+};
 
-const char *odin_state_name(ModelState s) {
-    switch (s) {
-    case StartAndEnd: return "StartAndEnd";
-    case Instantiated: return "Instantiated";
-    case InitializationMode: return "InitializationMode";
-    case EventMode: return "EventMode";
-    case ContinuousTimeMode: return "ContinuousTimeMode";
-    case StepComplete: return "StepComplete";
-    case StepInProgress: return "StepInProgress";
-    case StepFailed: return "StepFailed";
-    case StepCanceled: return "StepCanceled";
-    case Terminated: return "Terminated";
-    case ModelError: return "Error";
-    }
-    return "unknown";
+#define ANY_INSTANCE_STATE (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | \
+                            StepComplete | StepInProgress | StepFailed | StepCanceled | \
+                            Terminated | ModelError)
+#define INITIALIZED_STATES (InitializationMode | EventMode | ContinuousTimeMode | StepComplete | \
+                            StepFailed | StepCanceled | Terminated | ModelError)
+
+#define MASK_fmi2SetDebugLogging          ANY_INSTANCE_STATE
+#define MASK_fmi2FreeInstance             ANY_INSTANCE_STATE
+#define MASK_fmi2SetupExperiment          Instantiated
+#define MASK_fmi2EnterInitializationMode  Instantiated
+#define MASK_fmi2ExitInitializationMode   InitializationMode
+#define MASK_fmi2Terminate                (EventMode | ContinuousTimeMode | StepComplete | StepFailed)
+#define MASK_fmi2Reset                    ANY_INSTANCE_STATE
+#define MASK_fmi2GetReal                  INITIALIZED_STATES
+#define MASK_fmi2GetInteger               INITIALIZED_STATES
+#define MASK_fmi2GetBoolean               INITIALIZED_STATES
+#define MASK_fmi2GetString                INITIALIZED_STATES
+#define MASK_fmi2SetReal                  (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepComplete)
+#define MASK_fmi2SetInteger               MASK_fmi2SetReal
+#define MASK_fmi2SetBoolean               MASK_fmi2SetReal
+#define MASK_fmi2SetString                MASK_fmi2SetReal
+#define MASK_fmi2GetFMUstate              (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | \
+                                           StepComplete | StepFailed | StepCanceled | Terminated)
+#define MASK_fmi2SetFMUstate              (MASK_fmi2GetFMUstate | ModelError)
+#define MASK_fmi2FreeFMUstate             ANY_INSTANCE_STATE
+#define MASK_fmi2SerializedFMUstateSize   ANY_INSTANCE_STATE
+#define MASK_fmi2SerializeFMUstate        ANY_INSTANCE_STATE
+#define MASK_fmi2DeSerializeFMUstate      ANY_INSTANCE_STATE
+#define MASK_fmi2GetDirectionalDerivative INITIALIZED_STATES
+/* Model Exchange */
+#define MASK_fmi2EnterEventMode           (EventMode | ContinuousTimeMode)
+#define MASK_fmi2NewDiscreteStates        EventMode
+#define MASK_fmi2EnterContinuousTimeMode  EventMode
+#define MASK_fmi2CompletedIntegratorStep  ContinuousTimeMode
+#define MASK_fmi2SetTime                  (EventMode | ContinuousTimeMode)
+#define MASK_fmi2SetContinuousStates      ContinuousTimeMode
+#define MASK_fmi2GetEventIndicators       (InitializationMode | EventMode | ContinuousTimeMode | Terminated | ModelError)
+#define MASK_fmi2GetContinuousStates      MASK_fmi2GetEventIndicators
+#define MASK_fmi2GetDerivatives           (InitializationMode | EventMode | ContinuousTimeMode | Terminated | ModelError)
+#define MASK_fmi2GetNominalsOfContinuousStates (Instantiated | EventMode | ContinuousTimeMode | Terminated | ModelError)
+/* Co-Simulation */
+#define MASK_fmi2SetRealInputDerivatives  (Instantiated | InitializationMode | StepComplete)
+#define MASK_fmi2GetRealOutputDerivatives (StepComplete | StepFailed | StepCanceled | Terminated | ModelError)
+#define MASK_fmi2DoStep                   StepComplete
+#define MASK_fmi2CancelStep               StepInProgress
+#define MASK_fmi2GetStatus                (StepComplete | StepInProgress | StepFailed | Terminated)
+#define MASK_fmi2GetRealStatus            MASK_fmi2GetStatus
+#define MASK_fmi2GetIntegerStatus         MASK_fmi2GetStatus
+#define MASK_fmi2GetBooleanStatus         MASK_fmi2GetStatus
+#define MASK_fmi2GetStringStatus          MASK_fmi2GetStatus
+
+static const char *const state_names[] = {
+    "StartAndEnd", "Instantiated", "InitializationMode", "EventMode", "ContinuousTimeMode", "StepComplete",
+    "StepInProgress", "StepFailed", "StepCanceled", "Terminated", "Error",
+};
+
+static void deliver(const OdinLogger *logger, const char *instanceName, OdinStatus status, const char *category,
+                    char *message) {
+    const fmi2CallbackLogger log = (fmi2CallbackLogger)logger->callback;
+    log(logger->environment, instanceName ? instanceName : "?", (fmi2Status)status, category, message);
 }
 
-static void format_states(int mask, char *buf, size_t size) {
-    int bit;
-    size_t used = 0;
-    buf[0] = '\0';
-    for (bit = 0; bit <= 10; bit++) {
-        if (mask & (1 << bit)) {
-            int n = snprintf(buf + used, size - used, "%s%s", used ? ", " : "", odin_state_name((ModelState)(1 << bit)));
-            if (n < 0 || (size_t)n >= size - used) return;
-            used += (size_t)n;
-        }
-    }
-}
+static const OdinFMI FMI2 = {
+    .state_names = state_names,
+    .n_state_bits = (int)(sizeof(state_names) / sizeof(state_names[0])),
+    .states = {
+        .start_and_end = StartAndEnd,
+        .instantiated = Instantiated,
+        .initialization_mode = InitializationMode,
+        .event_mode = EventMode,
+        .continuous_time_mode = ContinuousTimeMode,
+        .step = StepComplete,
+        .cs_only = StepComplete | StepFailed | StepCanceled,
+        .terminated = Terminated,
+        .error = ModelError,
+        .fmu_state_saved = MASK_fmi2GetFMUstate,
+    },
+    .variable_type = "Real",
+    .other_types_note = "",
+    .exit_initialization = "fmi2ExitInitializationMode",
+    .recovery = "fmi2SetFMUstate or fmi2Reset",
+    .token_argument = "GUID",
+    .token_name = "GUID",
+    .fmu_state_argument = "FMUstate",
+    .fmu_state_magic = 0x4f44494eu, /* "ODIN" */
+    .serial_magic = "ODINFMU2",
+    .serial_has_type = 0,
+    .serial_what = "ODIN FMU state",
+    .deliver = deliver,
+};
 
-static void vlog(const fmi2CallbackFunctions *cb, fmi2String instanceName, fmi2Status status,
-                 const char *category, const char *fmt, va_list ap) {
-    char buf[1024];
-    char *s;
-    if (!cb || !cb->logger) return;
-    vsnprintf(buf, sizeof(buf), fmt, ap);
-    /* importers may pass the message through printf again: keep it free of '%' */
-    for (s = buf; *s; s++) {
-        if (*s == '%') *s = '?';
-    }
-    cb->logger(cb->componentEnvironment, instanceName ? instanceName : "?", status, category, buf);
-}
+#define BEGIN(F) \
+    OdinInstance *comp = (OdinInstance *)c; \
+    if (!odin_allowed(comp, MASK_##F, #F)) return fmi2Error
 
-void odin_log_instantiate_error(const fmi2CallbackFunctions *cb, fmi2String instanceName, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(cb, instanceName, fmi2Error, "logStatusError", fmt, ap);
-    va_end(ap);
-}
+#define BEGIN_TYPED(F, TYPE) \
+    BEGIN(F); \
+    if (!odin_require_type(comp, (OdinType)(TYPE), #F)) return fmi2Error
 
-void odin_log_error(ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(&comp->callbacks, comp->instanceName, fmi2Error, "logStatusError", fmt, ap);
-    va_end(ap);
-}
-
-void odin_log_discard(ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog(&comp->callbacks, comp->instanceName, fmi2Discard, "logStatusWarning", fmt, ap);
-    va_end(ap);
-}
-
-void odin_log_calls(ModelInstance *comp, const char *fmt, ...) {
-    va_list ap;
-    if (!comp->loggingOn || !(comp->logCategories & LOG_CALLS)) return;
-    va_start(ap, fmt);
-    vlog(&comp->callbacks, comp->instanceName, fmi2OK, "logCalls", fmt, ap);
-    va_end(ap);
-}
-
-int odin_allowed(ModelInstance *comp, int mask, const char *function) {
-    char expected[256];
-    if (!comp) return 0;
-    if ((int)comp->state & mask) return 1;
-    format_states(mask, expected, sizeof(expected));
-    odin_log_error(comp, "%s: not allowed in state %s (allowed in: %s)", function, odin_state_name(comp->state), expected);
-    return 0;
-}
-
-int odin_require_type(ModelInstance *comp, fmi2Type type, const char *function) {
-    if (comp->type == type) return 1;
-    odin_log_error(comp, "%s: only available in %s; this instance is %s", function,
-              type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation",
-              comp->type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation");
-    return 0;
-}
-
-int odin_check_vr(ModelInstance *comp, const char *function, fmi2ValueReference vr) {
-    if (vr < ODIN_N_VARIABLES) return 1;
-    odin_log_error(comp, "%s: unknown value reference vr=%u (this FMU has Real variables 0..%d)",
-              function, (unsigned)vr, ODIN_N_VARIABLES - 1);
-    return 0;
-}
-
-fmi2Status odin_computation_failed(ModelInstance *comp, const char *function, int vr, double value) {
-    comp->state = ModelError;
-    odin_log_error(comp, "%s: \"%s\" (vr=%d) = %.17g is not finite at t = %.17g; the FMU keeps the last valid "
-              "values and is now in state Error (call fmi2SetFMUstate or fmi2Reset)",
-              function, odin_variable_names[vr], vr, value, comp->data.time);
-    return fmi2Error;
-}
+#define NOT_NULL(F, ARG) \
+    do { \
+        if ((ARG) == NULL) { \
+            odin_log_null(comp, #F, #ARG); \
+            return fmi2Error; \
+        } \
+    } while (0)
 
 /* ---------------------------------------------------------------------------
  * Common functions
@@ -131,96 +146,39 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    unsigned int selected = 0;
-    size_t i, k;
     BEGIN(fmi2SetDebugLogging);
-    if (nCategories > 0) NOT_NULL(fmi2SetDebugLogging, categories);
-    for (i = 0; i < nCategories; i++) {
-        int found = 0;
-        if (categories[i] == NULL) {
-            odin_log_error(comp, "fmi2SetDebugLogging: categories[%u] is NULL", (unsigned)i);
-            return fmi2Error;
-        }
-        for (k = 0; k < N_CATEGORIES; k++) {
-            if (strcmp(categories[i], odin_category_names[k]) == 0) {
-                selected |= 1u << k;
-                found = 1;
-            }
-        }
-        if (!found) {
-            odin_log_error(comp, "fmi2SetDebugLogging: unknown log category \"%s\" (known: logStatusError, "
-                      "logStatusWarning, logCalls)", categories[i]);
-            return fmi2Error;
-        }
-    }
-    if (nCategories == 0) selected = ALL_CATEGORIES;
-    comp->loggingOn = loggingOn ? fmi2True : fmi2False;
-    if (loggingOn) {
-        comp->logCategories |= selected;
-    } else {
-        comp->logCategories &= ~selected;
-    }
-    return fmi2OK;
+    return (fmi2Status)odin_set_debug_logging(comp, "fmi2SetDebugLogging", loggingOn, nCategories, categories);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    ModelInstance *comp;
-    size_t len;
+    OdinLogger logger;
     (void)fmuResourceLocation;
     (void)visible;
     if (functions == NULL) return NULL; /* nowhere to log to */
-#define INSTANTIATE_ERROR(...) \
-    do { \
-        odin_log_instantiate_error(functions, instanceName, __VA_ARGS__); \
-        return NULL; \
-    } while (0)
+    logger.callback = (OdinCallback)functions->logger;
+    logger.environment = functions->componentEnvironment;
     if (functions->allocateMemory == NULL || functions->freeMemory == NULL) {
-        INSTANTIATE_ERROR("fmi2Instantiate: callbacks allocateMemory and freeMemory must not be NULL");
+        odin_log_to(&FMI2, &logger, instanceName, "fmi2Instantiate: callbacks allocateMemory and freeMemory must "
+                    "not be NULL");
+        return NULL;
     }
-    if (instanceName == NULL || instanceName[0] == '\0') {
-        INSTANTIATE_ERROR("fmi2Instantiate: argument \"instanceName\" must be a non-empty string");
-    }
+    if (!odin_check_instance_name(&FMI2, &logger, "fmi2Instantiate", instanceName)) return NULL;
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
-        INSTANTIATE_ERROR("fmi2Instantiate: fmuType = %d is neither fmi2ModelExchange (0) nor "
-                          "fmi2CoSimulation (1)", (int)fmuType);
+        odin_log_to(&FMI2, &logger, instanceName, "fmi2Instantiate: fmuType = %d is neither fmi2ModelExchange (0) "
+                    "nor fmi2CoSimulation (1)", (int)fmuType);
+        return NULL;
     }
-    if (fmuGUID == NULL || strcmp(fmuGUID, ODIN_GUID) != 0) {
-        INSTANTIATE_ERROR("fmi2Instantiate: GUID \"%s\" does not match the GUID of this binary \"%s\"; "
-                          "the modelDescription.xml belongs to another build",
-                          fmuGUID ? fmuGUID : "(NULL)", ODIN_GUID);
-    }
-    comp = (ModelInstance *)functions->allocateMemory(1, sizeof(ModelInstance));
-    len = strlen(instanceName);
-    if (comp) comp->instanceName = (char *)functions->allocateMemory(len + 1, 1);
-    if (comp == NULL || comp->instanceName == NULL) {
-        if (comp) functions->freeMemory(comp);
-        INSTANTIATE_ERROR("fmi2Instantiate: out of memory");
-    }
-#undef INSTANTIATE_ERROR
-    memcpy(comp->instanceName, instanceName, len + 1);
-    comp->callbacks = *functions;
-    comp->type = fmuType;
-    comp->loggingOn = loggingOn ? fmi2True : fmi2False;
-    comp->logCategories = loggingOn ? ALL_CATEGORIES : 0u;
-    odin_set_defaults(&comp->data);
-    comp->state = Instantiated;
-    odin_log_calls(comp, "fmi2Instantiate: %s instance created",
-              fmuType == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation");
-    return comp;
+    if (!odin_check_token(&FMI2, &logger, "fmi2Instantiate", instanceName, fmuGUID)) return NULL;
+    return odin_new_instance(&FMI2, &logger, functions->allocateMemory, functions->freeMemory, "fmi2Instantiate",
+                             instanceName, (OdinType)fmuType, loggingOn);
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    ModelInstance *comp = (ModelInstance *)c;
-    fmi2CallbackFreeMemory freeMemory;
+    OdinInstance *comp = (OdinInstance *)c;
     if (!odin_allowed(comp, MASK_fmi2FreeInstance, "fmi2FreeInstance")) return;
-    odin_log_calls(comp, "fmi2FreeInstance");
-    freeMemory = comp->callbacks.freeMemory;
-    comp->state = StartAndEnd;
-    freeMemory(comp->instanceName);
-    comp->instanceName = NULL;
-    freeMemory(comp);
+    odin_free_instance(comp, "fmi2FreeInstance");
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
@@ -228,21 +186,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     BEGIN(fmi2SetupExperiment);
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime)) {
-        odin_log_error(comp, "fmi2SetupExperiment: startTime = %.17g is not finite", startTime);
-        return fmi2Error;
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        odin_log_error(comp, "fmi2SetupExperiment: stopTime = %.17g must be finite and >= startTime = %.17g",
-                  stopTime, startTime);
-        return fmi2Error;
-    }
-    odin_log_calls(comp, "fmi2SetupExperiment: startTime = %.17g", startTime);
-    comp->data.start_time = startTime;
-    comp->data.time = startTime;
-    comp->data.stop_time_defined = stopTimeDefined ? 1 : 0;
-    comp->data.stop_time = stopTimeDefined ? stopTime : 0.0;
-    return fmi2OK;
+    return (fmi2Status)odin_setup_experiment(comp, "fmi2SetupExperiment", startTime, stopTimeDefined, stopTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
@@ -253,37 +197,19 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    const char *problem = NULL;
-    int vr;
     BEGIN(fmi2ExitInitializationMode);
-    vr = odin_check_all(&comp->data, &problem);
-    if (vr >= 0) {
-        odin_log_error(comp, "fmi2ExitInitializationMode: variable \"%s\" (vr=%d) %s", odin_variable_names[vr], vr,
-                  problem);
-        return fmi2Error;
-    }
-    if (!odin_mass_matrix_positive_definite(comp->data.p)) {
-        odin_log_error(comp, "fmi2ExitInitializationMode: the mass matrix M = M_RB + M_A is not positive definite; "
-                  "inertia_x/y/z are too small for mass and cg_x/y/z (need I_b - m S(r_g)^T S(r_g) > 0)");
-        return fmi2Error;
-    }
-    odin_log_calls(comp, "fmi2ExitInitializationMode");
-    comp->state = comp->type == fmi2ModelExchange ? EventMode : StepComplete;
-    return fmi2OK;
+    return (fmi2Status)odin_exit_initialization(comp, "fmi2ExitInitializationMode");
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     BEGIN(fmi2Terminate);
-    odin_log_calls(comp, "fmi2Terminate");
-    comp->state = Terminated;
+    odin_terminate(comp, "fmi2Terminate");
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
     BEGIN(fmi2Reset);
-    odin_log_calls(comp, "fmi2Reset");
-    odin_set_defaults(&comp->data);
-    comp->state = Instantiated;
+    odin_reset(comp, "fmi2Reset");
     return fmi2OK;
 }
 
@@ -292,150 +218,35 @@ fmi2Status fmi2Reset(fmi2Component c) {
  * ------------------------------------------------------------------------- */
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    double xdot[ODIN_N_STATES];
-    int have_xdot = 0;
-    size_t i;
     BEGIN(fmi2GetReal);
     if (nvr == 0) return fmi2OK;
     NOT_NULL(fmi2GetReal, vr);
     NOT_NULL(fmi2GetReal, value);
-    for (i = 0; i < nvr; i++) {
-        if (!odin_check_vr(comp, "fmi2GetReal", vr[i])) return fmi2Error;
-    }
-    for (i = 0; i < nvr; i++) {
-        const fmi2ValueReference r = vr[i];
-        switch (odin_variable_kind(r)) {
-        case KIND_TIME: value[i] = comp->data.time; break;
-        case KIND_STATE: value[i] = comp->data.x[r - ODIN_VR_STATES]; break;
-        case KIND_DERIVATIVE:
-            if (!have_xdot) {
-                odin_derivatives(&comp->data, comp->data.x, xdot);
-                have_xdot = 1;
-            }
-            value[i] = xdot[r - ODIN_VR_DERIVATIVES];
-            break;
-        case KIND_THRUSTER: value[i] = comp->data.u[r - ODIN_VR_THRUSTERS]; break;
-        case KIND_CURRENT: value[i] = comp->data.v_c[r - ODIN_VR_CURRENTS]; break;
-        case KIND_PARAMETER: value[i] = comp->data.p[r - ODIN_VR_PARAMS]; break;
-        case KIND_RK4_STEP: value[i] = comp->data.rk4_step; break;
-        }
-    }
-    return fmi2OK;
-}
-
-static int settable_in(VariableKind kind, fmi2Type type) {
-    switch (kind) {
-    case KIND_STATE:
-        /* Model Exchange: a state set in Event or Continuous-Time Mode is taken as
-           fmi2SetContinuousStates (as the Reference FMUs do; CasADi's DaeBuilder does this) */
-        return type == fmi2ModelExchange ? SETTABLE_STATE_ME : SETTABLE_BEFORE_INIT;
-    case KIND_PARAMETER:
-    case KIND_RK4_STEP:
-        return SETTABLE_BEFORE_INIT;
-    case KIND_THRUSTER:
-    case KIND_CURRENT:
-        return SETTABLE_INPUT;
-    default:
-        return 0;
-    }
-}
-
-static const char *kind_text(VariableKind kind) {
-    switch (kind) {
-    case KIND_TIME: return "the independent variable";
-    case KIND_STATE: return "a state (an output with initial=\"exact\"): it can be set only before "
-                            "fmi2ExitInitializationMode (Model Exchange: also in Event and Continuous-Time Mode)";
-    case KIND_DERIVATIVE: return "a calculated state derivative";
-    case KIND_THRUSTER:
-    case KIND_CURRENT: return "an input";
-    case KIND_PARAMETER:
-    case KIND_RK4_STEP: return "a fixed parameter: it can be set only before fmi2ExitInitializationMode";
-    }
-    return "?";
+    return (fmi2Status)odin_get_values(comp, "fmi2GetReal", vr, nvr, value);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    size_t i;
     BEGIN(fmi2SetReal);
     if (nvr == 0) return fmi2OK;
     NOT_NULL(fmi2SetReal, vr);
     NOT_NULL(fmi2SetReal, value);
-    /* check everything first: a rejected call changes nothing */
-    for (i = 0; i < nvr; i++) {
-        const fmi2ValueReference r = vr[i];
-        VariableKind kind;
-        const char *problem;
-        if (!odin_check_vr(comp, "fmi2SetReal", r)) return fmi2Error;
-        kind = odin_variable_kind(r);
-        if (!(settable_in(kind, comp->type) & (int)comp->state)) {
-            odin_log_error(comp, "fmi2SetReal: variable \"%s\" (vr=%u) is %s; it cannot be set in state %s",
-                      odin_variable_names[r], (unsigned)r, kind_text(kind), odin_state_name(comp->state));
-            return fmi2Error;
-        }
-        problem = odin_check_value(r, value[i]);
-        if (problem) {
-            odin_log_error(comp, "fmi2SetReal: variable \"%s\" (vr=%u) = %.17g %s", odin_variable_names[r],
-                      (unsigned)r, value[i], problem);
-            return fmi2Error;
-        }
+    return (fmi2Status)odin_set_values(comp, "fmi2SetReal", vr, nvr, value);
+}
+
+/* the variable types this FMU has none of */
+#define NO_VARIABLES(F, TYPE, VALUE_TYPE) \
+    fmi2Status F(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, VALUE_TYPE value[]) { \
+        BEGIN(F); \
+        (void)value; \
+        return (fmi2Status)odin_no_variables(comp, #F, TYPE, vr, nvr); \
     }
-    for (i = 0; i < nvr; i++) {
-        const fmi2ValueReference r = vr[i];
-        switch (odin_variable_kind(r)) {
-        case KIND_STATE: comp->data.x[r - ODIN_VR_STATES] = value[i]; break;
-        case KIND_THRUSTER: comp->data.u[r - ODIN_VR_THRUSTERS] = value[i]; break;
-        case KIND_CURRENT: comp->data.v_c[r - ODIN_VR_CURRENTS] = value[i]; break;
-        case KIND_PARAMETER: comp->data.p[r - ODIN_VR_PARAMS] = value[i]; break;
-        case KIND_RK4_STEP: comp->data.rk4_step = value[i]; break;
-        default: break;
-        }
-    }
-    return fmi2OK;
-}
 
-static fmi2Status no_variables(ModelInstance *comp, const char *function, const char *type,
-                               const fmi2ValueReference vr[], size_t nvr) {
-    if (nvr == 0) return fmi2OK;
-    odin_log_error(comp, "%s: unknown value reference vr=%u (this FMU has no %s variables)", function,
-              vr ? (unsigned)vr[0] : 0u, type);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    BEGIN(fmi2GetInteger);
-    (void)value;
-    return no_variables(comp, "fmi2GetInteger", "Integer", vr, nvr);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    BEGIN(fmi2GetBoolean);
-    (void)value;
-    return no_variables(comp, "fmi2GetBoolean", "Boolean", vr, nvr);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    BEGIN(fmi2GetString);
-    (void)value;
-    return no_variables(comp, "fmi2GetString", "String", vr, nvr);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    BEGIN(fmi2SetInteger);
-    (void)value;
-    return no_variables(comp, "fmi2SetInteger", "Integer", vr, nvr);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    BEGIN(fmi2SetBoolean);
-    (void)value;
-    return no_variables(comp, "fmi2SetBoolean", "Boolean", vr, nvr);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    BEGIN(fmi2SetString);
-    (void)value;
-    return no_variables(comp, "fmi2SetString", "String", vr, nvr);
-}
+NO_VARIABLES(fmi2GetInteger, "Integer", fmi2Integer)
+NO_VARIABLES(fmi2GetBoolean, "Boolean", fmi2Boolean)
+NO_VARIABLES(fmi2GetString, "String", fmi2String)
+NO_VARIABLES(fmi2SetInteger, "Integer", const fmi2Integer)
+NO_VARIABLES(fmi2SetBoolean, "Boolean", const fmi2Boolean)
+NO_VARIABLES(fmi2SetString, "String", const fmi2String)
 
 /* ---------------------------------------------------------------------------
  * Directional derivatives
@@ -444,9 +255,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    double dx[ODIN_N_STATES] = {0}, du[ODIN_N_THRUSTERS] = {0}, dv_c[ODIN_N_CURRENT] = {0};
-    double dp[ODIN_N_PARAMS] = {0}, dxdot[ODIN_N_STATES];
-    int need_f = 0;
+    const char *const function = "fmi2GetDirectionalDerivative";
     size_t i;
     BEGIN(fmi2GetDirectionalDerivative);
     if (nUnknown == 0) return fmi2OK;
@@ -458,41 +267,207 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     }
     for (i = 0; i < nKnown; i++) {
         const fmi2ValueReference r = vKnown_ref[i];
-        if (!odin_check_vr(comp, "fmi2GetDirectionalDerivative", r)) return fmi2Error;
+        if (!odin_check_vr(comp, function, r)) return fmi2Error;
         if (!isfinite(dvKnown[i])) {
-            odin_log_error(comp, "fmi2GetDirectionalDerivative: seed dvKnown[%u] of \"%s\" (vr=%u) = %.17g is not finite",
-                      (unsigned)i, odin_variable_names[r], (unsigned)r, dvKnown[i]);
+            odin_log_error(comp, "%s: seed dvKnown[%u] of \"%s\" (vr=%u) = %.17g is not finite", function, (unsigned)i,
+                           odin_variable_names[r], (unsigned)r, dvKnown[i]);
             return fmi2Error;
         }
-        switch (odin_variable_kind(r)) {
-        case KIND_STATE: dx[r - ODIN_VR_STATES] += dvKnown[i]; break;
-        case KIND_THRUSTER: du[r - ODIN_VR_THRUSTERS] += dvKnown[i]; break;
-        case KIND_CURRENT: dv_c[r - ODIN_VR_CURRENTS] += dvKnown[i]; break;
-        case KIND_PARAMETER: dp[r - ODIN_VR_PARAMS] += dvKnown[i]; break;
-        default:
-            odin_log_error(comp, "fmi2GetDirectionalDerivative: known \"%s\" (vr=%u) must be a state, an input or a "
-                      "vehicle parameter", odin_variable_names[r], (unsigned)r);
-            return fmi2Error;
-        }
+        if (!odin_check_known_kind(comp, function, r)) return fmi2Error;
     }
     for (i = 0; i < nUnknown; i++) {
         const fmi2ValueReference r = vUnknown_ref[i];
-        VariableKind kind;
-        if (!odin_check_vr(comp, "fmi2GetDirectionalDerivative", r)) return fmi2Error;
-        kind = odin_variable_kind(r);
-        if (kind == KIND_DERIVATIVE) {
-            need_f = 1;
-        } else if (kind != KIND_STATE) {
-            odin_log_error(comp, "fmi2GetDirectionalDerivative: unknown \"%s\" (vr=%u) must be a state derivative or an "
-                      "output (a state)", odin_variable_names[r], (unsigned)r);
+        if (!odin_check_vr(comp, function, r) || !odin_check_unknown_kind(comp, function, r)) {
             return fmi2Error;
         }
     }
-    if (need_f) odin_directional(&comp->data, dx, du, dv_c, dp, dxdot);
-    for (i = 0; i < nUnknown; i++) {
-        const fmi2ValueReference r = vUnknown_ref[i];
-        dvUnknown[i] = odin_variable_kind(r) == KIND_DERIVATIVE ? dxdot[r - ODIN_VR_DERIVATIVES]
-                                                                 : dx[r - ODIN_VR_STATES];
-    }
+    odin_directional_derivative(comp, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
     return fmi2OK;
+}
+
+/* ---------------------------------------------------------------------------
+ * FMU state
+ * ------------------------------------------------------------------------- */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2GetFMUstate);
+    return (fmi2Status)odin_get_fmu_state(comp, "fmi2GetFMUstate", FMUstate);
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    BEGIN(fmi2SetFMUstate);
+    return (fmi2Status)odin_set_fmu_state(comp, "fmi2SetFMUstate", FMUstate);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2FreeFMUstate);
+    return (fmi2Status)odin_free_fmu_state(comp, "fmi2FreeFMUstate", FMUstate);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN(fmi2SerializedFMUstateSize);
+    return (fmi2Status)odin_serialized_fmu_state_size(comp, "fmi2SerializedFMUstateSize", FMUstate, size);
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    BEGIN(fmi2SerializeFMUstate);
+    return (fmi2Status)odin_serialize_fmu_state(comp, "fmi2SerializeFMUstate", FMUstate,
+                                                (unsigned char *)serializedState, size);
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2DeSerializeFMUstate);
+    return (fmi2Status)odin_deserialize_fmu_state(comp, "fmi2DeSerializeFMUstate",
+                                                  (const unsigned char *)serializedState, size, FMUstate);
+}
+
+/* ---------------------------------------------------------------------------
+ * Model Exchange
+ * ------------------------------------------------------------------------- */
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN_TYPED(fmi2EnterEventMode, fmi2ModelExchange);
+    comp->state = EventMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    BEGIN_TYPED(fmi2NewDiscreteStates, fmi2ModelExchange);
+    NOT_NULL(fmi2NewDiscreteStates, eventInfo);
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = fmi2False;
+    eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BEGIN_TYPED(fmi2EnterContinuousTimeMode, fmi2ModelExchange);
+    comp->state = ContinuousTimeMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    BEGIN_TYPED(fmi2CompletedIntegratorStep, fmi2ModelExchange);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NOT_NULL(fmi2CompletedIntegratorStep, enterEventMode);
+    NOT_NULL(fmi2CompletedIntegratorStep, terminateSimulation);
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    BEGIN_TYPED(fmi2SetTime, fmi2ModelExchange);
+    return (fmi2Status)odin_set_time(comp, "fmi2SetTime", time);
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    BEGIN_TYPED(fmi2SetContinuousStates, fmi2ModelExchange);
+    return (fmi2Status)odin_set_states(comp, "fmi2SetContinuousStates", "nx", nx, "x", x);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    BEGIN_TYPED(fmi2GetDerivatives, fmi2ModelExchange);
+    return (fmi2Status)odin_get_derivatives(comp, "fmi2GetDerivatives", "nx", nx, "derivatives", derivatives);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    BEGIN_TYPED(fmi2GetEventIndicators, fmi2ModelExchange);
+    (void)eventIndicators;
+    return (fmi2Status)odin_check_event_indicators(comp, "fmi2GetEventIndicators", "ni", ni);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    BEGIN_TYPED(fmi2GetContinuousStates, fmi2ModelExchange);
+    return (fmi2Status)odin_get_states(comp, "fmi2GetContinuousStates", "nx", nx, "x", x);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    BEGIN_TYPED(fmi2GetNominalsOfContinuousStates, fmi2ModelExchange);
+    return (fmi2Status)odin_get_nominals(comp, "fmi2GetNominalsOfContinuousStates", "nx", nx, "x_nominal",
+                                         x_nominal);
+}
+
+/* ---------------------------------------------------------------------------
+ * Co-Simulation
+ * ------------------------------------------------------------------------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    BEGIN_TYPED(fmi2SetRealInputDerivatives, fmi2CoSimulation);
+    (void)vr;
+    (void)order;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    odin_log_error(comp, "fmi2SetRealInputDerivatives: canInterpolateInputs is false; inputs are held constant "
+                   "over a communication step");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    BEGIN_TYPED(fmi2GetRealOutputDerivatives, fmi2CoSimulation);
+    (void)vr;
+    (void)order;
+    (void)value;
+    if (nvr == 0) return fmi2OK;
+    odin_log_error(comp, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0; read der(...) with fmi2GetReal");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    BEGIN_TYPED(fmi2DoStep, fmi2CoSimulation);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    return (fmi2Status)odin_do_step(comp, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    BEGIN_TYPED(fmi2CancelStep, fmi2CoSimulation);
+    return fmi2OK; /* unreachable: fmi2DoStep never returns fmi2Pending */
+}
+
+static fmi2Status unsupported_status(OdinInstance *comp, const char *function, fmi2StatusKind s) {
+    odin_log_discard(comp, "%s: status kind %d is not provided by this FMU (fmi2DoStep never returns fmi2Pending)",
+                     function, (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN_TYPED(fmi2GetStatus, fmi2CoSimulation);
+    (void)value;
+    return unsupported_status(comp, "fmi2GetStatus", s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN_TYPED(fmi2GetRealStatus, fmi2CoSimulation);
+    NOT_NULL(fmi2GetRealStatus, value);
+    if (s != fmi2LastSuccessfulTime) return unsupported_status(comp, "fmi2GetRealStatus", s);
+    *value = comp->data.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN_TYPED(fmi2GetIntegerStatus, fmi2CoSimulation);
+    (void)value;
+    return unsupported_status(comp, "fmi2GetIntegerStatus", s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN_TYPED(fmi2GetBooleanStatus, fmi2CoSimulation);
+    NOT_NULL(fmi2GetBooleanStatus, value);
+    if (s != fmi2Terminated) return unsupported_status(comp, "fmi2GetBooleanStatus", s);
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN_TYPED(fmi2GetStringStatus, fmi2CoSimulation);
+    (void)value;
+    return unsupported_status(comp, "fmi2GetStringStatus", s);
 }

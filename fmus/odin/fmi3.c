@@ -1,138 +1,170 @@
 /*
- * fmi3.c -- FMI 3.0 interface of the ODIN plant: logging, state checks, the
- * common functions (instantiate ... reset), get/set Float64 values and the
- * directional and adjoint derivatives.  See fmi3_glue.h for the error policy.
+ * fmi3.c -- the FMI 3.0 interface of the ODIN plant: the fmi3* functions over
+ * the version-neutral core (cosimulation.h, which has the error policy), the
+ * adjoint derivative (from the generated odin_casadi_adj.c), and the
+ * functions of the FMI 3.0 features this FMU does not have (other variable
+ * types, clocks, structural parameters, scheduled execution): those accept
+ * an empty call and reject any other with a message that says why.
+ *
+ * Each function first checks that it may be called in the instance's state
+ * (the MASK_* bit sets below, after the state machines of FMI 3.0 sections
+ * 3.2 and 4.2), then converts its arguments for the core.
  */
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi3_glue.h"
-#include "odin_build.h"
+#include "cosimulation.h"
+#include "fmi3Functions.h"
 #include "odin_casadi_adj.h"
 
 /* ---------------------------------------------------------------------------
- * Logging and state checks
+ * The FMI 3.0 state machine and what the core needs to know of FMI 3.0
  * ------------------------------------------------------------------------- */
 
-static const char *const category_names[ODIN3_N_CATEGORIES] = {"logStatusError", "logStatusWarning", "logCalls"};
-#define LOG3_CALLS (1u << 2)
+enum {
+    S3_StartAndEnd            = 1 << 0,
+    S3_ConfigurationMode      = 1 << 1,
+    S3_Instantiated           = 1 << 2,
+    S3_InitializationMode     = 1 << 3,
+    S3_EventMode              = 1 << 4,
+    S3_ContinuousTimeMode     = 1 << 5,
+    S3_StepMode               = 1 << 6,
+    S3_ClockActivationMode    = 1 << 7,
+    S3_StepDiscarded          = 1 << 8,
+    S3_ReconfigurationMode    = 1 << 9,
+    S3_IntermediateUpdateMode = 1 << 10,
+    S3_Terminated             = 1 << 11,
+    S3_Error                  = 1 << 12
+};
 
-const char *odin3_state_name(Fmi3State s) {
-    switch (s) {
-    case S3_StartAndEnd: return "StartAndEnd";
-    case S3_ConfigurationMode: return "ConfigurationMode";
-    case S3_Instantiated: return "Instantiated";
-    case S3_InitializationMode: return "InitializationMode";
-    case S3_EventMode: return "EventMode";
-    case S3_ContinuousTimeMode: return "ContinuousTimeMode";
-    case S3_StepMode: return "StepMode";
-    case S3_ClockActivationMode: return "ClockActivationMode";
-    case S3_StepDiscarded: return "StepDiscarded";
-    case S3_ReconfigurationMode: return "ReconfigurationMode";
-    case S3_IntermediateUpdateMode: return "IntermediateUpdateMode";
-    case S3_Terminated: return "Terminated";
-    case S3_Error: return "Error";
-    }
-    return "unknown";
-}
+#define S3_ANY_INSTANCE_STATE (S3_ConfigurationMode | S3_Instantiated | S3_InitializationMode | S3_EventMode | \
+                               S3_ContinuousTimeMode | S3_StepMode | S3_ClockActivationMode | S3_StepDiscarded | \
+                               S3_ReconfigurationMode | S3_IntermediateUpdateMode | S3_Terminated | S3_Error)
+/* where values can be read: after fmi3EnterInitializationMode (Error: for diagnostics) */
+#define S3_INITIALIZED (S3_InitializationMode | S3_EventMode | S3_ContinuousTimeMode | S3_StepMode | \
+                        S3_StepDiscarded | S3_Terminated | S3_Error)
 
-const char *odin3_type_name(Odin3Type t) {
-    return t == Odin3ModelExchange ? "Model Exchange" : "Co-Simulation";
-}
+#define MASK_fmi3SetDebugLogging          S3_ANY_INSTANCE_STATE
+#define MASK_fmi3FreeInstance             S3_ANY_INSTANCE_STATE
+#define MASK_fmi3EnterInitializationMode  S3_Instantiated
+#define MASK_fmi3ExitInitializationMode   S3_InitializationMode
+#define MASK_fmi3EnterEventMode           (S3_ContinuousTimeMode | S3_StepMode)
+#define MASK_fmi3Terminate                (S3_EventMode | S3_ContinuousTimeMode | S3_StepMode | S3_StepDiscarded)
+#define MASK_fmi3Reset                    S3_ANY_INSTANCE_STATE
+#define MASK_fmi3GetFloat64               S3_INITIALIZED
+#define MASK_fmi3SetFloat64               (S3_Instantiated | S3_InitializationMode | S3_EventMode | \
+                                           S3_ContinuousTimeMode | S3_StepMode)
+#define MASK_fmi3GetOther                 S3_INITIALIZED   /* Float32, Int8 ... Binary: no such variables */
+#define MASK_fmi3SetOther                 MASK_fmi3SetFloat64
+#define MASK_fmi3GetClock                 S3_INITIALIZED
+#define MASK_fmi3SetClock                 MASK_fmi3SetFloat64
+#define MASK_fmi3VariableDependencies     (S3_Instantiated | S3_INITIALIZED)
+#define MASK_fmi3GetFMUState              (S3_Instantiated | S3_InitializationMode | S3_EventMode | \
+                                           S3_ContinuousTimeMode | S3_StepMode | S3_StepDiscarded | S3_Terminated)
+#define MASK_fmi3SetFMUState              (MASK_fmi3GetFMUState | S3_Error)
+#define MASK_fmi3FreeFMUState             S3_ANY_INSTANCE_STATE
+#define MASK_fmi3SerializedFMUStateSize   S3_ANY_INSTANCE_STATE
+#define MASK_fmi3SerializeFMUState        S3_ANY_INSTANCE_STATE
+#define MASK_fmi3DeserializeFMUState      S3_ANY_INSTANCE_STATE
+#define MASK_fmi3GetDirectionalDerivative (S3_InitializationMode | S3_EventMode | S3_ContinuousTimeMode | \
+                                           S3_StepMode | S3_Terminated | S3_Error)
+#define MASK_fmi3GetAdjointDerivative     MASK_fmi3GetDirectionalDerivative
+#define MASK_fmi3EnterConfigurationMode   (S3_Instantiated | S3_EventMode | S3_StepMode)
+#define MASK_fmi3ExitConfigurationMode    (S3_ConfigurationMode | S3_ReconfigurationMode)
+#define MASK_fmi3ClockIntervals           S3_ANY_INSTANCE_STATE  /* no clocks: always rejected */
+#define MASK_fmi3EvaluateDiscreteStates   S3_EventMode
+#define MASK_fmi3UpdateDiscreteStates     S3_EventMode
+/* Model Exchange */
+#define MASK_fmi3EnterContinuousTimeMode       S3_EventMode
+#define MASK_fmi3CompletedIntegratorStep       S3_ContinuousTimeMode
+#define MASK_fmi3SetTime                       (S3_EventMode | S3_ContinuousTimeMode)
+#define MASK_fmi3SetContinuousStates           S3_ContinuousTimeMode
+#define MASK_fmi3GetContinuousStateDerivatives (S3_InitializationMode | S3_EventMode | S3_ContinuousTimeMode | \
+                                                S3_Terminated | S3_Error)
+#define MASK_fmi3GetEventIndicators            MASK_fmi3GetContinuousStateDerivatives
+#define MASK_fmi3GetContinuousStates           MASK_fmi3GetContinuousStateDerivatives
+#define MASK_fmi3GetNominalsOfContinuousStates MASK_fmi3GetContinuousStateDerivatives
+#define MASK_fmi3GetNumberOfEventIndicators    (S3_Instantiated | MASK_fmi3GetContinuousStateDerivatives)
+#define MASK_fmi3GetNumberOfContinuousStates   MASK_fmi3GetNumberOfEventIndicators
+/* Co-Simulation */
+#define MASK_fmi3EnterStepMode            S3_EventMode
+#define MASK_fmi3GetOutputDerivatives     (S3_StepMode | S3_StepDiscarded | S3_Terminated | S3_Error)
+#define MASK_fmi3DoStep                   S3_StepMode
+#define MASK_fmi3ActivateModelPartition   S3_ClockActivationMode
 
-static void format_states(int mask, char *buf, size_t size) {
-    int bit;
-    size_t used = 0;
-    buf[0] = '\0';
-    for (bit = 0; bit < S3_N_STATE_BITS; bit++) {
-        if (mask & (1 << bit)) {
-            int n = snprintf(buf + used, size - used, "%s%s", used ? ", " : "",
-                             odin3_state_name((Fmi3State)(1 << bit)));
-            if (n < 0 || (size_t)n >= size - used) return;
-            used += (size_t)n;
-        }
-    }
-}
 
-static void vlog3(fmi3LogMessageCallback logMessage, fmi3InstanceEnvironment env, const char *instanceName,
-                  fmi3Status status, const char *category, const char *fmt, va_list ap) {
-    char body[1024];
+static const char *const state_names[] = {
+    "StartAndEnd", "ConfigurationMode", "Instantiated", "InitializationMode", "EventMode", "ContinuousTimeMode",
+    "StepMode", "ClockActivationMode", "StepDiscarded", "ReconfigurationMode", "IntermediateUpdateMode",
+    "Terminated", "Error",
+};
+
+/* FMI 3.0 passes no instance name to the logger: the message starts with it */
+static void deliver(const OdinLogger *logger, const char *instanceName, OdinStatus status, const char *category,
+                    char *message) {
+    const fmi3LogMessageCallback log = (fmi3LogMessageCallback)logger->callback;
     char buf[1200];
     char *s;
-    if (!logMessage) return;
-    vsnprintf(body, sizeof(body), fmt, ap);
-    /* FMI 3.0 passes no instance name to the logger: put it in front of the message */
-    snprintf(buf, sizeof(buf), "[%s] %s", instanceName ? instanceName : "?", body);
-    /* importers may pass the message through printf again: keep it free of '%' */
+    snprintf(buf, sizeof(buf), "[%s] %s", instanceName ? instanceName : "?", message);
     for (s = buf; *s; s++) {
-        if (*s == '%') *s = '?';
+        if (*s == '%') *s = '?'; /* the instance name too: no '%' for an importer's printf */
     }
-    logMessage(env, status, category, buf);
+    log(logger->environment, (fmi3Status)status, category, buf);
 }
 
-static void log_instantiate_error(fmi3LogMessageCallback logMessage, fmi3InstanceEnvironment env,
-                                  fmi3String instanceName, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog3(logMessage, env, instanceName, fmi3Error, "logStatusError", fmt, ap);
-    va_end(ap);
-}
+static const OdinFMI FMI3 = {
+    .state_names = state_names,
+    .n_state_bits = (int)(sizeof(state_names) / sizeof(state_names[0])),
+    .states = {
+        .start_and_end = S3_StartAndEnd,
+        .instantiated = S3_Instantiated,
+        .initialization_mode = S3_InitializationMode,
+        .event_mode = S3_EventMode,
+        .continuous_time_mode = S3_ContinuousTimeMode,
+        .step = S3_StepMode,
+        .cs_only = S3_StepMode | S3_StepDiscarded,
+        .terminated = S3_Terminated,
+        .error = S3_Error,
+        .fmu_state_saved = MASK_fmi3GetFMUState,
+    },
+    .variable_type = "Float64",
+    .other_types_note = "; all its variables are Float64",
+    .exit_initialization = "fmi3ExitInitializationMode",
+    .recovery = "fmi3SetFMUState or fmi3Reset",
+    .token_argument = "instantiationToken",
+    .token_name = "token",
+    .fmu_state_argument = "FMUState",
+    .fmu_state_magic = 0x4f44334eu, /* "OD3N" */
+    .serial_magic = "ODINFMU3",
+    .serial_has_type = 1,
+    .serial_what = "ODIN FMI 3.0 FMU state",
+    .deliver = deliver,
+};
 
-void odin3_log_error(Odin3Instance *comp, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vlog3(comp->logMessage, comp->environment, comp->instanceName, fmi3Error, "logStatusError", fmt, ap);
-    va_end(ap);
-}
+#define BEGIN(F) \
+    OdinInstance *comp = (OdinInstance *)instance; \
+    if (!odin_allowed(comp, MASK_##F, #F)) return fmi3Error
 
-void odin3_log_calls(Odin3Instance *comp, const char *fmt, ...) {
-    va_list ap;
-    if (!comp->loggingOn || !(comp->logCategories & LOG3_CALLS)) return;
-    va_start(ap, fmt);
-    vlog3(comp->logMessage, comp->environment, comp->instanceName, fmi3OK, "logCalls", fmt, ap);
-    va_end(ap);
-}
+#define BEGIN_TYPED(F, TYPE) \
+    BEGIN(F); \
+    if (!odin_require_type(comp, TYPE, #F)) return fmi3Error
 
-int odin3_allowed(Odin3Instance *comp, int mask, const char *function) {
-    char expected[400];
-    if (!comp) return 0;
-    if ((int)comp->state & mask) return 1;
-    format_states(mask, expected, sizeof(expected));
-    odin3_log_error(comp, "%s: not allowed in state %s (allowed in: %s)", function, odin3_state_name(comp->state),
-                    expected);
-    return 0;
-}
+#define NOT_NULL(F, ARG) \
+    do { \
+        if ((ARG) == NULL) { \
+            odin_log_null(comp, #F, #ARG); \
+            return fmi3Error; \
+        } \
+    } while (0)
 
-int odin3_require_type(Odin3Instance *comp, Odin3Type type, const char *function) {
-    if (comp->type == type) return 1;
-    odin3_log_error(comp, "%s: only available in %s; this instance is %s", function, odin3_type_name(type),
-                    odin3_type_name(comp->type));
-    return 0;
-}
-
-int odin3_check_vr(Odin3Instance *comp, const char *function, fmi3ValueReference vr) {
-    if (vr < ODIN_N_VARIABLES) return 1;
-    odin3_log_error(comp, "%s: unknown value reference vr=%u (this FMU has Float64 variables 0..%d)", function,
-                    (unsigned)vr, ODIN_N_VARIABLES - 1);
-    return 0;
-}
-
-int odin3_check_count(Odin3Instance *comp, const char *function, const char *arg, size_t n, size_t expected) {
+/* nValues (or another array length) must equal `expected` */
+static int check_count(OdinInstance *comp, const char *function, const char *arg, size_t n, size_t expected) {
     if (n == expected) return 1;
-    odin3_log_error(comp, "%s: %s = %u, expected %u (every variable of this FMU is a scalar)", function, arg,
-                    (unsigned)n, (unsigned)expected);
+    odin_log_error(comp, "%s: %s = %u, expected %u (every variable of this FMU is a scalar)", function, arg,
+                   (unsigned)n, (unsigned)expected);
     return 0;
-}
-
-fmi3Status odin3_computation_failed(Odin3Instance *comp, const char *function, int vr, double value) {
-    comp->state = S3_Error;
-    odin3_log_error(comp, "%s: \"%s\" (vr=%d) = %.17g is not finite at t = %.17g; the FMU keeps the last valid "
-                    "values and is now in state Error (call fmi3SetFMUState or fmi3Reset)",
-                    function, odin_variable_names[vr], vr, value, comp->data.time);
-    return fmi3Error;
 }
 
 /* ---------------------------------------------------------------------------
@@ -143,73 +175,27 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    unsigned int selected = 0;
-    size_t i, k;
-    BEGIN3(fmi3SetDebugLogging);
-    if (nCategories > 0) NOT_NULL3(fmi3SetDebugLogging, categories);
-    for (i = 0; i < nCategories; i++) {
-        int found = 0;
-        if (categories[i] == NULL) {
-            odin3_log_error(comp, "fmi3SetDebugLogging: categories[%u] is NULL", (unsigned)i);
-            return fmi3Error;
-        }
-        for (k = 0; k < ODIN3_N_CATEGORIES; k++) {
-            if (strcmp(categories[i], category_names[k]) == 0) {
-                selected |= 1u << k;
-                found = 1;
-            }
-        }
-        if (!found) {
-            odin3_log_error(comp, "fmi3SetDebugLogging: unknown log category \"%s\" (known: logStatusError, "
-                            "logStatusWarning, logCalls)", categories[i]);
-            return fmi3Error;
-        }
-    }
-    if (nCategories == 0) selected = ODIN3_ALL_CATEGORIES;
-    comp->loggingOn = loggingOn ? 1 : 0;
-    if (loggingOn) {
-        comp->logCategories |= selected;
-    } else {
-        comp->logCategories &= ~selected;
-    }
-    return fmi3OK;
+    BEGIN(fmi3SetDebugLogging);
+    return (fmi3Status)odin_set_debug_logging(comp, "fmi3SetDebugLogging", loggingOn, nCategories, categories);
 }
 
-static Odin3Instance *instantiate(Odin3Type type, const char *function, fmi3String instanceName,
-                                  fmi3String instantiationToken, fmi3Boolean loggingOn,
-                                  fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
-    Odin3Instance *comp;
-    size_t len;
-    if (instanceName == NULL || instanceName[0] == '\0') {
-        log_instantiate_error(logMessage, env, instanceName,
-                              "%s: argument \"instanceName\" must be a non-empty string", function);
-        return NULL;
-    }
-    if (instantiationToken == NULL || strcmp(instantiationToken, ODIN_GUID) != 0) {
-        log_instantiate_error(logMessage, env, instanceName,
-                              "%s: instantiationToken \"%s\" does not match the token of this binary \"%s\"; "
-                              "the modelDescription.xml belongs to another build", function,
-                              instantiationToken ? instantiationToken : "(NULL)", ODIN_GUID);
-        return NULL;
-    }
-    comp = (Odin3Instance *)calloc(1, sizeof(Odin3Instance));
-    len = strlen(instanceName);
-    if (comp) comp->instanceName = (char *)malloc(len + 1);
-    if (comp == NULL || comp->instanceName == NULL) {
-        free(comp);
-        log_instantiate_error(logMessage, env, instanceName, "%s: out of memory", function);
-        return NULL;
-    }
-    memcpy(comp->instanceName, instanceName, len + 1);
-    comp->environment = env;
-    comp->logMessage = logMessage;
-    comp->type = type;
-    comp->loggingOn = loggingOn ? 1 : 0;
-    comp->logCategories = loggingOn ? ODIN3_ALL_CATEGORIES : 0u;
-    odin_set_defaults(&comp->data);
-    comp->state = S3_Instantiated;
-    odin3_log_calls(comp, "%s: %s instance created", function, odin3_type_name(type));
-    return comp;
+static OdinInstance *instantiate(OdinType type, const char *function, fmi3String instanceName,
+                                 fmi3String instantiationToken, fmi3Boolean loggingOn,
+                                 fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
+    OdinLogger logger;
+    logger.callback = (OdinCallback)logMessage;
+    logger.environment = env;
+    if (!odin_check_instance_name(&FMI3, &logger, function, instanceName)) return NULL;
+    if (!odin_check_token(&FMI3, &logger, function, instanceName, instantiationToken)) return NULL;
+    return odin_new_instance(&FMI3, &logger, calloc, free, function, instanceName, type, loggingOn);
+}
+
+static void log_instantiate_error(fmi3LogMessageCallback logMessage, fmi3InstanceEnvironment env,
+                                  fmi3String instanceName, const char *message) {
+    OdinLogger logger;
+    logger.callback = (OdinCallback)logMessage;
+    logger.environment = env;
+    odin_log_to(&FMI3, &logger, instanceName, "%s", message);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -218,7 +204,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3LogMessageCallback logMessage) {
     (void)resourcePath;
     (void)visible;
-    return instantiate(Odin3ModelExchange, "fmi3InstantiateModelExchange", instanceName, instantiationToken,
+    return instantiate(OdinModelExchange, "fmi3InstantiateModelExchange", instanceName, instantiationToken,
                        loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -238,12 +224,15 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)eventModeUsed;
     (void)earlyReturnAllowed;
     if (nRequiredIntermediateVariables > 0) {
-        log_instantiate_error(logMessage, instanceEnvironment, instanceName,
-                              "fmi3InstantiateCoSimulation: nRequiredIntermediateVariables = %u, but this FMU has "
-                              "providesIntermediateUpdate=\"false\"", (unsigned)nRequiredIntermediateVariables);
+        OdinLogger logger;
+        logger.callback = (OdinCallback)logMessage;
+        logger.environment = instanceEnvironment;
+        odin_log_to(&FMI3, &logger, instanceName, "fmi3InstantiateCoSimulation: nRequiredIntermediateVariables = "
+                    "%u, but this FMU has providesIntermediateUpdate=\"false\"",
+                    (unsigned)nRequiredIntermediateVariables);
         return NULL;
     }
-    return instantiate(Odin3CoSimulation, "fmi3InstantiateCoSimulation", instanceName, instantiationToken,
+    return instantiate(OdinCoSimulation, "fmi3InstantiateCoSimulation", instanceName, instantiationToken,
                        loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -268,83 +257,48 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
-    Odin3Instance *comp = (Odin3Instance *)instance;
-    if (!odin3_allowed(comp, MASK_fmi3FreeInstance, "fmi3FreeInstance")) return;
-    odin3_log_calls(comp, "fmi3FreeInstance");
-    comp->state = S3_StartAndEnd;
-    free(comp->instanceName);
-    comp->instanceName = NULL;
-    free(comp);
+    OdinInstance *comp = (OdinInstance *)instance;
+    if (!odin_allowed(comp, MASK_fmi3FreeInstance, "fmi3FreeInstance")) return;
+    odin_free_instance(comp, "fmi3FreeInstance");
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    BEGIN3(fmi3EnterInitializationMode);
+    OdinStatus status;
+    BEGIN(fmi3EnterInitializationMode);
     (void)toleranceDefined;
     (void)tolerance;
-    if (!isfinite(startTime)) {
-        odin3_log_error(comp, "fmi3EnterInitializationMode: startTime = %.17g is not finite", startTime);
-        return fmi3Error;
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        odin3_log_error(comp, "fmi3EnterInitializationMode: stopTime = %.17g must be finite and >= startTime = %.17g",
-                        stopTime, startTime);
-        return fmi3Error;
-    }
-    odin3_log_calls(comp, "fmi3EnterInitializationMode: startTime = %.17g", startTime);
-    comp->data.start_time = startTime;
-    comp->data.time = startTime;
-    comp->data.stop_time_defined = stopTimeDefined ? 1 : 0;
-    comp->data.stop_time = stopTimeDefined ? stopTime : 0.0;
-    comp->state = S3_InitializationMode;
-    return fmi3OK;
+    status = odin_setup_experiment(comp, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime);
+    if (status == OdinOK) comp->state = S3_InitializationMode;
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    const char *problem = NULL;
-    int vr;
-    BEGIN3(fmi3ExitInitializationMode);
-    vr = odin_check_all(&comp->data, &problem);
-    if (vr >= 0) {
-        odin3_log_error(comp, "fmi3ExitInitializationMode: variable \"%s\" (vr=%d) %s", odin_variable_names[vr], vr,
-                        problem);
-        return fmi3Error;
-    }
-    if (!odin_mass_matrix_positive_definite(comp->data.p)) {
-        odin3_log_error(comp, "fmi3ExitInitializationMode: the mass matrix M = M_RB + M_A is not positive definite; "
-                        "inertia_x/y/z are too small for mass and cg_x/y/z (need I_b - m S(r_g)^T S(r_g) > 0)");
-        return fmi3Error;
-    }
-    odin3_log_calls(comp, "fmi3ExitInitializationMode");
-    /* Model Exchange goes to Event Mode; Co-Simulation (hasEventMode="false") straight to Step Mode */
-    comp->state = comp->type == Odin3ModelExchange ? S3_EventMode : S3_StepMode;
-    return fmi3OK;
+    BEGIN(fmi3ExitInitializationMode);
+    return (fmi3Status)odin_exit_initialization(comp, "fmi3ExitInitializationMode");
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    BEGIN3(fmi3EnterEventMode);
-    if (comp->type == Odin3CoSimulation) {
-        odin3_log_error(comp, "fmi3EnterEventMode: this Co-Simulation FMU has hasEventMode=\"false\"; it has no "
-                        "Event Mode");
+    BEGIN(fmi3EnterEventMode);
+    if (comp->type == OdinCoSimulation) {
+        odin_log_error(comp, "fmi3EnterEventMode: this Co-Simulation FMU has hasEventMode=\"false\"; it has no "
+                       "Event Mode");
         return fmi3Error;
     }
-    odin3_log_calls(comp, "fmi3EnterEventMode");
+    odin_log_calls(comp, "fmi3EnterEventMode");
     comp->state = S3_EventMode;
     return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN3(fmi3Terminate);
-    odin3_log_calls(comp, "fmi3Terminate");
-    comp->state = S3_Terminated;
+    BEGIN(fmi3Terminate);
+    odin_terminate(comp, "fmi3Terminate");
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
-    BEGIN3(fmi3Reset);
-    odin3_log_calls(comp, "fmi3Reset");
-    odin_set_defaults(&comp->data);
-    comp->state = S3_Instantiated;
+    BEGIN(fmi3Reset);
+    odin_reset(comp, "fmi3Reset");
     return fmi3OK;
 }
 
@@ -354,215 +308,81 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    double xdot[ODIN_N_STATES];
-    int have_xdot = 0;
-    size_t i;
-    BEGIN3(fmi3GetFloat64);
-    if (!odin3_check_count(comp, "fmi3GetFloat64", "nValues", nValues, nValueReferences)) return fmi3Error;
+    BEGIN(fmi3GetFloat64);
+    if (!check_count(comp, "fmi3GetFloat64", "nValues", nValues, nValueReferences)) return fmi3Error;
     if (nValueReferences == 0) return fmi3OK;
-    NOT_NULL3(fmi3GetFloat64, valueReferences);
-    NOT_NULL3(fmi3GetFloat64, values);
-    for (i = 0; i < nValueReferences; i++) {
-        if (!odin3_check_vr(comp, "fmi3GetFloat64", valueReferences[i])) return fmi3Error;
-    }
-    for (i = 0; i < nValueReferences; i++) {
-        const fmi3ValueReference r = valueReferences[i];
-        switch (odin_variable_kind(r)) {
-        case KIND_TIME: values[i] = comp->data.time; break;
-        case KIND_STATE: values[i] = comp->data.x[r - ODIN_VR_STATES]; break;
-        case KIND_DERIVATIVE:
-            if (!have_xdot) {
-                odin_derivatives(&comp->data, comp->data.x, xdot);
-                have_xdot = 1;
-            }
-            values[i] = xdot[r - ODIN_VR_DERIVATIVES];
-            break;
-        case KIND_THRUSTER: values[i] = comp->data.u[r - ODIN_VR_THRUSTERS]; break;
-        case KIND_CURRENT: values[i] = comp->data.v_c[r - ODIN_VR_CURRENTS]; break;
-        case KIND_PARAMETER: values[i] = comp->data.p[r - ODIN_VR_PARAMS]; break;
-        case KIND_RK4_STEP: values[i] = comp->data.rk4_step; break;
-        }
-    }
-    return fmi3OK;
-}
-
-static int settable_in(VariableKind kind, Odin3Type type) {
-    switch (kind) {
-    case KIND_STATE:
-        return type == Odin3ModelExchange ? S3_SETTABLE_STATE_ME : S3_SETTABLE_BEFORE_INIT;
-    case KIND_PARAMETER:
-    case KIND_RK4_STEP:
-        return S3_SETTABLE_BEFORE_INIT;
-    case KIND_THRUSTER:
-    case KIND_CURRENT:
-        return S3_SETTABLE_INPUT;
-    default:
-        return 0;
-    }
-}
-
-static const char *kind_text(VariableKind kind) {
-    switch (kind) {
-    case KIND_TIME: return "the independent variable";
-    case KIND_STATE: return "a state (an output with initial=\"exact\"): it can be set only before "
-                            "fmi3ExitInitializationMode (Model Exchange: also in Event and Continuous-Time Mode)";
-    case KIND_DERIVATIVE: return "a calculated state derivative";
-    case KIND_THRUSTER:
-    case KIND_CURRENT: return "an input";
-    case KIND_PARAMETER:
-    case KIND_RK4_STEP: return "a fixed parameter: it can be set only before fmi3ExitInitializationMode";
-    }
-    return "?";
+    NOT_NULL(fmi3GetFloat64, valueReferences);
+    NOT_NULL(fmi3GetFloat64, values);
+    return (fmi3Status)odin_get_values(comp, "fmi3GetFloat64", valueReferences, nValueReferences, values);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    size_t i;
-    BEGIN3(fmi3SetFloat64);
-    if (!odin3_check_count(comp, "fmi3SetFloat64", "nValues", nValues, nValueReferences)) return fmi3Error;
+    BEGIN(fmi3SetFloat64);
+    if (!check_count(comp, "fmi3SetFloat64", "nValues", nValues, nValueReferences)) return fmi3Error;
     if (nValueReferences == 0) return fmi3OK;
-    NOT_NULL3(fmi3SetFloat64, valueReferences);
-    NOT_NULL3(fmi3SetFloat64, values);
-    /* check everything first: a rejected call changes nothing */
-    for (i = 0; i < nValueReferences; i++) {
-        const fmi3ValueReference r = valueReferences[i];
-        VariableKind kind;
-        const char *problem;
-        if (!odin3_check_vr(comp, "fmi3SetFloat64", r)) return fmi3Error;
-        kind = odin_variable_kind(r);
-        if (!(settable_in(kind, comp->type) & (int)comp->state)) {
-            odin3_log_error(comp, "fmi3SetFloat64: variable \"%s\" (vr=%u) is %s; it cannot be set in state %s",
-                            odin_variable_names[r], (unsigned)r, kind_text(kind), odin3_state_name(comp->state));
-            return fmi3Error;
-        }
-        problem = odin_check_value(r, values[i]);
-        if (problem) {
-            odin3_log_error(comp, "fmi3SetFloat64: variable \"%s\" (vr=%u) = %.17g %s", odin_variable_names[r],
-                            (unsigned)r, values[i], problem);
-            return fmi3Error;
-        }
-    }
-    for (i = 0; i < nValueReferences; i++) {
-        const fmi3ValueReference r = valueReferences[i];
-        switch (odin_variable_kind(r)) {
-        case KIND_STATE: comp->data.x[r - ODIN_VR_STATES] = values[i]; break;
-        case KIND_THRUSTER: comp->data.u[r - ODIN_VR_THRUSTERS] = values[i]; break;
-        case KIND_CURRENT: comp->data.v_c[r - ODIN_VR_CURRENTS] = values[i]; break;
-        case KIND_PARAMETER: comp->data.p[r - ODIN_VR_PARAMS] = values[i]; break;
-        case KIND_RK4_STEP: comp->data.rk4_step = values[i]; break;
-        default: break;
-        }
-    }
-    return fmi3OK;
+    NOT_NULL(fmi3SetFloat64, valueReferences);
+    NOT_NULL(fmi3SetFloat64, values);
+    return (fmi3Status)odin_set_values(comp, "fmi3SetFloat64", valueReferences, nValueReferences, values);
 }
 
 /* ---------------------------------------------------------------------------
  * Directional and adjoint derivatives
  * ------------------------------------------------------------------------- */
 
-/* Checks of the knowns (states, inputs, parameters) and unknowns (state derivatives, outputs). */
-static int check_knowns(Odin3Instance *comp, const char *function, const fmi3ValueReference knowns[], size_t n) {
-    size_t i;
-    for (i = 0; i < n; i++) {
-        const fmi3ValueReference r = knowns[i];
-        VariableKind kind;
-        if (!odin3_check_vr(comp, function, r)) return 0;
-        kind = odin_variable_kind(r);
-        if (kind != KIND_STATE && kind != KIND_THRUSTER && kind != KIND_CURRENT && kind != KIND_PARAMETER) {
-            odin3_log_error(comp, "%s: known \"%s\" (vr=%u) must be a state, an input or a vehicle parameter",
-                            function, odin_variable_names[r], (unsigned)r);
-            return 0;
-        }
-    }
-    return 1;
-}
-
-static int check_unknowns(Odin3Instance *comp, const char *function, const fmi3ValueReference unknowns[], size_t n) {
-    size_t i;
-    for (i = 0; i < n; i++) {
-        const fmi3ValueReference r = unknowns[i];
-        VariableKind kind;
-        if (!odin3_check_vr(comp, function, r)) return 0;
-        kind = odin_variable_kind(r);
-        if (kind != KIND_DERIVATIVE && kind != KIND_STATE) {
-            odin3_log_error(comp, "%s: unknown \"%s\" (vr=%u) must be a state derivative or an output (a state)",
-                            function, odin_variable_names[r], (unsigned)r);
-            return 0;
-        }
-    }
-    return 1;
-}
-
-static int check_seed(Odin3Instance *comp, const char *function, const fmi3ValueReference vrs[],
+static int check_seed(OdinInstance *comp, const char *function, const fmi3ValueReference vrs[],
                       const fmi3Float64 seed[], size_t n) {
     size_t i;
     for (i = 0; i < n; i++) {
         if (!isfinite(seed[i])) {
-            odin3_log_error(comp, "%s: seed[%u] of \"%s\" (vr=%u) = %.17g is not finite", function, (unsigned)i,
-                            odin_variable_names[vrs[i]], (unsigned)vrs[i], seed[i]);
+            odin_log_error(comp, "%s: seed[%u] of \"%s\" (vr=%u) = %.17g is not finite", function, (unsigned)i,
+                           odin_variable_names[vrs[i]], (unsigned)vrs[i], seed[i]);
             return 0;
         }
     }
     return 1;
 }
 
+static int check_null(OdinInstance *comp, const char *function, const char *argument, size_t n, const void *p) {
+    if (n == 0 || p != NULL) return 1;
+    odin_log_null(comp, function, argument);
+    return 0;
+}
+
 /* The argument checks both derivative functions share; 1 when the call may go on. */
-static int derivative_arguments(Odin3Instance *comp, const char *function, const fmi3ValueReference unknowns[],
+static int derivative_arguments(OdinInstance *comp, const char *function, const fmi3ValueReference unknowns[],
                                 size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
                                 const fmi3Float64 seed[], size_t nSeed, size_t seed_expected,
                                 fmi3Float64 sensitivity[], size_t nSensitivity, size_t sensitivity_expected) {
-    if (!odin3_check_count(comp, function, "nSeed", nSeed, seed_expected)) return 0;
-    if (!odin3_check_count(comp, function, "nSensitivity", nSensitivity, sensitivity_expected)) return 0;
-    if (nUnknowns > 0 && unknowns == NULL) {
-        odin3_log_error(comp, "%s: argument \"unknowns\" is NULL", function);
+    size_t i;
+    if (!check_count(comp, function, "nSeed", nSeed, seed_expected)) return 0;
+    if (!check_count(comp, function, "nSensitivity", nSensitivity, sensitivity_expected)) return 0;
+    if (!check_null(comp, function, "unknowns", nUnknowns, unknowns) ||
+        !check_null(comp, function, "knowns", nKnowns, knowns) || !check_null(comp, function, "seed", nSeed, seed) ||
+        !check_null(comp, function, "sensitivity", nSensitivity, sensitivity)) {
         return 0;
     }
-    if (nKnowns > 0 && knowns == NULL) {
-        odin3_log_error(comp, "%s: argument \"knowns\" is NULL", function);
-        return 0;
+    for (i = 0; i < nKnowns; i++) {
+        if (!odin_check_vr(comp, function, knowns[i]) || !odin_check_known_kind(comp, function, knowns[i])) return 0;
     }
-    if (nSeed > 0 && seed == NULL) {
-        odin3_log_error(comp, "%s: argument \"seed\" is NULL", function);
-        return 0;
+    for (i = 0; i < nUnknowns; i++) {
+        if (!odin_check_vr(comp, function, unknowns[i]) || !odin_check_unknown_kind(comp, function, unknowns[i])) {
+            return 0;
+        }
     }
-    if (nSensitivity > 0 && sensitivity == NULL) {
-        odin3_log_error(comp, "%s: argument \"sensitivity\" is NULL", function);
-        return 0;
-    }
-    return check_knowns(comp, function, knowns, nKnowns) && check_unknowns(comp, function, unknowns, nUnknowns);
+    return 1;
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    double dx[ODIN_N_STATES] = {0}, du[ODIN_N_THRUSTERS] = {0}, dv_c[ODIN_N_CURRENT] = {0};
-    double dp[ODIN_N_PARAMS] = {0}, dxdot[ODIN_N_STATES];
-    int need_f = 0;
-    size_t i;
-    BEGIN3(fmi3GetDirectionalDerivative);
+    BEGIN(fmi3GetDirectionalDerivative);
     if (!derivative_arguments(comp, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, nSeed,
                               nKnowns, sensitivity, nSensitivity, nUnknowns)) {
         return fmi3Error;
     }
     if (!check_seed(comp, "fmi3GetDirectionalDerivative", knowns, seed, nKnowns)) return fmi3Error;
-    for (i = 0; i < nKnowns; i++) {
-        const fmi3ValueReference r = knowns[i];
-        switch (odin_variable_kind(r)) {
-        case KIND_STATE: dx[r - ODIN_VR_STATES] += seed[i]; break;
-        case KIND_THRUSTER: du[r - ODIN_VR_THRUSTERS] += seed[i]; break;
-        case KIND_CURRENT: dv_c[r - ODIN_VR_CURRENTS] += seed[i]; break;
-        default: dp[r - ODIN_VR_PARAMS] += seed[i]; break;
-        }
-    }
-    for (i = 0; i < nUnknowns; i++) {
-        if (odin_variable_kind(unknowns[i]) == KIND_DERIVATIVE) need_f = 1;
-    }
-    if (need_f) odin_directional(&comp->data, dx, du, dv_c, dp, dxdot);
-    for (i = 0; i < nUnknowns; i++) {
-        const fmi3ValueReference r = unknowns[i];
-        sensitivity[i] = odin_variable_kind(r) == KIND_DERIVATIVE ? dxdot[r - ODIN_VR_DERIVATIVES]
-                                                                   : dx[r - ODIN_VR_STATES];
-    }
+    odin_directional_derivative(comp, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity);
     return fmi3OK;
 }
 
@@ -588,6 +408,7 @@ static void adjoint(const ModelData *d, const double *adj_xdot, double *adj_x, d
     adj1_odin_ode(arg, res, iw, w, 0);
 }
 
+
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
@@ -596,7 +417,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     double adj_p[ODIN_N_PARAMS] = {0};
     int need_f = 0;
     size_t i;
-    BEGIN3(fmi3GetAdjointDerivative);
+    BEGIN(fmi3GetAdjointDerivative);
     if (!derivative_arguments(comp, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns, nKnowns, seed, nSeed,
                               nUnknowns, sensitivity, nSensitivity, nKnowns)) {
         return fmi3Error;
@@ -623,3 +444,380 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     }
     return fmi3OK;
 }
+
+/* ---------------------------------------------------------------------------
+ * FMU state
+ * ------------------------------------------------------------------------- */
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(fmi3GetFMUState);
+    return (fmi3Status)odin_get_fmu_state(comp, "fmi3GetFMUState", FMUState);
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    BEGIN(fmi3SetFMUState);
+    return (fmi3Status)odin_set_fmu_state(comp, "fmi3SetFMUState", FMUState);
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN(fmi3FreeFMUState);
+    return (fmi3Status)odin_free_fmu_state(comp, "fmi3FreeFMUState", FMUState);
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    BEGIN(fmi3SerializedFMUStateSize);
+    return (fmi3Status)odin_serialized_fmu_state_size(comp, "fmi3SerializedFMUStateSize", FMUState, size);
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    BEGIN(fmi3SerializeFMUState);
+    return (fmi3Status)odin_serialize_fmu_state(comp, "fmi3SerializeFMUState", FMUState, serializedState, size);
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    BEGIN(fmi3DeserializeFMUState);
+    return (fmi3Status)odin_deserialize_fmu_state(comp, "fmi3DeserializeFMUState", serializedState, size, FMUState);
+}
+
+/* ---------------------------------------------------------------------------
+ * Discrete states (Event Mode, Model Exchange)
+ * ------------------------------------------------------------------------- */
+
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
+    BEGIN(fmi3EvaluateDiscreteStates);
+    odin_log_error(comp, "fmi3EvaluateDiscreteStates: providesEvaluateDiscreteStates is false (this FMU has no "
+                    "discrete states)");
+    return fmi3Error;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    BEGIN(fmi3UpdateDiscreteStates);
+    NOT_NULL(fmi3UpdateDiscreteStates, discreteStatesNeedUpdate);
+    NOT_NULL(fmi3UpdateDiscreteStates, terminateSimulation);
+    NOT_NULL(fmi3UpdateDiscreteStates, nominalsOfContinuousStatesChanged);
+    NOT_NULL(fmi3UpdateDiscreteStates, valuesOfContinuousStatesChanged);
+    NOT_NULL(fmi3UpdateDiscreteStates, nextEventTimeDefined);
+    NOT_NULL(fmi3UpdateDiscreteStates, nextEventTime);
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return fmi3OK;
+}
+
+
+/* ---------------------------------------------------------------------------
+ * Model Exchange
+ * ------------------------------------------------------------------------- */
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    BEGIN_TYPED(fmi3EnterContinuousTimeMode, OdinModelExchange);
+    odin_log_calls(comp, "fmi3EnterContinuousTimeMode");
+    comp->state = S3_ContinuousTimeMode;
+    return fmi3OK;
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    BEGIN_TYPED(fmi3CompletedIntegratorStep, OdinModelExchange);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NOT_NULL(fmi3CompletedIntegratorStep, enterEventMode);
+    NOT_NULL(fmi3CompletedIntegratorStep, terminateSimulation);
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    BEGIN_TYPED(fmi3SetTime, OdinModelExchange);
+    return (fmi3Status)odin_set_time(comp, "fmi3SetTime", time);
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN_TYPED(fmi3SetContinuousStates, OdinModelExchange);
+    return (fmi3Status)odin_set_states(comp, "fmi3SetContinuousStates", "nContinuousStates", nContinuousStates,
+                                       "continuousStates", continuousStates);
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates) {
+    BEGIN_TYPED(fmi3GetContinuousStateDerivatives, OdinModelExchange);
+    return (fmi3Status)odin_get_derivatives(comp, "fmi3GetContinuousStateDerivatives", "nContinuousStates",
+                                            nContinuousStates, "derivatives", derivatives);
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
+    BEGIN_TYPED(fmi3GetEventIndicators, OdinModelExchange);
+    (void)eventIndicators;
+    return (fmi3Status)odin_check_event_indicators(comp, "fmi3GetEventIndicators", "nEventIndicators",
+                                                   nEventIndicators);
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
+    BEGIN_TYPED(fmi3GetContinuousStates, OdinModelExchange);
+    return (fmi3Status)odin_get_states(comp, "fmi3GetContinuousStates", "nContinuousStates", nContinuousStates,
+                                       "continuousStates", continuousStates);
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
+    BEGIN_TYPED(fmi3GetNominalsOfContinuousStates, OdinModelExchange);
+    return (fmi3Status)odin_get_nominals(comp, "fmi3GetNominalsOfContinuousStates", "nContinuousStates",
+                                         nContinuousStates, "nominals", nominals);
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    BEGIN_TYPED(fmi3GetNumberOfEventIndicators, OdinModelExchange);
+    NOT_NULL(fmi3GetNumberOfEventIndicators, nEventIndicators);
+    *nEventIndicators = ODIN_N_EVENT_INDICATORS;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    BEGIN_TYPED(fmi3GetNumberOfContinuousStates, OdinModelExchange);
+    NOT_NULL(fmi3GetNumberOfContinuousStates, nContinuousStates);
+    *nContinuousStates = ODIN_N_STATES;
+    return fmi3OK;
+}
+
+/* ---------------------------------------------------------------------------
+ * Co-Simulation
+ * ------------------------------------------------------------------------- */
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    BEGIN_TYPED(fmi3EnterStepMode, OdinCoSimulation);
+    comp->state = S3_StepMode; /* unreachable: a Co-Simulation instance never is in Event Mode */
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                    size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues) {
+    BEGIN_TYPED(fmi3GetOutputDerivatives, OdinCoSimulation);
+    (void)valueReferences;
+    (void)orders;
+    (void)values;
+    (void)nValues;
+    if (nValueReferences == 0) return fmi3OK;
+    odin_log_error(comp, "fmi3GetOutputDerivatives: maxOutputDerivativeOrder is 0; read der(...) with "
+                   "fmi3GetFloat64");
+    return fmi3Error;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime) {
+    OdinStatus status;
+    BEGIN_TYPED(fmi3DoStep, OdinCoSimulation);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NOT_NULL(fmi3DoStep, eventHandlingNeeded);
+    NOT_NULL(fmi3DoStep, terminateSimulation);
+    NOT_NULL(fmi3DoStep, earlyReturn);
+    NOT_NULL(fmi3DoStep, lastSuccessfulTime);
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = comp->data.time;
+    status = odin_do_step(comp, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    if (status == OdinOK) *lastSuccessfulTime = comp->data.time;
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime) {
+    BEGIN(fmi3ActivateModelPartition); /* unreachable: no Scheduled Execution instance exists */
+    (void)clockReference;
+    (void)activationTime;
+    odin_log_error(comp, "fmi3ActivateModelPartition: this FMU has no Scheduled Execution interface");
+    return fmi3Error;
+}
+
+/* ---------------------------------------------------------------------------
+ * Variable types this FMU does not have: only empty calls succeed
+ * ------------------------------------------------------------------------- */
+
+#define ODIN3_NO_GETTER(TYPE) \
+    fmi3Status fmi3Get##TYPE(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                             size_t nValueReferences, fmi3##TYPE values[], size_t nValues) { \
+        BEGIN(fmi3GetOther); \
+        (void)values; \
+        (void)nValues; \
+        return (fmi3Status)odin_no_variables(comp, "fmi3Get" #TYPE, #TYPE, valueReferences, nValueReferences); \
+    }
+
+#define ODIN3_NO_SETTER(TYPE) \
+    fmi3Status fmi3Set##TYPE(fmi3Instance instance, const fmi3ValueReference valueReferences[], \
+                             size_t nValueReferences, const fmi3##TYPE values[], size_t nValues) { \
+        BEGIN(fmi3SetOther); \
+        (void)values; \
+        (void)nValues; \
+        return (fmi3Status)odin_no_variables(comp, "fmi3Set" #TYPE, #TYPE, valueReferences, nValueReferences); \
+    }
+
+#define ODIN3_OTHER_TYPES(X) \
+    X(Float32) X(Int8) X(UInt8) X(Int16) X(UInt16) X(Int32) X(UInt32) X(Int64) X(UInt64) X(Boolean) X(String)
+
+ODIN3_OTHER_TYPES(ODIN3_NO_GETTER)
+ODIN3_OTHER_TYPES(ODIN3_NO_SETTER)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         size_t valueSizes[], fmi3Binary values[], size_t nValues) {
+    BEGIN(fmi3GetOther);
+    (void)valueSizes;
+    (void)values;
+    (void)nValues;
+    return (fmi3Status)odin_no_variables(comp, "fmi3GetBinary", "Binary", valueReferences, nValueReferences);
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
+    BEGIN(fmi3SetOther);
+    (void)valueSizes;
+    (void)values;
+    (void)nValues;
+    return (fmi3Status)odin_no_variables(comp, "fmi3SetBinary", "Binary", valueReferences, nValueReferences);
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        fmi3Clock values[]) {
+    BEGIN(fmi3GetClock);
+    (void)values;
+    return (fmi3Status)odin_no_variables(comp, "fmi3GetClock", "Clock", valueReferences, nValueReferences);
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        const fmi3Clock values[]) {
+    BEGIN(fmi3SetClock);
+    (void)values;
+    return (fmi3Status)odin_no_variables(comp, "fmi3SetClock", "Clock", valueReferences, nValueReferences);
+}
+
+/* ---------------------------------------------------------------------------
+ * Clock intervals and shifts, structural parameters, per-element dependencies
+ * ------------------------------------------------------------------------- */
+
+static fmi3Status no_clocks(OdinInstance *comp, const char *function, size_t nvr) {
+    if (nvr == 0) return fmi3OK;
+    odin_log_error(comp, "%s: this FMU has no clocks", function);
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                  size_t nValueReferences, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)intervals;
+    (void)qualifiers;
+    return no_clocks(comp, "fmi3GetIntervalDecimal", nValueReferences);
+}
+
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                   fmi3IntervalQualifier qualifiers[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)counters;
+    (void)resolutions;
+    (void)qualifiers;
+    return no_clocks(comp, "fmi3GetIntervalFraction", nValueReferences);
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                               size_t nValueReferences, fmi3Float64 shifts[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)shifts;
+    return no_clocks(comp, "fmi3GetShiftDecimal", nValueReferences);
+}
+
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)counters;
+    (void)resolutions;
+    return no_clocks(comp, "fmi3GetShiftFraction", nValueReferences);
+}
+
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                  size_t nValueReferences, const fmi3Float64 intervals[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)intervals;
+    return no_clocks(comp, "fmi3SetIntervalDecimal", nValueReferences);
+}
+
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, const fmi3UInt64 counters[],
+                                   const fmi3UInt64 resolutions[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)counters;
+    (void)resolutions;
+    return no_clocks(comp, "fmi3SetIntervalFraction", nValueReferences);
+}
+
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                               size_t nValueReferences, const fmi3Float64 shifts[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)shifts;
+    return no_clocks(comp, "fmi3SetShiftDecimal", nValueReferences);
+}
+
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+    BEGIN(fmi3ClockIntervals);
+    (void)valueReferences;
+    (void)counters;
+    (void)resolutions;
+    return no_clocks(comp, "fmi3SetShiftFraction", nValueReferences);
+}
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
+    BEGIN(fmi3EnterConfigurationMode);
+    odin_log_error(comp, "fmi3EnterConfigurationMode: this FMU has no structural parameters");
+    return fmi3Error;
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
+    BEGIN(fmi3ExitConfigurationMode); /* unreachable: Configuration Mode is never entered */
+    comp->state = S3_Instantiated;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
+                                               size_t *nDependencies) {
+    BEGIN(fmi3VariableDependencies);
+    (void)nDependencies;
+    odin_log_error(comp, "fmi3GetNumberOfVariableDependencies: providesPerElementDependencies is false; the "
+                    "dependencies of \"%s\" are in the ModelStructure of modelDescription.xml",
+                    valueReference < ODIN_N_VARIABLES ? odin_variable_names[valueReference] : "?");
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies) {
+    BEGIN(fmi3VariableDependencies);
+    (void)elementIndicesOfDependent;
+    (void)independents;
+    (void)elementIndicesOfIndependents;
+    (void)dependencyKinds;
+    (void)nDependencies;
+    odin_log_error(comp, "fmi3GetVariableDependencies: providesPerElementDependencies is false; the dependencies "
+                    "of \"%s\" are in the ModelStructure of modelDescription.xml",
+                    dependent < ODIN_N_VARIABLES ? odin_variable_names[dependent] : "?");
+    return fmi3Error;
+}
+

@@ -44,7 +44,7 @@ typedef char odin_check_n_params[(vr_rk4_step - ODIN_VR_PARAMS == ODIN_N_PARAMS)
 typedef char odin_check_n_states[(ODIN_VR_DERIVATIVES - ODIN_VR_STATES == ODIN_N_STATES) ? 1 : -1];
 typedef char odin_check_n_inputs[(ODIN_VR_PARAMS - ODIN_VR_THRUSTERS == ODIN_N_THRUSTERS + ODIN_N_CURRENT) ? 1 : -1];
 
-VariableKind odin_variable_kind(fmi2ValueReference vr) {
+VariableKind odin_variable_kind(unsigned int vr) {
     if (vr == vr_time) return KIND_TIME;
     if (vr < ODIN_VR_DERIVATIVES) return KIND_STATE;
     if (vr < ODIN_VR_THRUSTERS) return KIND_DERIVATIVE;
@@ -67,7 +67,7 @@ void odin_set_defaults(ModelData *d) {
     d->rk4_step = ODIN_RK4_STEP_DEFAULT;
 }
 
-const char *odin_check_value(fmi2ValueReference vr, double value) {
+const char *odin_check_value(unsigned int vr, double value) {
     if (!isfinite(value)) return "is not finite";
     switch (odin_variable_kind(vr)) {
     case KIND_PARAMETER:
@@ -91,10 +91,10 @@ const char *odin_check_value(fmi2ValueReference vr, double value) {
     return NULL;
 }
 
-static int check_block(const double *values, size_t n, fmi2ValueReference vr0, const char **problem) {
+static int check_block(const double *values, size_t n, unsigned int vr0, const char **problem) {
     size_t i;
     for (i = 0; i < n; i++) {
-        const char *why = odin_check_value((fmi2ValueReference)(vr0 + i), values[i]);
+        const char *why = odin_check_value((unsigned int)(vr0 + i), values[i]);
         if (why) {
             *problem = why;
             return (int)(vr0 + i);

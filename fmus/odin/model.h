@@ -1,9 +1,11 @@
 /*
- * model.h -- the ODIN plant behind the FMI 2.0 glue (fmi2.c).
+ * model.h -- the ODIN plant behind the FMI glue (cosimulation.h).
  *
  * model.c holds the numerics: the generated CasADi functions are wrapped
  * into derivative, RK4 and directional-derivative helpers, and the values
- * are validated here.  fmi2.c holds the FMI state machine and logging.
+ * are validated here.  Nothing here depends on the FMI version; the glue
+ * (cosimulation.c and the fmi2.c / fmi3.c adapters) holds the FMI state
+ * machines and logging.
  */
 #ifndef ODIN_MODEL_H
 #define ODIN_MODEL_H
@@ -11,22 +13,6 @@
 #include <stddef.h>
 
 #include "config.h"
-#include "fmi2Functions.h"
-
-/* States of the FMI 2.0 state machine, as bit masks (like Reference-FMUs). */
-typedef enum {
-    StartAndEnd        = 1 << 0,
-    Instantiated       = 1 << 1,
-    InitializationMode = 1 << 2,
-    EventMode          = 1 << 3,
-    ContinuousTimeMode = 1 << 4,
-    StepComplete       = 1 << 5,
-    StepInProgress     = 1 << 6,
-    StepFailed         = 1 << 7,
-    StepCanceled       = 1 << 8,
-    Terminated         = 1 << 9,
-    ModelError         = 1 << 10
-} ModelState;
 
 /* Everything that defines the simulation state: what the FMU state copies. */
 typedef struct {
@@ -40,16 +26,6 @@ typedef struct {
     double stop_time;
     int stop_time_defined;
 } ModelData;
-
-typedef struct {
-    ModelData data;
-    ModelState state;
-    fmi2Type type;
-    char *instanceName;
-    fmi2CallbackFunctions callbacks;
-    fmi2Boolean loggingOn;
-    unsigned int logCategories;
-} ModelInstance;
 
 /* Log categories (bit masks), in modelDescription.xml order. */
 #define LOG_STATUS_ERROR   (1u << 0)
@@ -67,7 +43,7 @@ typedef enum {
 } VariableKind;
 
 extern const char *const odin_variable_names[ODIN_N_VARIABLES];
-VariableKind odin_variable_kind(fmi2ValueReference vr);
+VariableKind odin_variable_kind(unsigned int vr);
 int odin_parameter_check(size_t index);
 
 /* Default (start) values: paper preset, zero state and inputs, rk4_step 0.01 s. */
@@ -75,7 +51,7 @@ void odin_set_defaults(ModelData *d);
 
 /* A value check: returns NULL when `value` is valid for variable `vr`, else a
    static text such as "must be > 0" or "is not finite". */
-const char *odin_check_value(fmi2ValueReference vr, double value);
+const char *odin_check_value(unsigned int vr, double value);
 
 /* The first invalid variable of `d` (its vr) or -1, with the problem text in *problem. */
 int odin_check_all(const ModelData *d, const char **problem);

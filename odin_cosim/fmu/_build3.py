@@ -1,10 +1,10 @@
 """The FMI 3.0 variant of the ODIN FMU build (``odin-cosim fmu build --fmi 3``).
 
 The same model as the FMI 2.0 FMU -- ``model.c``/``model.h``, ``config.h``
-and the CasADi-generated ``odin_casadi.c`` -- behind the FMI 3.0 glue
-``fmi3.c``, ``fmi3_state.c``, ``fmi3_modes.c`` (``fmi3_glue.h``), plus the
-generated reverse-mode derivative ``odin_casadi_adj.c`` for
-``fmi3GetAdjointDerivative``.  The archive follows the FMI 3.0 layout:
+and the CasADi-generated ``odin_casadi.c`` -- and the same version-neutral
+glue (``cosimulation.c``, ``fmu_state.c``) behind the FMI 3.0 adapter
+``fmi3.c``, plus the generated reverse-mode derivative ``odin_casadi_adj.c``
+for ``fmi3GetAdjointDerivative``.  The archive follows the FMI 3.0 layout:
 ``binaries/x86_64-linux/ODIN.so`` and ``sources/buildDescription.xml``.
 The build itself (sources, descriptions, compiling, zipping, caching, the
 stamp file and the atomic replacement) is the one of
@@ -24,14 +24,14 @@ from odin_cosim.fmu import _codegen
 
 __all__ = ["C_SOURCES", "HAND_WRITTEN", "FMI_HEADERS", "PLATFORM", "digest_3", "generate_adjoint"]
 
-C_SOURCES = ("fmi3.c", "fmi3_state.c", "fmi3_modes.c", "model.c", "odin_casadi.c", "odin_casadi_adj.c")
+C_SOURCES = ("fmi3.c", "cosimulation.c", "fmu_state.c", "model.c", "odin_casadi.c", "odin_casadi_adj.c")
 """C files compiled into the FMI 3.0 binary (and listed in ``buildDescription.xml``)."""
 
 PLATFORM = "x86_64-linux"
 """FMI 3.0 platform tuple of the binary."""
 
-HAND_WRITTEN = ("fmi3_glue.h", "fmi3.c", "fmi3_state.c", "fmi3_modes.c")
-"""The FMI 3.0 glue among the hand-written sources."""
+HAND_WRITTEN = ("fmi3.c",)
+"""The FMI 3.0 adapter among the hand-written sources (the rest is shared with FMI 2.0)."""
 
 FMI_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 """The FMI 3.0 headers (from ``include/``)."""

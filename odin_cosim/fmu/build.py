@@ -2,8 +2,9 @@
 
 The FMU is made from
 
-* the hand-written C sources (FMI glue ``fmi2*.c``, numerics ``model.c``, the
-  FMI 2.0 headers): ``fmus/odin/`` in a source checkout, the package data
+* the hand-written C sources (the version-neutral FMI glue ``cosimulation.c``
+  and ``fmu_state.c`` behind the FMI 2.0 adapter ``fmi2.c``, numerics
+  ``model.c``, the FMI 2.0 headers): ``fmus/odin/`` in a source checkout, the package data
   ``odin_cosim/fmu/csrc/`` in an installed wheel (see :func:`sources_dir`);
 * a generated ``config.h`` (the variable layout, from the Python model);
 * C code that CasADi generates from :func:`odin_cosim.model.dynamics.ode_function`
@@ -66,9 +67,9 @@ _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # odin_cosim/
 _REPO_ROOT = _PACKAGE_DIR.parent
 _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc"  # package data of the wheel (pyproject.toml)
 _CHECKOUT_SOURCES = _REPO_ROOT / "fmus" / "odin"
-_SHARED_HAND_WRITTEN = ("model.h", "model.c")
-_FMI2_HAND_WRITTEN = ("fmi2_glue.h", "fmi2.c", "fmi2_state.c", "fmi2_modes.c")
-_C_SOURCES = ("fmi2.c", "fmi2_state.c", "fmi2_modes.c", "model.c", "odin_casadi.c")
+_SHARED_HAND_WRITTEN = ("model.h", "model.c", "cosimulation.h", "cosimulation.c", "fmu_state.c")
+_FMI2_HAND_WRITTEN = ("fmi2.c",)
+_C_SOURCES = ("fmi2.c", "cosimulation.c", "fmu_state.c", "model.c", "odin_casadi.c")
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _COMPILE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fvisibility=hidden")
 _DIGEST_FORMAT = "odin-fmu-digest-2"
@@ -194,9 +195,8 @@ class _Variant:
 
 _VARIANTS = {
     2: _Variant(2, "linux64", _C_SOURCES, _FMI2_HAND_WRITTEN, _FMI_HEADERS, None, "the FMU"),
-    3: _Variant(3, _build3.PLATFORM, _build3.C_SOURCES, _build3.HAND_WRITTEN,
-                # model.h still needs the FMI 2.0 headers for its types
-                _FMI_HEADERS + _build3.FMI_HEADERS, _build3.generate_adjoint, "the FMI 3.0 FMU"),
+    3: _Variant(3, _build3.PLATFORM, _build3.C_SOURCES, _build3.HAND_WRITTEN, _build3.FMI_HEADERS,
+                _build3.generate_adjoint, "the FMI 3.0 FMU"),
 }
 
 
