@@ -64,9 +64,10 @@ def _require(compiler: tuple[str, ...]) -> None:
         raise CompilerError(f"no C compiler: {name!r} ({_origin()}) is not on PATH (set CC or install gcc)")
 
 
-def _tail(text: str) -> str:
+def _stderr_suffix(text: str | None) -> str:
+    """``":\n"`` and the end of the compiler's standard error, or nothing when it wrote none."""
     text = (text or "").strip()
-    return text[-_STDERR_TAIL:]
+    return f":\n{text[-_STDERR_TAIL:]}" if text else ""
 
 
 def _run(cmd: list[str], what: str, timeout: float) -> subprocess.CompletedProcess:
@@ -76,13 +77,13 @@ def _run(cmd: list[str], what: str, timeout: float) -> subprocess.CompletedProce
     except subprocess.TimeoutExpired as exc:
         stderr = exc.stderr.decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else exc.stderr
         raise CompilerError(f"the C compiler {name!r} did not finish {what} within {timeout:g} s "
-                            f"({' '.join(cmd)}):\n{_tail(stderr)}") from None
+                            f"({' '.join(cmd)}){_stderr_suffix(stderr)}") from None
     except OSError as exc:
         raise CompilerError(f"the C compiler {name!r} ({_origin()}) cannot be run {what}: "
                             f"{exc.strerror or exc} ({' '.join(cmd)})") from None
     if result.returncode != 0:
         raise CompilerError(f"the C compiler {name!r} failed with exit code {result.returncode} {what} "
-                            f"({' '.join(cmd)}):\n{_tail(result.stderr)}")
+                            f"({' '.join(cmd)}){_stderr_suffix(result.stderr)}")
     return result
 
 
@@ -97,7 +98,7 @@ def compiler_version(compiler: tuple[str, ...] | None = None) -> str:
     compiler = compiler_command() if compiler is None else tuple(compiler)
     if compiler not in _VERSIONS:
         _require(compiler)
-        out = _run([*compiler, "--version"], "asked for its version", DEFAULT_TIMEOUT_S).stdout
+        out = _run([*compiler, "--version"], "when asked for its version", DEFAULT_TIMEOUT_S).stdout
         _VERSIONS[compiler] = out.splitlines()[0] if out else " ".join(compiler)
     return _VERSIONS[compiler]
 

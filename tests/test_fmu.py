@@ -29,6 +29,7 @@ from fmpy.fmi2 import (
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from odin_cosim.compiler import CompilerError, run_compiler
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu import build
 from odin_cosim.fmu import _codegen
@@ -786,6 +787,24 @@ def test_build_is_cached_and_atomic(tmp_path, monkeypatch):
     assert sorted(p.name for p in out.parent.iterdir()) == ["ODIN.fmu", "ODIN.fmu.stamp"]
     with pytest.raises(InputError, match="must end in .fmu"):
         build.build_fmu(tmp_path / "ODIN.zip")
+
+
+def test_a_failing_compiler_is_named_and_its_stderr_quoted(tmp_path, monkeypatch):
+    """$CC is split as shell words; a failing compiler's exit code and standard error reach the FMUError."""
+    cc = tmp_path / "broken-cc"
+    cc.write_text("#!/bin/sh\necho \"broken-cc: refusing $1\" >&2\nexit 3\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", f"{cc} -O1")
+    with pytest.raises(FMUError, match=r"(?s)the C compiler '.*broken-cc' failed with exit code 3 compiling the FMU "
+                                       r"\(.*broken-cc -O1 -O2 .*\):\nbroken-cc: refusing -O1"):
+        build.build_fmu(tmp_path / "ODIN.fmu", force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken-cc"]  # nothing left behind
+
+
+def test_a_compiler_that_hangs_is_stopped_and_named(monkeypatch):
+    monkeypatch.setenv("CC", "sleep")
+    with pytest.raises(CompilerError, match=r"the C compiler 'sleep' did not finish compiling a probe within 0.2 s"):
+        run_compiler(["5"], what="compiling a probe", timeout=0.2)
 
 
 def test_generated_config_h_matches_the_model(tmp_path):
