@@ -19,7 +19,7 @@ from scipy.stats import binomtest
 
 from odin_cosim.cli import main
 from odin_cosim.model.parameters import preset
-from odin_cosim.verify.campaign.command import run_campaign
+from odin_cosim.cli.campaign import run_and_write_campaign
 from odin_cosim.verify.campaign.fields import RandomFieldSettings, random_field
 from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS
@@ -78,7 +78,7 @@ def reference(tmp_path_factory, fmu_path):
     """The tiny campaign run serially in this process: the table every other executor must reproduce."""
     folder = tmp_path_factory.mktemp("reference")
     campaign = _write_campaign(folder)
-    doc = run_campaign(load_campaign(campaign), out=folder / "out", workers=1)
+    doc = run_and_write_campaign(load_campaign(campaign), out=folder / "out", workers=1)
     return {"folder": folder, "campaign": campaign, "db": folder / "out" / "campaign.db", "doc": doc,
             "table": _table(folder / "out" / "campaign.db")}
 
@@ -110,7 +110,7 @@ def test_random_fields_cover_the_widened_space():
 def test_serial_and_two_workers_give_identical_tables(reference, tmp_path):
     assert reference["doc"]["executed_runs"] == 6
     assert len(reference["table"]) == 6
-    doc = run_campaign(load_campaign(reference["campaign"]), out=tmp_path / "out", workers=2)
+    doc = run_and_write_campaign(load_campaign(reference["campaign"]), out=tmp_path / "out", workers=2)
     assert doc["workers"] == 2
     assert _table(tmp_path / "out" / "campaign.db") == reference["table"]
     with sqlite3.connect(tmp_path / "out" / "campaign.db") as con:
@@ -177,7 +177,7 @@ def _kill_on_ours_1(task):
 @pytest.mark.slow
 def test_a_task_that_kills_its_worker_is_stored_failed_and_the_campaign_completes(reference, tmp_path):
     with _pickled_by_value():
-        doc = run_campaign(load_campaign(reference["campaign"]), out=tmp_path / "out", workers=2,
+        doc = run_and_write_campaign(load_campaign(reference["campaign"]), out=tmp_path / "out", workers=2,
                            task_function=_kill_on_ours_1)
     with sqlite3.connect(tmp_path / "out" / "campaign.db") as con:
         con.row_factory = sqlite3.Row
@@ -208,7 +208,7 @@ def _malloc_trim_of_worker(task):
 @pytest.mark.slow
 def test_local_cluster_workers_run_without_dask_malloc_trim_threshold(reference, fmu_path):
     """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 by default, which slows every run; ours does not."""
-    from odin_cosim.verify.campaign.command import build_tasks
+    from odin_cosim.verify.campaign.runner import build_tasks
     from odin_cosim.verify.campaign.executor import run_dask
 
     tasks = build_tasks(load_campaign(reference["campaign"]))[:2]

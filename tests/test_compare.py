@@ -1,4 +1,4 @@
-"""The README comparison table's pieces (no closed loop; the table is ``python -m odin_cosim.cosim.compare``)."""
+"""The README comparison table's pieces (no closed loop; the table is ``python -m odin_cosim.cli.compare``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from odin_cosim.cosim.compare import DEFAULT_CURVES, curve_rms, load_curves, main, markdown_table
+from odin_cosim.cli.compare import main
+from odin_cosim.cosim.compare import DEFAULT_CURVES, curve_rms, load_curves, markdown_table
 
 
 def test_published_curves_found_and_complete():

@@ -21,7 +21,7 @@ from odin_cosim.model.dynamics import ode_function
 from odin_cosim.model.linearization import linearize
 from odin_cosim.model.parameters import preset
 from odin_cosim.verify import linear as lin
-from odin_cosim.verify.linear_command import format_summary, linearize_command
+from odin_cosim.cli.linearize import format_summary, linearize_command
 
 PRESETS = ("paper", "hydro")
 

@@ -206,7 +206,7 @@ def test_solver_health_counts_failures_and_nan():
 
 
 def test_requirements_file_is_read(tmp_path):
-    from odin_cosim.verify.commands import load_requirements
+    from odin_cosim.verify.verification import load_requirements
 
     path = tmp_path / "needs.toml"
     path.write_text("[requirements]\nmin_clearance_m = 0.35\ntracking_rmse_m = 0.4\n")
@@ -217,7 +217,8 @@ def test_requirements_file_is_read(tmp_path):
 
 
 def test_a_search_without_obstacles_prints_no_placeholder_margin():
-    from odin_cosim.verify.commands import _margin_json, _margin_text
+    from odin_cosim.cli.verify import margin_text as _margin_text
+    from odin_cosim.verify.verification import margin_value as _margin_json
     from odin_cosim.verify.search import PropertyOutcome
 
     outcome = PropertyOutcome("safety", unit="m", not_applicable=3, note="no obstacles")
@@ -274,7 +275,7 @@ def test_search_without_obstacles_reports_no_safety_margin():
 
 def test_a_shrunk_counterexample_that_does_not_replay_gives_way_to_the_first_failure(tmp_path, monkeypatch):
     from odin_cosim.verify import replay as replay_module
-    from odin_cosim.verify.commands import _replay_counterexamples
+    from odin_cosim.verify.verification import replay_counterexamples as _replay_counterexamples
     from odin_cosim.verify.replay import ReplayOutcome
     from odin_cosim.verify.search import search
 

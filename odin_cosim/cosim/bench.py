@@ -1,10 +1,10 @@
-"""``odin-cosim bench``: solver speed, closed-loop quality and master overhead, as JSON.
+"""The benchmark behind ``odin-cosim bench``: solver speed, closed-loop quality and master overhead, as a dict.
 
 Runs ``paper-3d``, a dense field of 8 obstacles and a suite of 20 seeded
 random fields (:func:`suite_scenarios`: 4-10 obstacles near a random 3-D path;
 every other field on the hydro plant with a current and a plant/model mass
 and damping mismatch) closed loop with the fast solver and with the IPOPT
-reference in the same process and prints one JSON document: per-step solve
+reference in the same process and returns one JSON-ready dict: per-step solve
 time median / p95 / p99 / max (the first solve included; the controller is
 warmed before t = 0), closed-loop tracking cost and its difference to
 IPOPT's, minimum clearance, master + FMU overhead per communication step,
@@ -29,19 +29,16 @@ Timings depend on the machine and its load; the JSON names the machine.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
 from odin_cosim.scenario.definition import load_scenario, scenario_from_dict
 
-__all__ = ["dense_scenario", "suite_scenarios", "bench", "bench_command", "per_update_minimum", "RUN_KEYS", "SUITE_SIZE", "FAST_REPEATS"]
+__all__ = ["dense_scenario", "suite_scenarios", "bench", "per_update_minimum", "RUN_KEYS", "SUITE_SIZE", "FAST_REPEATS"]
 
 SUITE_SIZE = 20
 """Random fields of the bench suite."""
@@ -334,21 +331,3 @@ def _plant_step_us(n: int = 5000) -> float:
             _ = plant.state
             samples[i] = time.perf_counter() - t0
     return float(np.median(samples) * 1e6)
-
-
-def bench_command(args) -> int:
-    """Print the benchmark JSON (and write it to ``--out``)."""
-    result = bench(short=args.short, repeat=FAST_REPEATS if args.repeat is None else args.repeat)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out is not None:
-        path = Path(args.out)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text + "\n", encoding="utf-8")
-        tmp.replace(path)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(bench_command(type("Args", (), {"short": "--short" in sys.argv, "out": None})()))

@@ -1,6 +1,6 @@
 """The README's comparison table: published figures vs paper mode vs our controller.
 
-``python -m odin_cosim.cosim.compare [--out FILE]`` runs each built-in scenario
+``python -m odin_cosim.cli.compare [--out FILE]`` runs each built-in scenario
 twice (``mode = "paper"`` and our ``nmpc``) and prints a Markdown table.  The
 paper-mode rows also give the RMS distance to the published curves
 (``tests/data/paper_curves.csv``, read off the published figures; ``--curves``
@@ -10,9 +10,6 @@ run for XY and climb, the barrier ``rho`` of each obstacle for 3D.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +24,7 @@ __all__ = [
     "curve_rms",
     "comparison_rows",
     "markdown_table",
-    "main",
+    "table_rows",
 ]
 
 PAPER_TAU_LIMIT = {"paper-xy": 10.0, "paper-climb": 10.0}
@@ -124,26 +121,7 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    """Print the comparison table; ``--out`` also writes the rows as JSON."""
-    parser = argparse.ArgumentParser(prog="python -m odin_cosim.cosim.compare", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
-    parser.add_argument("--solver", choices=("fast", "ipopt"), default=None, help="solver of our controller")
-    parser.add_argument("--curves", type=Path, default=DEFAULT_CURVES, help="the published curves (CSV)")
-    parser.add_argument("scenarios", nargs="*", help="built-in names (default: all)")
-    args = parser.parse_args(argv)
-    unknown = sorted(set(args.scenarios) - set(builtin_names()))
-    if unknown:
-        parser.error(f"unknown scenario(s) {', '.join(unknown)}; built-ins: {', '.join(builtin_names())}")
-    if args.curves != DEFAULT_CURVES and not args.curves.is_file():
-        parser.error(f"--curves {args.curves}: no such file")
-    rows = comparison_rows(args.scenarios or None, solver=args.solver, curves=args.curves)
-    print(markdown_table(rows))
-    if args.out is not None:
-        keep = {"scenario", "source"} | {k for k, _, _ in _COLUMNS}
-        args.out.write_text(json.dumps([{k: v for k, v in r.items() if k in keep} for r in rows], indent=2) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def table_rows(rows: list[dict]) -> list[dict]:
+    """The rows with only the table's keys (``scenario``, ``source`` and the columns): what ``--out`` holds."""
+    keep = {"scenario", "source"} | {k for k, _, _ in _COLUMNS}
+    return [{k: v for k, v in r.items() if k in keep} for r in rows]

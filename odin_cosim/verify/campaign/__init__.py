@@ -12,8 +12,8 @@ executor
     Running tasks serially or on Dask distributed (FMU shipped to workers as bytes).
 verdicts
     Rates with exact Clopper-Pearson intervals, clearance quantiles, paired tables, the acceptance gate.
-command
-    ``odin-cosim campaign``.
+runner
+    Running a whole campaign and judging it (``odin-cosim campaign`` writes the result).
 """
 
-__all__ = ["spec", "fields", "store", "executor", "verdicts", "command"]
+__all__ = ["spec", "fields", "store", "executor", "verdicts", "runner"]

@@ -25,7 +25,6 @@ __all__ = [
     "config_verdict",
     "paired_table",
     "campaign_verdicts",
-    "fmt_rate",
 ]
 
 CONFIDENCE = 0.95
@@ -166,16 +165,3 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
         if table["fields"]:
             paired.append({"a": ca, "b": cb, **table})
     return {"configs": verdicts, "paired": paired, "accepted": not reasons, "reasons": reasons}
-
-
-def fmt_rate(rate, ci) -> str:
-    """``0.012 [0.004, 0.031]`` (or ``-``)."""
-    if rate is None or ci is None:
-        return "-"
-    return f"{_g(rate)} [{_g(ci[0])}, {_g(ci[1])}]"
-
-
-def _g(x: float) -> str:
-    if x == 0:
-        return "0"
-    return f"{x:.3g}" if abs(x) >= 1e-3 else f"{x:.2e}"

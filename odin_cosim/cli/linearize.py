@@ -11,13 +11,21 @@ work is done.
 
 from __future__ import annotations
 
-import json
+import argparse
 import math
 from pathlib import Path
 
+from odin_cosim.cli.common import write_json_file
 from odin_cosim.errors import InputError
 
-__all__ = ["linearize_command", "format_summary", "write_json"]
+__all__ = ["add_linearize_parser", "linearize_command", "format_summary", "write_json"]
+
+
+def add_linearize_parser(sub) -> None:
+    """The ``linearize`` subcommand's arguments."""
+    lin = sub.add_parser("linearize", help="linear analysis of the model (python-control)")
+    lin.add_argument("--vehicle", default="hydro", help="vehicle preset (default hydro)")
+    lin.add_argument("--out", type=Path, default=None, help="write the analysis as JSON here")
 
 
 def _num(value, fmt: str = ".4g") -> str:
@@ -127,14 +135,10 @@ def write_json(analysis, out) -> Path:
     out = Path(out)
     if out.exists() and out.is_dir():
         raise InputError(f"--out {str(out)!r} is a directory; give a file name")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(analysis.to_dict(), indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    tmp.replace(out)
-    return out
+    return write_json_file(out, analysis.to_dict(), allow_nan=False)
 
 
-def linearize_command(args) -> int:
+def linearize_command(args: argparse.Namespace) -> int:
     """Run the analysis for ``args.vehicle``, print the summary, write ``args.out``.
 
     Parameters

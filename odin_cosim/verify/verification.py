@@ -1,16 +1,29 @@
-"""Implementations of ``odin-cosim verify`` and ``odin-cosim linearize``."""
+"""A whole verification: the property search, the fresh-process replays, the linear analysis.
+
+:func:`run_verification` returns a :class:`VerificationResult` that carries
+everything the report and ``verification.json`` show, verdicts included; the
+command line (:mod:`odin_cosim.cli.verify`) writes and prints it.  The
+counterexample files are written by the search itself, into ``out_dir``: a
+counterexample is replayed from its file in a fresh process.
+"""
 
 from __future__ import annotations
 
-import json
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from odin_cosim.scenario.requirements import Requirements, RequirementsError
-from odin_cosim.errors import InputError, ScenarioError
+from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
+from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
-__all__ = ["verify_command", "linearize_command", "load_config", "load_requirements", "run_verification"]
+__all__ = [
+    "VerificationResult",
+    "load_config",
+    "load_requirements",
+    "run_verification",
+    "replay_counterexamples",
+    "margin_value",
+]
 
 _CONFIG_KEYS = {"controller", "vehicle"}
 
@@ -83,21 +96,14 @@ def load_requirements(path: Path | None) -> Requirements:
         raise ScenarioError(source, "[requirements]", str(exc)) from None
 
 
-def _margin_json(outcome):
+def margin_value(outcome) -> float | None:
+    """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it."""
     if outcome.measured and outcome.worst_margin != float("inf"):
         return outcome.worst_margin
     return None
 
 
-def _margin_text(outcome) -> str:
-    if outcome.measured and outcome.worst_margin != float("inf"):
-        return f"{outcome.worst_margin:.4g} {outcome.unit}"
-    if outcome.note:
-        return outcome.note
-    return "-"
-
-
-def _replay_counterexamples(report, out_dir: Path) -> None:
+def replay_counterexamples(report, out_dir: Path) -> None:
     """Replay each counterexample in a fresh process; where the shrunk one does not fail again there,
     try the search's first falsifying run (met before any shrinking) and keep it if it does."""
     from odin_cosim.verify.replay import ReplayOutcome, replay_in_fresh_process
@@ -118,10 +124,56 @@ def _replay_counterexamples(report, out_dir: Path) -> None:
         if check.reproduced:
             Path(outcome.counterexample_path).unlink(missing_ok=True)  # superseded: it does not fail on its own
             outcome.counterexample, outcome.counterexample_path, outcome.replay_command = first, path, command
+            outcome.counterexample_verdict = outcome.first_counterexample_verdict
             outcome.replay = ReplayOutcome(
                 True, check.margin,
                 f"{check.message}; the shrunk example was not, so this is the search's first falsifying run, unshrunk",
             )
+
+
+@dataclass
+class VerificationResult:
+    """What ``odin-cosim verify`` found: the search (verdicts, counterexamples, replays) and the linear analysis."""
+
+    search: object
+    """The :class:`~odin_cosim.verify.search.SearchReport`."""
+    linear: object
+    """The :class:`~odin_cosim.verify.linear.LinearAnalysis` of the pinned preset, else of ``hydro``."""
+
+    @property
+    def all_held(self) -> bool:
+        """True when no property was falsified (the exit code's verdict)."""
+        return self.search.all_held
+
+    def to_dict(self) -> dict:
+        """The ``verification.json`` document."""
+        report = self.search
+        return {
+            "all_held": report.all_held,
+            "examples_run": report.examples_run,
+            "runs": report.runs,
+            "seed": report.seed,
+            "profile": report.profile,
+            "wall_s": report.wall_s,
+            "controller": report.controller,
+            "controller_d_safe_m": report.controller_d_safe_m,
+            "requirements": report.requirements.to_dict(),
+            "vehicles": list(report.vehicles),
+            "properties": {
+                name: {
+                    "held": o.held,
+                    "worst_margin": margin_value(o),
+                    "unit": o.unit,
+                    "note": None if o.measured else o.note,
+                    "not_applicable_runs": o.not_applicable,
+                    "counterexample": str(o.counterexample_path) if o.counterexample_path else None,
+                    "replay": o.replay_command,
+                    "replay_reproduced": None if o.replay is None else o.replay.reproduced,
+                    "replay_margin": None if o.replay is None else o.replay.margin,
+                }
+                for name, o in report.outcomes.items()
+            },
+        }
 
 
 def run_verification(
@@ -134,11 +186,12 @@ def run_verification(
     out_dir: Path,
     progress: bool,
     requirements: Requirements | None = None,
-):
-    """Run the property search and the linear analysis; write the report. Returns the SearchReport.
+) -> VerificationResult:
+    """Run the property search, replay its counterexamples, and run the linear analysis.
 
     ``vehicle`` None draws examples from both plant presets (the linear
-    analysis then covers each of them).
+    analysis then covers hydro, the preset with damping and saturation).
+    The counterexample files go to ``out_dir/counterexamples/``.
     """
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.verify.search import search
@@ -168,85 +221,9 @@ def run_verification(
     )
     if bar is not None:
         bar.close()
-    _replay_counterexamples(report, out_dir)
+    replay_counterexamples(report, out_dir)
     from odin_cosim.verify.linear import analyze
 
     # one preset's linear analysis: the pinned one, else hydro (the preset with damping and saturation)
     linear = analyze(report.vehicles[0] if len(report.vehicles) == 1 else "hydro")
-    from odin_cosim.report.verification_report import write_verification_report
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_verification_report(report, linear, out_dir / "verification.html")
-    summary = {
-        "all_held": report.all_held,
-        "examples_run": report.examples_run,
-        "runs": report.runs,
-        "seed": report.seed,
-        "profile": report.profile,
-        "wall_s": report.wall_s,
-        "controller": report.controller,
-        "controller_d_safe_m": report.controller_d_safe_m,
-        "requirements": report.requirements.to_dict(),
-        "vehicles": list(report.vehicles),
-        "properties": {
-            name: {
-                "held": o.held,
-                "worst_margin": _margin_json(o),
-                "unit": o.unit,
-                "note": None if o.measured else o.note,
-                "not_applicable_runs": o.not_applicable,
-                "counterexample": str(o.counterexample_path) if o.counterexample_path else None,
-                "replay": o.replay_command,
-                "replay_reproduced": None if o.replay is None else o.replay.reproduced,
-                "replay_margin": None if o.replay is None else o.replay.margin,
-            }
-            for name, o in report.outcomes.items()
-        },
-    }
-    tmp = out_dir / ".verification.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(out_dir / "verification.json")
-    return report
-
-
-def verify_command(args) -> int:
-    """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
-    if args.max_examples is not None and args.max_examples < 1:
-        raise InputError(f"--max-examples={args.max_examples} must be >= 1")
-    controller, vehicle = load_config(args.config)
-    requirements = load_requirements(getattr(args, "requirements", None))
-    report = run_verification(
-        requirements=requirements,
-        controller=controller,
-        vehicle=vehicle,
-        profile=args.profile,
-        max_examples=args.max_examples,
-        seed=args.seed,
-        out_dir=args.out,
-        progress=not args.no_progress and sys.stderr.isatty(),
-    )
-    print(f"verification ({report.profile}, seed {report.seed}): {report.examples_run} examples, {report.runs} runs")
-    d_safe = "-" if report.controller_d_safe_m is None else f"{report.controller_d_safe_m:g} m"
-    print(
-        f"  requirement: hull clearance >= {report.requirements.min_clearance_m:g} m, "
-        f"tracking RMSE <= {report.requirements.tracking_rmse_m:g} m, "
-        f"goal within {report.requirements.goal_tolerance_m:g} m; controller d_safe = {d_safe} (design parameter)"
-    )
-    print(f"  {'property':<14} {'verdict':<10} {'worst margin':>14}")
-    for name, o in report.outcomes.items():
-        verdict = "held" if o.held else "FALSIFIED"
-        margin = _margin_text(o)
-        print(f"  {name:<14} {verdict:<10} {margin:>14}")
-        if o.replay_command:
-            print(f"      replay: {o.replay_command}")
-        if o.replay is not None:
-            print(f"      {o.replay.message}")
-    print(f"wrote {Path(args.out) / 'verification.html'}")
-    return 0 if report.all_held else 1
-
-
-def linearize_command(args) -> int:
-    """``odin-cosim linearize``: delegated to :mod:`odin_cosim.verify.linear_command`."""
-    from odin_cosim.verify.linear_command import linearize_command as run
-
-    return run(args)
+    return VerificationResult(report, linear)

@@ -1,12 +1,13 @@
-"""``odin-cosim campaign FILE [--workers N | --scheduler ADDRESS] [--runs N] [--out DIR] [--db FILE] [--resume]``.
+"""Running a whole campaign: :func:`run_campaign` returns a :class:`CampaignResult`.
 
-Order of work: validate the campaign file, the options and every scenario
-(exit 2 with one message, nothing written), open the store (refusing a file
-of another campaign, or a filled one without ``--resume``), run what is not
-stored yet (rows committed as they arrive), then compute the verdicts and
-write ``campaign.json``, ``campaign.html`` and each failing run's scenario
-file into DIR.  Exit code 0 when accepted, 1 when an ``[acceptance]`` bound is
-exceeded or runs failed (or are missing), 2 on bad input.
+Order of work: validate the options and every scenario (an
+:class:`~odin_cosim.errors.InputError`, nothing written), open the store
+(refusing a file of another campaign, or a filled one without ``resume``), run
+what is not stored yet (rows committed to the SQLite store as they arrive),
+then compute the verdicts.  The result carries the ``campaign.json`` document,
+the rows and the failing runs with why they fail; ``odin-cosim campaign``
+(:mod:`odin_cosim.cli.campaign`) writes ``campaign.json``, ``campaign.html`` and
+each failing run's scenario file.
 """
 
 from __future__ import annotations
@@ -15,24 +16,23 @@ import datetime as _dt
 import json
 import os
 import platform
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from odin_cosim.errors import InputError
 from odin_cosim.report.provenance import git_revision, package_versions
 from odin_cosim.verify.campaign.executor import RunTask, run_dask, run_serial
-from odin_cosim.verify.campaign.spec import CampaignSpec, load_campaign
+from odin_cosim.verify.campaign.spec import CampaignSpec
 from odin_cosim.verify.campaign.store import RunStore
-from odin_cosim.verify.campaign.verdicts import campaign_verdicts, fmt_rate, outcome_flags
+from odin_cosim.verify.campaign.verdicts import campaign_verdicts, outcome_flags
 
-__all__ = ["campaign_command", "run_campaign", "build_tasks", "git_revision", "versions", "VERSION_PACKAGES"]
+__all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
 
 VERSION_PACKAGES = ("casadi", "fmpy", "numpy", "scipy", "dask", "distributed")
 """Distributions whose versions campaign.json and the report list."""
-
-_FAILING_DIR = "failing"
-
+FAILING_DIR = "failing"
+"""The folder (in the output folder) of the failing runs' scenario files."""
 
 def _scenario_text(scenario, spec: CampaignSpec, config: str, idx: int) -> str:
     if hasattr(scenario, "requirements"):  # scenario files carry [requirements] (master branch)
@@ -112,69 +112,70 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+def failing_runs(rows: list[dict], folder: Path) -> list[dict]:
+    """The rows of runs that failed or fail a requirement.
 
-
-def _failing(rows: list[dict]) -> list[dict]:
+    Each gets ``why`` (the failure kinds, or ``["failed"]``) and ``file``: its
+    scenario file in ``folder``, ``CONFIG-IDX.toml``.
+    """
     out = []
     for r in rows:
         if r["status"] != "ok":
-            out.append({**r, "why": ["failed"]})
-            continue
-        why = [k for k, v in outcome_flags(r).items() if v]
-        if why:
-            out.append({**r, "why": why})
+            why = ["failed"]
+        else:
+            why = [k for k, v in outcome_flags(r).items() if v]
+            if not why:
+                continue
+        out.append({**r, "why": why, "file": str(folder / f"{r['config']}-{r['idx']:05d}.toml")})
     return out
 
 
-def run_campaign(
-    spec: CampaignSpec,
-    *,
-    out: Path,
-    db: Path | None = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    resume: bool = False,
-    progress: bool = False,
-    task_function=None,
-) -> dict:
-    """Run (or resume) a campaign and write its outputs; returns the campaign.json document.
+@dataclass(frozen=True)
+class CampaignResult:
+    """What :func:`run_campaign` found: the ``campaign.json`` document, every stored row, the failing runs."""
 
-    Parameters
-    ----------
-    spec : CampaignSpec
-    out : Path
-        Output folder.
-    db : Path, optional
-        SQLite file (default ``out / "campaign.db"``).
-    workers : int, optional
-        Local workers (default: one per core); 1 runs serially in this process.
-    scheduler : str, optional
-        Address of a running Dask scheduler (instead of ``workers``).
-    resume : bool
-        Continue a stored campaign (stored rows are skipped).
-    progress : bool
-        Show a progress bar.
-    task_function : callable, optional
-        What runs one task (default :func:`~odin_cosim.verify.campaign.executor.execute_task`; tests inject faults).
-    """
+    doc: dict
+    """The ``campaign.json`` document (non-finite numbers as they are; :meth:`json_document` makes them null)."""
+    rows: list
+    """Every stored row of the campaign's configurations and scenarios."""
+    failing: list
+    """The rows of the failing runs, each with ``why`` (:func:`failing_runs`)."""
+    out: Path
+    """The output folder."""
+
+    @property
+    def accepted(self) -> bool:
+        """True when every run completed and no ``[acceptance]`` bound is exceeded."""
+        return bool(self.doc["accepted"])
+
+    def json_document(self) -> dict:
+        """``doc`` with every non-finite number as None: what ``campaign.json`` holds."""
+        return _json_safe(self.doc)
+
+
+def _check_executor(workers, scheduler) -> None:
     if workers is not None and scheduler is not None:
         raise InputError("give --workers or --scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers {workers!r} must be an integer >= 1")
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         raise InputError(f"--scheduler {scheduler!r} must be an address such as tcp://host:8786")
-    out = Path(out)
-    db = Path(db) if db is not None else out / "campaign.db"
-    _check_outputs(out, db)
-    n_workers = workers if workers is not None else _cores() if scheduler is None else None
 
-    # everything that can be refused is checked before the first file is written
-    skip = _inspect_store(db, spec, resume)
-    tasks = build_tasks(spec, skip)
+
+@dataclass
+class _Session:
+    """The run of this call: what it executed, on how many workers, when and for how long."""
+
+    tasks: list
+    skip: set
+    rows: list
+    started: _dt.datetime
+    wall_s: float
+    workers: int
+
+
+def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler, progress, task_function) -> tuple:
+    """Run ``tasks`` into the store at ``db``; returns ``(rows, started, wall_s, workers seen)``."""
     from odin_cosim.fmu.build import ensure_fmu
 
     fmu_path = ensure_fmu()
@@ -210,16 +211,21 @@ def run_campaign(
                     **extra,
                 )
         run_wall = time.perf_counter() - t0
-        names = [c.name for c in spec.configs]
-        rows = store().rows(runs=spec.runs, configs=names)
+        rows = store().rows(runs=spec.runs, configs=[c.name for c in spec.configs])
     finally:
         if holder:
             holder[0].close()
+    return rows, started, run_wall, seen_workers
 
-    verdicts = campaign_verdicts(rows, names, spec.runs, spec.acceptance.limits())
-    session = [r for r in rows if (r["config"], r["idx"]) not in skip]
-    overheads = sorted(r["overhead_ms"] for r in session if r.get("overhead_ms") is not None)
-    doc = {
+
+def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> dict:
+    """The ``campaign.json`` document: the verdicts and what this session ran."""
+    names = [c.name for c in spec.configs]
+    tasks, skip, run_wall = session.tasks, session.skip, session.wall_s
+    verdicts = campaign_verdicts(session.rows, names, spec.runs, spec.acceptance.limits())
+    ran = [r for r in session.rows if (r["config"], r["idx"]) not in skip]
+    overheads = sorted(r["overhead_ms"] for r in ran if r.get("overhead_ms") is not None)
+    return {
         "name": spec.name,
         "seed": spec.seed,
         "runs": spec.runs,
@@ -227,42 +233,73 @@ def run_campaign(
         "paired": verdicts["paired"],
         "accepted": verdicts["accepted"],
         "reasons": verdicts["reasons"],
-        "workers": seen_workers if tasks else None,
+        "workers": session.workers if tasks else None,
         "scheduler": scheduler,
-        "workers_seen": len({r["worker"] for r in session if r.get("worker")}),
+        "workers_seen": len({r["worker"] for r in ran if r.get("worker")}),
         "executed_runs": len(tasks),
         "resumed_runs": sum(1 for c, i in skip if c in names and i < spec.runs),
         "wall_s": run_wall,
         "runs_per_min": (len(tasks) / run_wall * 60.0) if tasks and run_wall > 0 else None,
         "overhead_ms_median": overheads[len(overheads) // 2] if overheads else None,
-        "started": started.isoformat(timespec="seconds"),
+        "started": session.started.isoformat(timespec="seconds"),
         "campaign": spec.summary(),
         "git_revision": git_revision(),
         "versions": versions(),
         "host": platform.node(),
         "db": str(db),
     }
-    _write_outputs(out, spec, rows, doc)
-    return doc
 
 
-def _write_outputs(out: Path, spec: CampaignSpec, rows: list[dict], doc: dict) -> dict[str, Path]:
-    from odin_cosim.report.campaign_report import render_campaign_report
+def run_campaign(
+    spec: CampaignSpec,
+    *,
+    out: Path,
+    db: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    task_function=None,
+) -> CampaignResult:
+    """Run (or resume) a campaign into its SQLite store and judge it; nothing else is written.
 
-    out.mkdir(parents=True, exist_ok=True)
-    failing = _failing(rows)
-    folder = out / _FAILING_DIR
-    if failing:
-        folder.mkdir(exist_ok=True)
-    for r in failing:
-        path = folder / f"{r['config']}-{r['idx']:05d}.toml"
-        r["file"] = str(path)
-        why = ", ".join(r["why"]) + (f" ({r['error']})" if r.get("error") else "")
-        header = f"# Failing run of campaign {spec.name!r}: {why}\n# Replay: odin-cosim run {path}\n"
-        _write_atomic(path, header + r["scenario_toml"])
-    _write_atomic(out / "campaign.json", json.dumps(_json_safe(doc), indent=2) + "\n")
-    _write_atomic(out / "campaign.html", render_campaign_report(doc, rows, failing))
-    return {"json": out / "campaign.json", "html": out / "campaign.html"}
+    Parameters
+    ----------
+    spec : CampaignSpec
+    out : Path
+        Output folder (checked here; ``odin-cosim campaign`` writes into it).
+    db : Path, optional
+        SQLite file (default ``out / "campaign.db"``).
+    workers : int, optional
+        Local workers (default: one per core); 1 runs serially in this process.
+    scheduler : str, optional
+        Address of a running Dask scheduler (instead of ``workers``).
+    resume : bool
+        Continue a stored campaign (stored rows are skipped).
+    progress : bool
+        Show a progress bar.
+    task_function : callable, optional
+        What runs one task (default :func:`~odin_cosim.verify.campaign.executor.execute_task`; tests inject faults).
+
+    Returns
+    -------
+    CampaignResult
+    """
+    _check_executor(workers, scheduler)
+    out = Path(out)
+    db = Path(db) if db is not None else out / "campaign.db"
+    _check_outputs(out, db)
+    n_workers = workers if workers is not None else _cores() if scheduler is None else None
+
+    # everything that can be refused is checked before the first file is written
+    skip = _inspect_store(db, spec, resume)
+    tasks = build_tasks(spec, skip)
+    rows, started, wall_s, seen = _execute(
+        spec, tasks, db, n_workers=n_workers, scheduler=scheduler, progress=progress, task_function=task_function
+    )
+    session = _Session(tasks, skip, rows, started, wall_s, seen)
+    doc = _document(spec, session, scheduler=scheduler, db=db)
+    return CampaignResult(doc, rows, failing_runs(rows, out / FAILING_DIR), out)
 
 
 def _json_safe(value):
@@ -275,43 +312,3 @@ def _json_safe(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def _summary_lines(doc: dict) -> list[str]:
-    lines = [f"{'config':<12} {'done':>6} {'failed':>6}  {'collision rate [95% CI]':<28} {'violation rate [95% CI]':<28} {'goal missed [95% CI]':<28} {'min clear':>9}"]
-    for name, v in doc["configs"].items():
-        mc = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.3f}"
-        lines.append(
-            f"{name:<12} {v['completed']:>6} {v['failed']:>6}  {fmt_rate(v['collision_rate'], v['collision_rate_ci']):<28} "
-            f"{fmt_rate(v['violation_rate'], v['violation_rate_ci']):<28} {fmt_rate(v['goal_missed_rate'], v['goal_missed_ci']):<28} {mc:>9}"
-        )
-    return lines
-
-
-def campaign_command(args) -> int:
-    """The ``odin-cosim campaign`` subcommand; returns the exit code."""
-    spec = load_campaign(args.file)
-    if args.runs is not None:
-        spec = spec.with_runs(args.runs)
-    out = args.out if args.out is not None else Path("reports") / spec.name
-    progress = not args.no_progress and sys.stderr.isatty()
-    doc = run_campaign(
-        spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, resume=args.resume, progress=progress
-    )
-    print(f"campaign {spec.name}: {spec.runs} scenarios x {len(spec.configs)} configurations, "
-          f"{doc['executed_runs']} run now ({doc['resumed_runs']} resumed), {doc['wall_s']:.1f} s"
-          + (f", {doc['runs_per_min']:.1f} runs/min" if doc["runs_per_min"] else "")
-          + (f", median {doc['overhead_ms_median']:.0f} ms per run outside the closed loop" if doc["overhead_ms_median"] is not None else ""))
-    print("\n".join(_summary_lines(doc)))
-    for p in doc["paired"]:
-        o = p["outcomes"]
-        print(f"paired {p['a']} vs {p['b']} on {p['fields']} fields: collision only {p['a']} {o['collision']['only_a']}, "
-              f"only {p['b']} {o['collision']['only_b']}; violation only {p['a']} {o['violation']['only_a']}, "
-              f"only {p['b']} {o['violation']['only_b']}")
-    print(f"wrote {out / 'campaign.json'}, {out / 'campaign.html'}, {doc['db']}")
-    if doc["accepted"]:
-        print("accepted")
-        return 0
-    for reason in doc["reasons"]:
-        print(f"not accepted: {reason}", file=sys.stderr)
-    return 1

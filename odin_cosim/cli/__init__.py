@@ -1,0 +1,72 @@
+"""The ``odin-cosim`` command line.
+
+Subcommands: ``run``, ``verify``, ``fmu build``, ``fmu validate``, ``fmu export``,
+``linearize``, ``bench``, ``scenarios``, ``campaign``.  Invalid input exits with code 2 and a
+one-paragraph message; nothing is half-written.
+
+Each command family has its module here (:mod:`~odin_cosim.cli.run`,
+:mod:`~odin_cosim.cli.verify`, :mod:`~odin_cosim.cli.fmu`,
+:mod:`~odin_cosim.cli.linearize`, :mod:`~odin_cosim.cli.bench`,
+:mod:`~odin_cosim.cli.campaign`): its arguments, what it prints and the files it
+writes.  The library below returns results; only this package prints and
+writes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from odin_cosim.cli.bench import add_bench_parser, bench_command
+from odin_cosim.cli.campaign import add_campaign_parser, campaign_command
+from odin_cosim.cli.fmu import add_fmu_parser, fmu_command
+from odin_cosim.cli.linearize import add_linearize_parser, linearize_command
+from odin_cosim.cli.run import add_run_parser, add_scenarios_parser, run_command, scenarios_command
+from odin_cosim.cli.verify import add_verify_parser, verify_command
+from odin_cosim.errors import FMUError, InputError
+
+__all__ = ["main", "build_parser"]
+
+_COMMANDS = {
+    "run": (add_run_parser, run_command),
+    "verify": (add_verify_parser, verify_command),
+    "fmu": (add_fmu_parser, fmu_command),
+    "linearize": (add_linearize_parser, linearize_command),
+    "bench": (add_bench_parser, bench_command),
+    "scenarios": (add_scenarios_parser, scenarios_command),
+    "campaign": (add_campaign_parser, campaign_command),
+}
+"""Each subcommand's parser builder and implementation, in ``--help`` order."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``odin-cosim``."""
+    parser = argparse.ArgumentParser(prog="odin-cosim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add_parser, _ in _COMMANDS.values():
+        add_parser(sub)
+    return parser
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command not in _COMMANDS:
+        raise InputError(f"unknown command {args.command!r}")
+    _, command = _COMMANDS[args.command]
+    return command(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``odin-cosim``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except InputError as exc:
+        print(f"odin-cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except FMUError as exc:
+        print(f"odin-cosim: FMU error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("odin-cosim: interrupted", file=sys.stderr)
+        return 130

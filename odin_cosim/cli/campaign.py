@@ -1,0 +1,122 @@
+"""``odin-cosim campaign FILE [--workers N | --scheduler ADDRESS] [--runs N] [--out DIR] [--db FILE] [--resume]``.
+
+Validates the campaign file and the options (exit 2 with one message,
+nothing written), runs it (:func:`odin_cosim.verify.campaign.runner.run_campaign`,
+rows committed to DIR/campaign.db as they arrive), then writes
+``campaign.json``, ``campaign.html`` and each failing run's scenario file into
+DIR.  Exit code 0 when accepted, 1 when an ``[acceptance]`` bound is exceeded
+or runs failed (or are missing), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from odin_cosim.cli.common import show_progress, write_json_file
+from odin_cosim.files import atomic_write_text
+
+__all__ = ["add_campaign_parser", "campaign_command", "run_and_write_campaign", "write_campaign", "fmt_rate"]
+
+
+def add_campaign_parser(sub) -> None:
+    """The ``campaign`` subcommand's arguments."""
+    camp = sub.add_parser("campaign", help="run many scenarios x controller configurations on Dask; verdicts")
+    camp.add_argument("file", type=Path, help="the campaign .toml file")
+    where = camp.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, help="local process workers (default one per core; 1: serial)")
+    where.add_argument("--scheduler", default=None, help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    camp.add_argument("--runs", type=int, default=None, help="scenarios per configuration (overrides the file)")
+    camp.add_argument("--out", type=Path, default=None, help="output folder (default reports/NAME)")
+    camp.add_argument("--db", type=Path, default=None, help="the SQLite file (default DIR/campaign.db)")
+    camp.add_argument("--resume", action="store_true", help="continue the campaign stored in the database")
+    camp.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+
+
+def write_campaign(result) -> dict[str, Path]:
+    """Write a CampaignResult's failing scenario files, ``campaign.json`` and ``campaign.html`` into its folder."""
+    from odin_cosim.report.campaign_report import render_campaign_report
+
+    out = result.out
+    out.mkdir(parents=True, exist_ok=True)
+    name = result.doc["name"]
+    for r in result.failing:
+        path = Path(r["file"])
+        path.parent.mkdir(exist_ok=True)
+        why = ", ".join(r["why"]) + (f" ({r['error']})" if r.get("error") else "")
+        header = f"# Failing run of campaign {name!r}: {why}\n# Replay: odin-cosim run {path}\n"
+        atomic_write_text(path, header + r["scenario_toml"])
+    files = {"json": write_json_file(out / "campaign.json", result.json_document(), make_parent=False)}
+    files["html"] = atomic_write_text(out / "campaign.html", render_campaign_report(result.doc, result.rows, result.failing))
+    return files
+
+
+def run_and_write_campaign(spec, *, out: Path, **options) -> dict:
+    """Run a campaign (:func:`~odin_cosim.verify.campaign.runner.run_campaign`, same options) and write its files.
+
+    Returns
+    -------
+    dict
+        The ``campaign.json`` document (non-finite numbers as they are).
+    """
+    from odin_cosim.verify.campaign.runner import run_campaign
+
+    result = run_campaign(spec, out=out, **options)
+    write_campaign(result)
+    return result.doc
+
+
+def fmt_rate(rate, ci) -> str:
+    """``0.012 [0.004, 0.031]`` (or ``-``)."""
+    if rate is None or ci is None:
+        return "-"
+    return f"{_g(rate)} [{_g(ci[0])}, {_g(ci[1])}]"
+
+
+def _g(x: float) -> str:
+    if x == 0:
+        return "0"
+    return f"{x:.3g}" if abs(x) >= 1e-3 else f"{x:.2e}"
+
+
+def _summary_lines(doc: dict) -> list[str]:
+    lines = [f"{'config':<12} {'done':>6} {'failed':>6}  {'collision rate [95% CI]':<28} {'violation rate [95% CI]':<28} {'goal missed [95% CI]':<28} {'min clear':>9}"]
+    for name, v in doc["configs"].items():
+        mc = "-" if v["min_clearance_m"] is None else f"{v['min_clearance_m']:.3f}"
+        lines.append(
+            f"{name:<12} {v['completed']:>6} {v['failed']:>6}  {fmt_rate(v['collision_rate'], v['collision_rate_ci']):<28} "
+            f"{fmt_rate(v['violation_rate'], v['violation_rate_ci']):<28} {fmt_rate(v['goal_missed_rate'], v['goal_missed_ci']):<28} {mc:>9}"
+        )
+    return lines
+
+
+def campaign_command(args: argparse.Namespace) -> int:
+    """The ``odin-cosim campaign`` subcommand; returns the exit code."""
+    from odin_cosim.verify.campaign.spec import load_campaign
+
+    spec = load_campaign(args.file)
+    if args.runs is not None:
+        spec = spec.with_runs(args.runs)
+    out = args.out if args.out is not None else Path("reports") / spec.name
+    doc = run_and_write_campaign(
+        spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+        progress=show_progress(args),
+    )
+    print(f"campaign {spec.name}: {spec.runs} scenarios x {len(spec.configs)} configurations, "
+          f"{doc['executed_runs']} run now ({doc['resumed_runs']} resumed), {doc['wall_s']:.1f} s"
+          + (f", {doc['runs_per_min']:.1f} runs/min" if doc["runs_per_min"] else "")
+          + (f", median {doc['overhead_ms_median']:.0f} ms per run outside the closed loop" if doc["overhead_ms_median"] is not None else ""))
+    print("\n".join(_summary_lines(doc)))
+    for p in doc["paired"]:
+        o = p["outcomes"]
+        print(f"paired {p['a']} vs {p['b']} on {p['fields']} fields: collision only {p['a']} {o['collision']['only_a']}, "
+              f"only {p['b']} {o['collision']['only_b']}; violation only {p['a']} {o['violation']['only_a']}, "
+              f"only {p['b']} {o['violation']['only_b']}")
+    print(f"wrote {out / 'campaign.json'}, {out / 'campaign.html'}, {doc['db']}")
+    if doc["accepted"]:
+        print("accepted")
+        return 0
+    for reason in doc["reasons"]:
+        print(f"not accepted: {reason}", file=sys.stderr)
+    return 1

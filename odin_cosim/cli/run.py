@@ -1,0 +1,119 @@
+"""``odin-cosim run SCENARIO`` and ``odin-cosim scenarios``: one closed loop, and the built-in list."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from odin_cosim.cli.common import check_output_dir, show_progress
+
+__all__ = ["add_run_parser", "add_scenarios_parser", "run_command", "scenarios_command", "format_summary"]
+
+_SUMMARY_ROWS = {
+    "min_clearance_m": ("min hull clearance", "m"),
+    "min_centre_distance_m": ("min centre distance", "m"),
+    "safety_violations": ("steps below required", ""),
+    "collisions": ("steps in collision", ""),
+    "tracking_rmse_m": ("tracking RMSE", "m"),
+    "final_error_m": ("final error", "m"),
+    "goal_reached": ("goal reached", ""),
+    "time_to_goal_s": ("time to goal", "s"),
+    "max_thrust_n": ("max thrust applied", "N"),
+    "solver_failures": ("solver failures", ""),
+    "solve_ms_median": ("solve time median", "ms"),
+    "solve_ms_max": ("solve time max", "ms"),
+    "wall_s": ("wall time", "s"),
+    "real_time_factor": ("real-time factor", "x"),
+}
+"""The headline metrics ``run`` prints: key, label and unit."""
+
+
+def add_run_parser(sub) -> None:
+    """The ``run`` subcommand's arguments."""
+    run = sub.add_parser("run", help="run one scenario closed loop and write its results")
+    run.add_argument("scenario", help="a built-in scenario name or a .toml file")
+    run.add_argument("--out", type=Path, default=None, help="output directory (default reports/NAME)")
+    run.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    run.add_argument("--fmi", type=int, choices=(2, 3), default=None,
+                     help="FMI version of the plant FMU: 2 (ODIN.fmu, the default) or 3 (ODIN3.fmu)")
+
+
+def add_scenarios_parser(sub) -> None:
+    """The ``scenarios`` subcommand (no arguments)."""
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.3f}" if abs(value) < 1000 else f"{value:.0f}"
+    return str(value)
+
+
+def format_summary(metrics: dict) -> str:
+    """A short two-column table of the headline metrics, then the notes."""
+    from odin_cosim.cosim.metrics import summary_notes
+
+    lines = []
+    for key, (label, unit) in _SUMMARY_ROWS.items():
+        text = _fmt(metrics.get(key))
+        lines.append(f"  {label:<22} {text:>10} {unit}")
+    lines += [f"  note: {n}" for n in summary_notes(metrics)]
+    return "\n".join(lines)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Load, run and write one scenario; returns the exit code.
+
+    ``args.fmi`` (None or 2, or 3) picks the plant FMU: ``ODIN.fmu`` or ``ODIN3.fmu``.
+
+    0 when the run completed, 1 when it failed (a fault ended it, or more
+    solves failed than the requirements allow: the files are written all the
+    same); bad input raises :class:`~odin_cosim.errors.InputError` (exit 2)
+    before anything runs.
+    """
+    from odin_cosim.scenario.definition import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out_dir = Path(args.out) if args.out is not None else Path("reports") / scenario.name
+    check_output_dir(out_dir)
+    tick = time.perf_counter()
+    from odin_cosim.cosim.master import run_scenario
+
+    import_s = time.perf_counter() - tick
+    result = run_scenario(scenario, progress=show_progress(args), fmi_version=args.fmi)
+    tick = time.perf_counter()
+    from odin_cosim.report.run_report import write_run_outputs
+
+    files = write_run_outputs(result, out_dir)
+    write_s = time.perf_counter() - tick
+    m = result.metrics
+    print(f"{scenario.name}: {scenario.controller.mode} controller, {m['simulated_s']:g} s simulated")
+    print(format_summary(m))
+    print(
+        f"  timing: imports {import_s:.2f} s, set-up {m['setup_s']:.2f} s, "
+        f"closed loop {m['loop_s']:.2f} s, writing {write_s:.2f} s"
+    )
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    failures = result.failures()
+    for reason in failures:
+        print(f"odin-cosim: run failed: {reason}", file=sys.stderr)
+    return 1 if failures else 0
+
+
+def scenarios_command(args: argparse.Namespace) -> int:
+    """Print the built-in scenarios, one per line with a short description."""
+    from odin_cosim.scenario.definition import builtin_names, load_scenario
+
+    for name in builtin_names():
+        sc = load_scenario(name)
+        print(
+            f"{name:<14} {sc.duration:5.0f} s, {len(sc.path.waypoints)} waypoints, "
+            f"{len(sc.obstacles)} obstacles, vehicle {sc.vehicle}"
+        )
+    return 0

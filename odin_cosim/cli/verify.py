@@ -1,0 +1,96 @@
+"""``odin-cosim verify``: search for scenarios that falsify the properties; write and print the verdicts.
+
+Writes ``OUT/verification.html`` and ``OUT/verification.json`` (the
+counterexample files beside them come from the search, see
+:mod:`odin_cosim.verify.verification`); exit 0 when every property held, 1
+when one was falsified.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from odin_cosim.cli.common import show_progress, write_json_file
+from odin_cosim.errors import InputError
+
+__all__ = ["add_verify_parser", "verify_command", "margin_text", "write_verification"]
+
+
+def add_verify_parser(sub) -> None:
+    """The ``verify`` subcommand's arguments."""
+    verify = sub.add_parser("verify", help="search for scenarios that falsify the safety and tracking properties")
+    verify.add_argument("--max-examples", type=int, default=None, help="examples per property (default: profile)")
+    verify.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    verify.add_argument("--out", type=Path, default=Path("reports/verification"), help="output directory")
+    verify.add_argument("--config", type=Path, default=None, help="TOML file with a [controller] section")
+    verify.add_argument(
+        "--requirements", type=Path, default=None,
+        help="TOML file with a [requirements] table: what runs are judged against (default: the defaults)",
+    )
+    verify.add_argument("--profile", choices=("quick", "thorough"), default="quick", help="settings profile")
+    verify.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+
+
+def margin_text(outcome) -> str:
+    """The worst margin of a property as the terminal shows it: value and unit, or why there is none."""
+    from odin_cosim.verify.verification import margin_value
+
+    value = margin_value(outcome)
+    if value is not None:
+        return f"{value:.4g} {outcome.unit}"
+    if outcome.note:
+        return outcome.note
+    return "-"
+
+
+def write_verification(result, out_dir: Path) -> dict[str, Path]:
+    """Write ``verification.html`` and ``verification.json`` of a VerificationResult into ``out_dir``."""
+    from odin_cosim.report.verification_report import write_verification_report
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    html = write_verification_report(result.search, result.linear, out_dir / "verification.html")
+    return {"html": html, "json": write_json_file(out_dir / "verification.json", result.to_dict())}
+
+
+def _print_verdicts(report) -> None:
+    print(f"verification ({report.profile}, seed {report.seed}): {report.examples_run} examples, {report.runs} runs")
+    d_safe = "-" if report.controller_d_safe_m is None else f"{report.controller_d_safe_m:g} m"
+    print(
+        f"  requirement: hull clearance >= {report.requirements.min_clearance_m:g} m, "
+        f"tracking RMSE <= {report.requirements.tracking_rmse_m:g} m, "
+        f"goal within {report.requirements.goal_tolerance_m:g} m; controller d_safe = {d_safe} (design parameter)"
+    )
+    print(f"  {'property':<14} {'verdict':<10} {'worst margin':>14}")
+    for name, o in report.outcomes.items():
+        verdict = "held" if o.held else "FALSIFIED"
+        print(f"  {name:<14} {verdict:<10} {margin_text(o):>14}")
+        if o.replay_command:
+            print(f"      replay: {o.replay_command}")
+        if o.replay is not None:
+            print(f"      {o.replay.message}")
+
+
+def verify_command(args: argparse.Namespace) -> int:
+    """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
+    from odin_cosim.verify.verification import load_config, load_requirements, run_verification
+
+    if args.max_examples is not None and args.max_examples < 1:
+        raise InputError(f"--max-examples={args.max_examples} must be >= 1")
+    controller, vehicle = load_config(args.config)
+    requirements = load_requirements(getattr(args, "requirements", None))
+    result = run_verification(
+        requirements=requirements,
+        controller=controller,
+        vehicle=vehicle,
+        profile=args.profile,
+        max_examples=args.max_examples,
+        seed=args.seed,
+        out_dir=args.out,
+        progress=show_progress(args),
+    )
+    write_verification(result, args.out)
+    _print_verdicts(result.search)
+    print(f"wrote {Path(args.out) / 'verification.html'}")
+    return 0 if result.all_held else 1
