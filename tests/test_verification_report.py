@@ -97,9 +97,10 @@ def make_search_report(*, out: Path = OUT, controller: dict | None = None) -> Se
     for name in PROPERTY_NAMES:
         run = worst if name == "safety" else nominal
         v = evaluate_all(run)[name]
-        outcome = PropertyOutcome(name, held=v.held, worst_margin=v.margin, unit=v.unit, worst=run)
+        outcome = PropertyOutcome(name, held=v.held, worst_margin=v.margin, unit=v.unit, worst=run, worst_verdict=v)
         if name == "safety":
             outcome.counterexample = counterexample
+            outcome.counterexample_verdict = evaluate_all(counterexample)[name]
             outcome.counterexample_path = out / "counterexamples" / "safety-1.toml"
             outcome.replay_command = f"odin-cosim run {outcome.counterexample_path} --out {out / 'replays' / 'safety-1'}"
         outcomes[name] = outcome
@@ -195,7 +196,8 @@ def test_requirement_and_controller_d_safe_are_shown_apart():
     req = Requirements(min_clearance_m=0.25)
     outcomes = {}
     for name, v in evaluate_all(run, req).items():
-        outcomes[name] = PropertyOutcome(name, held=v.held, worst_margin=v.margin, unit=v.unit, worst=run)
+        outcomes[name] = PropertyOutcome(name, held=v.held, worst_margin=v.margin, unit=v.unit, worst=run,
+                                         worst_verdict=v)
     report = SearchReport(outcomes=outcomes, examples_run=1, runs=1, seed=0, profile="quick", wall_s=1.0,
                           controller={"d_safe": 0.0}, requirements=req, controller_d_safe_m=0.0)
     assert not outcomes["safety"].held
@@ -342,7 +344,8 @@ def test_all_held_without_linear_or_examples():
     outcomes = {}
     for name in ("safety", "tracking"):
         v = evaluate_all(nominal)[name]
-        outcomes[name] = PropertyOutcome(name, held=True, worst_margin=abs(v.margin), unit=v.unit, worst=nominal)
+        outcomes[name] = PropertyOutcome(name, held=True, worst_margin=abs(v.margin), unit=v.unit, worst=nominal,
+                                         worst_verdict=v)
     outcomes["solver_health"] = PropertyOutcome("solver_health")  # never evaluated: worst None, margin inf
     report = SearchReport(outcomes=outcomes, examples_run=0, runs=0, seed=0, profile="quick", wall_s=0.5)
     page = render_verification_report(report, None)

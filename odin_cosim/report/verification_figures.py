@@ -18,6 +18,7 @@ import pandas as pd
 import plotly.graph_objects as go
 
 from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.report.figures import (
     clearance_figure,
     column as _column,
@@ -188,6 +189,15 @@ def _solver_figure(df: pd.DataFrame, max_points: int, height: int) -> go.Figure 
     return fig
 
 
+def _judged_against(scenario, requirements) -> Requirements:
+    """The requirements given, else the scenario's own, else the defaults."""
+    own = getattr(scenario, "requirements", None)
+    chosen = requirements if requirements is not None else own if isinstance(own, Requirements) else Requirements()
+    if not isinstance(chosen, Requirements):
+        raise TypeError(f"requirements={requirements!r} must be a Requirements")
+    return chosen
+
+
 def _fit_scene(fig: go.Figure, path: np.ndarray, positions: np.ndarray, obstacles: list) -> None:
     """Give a flat scene (a straight run along one axis) some depth: ``aspectmode="data"`` would squash it to a line.
 
@@ -271,17 +281,15 @@ def property_figures(
     height : int, optional
         Height of each figure in pixels.
     requirements : Requirements, optional
-        What the run is judged against (default: the run's own); the
-        clearance plot draws ``min_clearance_m`` and the controller's
-        ``d_safe`` as separate lines.
+        What the run was judged against (default: the scenario's own
+        ``[requirements]``); the clearance plot draws ``min_clearance_m`` and
+        the controller's ``d_safe`` as separate lines.
 
     Returns
     -------
     dict
         ``"scene"`` and ``"detail"``, None where there is nothing to plot.
     """
-    from odin_cosim.verify.properties import requirements_of
-
     if not isinstance(name, str):
         raise TypeError(f"property name must be a str, got {type(name).__name__}")
     df = getattr(result, "trajectory", None)
@@ -290,7 +298,7 @@ def property_figures(
     scenario = getattr(result, "scenario", None)
     details = dict(details or {})
     d_safe = _d_safe(scenario)
-    req = requirements_of(scenario, requirements)
+    req = _judged_against(scenario, requirements)
     out: dict[str, go.Figure | None] = {"scene": None, "detail": None}
     if scene:
         positions = _positions(df)

@@ -18,6 +18,11 @@ inline, every user-given string escaped):
 * the **run metadata**: versions, seed, profile, controller configuration,
   git revision, wall time.
 
+The page renders what it is given and computes no verdict: every
+:class:`~odin_cosim.verify.search.PropertyOutcome` carries the verdicts it
+shows (``worst_verdict``, ``counterexample_verdict``), and the report's
+``requirements`` are what the runs were judged against.
+
 The page is assembled here from :mod:`~odin_cosim.report.verification_figures`
 (the property plots, the clearance plot shared with the run report through
 :mod:`~odin_cosim.report.figures`), :mod:`~odin_cosim.report.verification_linear`
@@ -36,7 +41,6 @@ import datetime as _dt
 import math
 import os
 import platform
-import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +48,7 @@ from pathlib import Path
 import numpy as np
 import plotly.graph_objects as go
 
+from odin_cosim.files import atomic_write_text
 from odin_cosim.report.formatting import (
     file_stem as _file_stem,
     fmt_config as _fmt_config,
@@ -116,17 +121,11 @@ class _Verdict:
     error: str | None = None
 
 
-def _verdict_of(name: str, result, requirements=None) -> _Verdict | None:
-    """The property's verdict on ``result`` (None for an unknown property or no run)."""
-    from odin_cosim.verify.properties import PROPERTIES
-
-    if result is None or name not in PROPERTIES:
+def _verdict_view(verdict) -> _Verdict | None:
+    """The page's view of a property's :class:`~odin_cosim.verify.properties.Verdict` (None: no verdict given)."""
+    if verdict is None:
         return None
-    try:
-        v = PROPERTIES[name](result, requirements)
-    except (AttributeError, LookupError, TypeError, ValueError) as exc:
-        return _Verdict(False, math.nan, "", [], error=f"{type(exc).__name__}: {exc}")
-    raw = dict(v.details or {})
+    raw = dict(verdict.details or {})
     facts = []
     for key, value in raw.items():
         label, text, unit = format_metric(key, value)
@@ -134,8 +133,8 @@ def _verdict_of(name: str, result, requirements=None) -> _Verdict | None:
         if isinstance(value, (bool, np.bool_)):
             tone = "bad" if value and key.startswith(("nan", "fmu")) else ""
         facts.append(_Fact(label, text, unit, str(key), tone))
-    margin = math.inf if v.margin is None else float(v.margin)
-    return _Verdict(bool(v.held), margin, str(v.unit), facts, raw)
+    margin = math.inf if verdict.margin is None else float(verdict.margin)
+    return _Verdict(bool(verdict.held), margin, str(verdict.unit), facts, raw)
 
 
 def _margin_text(value, note: str | None = None) -> tuple[str, str]:
@@ -281,6 +280,7 @@ def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
 
 
 def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, requirements=None) -> dict:
+    """The worst-case card of one property: its verdict on the worst run the search saw, and that run's figures."""
     label, description = PROPERTY_INFO.get(name, (_label(name), ""))
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
     worst = getattr(outcome, "worst", None)
@@ -293,7 +293,7 @@ def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, re
     }
     if worst is None:
         return case
-    verdict = _verdict_of(name, worst, requirements)
+    verdict = _verdict_view(getattr(outcome, "worst_verdict", None))
     if verdict is not None:
         case["facts"], case["error"] = verdict.facts, verdict.error
     figs = property_figures(name, worst, verdict.raw if verdict is not None else {}, max_points=max_points,
@@ -327,7 +327,7 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
         cx["replay_check"] = {"text": str(checked.message), "tone": "ok" if checked.reproduced else "bad"}
     if result is None:
         return cx
-    verdict = _verdict_of(name, result, requirements)
+    verdict = _verdict_view(getattr(outcome, "counterexample_verdict", None))
     if verdict is not None:
         cx["facts"], cx["error"], cx["unit"] = verdict.facts, verdict.error, verdict.unit
         cx["margin"], cx["margin_tone"] = _margin_text(verdict.margin) if verdict.error is None else ("\u2014", "")
@@ -498,13 +498,4 @@ def write_verification_report(report, linear, path: str | os.PathLike, **kwargs)
     target = Path(path)
     html = render_verification_report(report, linear, **kwargs)
     target.parent.mkdir(parents=True, exist_ok=True)
-    # a fresh name opened with "x" (not mkstemp, whose 0600 mode would survive the rename): the umask applies
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8") as fh:
-            fh.write(html)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write_text(target, html)

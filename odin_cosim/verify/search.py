@@ -18,6 +18,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, Phase, given, seed, settings, target
 
+from odin_cosim.files import atomic_write_text
 from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.verify.properties import PROPERTIES, evaluate_all
 from odin_cosim.verify.strategies import FieldSettings, scenarios
@@ -111,6 +112,12 @@ class PropertyOutcome:
     """RunResult of the minimal falsifying example, if any."""
     first_counterexample: object = None
     """RunResult of the first falsifying example the search met (before shrinking)."""
+    worst_verdict: object = None
+    """:class:`~odin_cosim.verify.properties.Verdict` of the property on ``worst``."""
+    counterexample_verdict: object = None
+    """Verdict of the property on ``counterexample``."""
+    first_counterexample_verdict: object = None
+    """Verdict of the property on ``first_counterexample``."""
     counterexample_path: Path | None = None
     replay_command: str | None = None
     examples_run: int = 0
@@ -161,6 +168,114 @@ class _Budget:
     failed: bool = False
 
 
+@dataclass
+class _SearchState:
+    """What the searches of all properties share: the cache of runs and verdicts, and what they found."""
+
+    runner: object
+    requirements: Requirements
+    max_shrink_runs: int
+    progress: object = None
+    outcomes: dict = field(default_factory=lambda: {name: PropertyOutcome(name) for name in PROPERTIES})
+    runs: dict = field(default_factory=dict)
+    """Scenario TOML to its RunResult."""
+    verdicts: dict = field(default_factory=dict)
+    """Scenario TOML to its verdicts by property."""
+    last_failure: dict = field(default_factory=dict)
+    """Property to ``(RunResult, Verdict)`` of the last (shrunk) falsifying run."""
+    first_failure: dict = field(default_factory=dict)
+    """Property to ``(RunResult, Verdict)`` of the first falsifying run."""
+    examples_seen: set = field(default_factory=set)
+    not_applicable: dict = field(default_factory=lambda: {name: set() for name in PROPERTIES})
+
+    def evaluate(self, scenario, budget: _Budget):
+        """Run ``scenario`` (once: cached) and fold its verdicts in; None when the shrink budget is spent."""
+        key = scenario.to_toml()
+        if key not in self.runs:
+            if budget.failed:
+                if budget.shrink_runs >= self.max_shrink_runs:
+                    return None  # budget spent: not run, so not known to fail
+                budget.shrink_runs += 1
+            self.runs[key] = self.runner(scenario)
+            self.verdicts[key] = evaluate_all(self.runs[key], self.requirements)
+            if self.progress is not None:
+                self.progress(len(self.runs), "shrink" if budget.failed else "generate")
+        if not budget.failed:
+            self.examples_seen.add(key)
+            budget.examples += 1
+        verdicts = self.verdicts[key]
+        for name, v in verdicts.items():
+            outcome = self.outcomes[name]
+            outcome.unit = v.unit
+            if v.margin is None:
+                if not budget.failed:
+                    self.not_applicable[name].add(key)
+                outcome.note = v.note
+                continue
+            if v.margin < outcome.worst_margin:
+                outcome.worst_margin = v.margin
+                outcome.worst = self.runs[key]
+                outcome.worst_verdict = v
+        return self.runs[key], verdicts
+
+    def falsified(self, name: str, result, verdict) -> None:
+        """Record that ``result`` falsified property ``name``."""
+        self.outcomes[name].held = False
+        self.last_failure[name] = (result, verdict)
+        self.first_failure.setdefault(name, (result, verdict))
+
+    def finish(self) -> None:
+        """Counts of runs without a margin; failures met by another property's search; the counterexamples."""
+        for name, keys in self.not_applicable.items():
+            self.outcomes[name].not_applicable = len(keys)
+        for name, outcome in self.outcomes.items():
+            # every run is a scenario of the search space: one that falsified a property while another
+            # property's search ran it is a counterexample too (not shrunk for this property)
+            if outcome.held and outcome.worst is not None and outcome.worst_margin < 0:
+                outcome.held = False
+                self.last_failure[name] = (outcome.worst, outcome.worst_verdict)
+                self.first_failure[name] = (outcome.worst, outcome.worst_verdict)
+        for name, (result, verdict) in self.last_failure.items():
+            outcome = self.outcomes[name]
+            outcome.counterexample, outcome.counterexample_verdict = result, verdict
+            outcome.first_counterexample, outcome.first_counterexample_verdict = self.first_failure[name]
+
+
+def _search_property(state: _SearchState, name: str, strategy, n_examples: int, phases: list, seed_value: int) -> None:
+    """One hypothesis search for property ``name``: it shrinks its own failure; runs are shared via the state."""
+    budget = _Budget()
+
+    @settings(
+        max_examples=n_examples,
+        database=None,
+        deadline=None,
+        phases=phases,
+        derandomize=False,
+        print_blob=False,
+        suppress_health_check=list(HealthCheck),
+    )
+    @seed(seed_value)
+    @given(strategy)
+    def check(scenario) -> None:
+        found = state.evaluate(scenario, budget)
+        if found is None:
+            return
+        result, verdicts = found
+        verdict = verdicts[name]
+        if verdict.margin is not None:
+            target(-verdict.margin if math.isfinite(verdict.margin) else 1e6, label=name)
+        if not verdict.held:
+            budget.failed = True
+            state.falsified(name, result, verdict)
+            raise PropertyFalsified(verdict)
+
+    try:
+        check()
+    except (PropertyFalsified, BaseExceptionGroup):
+        pass
+    state.outcomes[name].examples_run = budget.examples
+
+
 def search(
     runner,
     *,
@@ -197,7 +312,8 @@ def search(
         Plant (and model) preset of every example; None draws from
         ``field_settings.vehicles``.
     out_dir : Path, optional
-        Where ``counterexamples/<property>-<n>.toml`` are written.
+        Where ``counterexamples/<property>-<n>.toml`` are written (they must
+        exist as files to be replayed in a fresh process).
     progress : callable, optional
         Called with ``(runs_so_far, phase)`` after every run.
     """
@@ -211,107 +327,26 @@ def search(
     n_examples = prof.max_examples if max_examples is None else int(max_examples)
     if n_examples < 1:
         raise ValueError(f"max_examples={n_examples!r} must be >= 1")
-    outcomes = {name: PropertyOutcome(name) for name in PROPERTIES}
-    cache: dict[str, object] = {}
-    verdict_cache: dict[str, dict] = {}
-    last_failure: dict[str, object] = {}
-    first_failure: dict[str, object] = {}
-    examples_seen: set[str] = set()
-    not_applicable: dict[str, set[str]] = {name: set() for name in PROPERTIES}
+    state = _SearchState(runner, requirements, prof.max_shrink_runs, progress)
     strategy = scenarios(controller, vehicle=vehicle, settings=field_settings, requirements=requirements)
     phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if prof.shrink else [])
-
-    def evaluate(scenario, budget: _Budget):
-        key = scenario.to_toml()
-        if key not in cache:
-            if budget.failed:
-                if budget.shrink_runs >= prof.max_shrink_runs:
-                    return None  # budget spent: not run, so not known to fail
-                budget.shrink_runs += 1
-            cache[key] = runner(scenario)
-            verdict_cache[key] = evaluate_all(cache[key], requirements)
-            if progress is not None:
-                progress(len(cache), "shrink" if budget.failed else "generate")
-        if not budget.failed:
-            examples_seen.add(key)
-            budget.examples += 1
-        verdicts = verdict_cache[key]
-        for name, v in verdicts.items():
-            outcome = outcomes[name]
-            outcome.unit = v.unit
-            if v.margin is None:
-                if not budget.failed:
-                    not_applicable[name].add(key)
-                outcome.note = v.note
-                continue
-            if v.margin < outcome.worst_margin:
-                outcome.worst_margin = v.margin
-                outcome.worst = cache[key]
-        return cache[key], verdicts
-
-    def search_one(name: str) -> None:
-        # one search per property: each shrinks its own failure; runs are shared via the cache
-        budget = _Budget()
-
-        @settings(
-            max_examples=n_examples,
-            database=None,
-            deadline=None,
-            phases=phases,
-            derandomize=False,
-            print_blob=False,
-            suppress_health_check=list(HealthCheck),
-        )
-        @seed(seed_value)
-        @given(strategy)
-        def check(scenario) -> None:
-            found = evaluate(scenario, budget)
-            if found is None:
-                return
-            result, verdicts = found
-            verdict = verdicts[name]
-            if verdict.margin is not None:
-                target(-verdict.margin if math.isfinite(verdict.margin) else 1e6, label=name)
-            if not verdict.held:
-                budget.failed = True
-                outcomes[name].held = False
-                last_failure[name] = result
-                first_failure.setdefault(name, result)
-                raise PropertyFalsified(verdict)
-
-        try:
-            check()
-        except (PropertyFalsified, BaseExceptionGroup):
-            pass
-        outcomes[name].examples_run = budget.examples
 
     start = time.perf_counter()
     with _no_local_constants():
         for name in PROPERTIES:
-            search_one(name)
+            _search_property(state, name, strategy, n_examples, phases, seed_value)
     wall = time.perf_counter() - start
-    for name, keys in not_applicable.items():
-        outcomes[name].not_applicable = len(keys)
-    for name, outcome in outcomes.items():
-        # every run is a scenario of the search space: one that falsified a property while another
-        # property's search ran it is a counterexample too (not shrunk for this property)
-        if outcome.held and outcome.worst is not None and outcome.worst_margin < 0:
-            outcome.held = False
-            last_failure[name] = outcome.worst
-            first_failure[name] = outcome.worst
-
-    for name, result in last_failure.items():
-        outcome = outcomes[name]
-        outcome.counterexample = result
-        outcome.first_counterexample = first_failure.get(name)
-        if out_dir is not None:
+    state.finish()
+    if out_dir is not None:
+        for name in state.last_failure:
+            outcome = state.outcomes[name]
             outcome.counterexample_path, outcome.replay_command = write_counterexample(
-                Path(out_dir), name, result, seed_value, requirements
+                Path(out_dir), name, outcome.counterexample, seed_value, requirements
             )
     return SearchReport(
-        outcomes=outcomes,
-        examples_run=len(examples_seen),
-        runs=len(cache),
+        outcomes=state.outcomes,
+        examples_run=len(state.examples_seen),
+        runs=len(state.runs),
         seed=seed_value,
         profile=profile,
         wall_s=wall,
@@ -336,8 +371,7 @@ def write_counterexample(
     """Write ``result``'s scenario as ``out_dir/counterexamples/<name>-<n>.toml``; return it and its replay command.
 
     The header gives the seed, the requirements, the margin, ``note`` (if
-    any) and the replay command; the file is written under a temporary name
-    and renamed.
+    any) and the replay command; the file is written atomically.
     """
     folder = out_dir / "counterexamples"
     folder.mkdir(parents=True, exist_ok=True)
@@ -357,7 +391,5 @@ def write_counterexample(
         + (f"# {note}\n" if note else "")
         + f"# replay: {command}\n"
     )
-    tmp = path.with_suffix(".toml.tmp")
-    tmp.write_text(header + scenario.to_toml(), encoding="utf-8")
-    tmp.replace(path)
+    atomic_write_text(path, header + scenario.to_toml())
     return path, command
