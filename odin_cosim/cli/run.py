@@ -11,22 +11,22 @@ from odin_cosim.cli.common import check_output_dir, show_progress
 
 __all__ = ["add_run_parser", "add_scenarios_parser", "run_command", "scenarios_command", "format_summary"]
 
-_SUMMARY_ROWS = {
-    "min_clearance_m": ("min hull clearance", "m"),
-    "min_centre_distance_m": ("min centre distance", "m"),
-    "safety_violations": ("steps below required", ""),
-    "collisions": ("steps in collision", ""),
-    "tracking_rmse_m": ("tracking RMSE", "m"),
-    "final_error_m": ("final error", "m"),
-    "goal_reached": ("goal reached", ""),
-    "time_to_goal_s": ("time to goal", "s"),
-    "max_thrust_n": ("max thrust applied", "N"),
-    "solver_failures": ("solver failures", ""),
-    "solve_ms_median": ("solve time median", "ms"),
-    "solve_ms_max": ("solve time max", "ms"),
-    "wall_s": ("wall time", "s"),
-    "real_time_factor": ("real-time factor", "x"),
-}
+_SUMMARY_ROWS = (
+    ("min_clearance_m", "min hull clearance", "m"),
+    ("min_centre_distance_m", "min centre distance", "m"),
+    ("safety_violations", "steps below required", ""),
+    ("collisions", "steps in collision", ""),
+    ("tracking_rmse_m", "tracking RMSE", "m"),
+    ("final_error_m", "final error", "m"),
+    ("goal_reached", "goal reached", ""),
+    ("time_to_goal_s", "time to goal", "s"),
+    ("max_thrust_n", "max thrust applied", "N"),
+    ("solver_failures", "solver failures", ""),
+    ("solve_ms_median", "solve time median", "ms"),
+    ("solve_ms_max", "solve time max", "ms"),
+    ("wall_s", "wall time", "s"),
+    ("real_time_factor", "real-time factor", "x"),
+)
 """The headline metrics ``run`` prints: key, label and unit."""
 
 
@@ -60,7 +60,7 @@ def format_summary(metrics: dict) -> str:
     from odin_cosim.cosim.metrics import summary_notes
 
     lines = []
-    for key, (label, unit) in _SUMMARY_ROWS.items():
+    for key, label, unit in _SUMMARY_ROWS:
         text = _fmt(metrics.get(key))
         lines.append(f"  {label:<22} {text:>10} {unit}")
     lines += [f"  note: {n}" for n in summary_notes(metrics)]

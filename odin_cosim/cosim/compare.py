@@ -11,6 +11,7 @@ run for XY and climb, the barrier ``rho`` of each obstacle for 3D.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,15 +42,23 @@ PUBLISHED = {
 }
 """What the published figures show (``docs/published-method.md``, "Published results"; nothing else was published)."""
 
+class _Column(NamedTuple):
+    """One column of the table: the metric, its heading and its format."""
+
+    key: str
+    label: str
+    fmt: str
+
+
 _COLUMNS = (
-    ("min_clearance_m", "min hull clearance (m)", "{:.3f}"),
-    ("min_centre_distance_m", "min centre distance (m)", "{:.3f}"),
-    ("tracking_rmse_m", "tracking RMSE (m)", "{:.3f}"),
-    ("time_to_goal_s", "time to goal (s)", "{:.1f}"),
-    ("max_thrust_n", "max thrust (N)", "{:.1f}"),
-    ("solve_ms_median", "solve ms median", "{:.2f}"),
-    ("safety_violations", "steps below required clearance", "{}"),
-    ("curve_rms", "RMS vs published curve", "{}"),
+    _Column("min_clearance_m", "min hull clearance (m)", "{:.3f}"),
+    _Column("min_centre_distance_m", "min centre distance (m)", "{:.3f}"),
+    _Column("tracking_rmse_m", "tracking RMSE (m)", "{:.3f}"),
+    _Column("time_to_goal_s", "time to goal (s)", "{:.1f}"),
+    _Column("max_thrust_n", "max thrust (N)", "{:.1f}"),
+    _Column("solve_ms_median", "solve ms median", "{:.2f}"),
+    _Column("safety_violations", "steps below required clearance", "{}"),
+    _Column("curve_rms", "RMS vs published curve", "{}"),
 )
 
 

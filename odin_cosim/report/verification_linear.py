@@ -115,13 +115,13 @@ class LinearView:
         Checks in ``to_dict()["checks"]`` and how many passed.
     """
 
-    scalars: list = field(default_factory=list)
-    tables: list = field(default_factory=list)
-    records: list = field(default_factory=list)
-    matrices: list = field(default_factory=list)
-    figures: list = field(default_factory=list)
-    omitted: list = field(default_factory=list)
-    errors: list = field(default_factory=list)
+    scalars: list[Fact] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    records: list[tuple] = field(default_factory=list)
+    matrices: list[tuple] = field(default_factory=list)
+    figures: list[tuple] = field(default_factory=list)
+    omitted: list[tuple[str, str]] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
     passed: bool | None = None
     n_checks: int = 0
     n_passed: int = 0
@@ -165,6 +165,19 @@ def _records_table(key: str, rows: list) -> Table:
     return Table(str(key), _label(key), [_label(c) for c in columns], body, folded=len(rows) > _FOLD_ROWS)
 
 
+def _mapping_from(view: LinearView, method, name: str) -> Mapping:
+    """``method()``'s dict; an empty one (and the reason in ``view.errors``) when it fails or gives another type."""
+    try:
+        value = method()
+    except (ValueError, TypeError, KeyError, AttributeError, ArithmeticError, ImportError) as exc:
+        view.errors.append(f"{name}() failed: {type(exc).__name__}: {exc}")
+        return {}
+    if not isinstance(value, Mapping):
+        view.errors.append(f"{name}() returned a {type(value).__name__}, not a dict")
+        return {}
+    return value
+
+
 def linear_view(linear) -> LinearView:
     """Classify everything a linear analysis gives into what the page shows.
 
@@ -186,14 +199,7 @@ def linear_view(linear) -> LinearView:
     view = LinearView()
     if linear is None:
         return view
-    try:
-        data = linear.to_dict()
-    except (ValueError, TypeError, KeyError, AttributeError, ArithmeticError, ImportError) as exc:
-        view.errors.append(f"to_dict() failed: {type(exc).__name__}: {exc}")
-        data = {}
-    if not isinstance(data, Mapping):
-        view.errors.append(f"to_dict() returned a {type(data).__name__}, not a dict")
-        data = {}
+    data = _mapping_from(view, linear.to_dict, "to_dict")
     for key, value in data.items():
         key = str(key)
         if _is_scalar(value):
@@ -224,14 +230,7 @@ def linear_view(linear) -> LinearView:
         view.passed = view.n_passed == view.n_checks
     figures_fn = getattr(linear, "figures", None)
     if callable(figures_fn):
-        try:
-            figs = figures_fn()
-        except (ValueError, TypeError, KeyError, AttributeError, ArithmeticError, ImportError) as exc:
-            view.errors.append(f"figures() failed: {type(exc).__name__}: {exc}")
-            figs = {}
-        if not isinstance(figs, Mapping):
-            view.errors.append(f"figures() returned a {type(figs).__name__}, not a dict")
-            figs = {}
+        figs = _mapping_from(view, figures_fn, "figures")
         for name, fig in figs.items():
             if fig is None:
                 continue

@@ -44,6 +44,7 @@ import platform
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import plotly.graph_objects as go
@@ -207,14 +208,21 @@ def _controller_rows(controller: Mapping, prefix: str = "") -> list[tuple[str, s
     return rows
 
 
+class _Shown(NamedTuple):
+    """How the requirements table names a requirement."""
+
+    label: str
+    unit: str
+
+
 _REQUIREMENT_LABELS = {
-    "min_clearance_m": ("Hull clearance at least", "m"),
-    "tracking_rmse_m": ("Tracking RMSE away from obstacles at most", "m"),
-    "goal_tolerance_m": ("Goal reached within", "m"),
-    "influence_m": ("Obstacle excuses tracking error within", "m"),
-    "max_failed_solve_fraction": ("Failed solves at most", "of updates"),
-    "thrust_tolerance_n": ("Slack on the thruster limit", "N"),
-    "tau_tolerance": ("Allowed tau \u2212 E u mismatch", "N, N m"),
+    "min_clearance_m": _Shown("Hull clearance at least", "m"),
+    "tracking_rmse_m": _Shown("Tracking RMSE away from obstacles at most", "m"),
+    "goal_tolerance_m": _Shown("Goal reached within", "m"),
+    "influence_m": _Shown("Obstacle excuses tracking error within", "m"),
+    "max_failed_solve_fraction": _Shown("Failed solves at most", "of updates"),
+    "thrust_tolerance_n": _Shown("Slack on the thruster limit", "N"),
+    "tau_tolerance": _Shown("Allowed tau \u2212 E u mismatch", "N, N m"),
 }
 
 
@@ -224,7 +232,7 @@ def _requirement_rows(requirements) -> list[tuple[str, str, str, str]]:
         return []
     rows = []
     for key, value in requirements.to_dict().items():
-        label, unit = _REQUIREMENT_LABELS.get(key, (_label(key), ""))
+        label, unit = _REQUIREMENT_LABELS.get(key, _Shown(_label(key), ""))
         rows.append((label, key, _fmt_number(value), unit))
     return rows
 
@@ -344,6 +352,42 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
     return cx
 
 
+def _headline(report, lin: LinearView, linear_present: bool, n_counterexamples: int) -> tuple[list, list, int]:
+    """The page's pills and KPI strip, and how many properties were falsified."""
+    requirements = getattr(report, "requirements", None)
+    d_safe = getattr(report, "controller_d_safe_m", None)
+    n_props = len(report.outcomes)
+    n_falsified = sum(not o.held for o in report.outcomes.values())
+    pills = []
+    if n_props:
+        if n_falsified:
+            pills.append({"text": f"{n_falsified} of {n_props} properties falsified", "tone": "bad"})
+        else:
+            pills.append({"text": f"all {n_props} properties held", "tone": "ok"})
+    if linear_present and lin.passed is not None:
+        pills.append({"text": "linear checks passed" if lin.passed else "linear checks failed", "tone": "ok" if lin.passed else "bad"})
+    elif not linear_present:
+        pills.append({"text": "no linear analysis", "tone": "neutral"})
+
+    kpis = [
+        {"label": "Properties held", "value": f"{n_props - n_falsified} / {n_props}", "unit": "", "tone": "bad" if n_falsified else "ok"},
+        {"label": "Examples run", "value": f"{int(report.examples_run):,}", "unit": "", "tone": ""},
+        {"label": "Closed-loop runs", "value": f"{int(report.runs):,}", "unit": "", "tone": ""},
+        {"label": "Counterexamples", "value": str(n_counterexamples), "unit": "", "tone": "bad" if n_counterexamples else "ok"},
+        {"label": "Search wall time", "value": _fmt_duration(report.wall_s), "unit": "", "tone": ""},
+    ]
+    if requirements is not None:
+        kpis.insert(1, {"label": "Required clearance", "value": _fmt_number(requirements.min_clearance_m),
+                        "unit": "m", "tone": ""})
+    if d_safe is not None:
+        kpis.insert(2 if requirements is not None else 1,
+                    {"label": "Controller d_safe", "value": _fmt_number(d_safe), "unit": "m", "tone": ""})
+    if lin.n_checks:
+        kpis.append({"label": "Linear checks", "value": f"{lin.n_passed} / {lin.n_checks}", "unit": "",
+                     "tone": "ok" if lin.n_passed == lin.n_checks else "bad"})
+    return pills, kpis, n_falsified
+
+
 def render_verification_report(
     report,
     linear=None,
@@ -363,12 +407,12 @@ def render_verification_report(
     generated_at : datetime.datetime, optional
         Date shown on the page (default: now).
     max_points : int, optional
-        Upper bound on the points per plotted trace.
+        At most this many points in each plotted trace.
 
     Returns
     -------
     str
-        The HTML page; every user-given string in it is escaped.
+        The self-contained HTML page, user-given strings escaped.
 
     Raises
     ------
@@ -400,36 +444,7 @@ def render_verification_report(
         for j, (label, subtitle, fig, key) in enumerate(lin.figures)
     ]
 
-    n_props = len(outcomes)
-    n_falsified = sum(not o.held for _, o in outcomes)
-    pills = []
-    if n_props:
-        if n_falsified:
-            pills.append({"text": f"{n_falsified} of {n_props} properties falsified", "tone": "bad"})
-        else:
-            pills.append({"text": f"all {n_props} properties held", "tone": "ok"})
-    if linear is not None and lin.passed is not None:
-        pills.append({"text": "linear checks passed" if lin.passed else "linear checks failed", "tone": "ok" if lin.passed else "bad"})
-    elif linear is None:
-        pills.append({"text": "no linear analysis", "tone": "neutral"})
-
-    kpis = [
-        {"label": "Properties held", "value": f"{n_props - n_falsified} / {n_props}", "unit": "", "tone": "bad" if n_falsified else "ok"},
-        {"label": "Examples run", "value": f"{int(report.examples_run):,}", "unit": "", "tone": ""},
-        {"label": "Closed-loop runs", "value": f"{int(report.runs):,}", "unit": "", "tone": ""},
-        {"label": "Counterexamples", "value": str(len(counterexamples)), "unit": "", "tone": "bad" if counterexamples else "ok"},
-        {"label": "Search wall time", "value": _fmt_duration(report.wall_s), "unit": "", "tone": ""},
-    ]
-    if requirements is not None:
-        kpis.insert(1, {"label": "Required clearance", "value": _fmt_number(requirements.min_clearance_m),
-                        "unit": "m", "tone": ""})
-    if d_safe is not None:
-        kpis.insert(2 if requirements is not None else 1,
-                    {"label": "Controller d_safe", "value": _fmt_number(d_safe), "unit": "m", "tone": ""})
-    if lin.n_checks:
-        kpis.append({"label": "Linear checks", "value": f"{lin.n_passed} / {lin.n_checks}", "unit": "",
-                     "tone": "ok" if lin.n_passed == lin.n_checks else "bad"})
-
+    pills, kpis, n_falsified = _headline(report, lin, linear is not None, len(counterexamples))
     revision = git_revision()
     versions = package_versions()
     search_rows = [
@@ -479,23 +494,13 @@ def render_verification_report(
 
 
 def write_verification_report(report, linear, path: str | os.PathLike, **kwargs) -> Path:
-    """Render the verification report and write it to ``path`` (atomically: temporary file, then rename).
+    """Render the verification report and write it to ``path`` atomically (its folder is created).
 
-    Parameters
-    ----------
-    report : odin_cosim.verify.search.SearchReport
-    linear : odin_cosim.verify.linear.LinearAnalysis or None
-    path : str or os.PathLike
-        Target file, e.g. ``reports/verify/verification.html``; its folder is created.
-    **kwargs
-        Passed to :func:`render_verification_report`.
-
-    Returns
-    -------
-    pathlib.Path
-        The written file.
+    ``report`` is a :class:`~odin_cosim.verify.search.SearchReport`, ``linear``
+    a :class:`~odin_cosim.verify.linear.LinearAnalysis` or None, ``kwargs`` go
+    to :func:`render_verification_report`.  A render that fails writes
+    nothing.  Returns the path of the written file.
     """
-    target = Path(path)
     html = render_verification_report(report, linear, **kwargs)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    return atomic_write_text(target, html)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_text(path, html)

@@ -133,59 +133,42 @@ class LinearAnalysis:
 
     Tables are lists of dicts (one per row).  Non-finite numbers (an infinite
     gain margin) become ``None`` in :meth:`to_dict`.
-
-    Attributes
-    ----------
-    vehicle : str
-        Preset name (or ``"custom"``).
-    sample_time, cruise_speed : float
-    operating_points : list of dict
-        Name, direction, speed, body velocity, trim thrust, largest real part
-        of the continuous A's eigenvalues.
-    jacobians : list of dict
-        CasADi vs FMU per operating point (:func:`jacobian_agreement` keys and
-        ``xdot_diff``); empty without the FMU.
-    controllability : list of dict
-        Per operating point: ranks with all thrusters and how many single
-        failures keep full controllability.
-    single_failures : list of dict
-        Per operating point and failed thruster: ranks and verdict.
-    double_failures : list of dict
-        At hover, per pair of failed thrusters.
-    stability : list of dict
-        Spectral radii: open loop, terminal LQR, unconstrained MPC.
-    mpc_gain_check : dict or None
-        Condensed gain vs finite differences of the CasADi OCP.
-    margins : list of dict
-        Surge and heave loops (others open / closed), :func:`loop_margins` keys.
-    bode : dict
-        ``"surge/others_open"`` etc. to :func:`bode_data` dicts.
-    poles : dict
-        ``"open_loop"``, ``"lqr"``, ``"mpc"`` to complex eigenvalue arrays.
-    matrices : dict
-        Hover ``a``, ``b`` (continuous), ``a_d``, ``b_d``, ``lqr_gain``,
-        ``terminal_cost``, ``mpc_kx``, ``mpc_ku``.
-    checks : list of dict
-        ``{"check", "passed", "detail"}`` for every verdict.
-    fmu_path : str or None
     """
 
     vehicle: str
+    """Preset name (or ``"custom"``)."""
     sample_time: float
+    """Controller period Ts (s) of the discrete models."""
     cruise_speed: float
+    """Speed of the cruise operating points (m/s)."""
     operating_points: list = field(default_factory=list)
+    """Name, direction, speed, body velocity, trim thrust, largest real part
+    of the continuous A's eigenvalues."""
     jacobians: list = field(default_factory=list)
+    """CasADi vs FMU per operating point (:func:`jacobian_agreement` keys and ``xdot_diff``); empty without the FMU."""
     controllability: list = field(default_factory=list)
+    """Per operating point: ranks with all thrusters and which single failures keep full controllability."""
     single_failures: list = field(default_factory=list)
+    """Per operating point and failed thruster: ranks and verdict."""
     double_failures: list = field(default_factory=list)
+    """At hover, per pair of failed thrusters."""
     stability: list = field(default_factory=list)
+    """Spectral radii: open loop, terminal LQR, unconstrained MPC."""
     mpc_gain_check: dict | None = None
+    """Condensed gain vs finite differences of the CasADi OCP (None: not checked)."""
     margins: list = field(default_factory=list)
+    """Surge and heave loops (others open / closed), :func:`loop_margins` keys."""
     bode: dict = field(default_factory=dict)
+    """``"surge/others_open"`` etc. to :func:`bode_data` dicts."""
     poles: dict = field(default_factory=dict)
+    """``"open_loop"``, ``"lqr"``, ``"mpc"`` to complex eigenvalue arrays."""
     matrices: dict = field(default_factory=dict)
+    """Hover ``a``, ``b`` (continuous), ``a_d``, ``b_d``, ``lqr_gain``,
+    ``terminal_cost``, ``mpc_kx``, ``mpc_ku``."""
     checks: list = field(default_factory=list)
+    """``{"check", "passed", "detail"}`` for every verdict."""
     fmu_path: str | None = None
+    """The FMU the Jacobians were compared with (None: not compared)."""
 
     @property
     def passed(self) -> bool:
@@ -281,48 +264,80 @@ def analyze(
     settings = _settings(settings, sample_time)
     out = LinearAnalysis(vehicle=name, sample_time=sample_time, cruise_speed=cruise_speed)
 
-    # 1. operating points and Jacobians
     points = operating_points(params, cruise_speed)
     models = {p.name: linearize(params, p.x0, p.u0, p.current, saturate=True) for p in points}
-    for p in points:
-        eig = np.linalg.eigvals(models[p.name].a)
-        out.operating_points.append(
-            {
-                "point": p.name,
-                "direction": list(p.direction) if p.direction else None,
-                "speed": p.speed,
-                "nu": p.x0[6:12].tolist(),
-                "thrust": p.u0.tolist(),
-                "max_thrust": float(np.max(np.abs(p.u0))),
-                "max_real_eigenvalue": float(np.max(eig.real)),
-            }
-        )
+    out.operating_points = [_point_row(p, models[p.name]) for p in points]
     if include_fmu:
-        if fmu_path is None:
-            from odin_cosim.fmu.build import ensure_fmu
+        _compare_with_fmu(out, points, models, params, fmu_path)
+    _check_controllability(out, points, models)
+    lqr = lqr_design(params, settings)
+    settings = dataclasses.replace(settings, terminal_weight=lqr["p"])
+    gain, a_mpc = _check_stability(out, params, settings, lqr)
+    if check_ocp:
+        _check_mpc_gain(out, params, settings, gain)
+    _check_margins(out, params, settings, lqr)
+    out.poles = {
+        "open_loop": np.linalg.eigvals(lqr["a_d"]),
+        "lqr": np.linalg.eigvals(lqr["a_cl"]),
+        "mpc": np.linalg.eigvals(a_mpc),
+    }
+    hover = models["hover"]
+    out.matrices = {
+        "a": hover.a,
+        "b": hover.b,
+        "a_d": lqr["a_d"],
+        "b_d": lqr["b_d"],
+        "lqr_gain": lqr["k"],
+        "terminal_cost": lqr["p"],
+        "mpc_kx": gain.kx,
+        "mpc_ku": gain.ku,
+    }
+    return out
 
-            fmu_path = ensure_fmu()
-        out.fmu_path = str(fmu_path)
-        ode = ode_function(saturate=True)
-        with FMULinearizer(fmu_path, params) as fmu:
-            for p in points:
-                a_f, b_f, xdot_f = fmu.jacobians(p.x0, p.u0, p.current)
-                xdot = np.array(ode(p.x0, p.u0, p.current, params.to_vector())).ravel()
-                row = {"point": p.name}
-                row.update(jacobian_agreement(models[p.name].a, models[p.name].b, a_f, b_f))
-                row["xdot_diff"] = float(np.max(np.abs(xdot_f - xdot)))
-                out.jacobians.append(row)
-        worst = max(r["relative_diff"] for r in out.jacobians)
-        out.checks.append(
-            {
-                "check": "jacobians_agree",
-                "passed": all(r["agree"] for r in out.jacobians),
-                "detail": f"CasADi vs FMU at {len(points)} points: max relative difference {worst:.3g} "
-                f"(tolerance {JACOBIAN_RTOL:g})",
-            }
-        )
 
-    # 2. controllability
+def _check(out: LinearAnalysis, name: str, passed, detail: str) -> None:
+    out.checks.append({"check": name, "passed": passed, "detail": detail})
+
+
+def _point_row(p: OperatingPoint, model) -> dict:
+    """The operating-point table's row of ``p``."""
+    eig = np.linalg.eigvals(model.a)
+    return {
+        "point": p.name,
+        "direction": list(p.direction) if p.direction else None,
+        "speed": p.speed,
+        "nu": p.x0[6:12].tolist(),
+        "thrust": p.u0.tolist(),
+        "max_thrust": float(np.max(np.abs(p.u0))),
+        "max_real_eigenvalue": float(np.max(eig.real)),
+    }
+
+
+def _compare_with_fmu(out: LinearAnalysis, points, models: dict, params, fmu_path) -> None:
+    """1. CasADi vs FMU Jacobians at every operating point (``jacobians_agree``)."""
+    if fmu_path is None:
+        from odin_cosim.fmu.build import ensure_fmu
+
+        fmu_path = ensure_fmu()
+    out.fmu_path = str(fmu_path)
+    ode = ode_function(saturate=True)
+    with FMULinearizer(fmu_path, params) as fmu:
+        for p in points:
+            a_f, b_f, xdot_f = fmu.jacobians(p.x0, p.u0, p.current)
+            xdot = np.array(ode(p.x0, p.u0, p.current, params.to_vector())).ravel()
+            row = {"point": p.name}
+            row.update(jacobian_agreement(models[p.name].a, models[p.name].b, a_f, b_f))
+            row["xdot_diff"] = float(np.max(np.abs(xdot_f - xdot)))
+            out.jacobians.append(row)
+    worst = max(r["relative_diff"] for r in out.jacobians)
+    _check(
+        out, "jacobians_agree", all(r["agree"] for r in out.jacobians),
+        f"CasADi vs FMU at {len(points)} points: max relative difference {worst:.3g} (tolerance {JACOBIAN_RTOL:g})",
+    )
+
+
+def _check_controllability(out: LinearAnalysis, points, models: dict) -> None:
+    """2. Controllability with every thruster, with each single failure, and double failures at hover."""
     all_single_ok = True
     for p in points:
         lin = models[p.name]
@@ -334,77 +349,61 @@ def analyze(
         kept = [s["failed"][0] for s in singles if s["controllable"]]
         lost = [s["failed"][0] for s in singles if not s["controllable"]]
         all_single_ok = all_single_ok and full["controllable"] and not lost
-        out.controllability.append(
-            {
-                "point": p.name,
-                **full,
-                "single_failures_kept": kept,
-                "single_failures_lost": lost,
-            }
-        )
+        out.controllability.append({"point": p.name, **full, "single_failures_kept": kept, "single_failures_lost": lost})
     hover = models["hover"]
     out.double_failures = [
         {"thrusters": d["failed"], **{k: d[k] for k in d if k != "failed"}}
         for d in failure_controllability(hover.a, hover.b, 2)
     ]
-    out.checks.append(
-        {
-            "check": "controllable",
-            "passed": all(c["controllable"] for c in out.controllability),
-            "detail": "rank ctrb(A, B) = "
-            + ", ".join(f"{c['point']} {c['rank']}" for c in out.controllability),
-        }
+    _check(
+        out, "controllable", all(c["controllable"] for c in out.controllability),
+        "rank ctrb(A, B) = " + ", ".join(f"{c['point']} {c['rank']}" for c in out.controllability),
     )
-    out.checks.append(
-        {
-            "check": "single_failure_controllable",
-            "passed": bool(all_single_ok),
-            "detail": "; ".join(
-                f"{c['point']}: {len(c['single_failures_kept'])}/8 kept" for c in out.controllability
-            ),
-        }
+    _check(
+        out, "single_failure_controllable", bool(all_single_ok),
+        "; ".join(f"{c['point']}: {len(c['single_failures_kept'])}/8 kept" for c in out.controllability),
     )
 
-    # 3. terminal LQR
-    lqr = lqr_design(params, settings)
+
+def _check_stability(out: LinearAnalysis, params, settings, lqr: dict) -> tuple[MPCGain, np.ndarray]:
+    """3. and 4. Spectral radii of the open loop, the terminal LQR and the unconstrained MPC.
+
+    Returns the MPC gain and its closed-loop matrix.
+    """
     rho_open = spectral_radius(lqr["a_d"])
     rho_lqr = spectral_radius(lqr["a_cl"])
     out.stability.append({"loop": "open_loop", "spectral_radius": rho_open, "schur_stable": rho_open < 1.0})
     out.stability.append({"loop": "lqr", "spectral_radius": rho_lqr, "schur_stable": rho_lqr < 1.0})
-    out.checks.append(
-        {"check": "lqr_schur_stable", "passed": rho_lqr < 1.0, "detail": f"spectral radius {rho_lqr:.6f}"}
-    )
-
-    # 4. unconstrained MPC
-    settings = dataclasses.replace(settings, terminal_weight=lqr["p"])
+    _check(out, "lqr_schur_stable", rho_lqr < 1.0, f"spectral radius {rho_lqr:.6f}")
     a_p, b_p = hover_discrete(params, settings.sample_time, settings.rk4_substeps)
     gain = unconstrained_mpc_gain(a_p, b_p, settings, lqr["p"])
     a_mpc = mpc_closed_loop(a_p, b_p, gain)
     rho_mpc = spectral_radius(a_mpc)
     out.stability.append({"loop": "mpc", "spectral_radius": rho_mpc, "schur_stable": rho_mpc < 1.0})
-    out.checks.append(
-        {"check": "mpc_schur_stable", "passed": rho_mpc < 1.0, "detail": f"spectral radius {rho_mpc:.6f}"}
-    )
-    if check_ocp:
-        fd = ocp_gain_finite_difference(params, settings)
-        diff = max(float(np.max(np.abs(fd.kx - gain.kx))), float(np.max(np.abs(fd.ku - gain.ku))))
-        scale = max(float(np.max(np.abs(gain.kx))), float(np.max(np.abs(gain.ku))))
-        out.mpc_gain_check = {
-            "max_abs_diff": diff,
-            "gain_scale": scale,
-            "relative_diff": diff / scale,
-            "rtol": 1e-3,
-            "agree": diff <= 1e-3 * scale,
-        }
-        out.checks.append(
-            {
-                "check": "mpc_gain_matches_ocp",
-                "passed": bool(out.mpc_gain_check["agree"]),
-                "detail": f"condensed vs IPOPT finite differences: relative difference {diff / scale:.3g}",
-            }
-        )
+    _check(out, "mpc_schur_stable", rho_mpc < 1.0, f"spectral radius {rho_mpc:.6f}")
+    return gain, a_mpc
 
-    # 5. margins
+
+def _check_mpc_gain(out: LinearAnalysis, params, settings, gain: MPCGain) -> None:
+    """4. The condensed MPC gain against central finite differences of the CasADi OCP (IPOPT)."""
+    fd = ocp_gain_finite_difference(params, settings)
+    diff = max(float(np.max(np.abs(fd.kx - gain.kx))), float(np.max(np.abs(fd.ku - gain.ku))))
+    scale = max(float(np.max(np.abs(gain.kx))), float(np.max(np.abs(gain.ku))))
+    out.mpc_gain_check = {
+        "max_abs_diff": diff,
+        "gain_scale": scale,
+        "relative_diff": diff / scale,
+        "rtol": 1e-3,
+        "agree": diff <= 1e-3 * scale,
+    }
+    _check(
+        out, "mpc_gain_matches_ocp", bool(out.mpc_gain_check["agree"]),
+        f"condensed vs IPOPT finite differences: relative difference {diff / scale:.3g}",
+    )
+
+
+def _check_margins(out: LinearAnalysis, params, settings, lqr: dict) -> None:
+    """5. Gain and phase margins of the surge and heave LQR loops, alone and loop-at-a-time."""
     e_matrix = allocation_matrix(params)
     for channel, axis in _CHANNELS.items():
         for loop_name in _LOOPS:
@@ -422,30 +421,10 @@ def analyze(
         and 0.0 < m["phase_margin"] < 180.0
         for m in out.margins
     )
-    out.checks.append(
-        {
-            "check": "margins",
-            "passed": bool(ok),
-            "detail": "; ".join(
-                f"{m['channel']} ({m['loop']}): GM {m['gain_margin_db']:.2f} dB, PM {m['phase_margin']:.1f} deg"
-                for m in out.margins
-            ),
-        }
+    _check(
+        out, "margins", bool(ok),
+        "; ".join(
+            f"{m['channel']} ({m['loop']}): GM {m['gain_margin_db']:.2f} dB, PM {m['phase_margin']:.1f} deg"
+            for m in out.margins
+        ),
     )
-
-    out.poles = {
-        "open_loop": np.linalg.eigvals(lqr["a_d"]),
-        "lqr": np.linalg.eigvals(lqr["a_cl"]),
-        "mpc": np.linalg.eigvals(a_mpc),
-    }
-    out.matrices = {
-        "a": hover.a,
-        "b": hover.b,
-        "a_d": lqr["a_d"],
-        "b_d": lqr["b_d"],
-        "lqr_gain": lqr["k"],
-        "terminal_cost": lqr["p"],
-        "mpc_kx": gain.kx,
-        "mpc_ku": gain.ku,
-    }
-    return out

@@ -30,21 +30,14 @@ DEFAULT_TIMEOUT_S = 900.0
 
 @dataclass(frozen=True)
 class ReplayOutcome:
-    """What the fresh-process replay of one counterexample gave.
-
-    Attributes
-    ----------
-    reproduced : bool
-        The property failed again.
-    margin : float or None
-        The replay's margin (None when it has none or the replay failed).
-    message : str
-        One line for the report and the terminal.
-    """
+    """What the fresh-process replay of one counterexample gave."""
 
     reproduced: bool
+    """The property failed again."""
     margin: float | None
+    """The replay's margin (None when it has none or the replay failed)."""
     message: str
+    """One line for the report and the terminal."""
 
 
 def replay_in_fresh_process(

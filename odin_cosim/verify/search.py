@@ -159,6 +159,16 @@ class SearchReport:
         return all(o.held for o in self.outcomes.values())
 
 
+_HYPOTHESIS_SETTINGS = {
+    "database": None,
+    "deadline": None,
+    "derandomize": False,
+    "print_blob": False,
+    "suppress_health_check": list(HealthCheck),
+}
+"""The hypothesis settings of every property's search but its example count and phases."""
+
+
 @dataclass
 class _Budget:
     """Closed-loop runs of one property's search."""
@@ -245,15 +255,7 @@ def _search_property(state: _SearchState, name: str, strategy, n_examples: int, 
     """One hypothesis search for property ``name``: it shrinks its own failure; runs are shared via the state."""
     budget = _Budget()
 
-    @settings(
-        max_examples=n_examples,
-        database=None,
-        deadline=None,
-        phases=phases,
-        derandomize=False,
-        print_blob=False,
-        suppress_health_check=list(HealthCheck),
-    )
+    @settings(max_examples=n_examples, phases=phases, **_HYPOTHESIS_SETTINGS)
     @seed(seed_value)
     @given(strategy)
     def check(scenario) -> None:

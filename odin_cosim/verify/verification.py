@@ -209,15 +209,8 @@ def run_verification(
 
     out_dir = Path(out_dir)
     report = search(
-        run_scenario,
-        controller=controller,
-        profile=profile,
-        max_examples=max_examples,
-        seed_value=seed,
-        out_dir=out_dir,
-        vehicle=vehicle,
-        progress=tick,
-        requirements=requirements,
+        run_scenario, controller=controller, profile=profile, max_examples=max_examples, seed_value=seed,
+        out_dir=out_dir, vehicle=vehicle, progress=tick, requirements=requirements,
     )
     if bar is not None:
         bar.close()

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from odin_cosim.files import atomic_write_bytes
+
 __all__ = [
     "RunTask",
     "FMUPlugin",
@@ -163,9 +165,7 @@ class FMUPlugin(_WorkerPluginBase):
         folder.mkdir(parents=True, exist_ok=True)
         target = folder / "ODIN.fmu"
         if not target.is_file() or hashlib.sha256(target.read_bytes()).hexdigest() != self.digest:
-            tmp = folder / f".ODIN.fmu.{os.getpid()}.tmp"
-            tmp.write_bytes(self.fmu_bytes)
-            os.replace(tmp, target)
+            atomic_write_bytes(target, self.fmu_bytes)
         _WorkerState.use_fmu(target)
 
     def teardown(self, worker=None) -> None:

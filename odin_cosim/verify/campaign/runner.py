@@ -251,15 +251,8 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
 
 
 def run_campaign(
-    spec: CampaignSpec,
-    *,
-    out: Path,
-    db: Path | None = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    resume: bool = False,
-    progress: bool = False,
-    task_function=None,
+    spec: CampaignSpec, *, out: Path, db: Path | None = None, workers: int | None = None,
+    scheduler: str | None = None, resume: bool = False, progress: bool = False, task_function=None,
 ) -> CampaignResult:
     """Run (or resume) a campaign into its SQLite store and judge it; nothing else is written.
 
