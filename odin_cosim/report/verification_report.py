@@ -119,7 +119,6 @@ class _Verdict:
     unit: str
     facts: list
     raw: dict = field(default_factory=dict)
-    error: str | None = None
 
 
 def _verdict_view(verdict) -> _Verdict | None:
@@ -303,7 +302,7 @@ def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, re
         return case
     verdict = _verdict_view(getattr(outcome, "worst_verdict", None))
     if verdict is not None:
-        case["facts"], case["error"] = verdict.facts, verdict.error
+        case["facts"] = verdict.facts
     figs = property_figures(name, worst, verdict.raw if verdict is not None else {}, max_points=max_points,
                             requirements=requirements)
     stem = f"verification-{_file_stem(name)}-worst"
@@ -337,8 +336,8 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
         return cx
     verdict = _verdict_view(getattr(outcome, "counterexample_verdict", None))
     if verdict is not None:
-        cx["facts"], cx["error"], cx["unit"] = verdict.facts, verdict.error, verdict.unit
-        cx["margin"], cx["margin_tone"] = _margin_text(verdict.margin) if verdict.error is None else ("\u2014", "")
+        cx["facts"], cx["unit"] = verdict.facts, verdict.unit
+        cx["margin"], cx["margin_tone"] = _margin_text(verdict.margin)
     cx["scenario"] = _scenario_facts(result)
     to_toml = getattr(getattr(result, "scenario", None), "to_toml", None)
     if callable(to_toml):

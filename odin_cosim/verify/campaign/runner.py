@@ -167,11 +167,17 @@ class _Session:
     """The run of this call: what it executed, on how many workers, when and for how long."""
 
     tasks: list
+    """The tasks this session ran."""
     skip: set
+    """``(config, idx)`` pairs stored before it (resumed)."""
     rows: list
+    """Every stored row afterwards."""
     started: _dt.datetime
+    """When the runs started."""
     wall_s: float
+    """How long they took (s)."""
     workers: int
+    """Workers seen (1: serial)."""
 
 
 def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler, progress, task_function) -> tuple:
