@@ -1,6 +1,6 @@
 """The README's comparison table: published figures vs paper mode vs our controller.
 
-``python -m odin_cosim.cosim.compare [--out FILE]`` runs each built-in scenario
+``python -m odin_cosim.cli.compare [--out FILE]`` runs each built-in scenario
 twice (``mode = "paper"`` and our ``nmpc``) and prints a Markdown table.  The
 paper-mode rows also give the RMS distance to the published curves
 (``tests/data/paper_curves.csv``, read off the published figures; ``--curves``
@@ -10,10 +10,8 @@ run for XY and climb, the barrier ``rho`` of each obstacle for 3D.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,7 +25,7 @@ __all__ = [
     "curve_rms",
     "comparison_rows",
     "markdown_table",
-    "main",
+    "table_rows",
 ]
 
 PAPER_TAU_LIMIT = {"paper-xy": 10.0, "paper-climb": 10.0}
@@ -44,15 +42,23 @@ PUBLISHED = {
 }
 """What the published figures show (``docs/published-method.md``, "Published results"; nothing else was published)."""
 
+class _Column(NamedTuple):
+    """One column of the table: the metric, its heading and its format."""
+
+    key: str
+    label: str
+    fmt: str
+
+
 _COLUMNS = (
-    ("min_clearance_m", "min hull clearance (m)", "{:.3f}"),
-    ("min_centre_distance_m", "min centre distance (m)", "{:.3f}"),
-    ("tracking_rmse_m", "tracking RMSE (m)", "{:.3f}"),
-    ("time_to_goal_s", "time to goal (s)", "{:.1f}"),
-    ("max_thrust_n", "max thrust (N)", "{:.1f}"),
-    ("solve_ms_median", "solve ms median", "{:.2f}"),
-    ("safety_violations", "steps below required clearance", "{}"),
-    ("curve_rms", "RMS vs published curve", "{}"),
+    _Column("min_clearance_m", "min hull clearance (m)", "{:.3f}"),
+    _Column("min_centre_distance_m", "min centre distance (m)", "{:.3f}"),
+    _Column("tracking_rmse_m", "tracking RMSE (m)", "{:.3f}"),
+    _Column("time_to_goal_s", "time to goal (s)", "{:.1f}"),
+    _Column("max_thrust_n", "max thrust (N)", "{:.1f}"),
+    _Column("solve_ms_median", "solve ms median", "{:.2f}"),
+    _Column("safety_violations", "steps below required clearance", "{}"),
+    _Column("curve_rms", "RMS vs published curve", "{}"),
 )
 
 
@@ -124,26 +130,7 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    """Print the comparison table; ``--out`` also writes the rows as JSON."""
-    parser = argparse.ArgumentParser(prog="python -m odin_cosim.cosim.compare", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
-    parser.add_argument("--solver", choices=("fast", "ipopt"), default=None, help="solver of our controller")
-    parser.add_argument("--curves", type=Path, default=DEFAULT_CURVES, help="the published curves (CSV)")
-    parser.add_argument("scenarios", nargs="*", help="built-in names (default: all)")
-    args = parser.parse_args(argv)
-    unknown = sorted(set(args.scenarios) - set(builtin_names()))
-    if unknown:
-        parser.error(f"unknown scenario(s) {', '.join(unknown)}; built-ins: {', '.join(builtin_names())}")
-    if args.curves != DEFAULT_CURVES and not args.curves.is_file():
-        parser.error(f"--curves {args.curves}: no such file")
-    rows = comparison_rows(args.scenarios or None, solver=args.solver, curves=args.curves)
-    print(markdown_table(rows))
-    if args.out is not None:
-        keep = {"scenario", "source"} | {k for k, _, _ in _COLUMNS}
-        args.out.write_text(json.dumps([{k: v for k, v in r.items() if k in keep} for r in rows], indent=2) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def table_rows(rows: list[dict]) -> list[dict]:
+    """The rows with only the table's keys (``scenario``, ``source`` and the columns): what ``--out`` holds."""
+    keep = {"scenario", "source"} | {k for k, _, _ in _COLUMNS}
+    return [{k: v for k, v in r.items() if k in keep} for r in rows]

@@ -18,6 +18,11 @@ inline, every user-given string escaped):
 * the **run metadata**: versions, seed, profile, controller configuration,
   git revision, wall time.
 
+The page renders what it is given and computes no verdict: every
+:class:`~odin_cosim.verify.search.PropertyOutcome` carries the verdicts it
+shows (``worst_verdict``, ``counterexample_verdict``), and the report's
+``requirements`` are what the runs were judged against.
+
 The page is assembled here from :mod:`~odin_cosim.report.verification_figures`
 (the property plots, the clearance plot shared with the run report through
 :mod:`~odin_cosim.report.figures`), :mod:`~odin_cosim.report.verification_linear`
@@ -36,14 +41,15 @@ import datetime as _dt
 import math
 import os
 import platform
-import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import plotly.graph_objects as go
 
+from odin_cosim.files import atomic_write_text
 from odin_cosim.report.formatting import (
     file_stem as _file_stem,
     fmt_config as _fmt_config,
@@ -113,20 +119,13 @@ class _Verdict:
     unit: str
     facts: list
     raw: dict = field(default_factory=dict)
-    error: str | None = None
 
 
-def _verdict_of(name: str, result, requirements=None) -> _Verdict | None:
-    """The property's verdict on ``result`` (None for an unknown property or no run)."""
-    from odin_cosim.verify.properties import PROPERTIES
-
-    if result is None or name not in PROPERTIES:
+def _verdict_view(verdict) -> _Verdict | None:
+    """The page's view of a property's :class:`~odin_cosim.verify.properties.Verdict` (None: no verdict given)."""
+    if verdict is None:
         return None
-    try:
-        v = PROPERTIES[name](result, requirements)
-    except (AttributeError, LookupError, TypeError, ValueError) as exc:
-        return _Verdict(False, math.nan, "", [], error=f"{type(exc).__name__}: {exc}")
-    raw = dict(v.details or {})
+    raw = dict(verdict.details or {})
     facts = []
     for key, value in raw.items():
         label, text, unit = format_metric(key, value)
@@ -134,8 +133,8 @@ def _verdict_of(name: str, result, requirements=None) -> _Verdict | None:
         if isinstance(value, (bool, np.bool_)):
             tone = "bad" if value and key.startswith(("nan", "fmu")) else ""
         facts.append(_Fact(label, text, unit, str(key), tone))
-    margin = math.inf if v.margin is None else float(v.margin)
-    return _Verdict(bool(v.held), margin, str(v.unit), facts, raw)
+    margin = math.inf if verdict.margin is None else float(verdict.margin)
+    return _Verdict(bool(verdict.held), margin, str(verdict.unit), facts, raw)
 
 
 def _margin_text(value, note: str | None = None) -> tuple[str, str]:
@@ -208,14 +207,21 @@ def _controller_rows(controller: Mapping, prefix: str = "") -> list[tuple[str, s
     return rows
 
 
+class _Shown(NamedTuple):
+    """How the requirements table names a requirement."""
+
+    label: str
+    unit: str
+
+
 _REQUIREMENT_LABELS = {
-    "min_clearance_m": ("Hull clearance at least", "m"),
-    "tracking_rmse_m": ("Tracking RMSE away from obstacles at most", "m"),
-    "goal_tolerance_m": ("Goal reached within", "m"),
-    "influence_m": ("Obstacle excuses tracking error within", "m"),
-    "max_failed_solve_fraction": ("Failed solves at most", "of updates"),
-    "thrust_tolerance_n": ("Slack on the thruster limit", "N"),
-    "tau_tolerance": ("Allowed tau \u2212 E u mismatch", "N, N m"),
+    "min_clearance_m": _Shown("Hull clearance at least", "m"),
+    "tracking_rmse_m": _Shown("Tracking RMSE away from obstacles at most", "m"),
+    "goal_tolerance_m": _Shown("Goal reached within", "m"),
+    "influence_m": _Shown("Obstacle excuses tracking error within", "m"),
+    "max_failed_solve_fraction": _Shown("Failed solves at most", "of updates"),
+    "thrust_tolerance_n": _Shown("Slack on the thruster limit", "N"),
+    "tau_tolerance": _Shown("Allowed tau \u2212 E u mismatch", "N, N m"),
 }
 
 
@@ -225,7 +231,7 @@ def _requirement_rows(requirements) -> list[tuple[str, str, str, str]]:
         return []
     rows = []
     for key, value in requirements.to_dict().items():
-        label, unit = _REQUIREMENT_LABELS.get(key, (_label(key), ""))
+        label, unit = _REQUIREMENT_LABELS.get(key, _Shown(_label(key), ""))
         rows.append((label, key, _fmt_number(value), unit))
     return rows
 
@@ -281,6 +287,7 @@ def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
 
 
 def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, requirements=None) -> dict:
+    """The worst-case card of one property: its verdict on the worst run the search saw, and that run's figures."""
     label, description = PROPERTY_INFO.get(name, (_label(name), ""))
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
     worst = getattr(outcome, "worst", None)
@@ -293,9 +300,9 @@ def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, re
     }
     if worst is None:
         return case
-    verdict = _verdict_of(name, worst, requirements)
+    verdict = _verdict_view(getattr(outcome, "worst_verdict", None))
     if verdict is not None:
-        case["facts"], case["error"] = verdict.facts, verdict.error
+        case["facts"] = verdict.facts
     figs = property_figures(name, worst, verdict.raw if verdict is not None else {}, max_points=max_points,
                             requirements=requirements)
     stem = f"verification-{_file_stem(name)}-worst"
@@ -327,10 +334,10 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
         cx["replay_check"] = {"text": str(checked.message), "tone": "ok" if checked.reproduced else "bad"}
     if result is None:
         return cx
-    verdict = _verdict_of(name, result, requirements)
+    verdict = _verdict_view(getattr(outcome, "counterexample_verdict", None))
     if verdict is not None:
-        cx["facts"], cx["error"], cx["unit"] = verdict.facts, verdict.error, verdict.unit
-        cx["margin"], cx["margin_tone"] = _margin_text(verdict.margin) if verdict.error is None else ("\u2014", "")
+        cx["facts"], cx["unit"] = verdict.facts, verdict.unit
+        cx["margin"], cx["margin_tone"] = _margin_text(verdict.margin)
     cx["scenario"] = _scenario_facts(result)
     to_toml = getattr(getattr(result, "scenario", None), "to_toml", None)
     if callable(to_toml):
@@ -342,6 +349,42 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
         if fig is not None:
             cx["figure"] = blocks.add(f"fig-cx-{i}", fig, f"verification-{_file_stem(name)}-counterexample")
     return cx
+
+
+def _headline(report, lin: LinearView, linear_present: bool, n_counterexamples: int) -> tuple[list, list, int]:
+    """The page's pills and KPI strip, and how many properties were falsified."""
+    requirements = getattr(report, "requirements", None)
+    d_safe = getattr(report, "controller_d_safe_m", None)
+    n_props = len(report.outcomes)
+    n_falsified = sum(not o.held for o in report.outcomes.values())
+    pills = []
+    if n_props:
+        if n_falsified:
+            pills.append({"text": f"{n_falsified} of {n_props} properties falsified", "tone": "bad"})
+        else:
+            pills.append({"text": f"all {n_props} properties held", "tone": "ok"})
+    if linear_present and lin.passed is not None:
+        pills.append({"text": "linear checks passed" if lin.passed else "linear checks failed", "tone": "ok" if lin.passed else "bad"})
+    elif not linear_present:
+        pills.append({"text": "no linear analysis", "tone": "neutral"})
+
+    kpis = [
+        {"label": "Properties held", "value": f"{n_props - n_falsified} / {n_props}", "unit": "", "tone": "bad" if n_falsified else "ok"},
+        {"label": "Examples run", "value": f"{int(report.examples_run):,}", "unit": "", "tone": ""},
+        {"label": "Closed-loop runs", "value": f"{int(report.runs):,}", "unit": "", "tone": ""},
+        {"label": "Counterexamples", "value": str(n_counterexamples), "unit": "", "tone": "bad" if n_counterexamples else "ok"},
+        {"label": "Search wall time", "value": _fmt_duration(report.wall_s), "unit": "", "tone": ""},
+    ]
+    if requirements is not None:
+        kpis.insert(1, {"label": "Required clearance", "value": _fmt_number(requirements.min_clearance_m),
+                        "unit": "m", "tone": ""})
+    if d_safe is not None:
+        kpis.insert(2 if requirements is not None else 1,
+                    {"label": "Controller d_safe", "value": _fmt_number(d_safe), "unit": "m", "tone": ""})
+    if lin.n_checks:
+        kpis.append({"label": "Linear checks", "value": f"{lin.n_passed} / {lin.n_checks}", "unit": "",
+                     "tone": "ok" if lin.n_passed == lin.n_checks else "bad"})
+    return pills, kpis, n_falsified
 
 
 def render_verification_report(
@@ -363,12 +406,12 @@ def render_verification_report(
     generated_at : datetime.datetime, optional
         Date shown on the page (default: now).
     max_points : int, optional
-        Upper bound on the points per plotted trace.
+        At most this many points in each plotted trace.
 
     Returns
     -------
     str
-        The HTML page; every user-given string in it is escaped.
+        The self-contained HTML page, user-given strings escaped.
 
     Raises
     ------
@@ -400,36 +443,7 @@ def render_verification_report(
         for j, (label, subtitle, fig, key) in enumerate(lin.figures)
     ]
 
-    n_props = len(outcomes)
-    n_falsified = sum(not o.held for _, o in outcomes)
-    pills = []
-    if n_props:
-        if n_falsified:
-            pills.append({"text": f"{n_falsified} of {n_props} properties falsified", "tone": "bad"})
-        else:
-            pills.append({"text": f"all {n_props} properties held", "tone": "ok"})
-    if linear is not None and lin.passed is not None:
-        pills.append({"text": "linear checks passed" if lin.passed else "linear checks failed", "tone": "ok" if lin.passed else "bad"})
-    elif linear is None:
-        pills.append({"text": "no linear analysis", "tone": "neutral"})
-
-    kpis = [
-        {"label": "Properties held", "value": f"{n_props - n_falsified} / {n_props}", "unit": "", "tone": "bad" if n_falsified else "ok"},
-        {"label": "Examples run", "value": f"{int(report.examples_run):,}", "unit": "", "tone": ""},
-        {"label": "Closed-loop runs", "value": f"{int(report.runs):,}", "unit": "", "tone": ""},
-        {"label": "Counterexamples", "value": str(len(counterexamples)), "unit": "", "tone": "bad" if counterexamples else "ok"},
-        {"label": "Search wall time", "value": _fmt_duration(report.wall_s), "unit": "", "tone": ""},
-    ]
-    if requirements is not None:
-        kpis.insert(1, {"label": "Required clearance", "value": _fmt_number(requirements.min_clearance_m),
-                        "unit": "m", "tone": ""})
-    if d_safe is not None:
-        kpis.insert(2 if requirements is not None else 1,
-                    {"label": "Controller d_safe", "value": _fmt_number(d_safe), "unit": "m", "tone": ""})
-    if lin.n_checks:
-        kpis.append({"label": "Linear checks", "value": f"{lin.n_passed} / {lin.n_checks}", "unit": "",
-                     "tone": "ok" if lin.n_passed == lin.n_checks else "bad"})
-
+    pills, kpis, n_falsified = _headline(report, lin, linear is not None, len(counterexamples))
     revision = git_revision()
     versions = package_versions()
     search_rows = [
@@ -479,32 +493,13 @@ def render_verification_report(
 
 
 def write_verification_report(report, linear, path: str | os.PathLike, **kwargs) -> Path:
-    """Render the verification report and write it to ``path`` (atomically: temporary file, then rename).
+    """Render the verification report and write it to ``path`` atomically (its folder is created).
 
-    Parameters
-    ----------
-    report : odin_cosim.verify.search.SearchReport
-    linear : odin_cosim.verify.linear.LinearAnalysis or None
-    path : str or os.PathLike
-        Target file, e.g. ``reports/verify/verification.html``; its folder is created.
-    **kwargs
-        Passed to :func:`render_verification_report`.
-
-    Returns
-    -------
-    pathlib.Path
-        The written file.
+    ``report`` is a :class:`~odin_cosim.verify.search.SearchReport`, ``linear``
+    a :class:`~odin_cosim.verify.linear.LinearAnalysis` or None, ``kwargs`` go
+    to :func:`render_verification_report`.  A render that fails writes
+    nothing.  Returns the path of the written file.
     """
-    target = Path(path)
     html = render_verification_report(report, linear, **kwargs)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    # a fresh name opened with "x" (not mkstemp, whose 0600 mode would survive the rename): the umask applies
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8") as fh:
-            fh.write(html)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return target
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_text(path, html)

@@ -1,18 +1,15 @@
-"""Implementations of ``odin-cosim run`` and ``odin-cosim scenarios``."""
+"""``odin-cosim run SCENARIO`` and ``odin-cosim scenarios``: one closed loop, and the built-in list."""
 
 from __future__ import annotations
 
-import os
+import argparse
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-from odin_cosim.cosim.metrics import summary_notes
-from odin_cosim.scenario.definition import builtin_names, load_scenario
-from odin_cosim.errors import InputError
+from odin_cosim.cli.common import check_output_dir, show_progress
 
-__all__ = ["run_command", "scenarios_command", "format_summary", "check_output_dir"]
+__all__ = ["add_run_parser", "add_scenarios_parser", "run_command", "scenarios_command", "format_summary"]
 
 _SUMMARY_ROWS = (
     ("min_clearance_m", "min hull clearance", "m"),
@@ -30,6 +27,22 @@ _SUMMARY_ROWS = (
     ("wall_s", "wall time", "s"),
     ("real_time_factor", "real-time factor", "x"),
 )
+"""The headline metrics ``run`` prints: key, label and unit."""
+
+
+def add_run_parser(sub) -> None:
+    """The ``run`` subcommand's arguments."""
+    run = sub.add_parser("run", help="run one scenario closed loop and write its results")
+    run.add_argument("scenario", help="a built-in scenario name or a .toml file")
+    run.add_argument("--out", type=Path, default=None, help="output directory (default reports/NAME)")
+    run.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    run.add_argument("--fmi", type=int, choices=(2, 3), default=None,
+                     help="FMI version of the plant FMU: 2 (ODIN.fmu, the default) or 3 (ODIN3.fmu)")
+
+
+def add_scenarios_parser(sub) -> None:
+    """The ``scenarios`` subcommand (no arguments)."""
+    sub.add_parser("scenarios", help="list the built-in scenarios")
 
 
 def _fmt(value) -> str:
@@ -44,6 +57,8 @@ def _fmt(value) -> str:
 
 def format_summary(metrics: dict) -> str:
     """A short two-column table of the headline metrics, then the notes."""
+    from odin_cosim.cosim.metrics import summary_notes
+
     lines = []
     for key, label, unit in _SUMMARY_ROWS:
         text = _fmt(metrics.get(key))
@@ -52,56 +67,26 @@ def format_summary(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def check_output_dir(out: Path, option: str = "--out") -> Path:
-    """Make sure results can be written into ``out`` before anything is computed.
-
-    Every existing part of the path must be a folder, and the deepest existing
-    one writable (tried with a temporary file, removed again).  Nothing is
-    created.
-
-    Raises
-    ------
-    InputError
-        Naming the option, the path and the problem.
-    """
-    out = Path(out)
-    probe = out
-    while not probe.exists():
-        if probe.is_symlink():
-            raise InputError(f"{option} {str(out)!r}: {str(probe)!r} is a broken symbolic link")
-        parent = probe.parent
-        if parent == probe:
-            break
-        probe = parent
-    if probe.exists() and not probe.is_dir():
-        what = "is a file, not a folder" if probe == out else f"cannot be created: {str(probe)!r} is a file"
-        raise InputError(f"{option} {str(out)!r} {what}")
-    try:
-        fd, name = tempfile.mkstemp(prefix=".odin-cosim-probe-", dir=probe)
-    except OSError as exc:
-        raise InputError(f"{option} {str(out)!r}: {str(probe)!r} is not writable ({exc.strerror or exc})") from None
-    os.close(fd)
-    os.unlink(name)
-    return out
-
-
-def run_command(spec: str, out: Path | None, *, progress: bool = True, fmi_version: int | None = None) -> int:
+def run_command(args: argparse.Namespace) -> int:
     """Load, run and write one scenario; returns the exit code.
 
-    ``fmi_version`` (None or 2, or 3) picks the plant FMU: ``ODIN.fmu`` or ``ODIN3.fmu``.
+    ``args.fmi`` (None or 2, or 3) picks the plant FMU: ``ODIN.fmu`` or ``ODIN3.fmu``.
 
     0 when the run completed, 1 when it failed (a fault ended it, or more
     solves failed than the requirements allow: the files are written all the
-    same); bad input raises :class:`InputError` (exit 2) before anything runs.
+    same); bad input raises :class:`~odin_cosim.errors.InputError` (exit 2)
+    before anything runs.
     """
-    scenario = load_scenario(spec)
-    out_dir = Path(out) if out is not None else Path("reports") / scenario.name
+    from odin_cosim.scenario.definition import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out_dir = Path(args.out) if args.out is not None else Path("reports") / scenario.name
     check_output_dir(out_dir)
     tick = time.perf_counter()
     from odin_cosim.cosim.master import run_scenario
 
     import_s = time.perf_counter() - tick
-    result = run_scenario(scenario, progress=progress and sys.stderr.isatty(), fmi_version=fmi_version)
+    result = run_scenario(scenario, progress=show_progress(args), fmi_version=args.fmi)
     tick = time.perf_counter()
     from odin_cosim.report.run_report import write_run_outputs
 
@@ -121,8 +106,10 @@ def run_command(spec: str, out: Path | None, *, progress: bool = True, fmi_versi
     return 1 if failures else 0
 
 
-def scenarios_command() -> int:
+def scenarios_command(args: argparse.Namespace) -> int:
     """Print the built-in scenarios, one per line with a short description."""
+    from odin_cosim.scenario.definition import builtin_names, load_scenario
+
     for name in builtin_names():
         sc = load_scenario(name)
         print(
