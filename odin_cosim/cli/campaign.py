@@ -26,7 +26,11 @@ def add_campaign_parser(sub) -> None:
     camp.add_argument("file", type=Path, help="the campaign .toml file")
     where = camp.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="local process workers (default one per core; 1: serial)")
-    where.add_argument("--scheduler", default=None, help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--scheduler", default=None,
+                       help="a running Dask scheduler, e.g. tls://10.0.0.5:8786 (or tcp:// on a trusted network)")
+    camp.add_argument("--tls-ca-file", type=Path, default=None, help="with a tls:// scheduler: the CA that signed its certificates")
+    camp.add_argument("--tls-cert", type=Path, default=None, help="with a tls:// scheduler: this client's certificate (PEM)")
+    camp.add_argument("--tls-key", type=Path, default=None, help="with a tls:// scheduler: the private key of --tls-cert (PEM)")
     camp.add_argument("--runs", type=int, default=None, help="scenarios per configuration (overrides the file)")
     camp.add_argument("--out", type=Path, default=None, help="output folder (default reports/NAME)")
     camp.add_argument("--db", type=Path, default=None, help="the SQLite file (default DIR/campaign.db)")
@@ -91,6 +95,25 @@ def _summary_lines(doc: dict) -> list[str]:
     return lines
 
 
+def _security(args: argparse.Namespace):
+    """The TLS security of ``--scheduler`` (checked before any work), or None; warns of plain remote TCP."""
+    from odin_cosim.errors import InputError
+    from odin_cosim.verify.campaign.cluster import cluster_security, is_plain_remote
+
+    files = {"ca_file": args.tls_ca_file, "cert": args.tls_cert, "key": args.tls_key}
+    if args.scheduler is None:
+        if any(v is not None for v in files.values()):
+            raise InputError("--tls-ca-file, --tls-cert and --tls-key go with --scheduler tls://HOST:PORT")
+        return None
+    security = cluster_security(args.scheduler, **files)
+    if security is None and is_plain_remote(args.scheduler):
+        print(f"odin-cosim: warning: --scheduler {args.scheduler} is plain TCP: whoever reaches that port can run "
+              "code on the workers and read the results; use tls:// with certificates (see the README)", file=sys.stderr)
+    elif security is not None:
+        print(f"campaign: TLS to {args.scheduler} (CA {security.tls_ca_file}, client certificate {security.tls_client_cert})")
+    return security
+
+
 def campaign_command(args: argparse.Namespace) -> int:
     """The ``odin-cosim campaign`` subcommand; returns the exit code."""
     from odin_cosim.verify.campaign.spec import load_campaign
@@ -99,9 +122,10 @@ def campaign_command(args: argparse.Namespace) -> int:
     if args.runs is not None:
         spec = spec.with_runs(args.runs)
     out = args.out if args.out is not None else Path("reports") / spec.name
+    security = _security(args)
     doc = run_and_write_campaign(
-        spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-        progress=show_progress(args),
+        spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, security=security,
+        resume=args.resume, progress=show_progress(args),
     )
     print(f"campaign {spec.name}: {spec.runs} scenarios x {len(spec.configs)} configurations, "
           f"{doc['executed_runs']} run now ({doc['resumed_runs']} resumed), {doc['wall_s']:.1f} s"

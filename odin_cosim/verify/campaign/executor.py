@@ -314,6 +314,7 @@ def run_dask(
     fmu_bytes: bytes,
     workers: int | None = None,
     scheduler: str | None = None,
+    security=None,
     progress: bool = False,
     desc: str = "campaign",
     task_function: Callable[[RunTask], dict] = execute_task,
@@ -331,7 +332,9 @@ def run_dask(
     workers : int, optional
         Size of the LocalCluster to start (process workers, one thread each).
     scheduler : str, optional
-        Address of a running scheduler (``tcp://host:port``) instead of a LocalCluster.
+        Address of a running scheduler (``tcp://host:port`` or ``tls://host:port``) instead of a LocalCluster.
+    security : distributed.security.Security, optional
+        The TLS security of the connection to ``scheduler`` (None: plain TCP).
     progress : bool
         Show a progress bar with done/failed counts and ETA.
     task_function : callable
@@ -354,7 +357,7 @@ def run_dask(
     with dask.config.set({**DASK_CONFIG, "distributed.nanny.pre-spawn-environ": _worker_environ()}):
         if scheduler is not None:
             try:
-                client = Client(scheduler, timeout=connect_timeout_s)
+                client = Client(scheduler, timeout=connect_timeout_s, security=security)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler}: cannot connect to the Dask scheduler: {exc}") from None
         else:

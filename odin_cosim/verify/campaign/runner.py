@@ -180,7 +180,7 @@ class _Session:
     """Workers seen (1: serial)."""
 
 
-def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler, progress, task_function) -> tuple:
+def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler, security, progress, task_function) -> tuple:
     """Run ``tasks`` into the store at ``db``; returns ``(rows, started, wall_s, workers seen)``."""
     from odin_cosim.fmu.build import ensure_fmu
 
@@ -212,6 +212,7 @@ def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler,
                     fmu_bytes=fmu_path.read_bytes(),
                     workers=None if scheduler is not None else n_workers,
                     scheduler=scheduler,
+                    security=security,
                     progress=progress,
                     desc=spec.name,
                     **extra,
@@ -258,7 +259,8 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
 
 def run_campaign(
     spec: CampaignSpec, *, out: Path, db: Path | None = None, workers: int | None = None,
-    scheduler: str | None = None, resume: bool = False, progress: bool = False, task_function=None,
+    scheduler: str | None = None, security=None, resume: bool = False, progress: bool = False,
+    task_function=None,
 ) -> CampaignResult:
     """Run (or resume) a campaign into its SQLite store and judge it; nothing else is written.
 
@@ -273,6 +275,9 @@ def run_campaign(
         Local workers (default: one per core); 1 runs serially in this process.
     scheduler : str, optional
         Address of a running Dask scheduler (instead of ``workers``).
+    security : distributed.security.Security, optional
+        TLS security of the scheduler's connection
+        (:func:`~odin_cosim.verify.campaign.cluster.cluster_security`); None: plain TCP.
     resume : bool
         Continue a stored campaign (stored rows are skipped).
     progress : bool
@@ -294,7 +299,8 @@ def run_campaign(
     skip = _inspect_store(db, spec, resume)
     tasks = build_tasks(spec, skip)
     rows, started, wall_s, seen = _execute(
-        spec, tasks, db, n_workers=n_workers, scheduler=scheduler, progress=progress, task_function=task_function
+        spec, tasks, db, n_workers=n_workers, scheduler=scheduler, security=security, progress=progress,
+        task_function=task_function,
     )
     session = _Session(tasks, skip, rows, started, wall_s, seen)
     doc = _document(spec, session, scheduler=scheduler, db=db)
