@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from odin_cosim.cli.common import positive_int, write_json_file
+from odin_cosim.cli.common import check_output_file, positive_int, write_json_file
 
 __all__ = ["add_bench_parser", "bench_command"]
 
@@ -29,6 +29,8 @@ def bench_command(args: argparse.Namespace) -> int:
     """Print the benchmark JSON (and write it to ``--out``)."""
     from odin_cosim.cosim.bench import FAST_REPEATS, bench
 
+    if args.out is not None:
+        check_output_file(args.out)
     result = bench(short=args.short, repeat=FAST_REPEATS if args.repeat is None else args.repeat)
     print(json.dumps(result, indent=2))
     if args.out is not None:

@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from odin_cosim.cli.common import show_progress, write_json_file
+from odin_cosim.cli.common import check_output_dir, check_output_file, show_progress, write_json_file
 from odin_cosim.files import atomic_write_text
 
 __all__ = ["add_campaign_parser", "campaign_command", "run_and_write_campaign", "write_campaign", "fmt_rate"]
@@ -122,6 +122,9 @@ def campaign_command(args: argparse.Namespace) -> int:
     if args.runs is not None:
         spec = spec.with_runs(args.runs)
     out = args.out if args.out is not None else Path("reports") / spec.name
+    check_output_dir(out)
+    if args.db is not None:
+        check_output_file(args.db, "--db")
     security = _security(args)
     doc = run_and_write_campaign(
         spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, security=security,

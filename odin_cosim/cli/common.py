@@ -12,7 +12,7 @@ from pathlib import Path
 from odin_cosim.errors import InputError
 from odin_cosim.files import atomic_write_text
 
-__all__ = ["positive_int", "check_output_dir", "show_progress", "write_json_file"]
+__all__ = ["positive_int", "check_output_dir", "check_output_file", "show_progress", "write_json_file"]
 
 
 def positive_int(text: str) -> int:
@@ -62,6 +62,23 @@ def check_output_dir(out: Path, option: str = "--out") -> Path:
     os.close(fd)
     os.unlink(name)
     return out
+
+
+def check_output_file(path: Path, option: str = "--out") -> Path:
+    """Make sure a file can be written at ``path`` before anything is computed.
+
+    ``path`` must not be a folder, and its folder must pass :func:`check_output_dir`.
+
+    Raises
+    ------
+    InputError
+        Naming the option, the path and the problem.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{option} {str(path)!r} is a folder; give a file name")
+    check_output_dir(path.parent if str(path.parent) else Path("."), option=f"{option} {str(path)!r}: its folder")
+    return path
 
 
 def write_json_file(path: Path, document, *, allow_nan: bool = True, make_parent: bool = True) -> Path:

@@ -27,9 +27,13 @@ def add_fmu_parser(sub) -> None:
 
 def fmu_command(args: argparse.Namespace) -> int:
     """Build, export or validate; prints the written paths, or the validation's messages (exit 1)."""
+    from odin_cosim.cli.common import check_output_file
+    from odin_cosim.errors import InputError
     from odin_cosim.fmu import build as fmu_build
 
     if args.fmu_command == "build":
+        if args.out is not None:
+            check_output_file(args.out)
         path = fmu_build.build_fmu(args.out, force=args.force, fmi_version=args.fmi)
         print(path)
         return 0
@@ -39,6 +43,10 @@ def fmu_command(args: argparse.Namespace) -> int:
         for path in export_fmu(args.out, fmi_version=args.fmi).values():
             print(path)
         return 0
+    if not args.path.exists():
+        raise InputError(f"{args.path}: does not exist")
+    if args.path.is_dir():
+        raise InputError(f"{args.path}: is a folder, not an .fmu file")
     messages = fmu_build.validate_fmu_file(args.path)
     if messages:
         print(f"{args.path}: invalid FMU", file=sys.stderr)

@@ -15,7 +15,7 @@ import argparse
 import math
 from pathlib import Path
 
-from odin_cosim.cli.common import write_json_file
+from odin_cosim.cli.common import check_output_file, write_json_file
 from odin_cosim.errors import InputError
 
 __all__ = ["add_linearize_parser", "linearize_command", "format_summary", "write_json"]
@@ -161,8 +161,8 @@ def linearize_command(args: argparse.Namespace) -> int:
     vehicle = getattr(args, "vehicle", None) or "hydro"
     out = getattr(args, "out", None)
     resolve_vehicle(vehicle)  # fail fast, before building anything
-    if out is not None and Path(out).is_dir():
-        raise InputError(f"--out {str(out)!r} is a directory; give a file name")
+    if out is not None:
+        check_output_file(Path(out))
     analysis = analyze(vehicle)
     print(format_summary(analysis))
     if out is not None:

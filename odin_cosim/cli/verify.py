@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from odin_cosim.cli.common import show_progress, write_json_file
+from odin_cosim.cli.common import check_output_dir, show_progress, write_json_file
 from odin_cosim.errors import InputError
 
 __all__ = ["add_verify_parser", "verify_command", "margin_text", "write_verification"]
@@ -78,6 +78,7 @@ def verify_command(args: argparse.Namespace) -> int:
 
     if args.max_examples is not None and args.max_examples < 1:
         raise InputError(f"--max-examples={args.max_examples} must be >= 1")
+    check_output_dir(args.out)
     controller, vehicle = load_config(args.config)
     requirements = load_requirements(getattr(args, "requirements", None))
     result = run_verification(

@@ -1,0 +1,57 @@
+"""Every command that writes checks its ``--out`` (and ``--db``) before any work: exit 2, one line, nothing done."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from odin_cosim.cli import main
+
+CAMPAIGN = Path(__file__).resolve().parent.parent / "campaigns" / "fields-200.toml"
+
+
+def _forbid(monkeypatch, target: str) -> None:
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"{target} ran although --out was unusable")
+
+    monkeypatch.setattr(target, refuse)
+
+
+@pytest.fixture
+def a_file(tmp_path) -> Path:
+    path = tmp_path / "plain-file"
+    path.write_text("not a folder\n", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "forbidden"),
+    [
+        (["verify", "--out", "{file}/sub", "--no-progress"], "odin_cosim.verify.verification.run_verification"),
+        (["linearize", "--out", "{file}/sub/lin.json"], "odin_cosim.verify.linear.analyze"),
+        (["linearize", "--out", "{tmp}"], "odin_cosim.verify.linear.analyze"),
+        (["bench", "--short", "--out", "{file}/bench.json"], "odin_cosim.cosim.bench.bench"),
+        (["fmu", "build", "--out", "{file}/ODIN.fmu"], "odin_cosim.fmu.build.build_fmu"),
+        (["campaign", str(CAMPAIGN), "--out", "{file}/c", "--no-progress"], "odin_cosim.verify.campaign.runner.run_campaign"),
+        (["campaign", str(CAMPAIGN), "--out", "{tmp}/c", "--db", "{file}/x.db", "--no-progress"],
+         "odin_cosim.verify.campaign.runner.run_campaign"),
+        (["run", "paper-xy", "--out", "{file}/run", "--no-progress"], "odin_cosim.cosim.master.run_scenario"),
+    ],
+    ids=["verify", "linearize", "linearize-folder", "bench", "fmu-build", "campaign", "campaign-db", "run"],
+)
+def test_unusable_out_is_refused_before_any_work(argv, forbidden, a_file, tmp_path, monkeypatch, capsys):
+    _forbid(monkeypatch, forbidden)
+    args = [a.format(file=a_file, tmp=tmp_path) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("odin-cosim: error: --") and str(a_file if "{file}" in " ".join(argv) else tmp_path) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain-file"]
+
+
+def test_fmu_validate_of_a_missing_file_exits_2(tmp_path, capsys):
+    assert main(["fmu", "validate", str(tmp_path / "none.fmu")]) == 2
+    assert "none.fmu: does not exist" in capsys.readouterr().err
+    assert main(["fmu", "validate", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
