@@ -314,7 +314,15 @@ def test_acceptance_gate_exit_codes(reference, tmp_path, capsys):
         assert rc == expected, captured
         assert "0 run now (6 resumed)" in captured.out
         doc = json.loads((out / "campaign.json").read_text())
-        assert doc["accepted"] is (expected == 0)
+        if acceptance:
+            assert doc["accepted"] is (expected == 0)
+            assert doc["verdict"] == ("accepted" if expected == 0 else "rejected")
+            assert ("accepted" in captured.out.splitlines()) is (expected == 0)
+        else:  # no gate: never "accepted", whatever the rates
+            assert doc["accepted"] is None and doc["verdict"] == "no acceptance gate set"
+            assert "no acceptance gate set" in captured.out and "accepted" not in captured.out.splitlines()
+            html = (out / "campaign.html").read_text()
+            assert "No acceptance gate set" in html and ">accepted<" not in html
 
 
 def test_a_filled_database_needs_resume(reference, tmp_path, capsys):

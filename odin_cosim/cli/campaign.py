@@ -4,8 +4,9 @@ Validates the campaign file and the options (exit 2 with one message,
 nothing written), runs it (:func:`odin_cosim.verify.campaign.runner.run_campaign`,
 rows committed to DIR/campaign.db as they arrive), then writes
 ``campaign.json``, ``campaign.html`` and each failing run's scenario file into
-DIR.  Exit code 0 when accepted, 1 when an ``[acceptance]`` bound is exceeded
-or runs failed (or are missing), 2 on bad input.
+DIR.  Exit code 0 when accepted, or when no ``[acceptance]`` gate is set and no
+run failed (it then says "no acceptance gate set", never "accepted"), 1 when an
+``[acceptance]`` bound is exceeded or runs failed (or are missing), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -141,6 +142,9 @@ def campaign_command(args: argparse.Namespace) -> int:
               f"only {p['b']} {o['collision']['only_b']}; violation only {p['a']} {o['violation']['only_a']}, "
               f"only {p['b']} {o['violation']['only_b']}")
     print(f"wrote {out / 'campaign.json'}, {out / 'campaign.html'}, {doc['db']}")
+    if doc["accepted"] is None and not doc["reasons"]:
+        print("no acceptance gate set: add an [acceptance] table (e.g. max_collision_rate = 1e-3) for a verdict")
+        return 0
     if doc["accepted"]:
         print("accepted")
         return 0

@@ -144,9 +144,14 @@ class CampaignResult:
     """The output folder."""
 
     @property
-    def accepted(self) -> bool:
-        """True when every run completed and no ``[acceptance]`` bound is exceeded."""
-        return bool(self.doc["accepted"])
+    def accepted(self) -> bool | None:
+        """True when accepted, False when rejected, None when no ``[acceptance]`` gate is set and no run failed."""
+        return self.doc["accepted"]
+
+    @property
+    def verdict(self) -> str:
+        """``"accepted"``, ``"rejected"`` or ``"no acceptance gate set"``."""
+        return self.doc["verdict"]
 
     def json_document(self) -> dict:
         """``doc`` with every non-finite number as None: what ``campaign.json`` holds."""
@@ -239,6 +244,7 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
         "configs": verdicts["configs"],
         "paired": verdicts["paired"],
         "accepted": verdicts["accepted"],
+        "verdict": verdicts["verdict"],
         "reasons": verdicts["reasons"],
         "workers": session.workers if tasks else None,
         "scheduler": scheduler,

@@ -24,8 +24,7 @@ __all__ = [
     "outcome_flags",
     "config_verdict",
     "paired_table",
-    "campaign_verdicts",
-]
+    "campaign_verdicts", "ACCEPTED", "REJECTED", "NO_GATE"]
 
 CONFIDENCE = 0.95
 """Confidence level of every interval."""
@@ -138,11 +137,23 @@ _LIMIT_OF = {
 }
 
 
+ACCEPTED = "accepted"
+"""The verdict of a campaign whose every gated bound held, with no failed or missing run."""
+REJECTED = "rejected"
+"""The verdict of a campaign with a failed or missing run or a bound over its limit."""
+NO_GATE = "no acceptance gate set"
+"""The verdict of a campaign with no failed or missing run and no ``[acceptance]`` bound to judge."""
+
+
 def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits: dict[str, float]) -> dict:
     """Verdicts of every configuration, the paired tables and the acceptance decision.
 
-    ``accepted`` is True when no run failed, every configuration has all its
-    planned runs, and every 95 % upper bound named in ``limits`` is within it.
+    ``verdict`` is ``"rejected"`` (``accepted`` False) when a run failed, a
+    configuration lacks planned runs, or a 95 % upper bound named in ``limits``
+    exceeds its limit; otherwise ``"accepted"`` (``accepted`` True) when
+    ``limits`` names at least one bound, and ``"no acceptance gate set"``
+    (``accepted`` None) when it names none: a campaign without a gate accepts
+    nothing, whatever its rates.
     """
     by_config = {c: [r for r in rows if r["config"] == c] for c in configs}
     verdicts = {c: config_verdict(by_config[c], planned) for c in configs}
@@ -164,4 +175,10 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
         table = paired_table(by_config[ca], by_config[cb])
         if table["fields"]:
             paired.append({"a": ca, "b": cb, **table})
-    return {"configs": verdicts, "paired": paired, "accepted": not reasons, "reasons": reasons}
+    if reasons:
+        verdict, accepted = REJECTED, False
+    elif limits:
+        verdict, accepted = ACCEPTED, True
+    else:
+        verdict, accepted = NO_GATE, None
+    return {"configs": verdicts, "paired": paired, "accepted": accepted, "verdict": verdict, "reasons": reasons}
