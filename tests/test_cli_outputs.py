@@ -55,3 +55,15 @@ def test_fmu_validate_of_a_missing_file_exits_2(tmp_path, capsys):
     assert "none.fmu: does not exist" in capsys.readouterr().err
     assert main(["fmu", "validate", str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_version_and_a_plain_help(capsys):
+    from odin_cosim import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"odin-cosim {__version__}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert "``" not in text and ":mod:" not in text and "Exit codes" in text

@@ -39,10 +39,24 @@ _COMMANDS = {
 """Each subcommand's parser builder and implementation, in ``--help`` order."""
 
 
+DESCRIPTION = (
+    "FMI co-simulation and verification of the ODIN underwater vehicle: run a scenario closed loop "
+    "(NMPC-APF controller driving the plant FMU), search for counterexamples, run campaigns, "
+    "linearize, benchmark, build the FMU."
+)
+"""What ``odin-cosim --help`` says of the tool (plain text, no markup)."""
+
+EPILOG = "Run 'odin-cosim COMMAND --help' for a command's options. Exit codes: 0 ok, 1 failed or falsified, 2 bad input, 130 interrupted."
+"""The last lines of ``odin-cosim --help``."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``odin-cosim``."""
-    parser = argparse.ArgumentParser(prog="odin-cosim", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    from odin_cosim import __version__
+
+    parser = argparse.ArgumentParser(prog="odin-cosim", description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"odin-cosim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add_parser, _ in _COMMANDS.values():
         add_parser(sub)
     return parser
