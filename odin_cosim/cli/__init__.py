@@ -15,6 +15,7 @@ writes them.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 
 from odin_cosim.cli.bench import add_bench_parser, bench_command
@@ -83,4 +84,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         print("odin-cosim: interrupted", file=sys.stderr)
+        if args.command == "campaign":
+            argv = sys.argv[1:] if argv is None else list(argv)
+            again = ["odin-cosim", *argv, *([] if "--resume" in argv else ["--resume"])]
+            print(
+                "odin-cosim: the runs finished so far are stored; continue the campaign with:\n    "
+                + " ".join(shlex.quote(a) for a in again),
+                file=sys.stderr,
+            )
         return 130

@@ -1,0 +1,82 @@
+"""Ctrl-C (SIGINT to the foreground process group) ends a command like a fault: what ran is kept and said."""
+
+from __future__ import annotations
+
+import os
+import shlex
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+CODE = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
+
+CAMPAIGN = """
+name = "interrupted"
+seed = 4
+runs = 4
+[fields]
+vehicles = ["hydro"]
+min_obstacles = 1
+max_obstacles = 2
+box_m = 3.0
+start_box_m = 0.0
+speeds = [0.3]
+duration_s = 3.0
+[requirements]
+min_clearance_m = 0.2
+[[configs]]
+name = "ours"
+"""
+
+
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def _rows(db: Path) -> int:
+    try:
+        with sqlite3.connect(db, timeout=1) as con:
+            return con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _interrupt_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline and proc.poll() is None and not ready():
+            time.sleep(0.05)
+        assert proc.poll() is None, "the command ended before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+
+
+def test_ctrl_c_in_a_campaign_keeps_its_rows_and_says_how_to_resume(tmp_path, fmu_path):
+    campaign = tmp_path / "interrupted.toml"
+    campaign.write_text(CAMPAIGN, encoding="utf-8")
+    out = tmp_path / "out"
+    db = out / "campaign.db"
+    args = ["campaign", str(campaign), "--workers", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-c", CODE, *args], env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    _interrupt_when(proc, lambda: db.exists() and _rows(db) >= 1)
+    err = proc.stderr.read()
+    assert proc.returncode == 130, err
+    kept = _rows(db)
+    assert 1 <= kept < 4
+    lines = err.strip().splitlines()
+    assert "stored" in err and lines[-1].strip().startswith("odin-cosim campaign")
+    again = shlex.split(lines[-1].strip())[1:]
+    assert again[-1] == "--resume" and again[:-1] == args
+    resumed = subprocess.run([sys.executable, "-c", CODE, *again], env=_env(), capture_output=True, text=True, timeout=300)
+    assert resumed.returncode in (0, 1), resumed.stderr
+    assert f"({kept} resumed)" in resumed.stdout
+    assert _rows(db) == 4
