@@ -16,7 +16,24 @@ class OdinCosimError(Exception):
 
 
 class InputError(OdinCosimError, ValueError):
-    """Invalid user input; the CLI exits with code 2."""
+    """Invalid user input; the CLI exits with code 2.
+
+    Attributes
+    ----------
+    file : str or None
+        The file (or option) the input came from, when one is known.
+    field : str or None
+        The offending field or option, when one is known.
+    problem : str
+        What is wrong (the whole message when nothing more is known).
+    """
+
+    file: str | None = None
+    field: str | None = None
+
+    @property
+    def problem(self) -> str:
+        return str(self)
 
 
 class ScenarioError(InputError):
@@ -35,8 +52,18 @@ class ScenarioError(InputError):
     def __init__(self, source: str, field: str, problem: str) -> None:
         self.source = source
         self.field = field
-        self.problem = problem
+        self._problem = problem
         super().__init__(f"{source}: {field} {problem}" if field else f"{source}: {problem}")
+
+    @property
+    def file(self) -> str:
+        """The file the error is in (the same as ``source``: a path, ``<built-in NAME>`` or ``<dict>``)."""
+        return self.source
+
+    @property
+    def problem(self) -> str:
+        """What is wrong, quoting the value."""
+        return self._problem
 
 
 class FMUError(OdinCosimError, RuntimeError):
