@@ -9,6 +9,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from odin_cosim.control.apf import (
+    DEFAULT_FORCE_AT_REFERENCE,
+    DEFAULT_INFLUENCE,
     DEFAULT_K_REP,
     PAPER_MIN_CENTRE_DISTANCE,
     RepulsiveField,
@@ -180,11 +182,16 @@ def test_paper_force_nearest_obstacle_only_and_centre_distance():
     assert np.all(np.isfinite(paper_apf_force(np.zeros(3), centers)))
 
 
-def test_from_scenario_uses_mode_defaults():
+def test_for_obstacles_uses_mode_defaults():
     s = load_scenario("paper-3d")
-    field = RepulsiveField.from_scenario(s)
+    field = RepulsiveField.for_obstacles(s.obstacles, s.controller)
     assert field.k_rep == pytest.approx(DEFAULT_K_REP) and field.influence == 1.0 and field.sensor_range == 5.0
     assert len(field.radii) == 3
+
+
+def test_default_gain_is_the_force_at_the_reference_clearance():
+    """The default gain (defined with the controller's settings) gives 5 N at 0.2 m with 1.0 m influence, exactly."""
+    assert DEFAULT_K_REP == DEFAULT_FORCE_AT_REFERENCE / force_magnitude(0.2, DEFAULT_INFLUENCE)
 
 
 @pytest.mark.parametrize(

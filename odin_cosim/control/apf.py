@@ -16,7 +16,8 @@ the ``paper`` mode.
 
 Default gain of our mode
 ------------------------
-:data:`DEFAULT_K_REP` is chosen so that the force is :data:`DEFAULT_FORCE_AT_REFERENCE`
+:data:`DEFAULT_K_REP` (defined with the controller's settings,
+:mod:`odin_cosim.scenario.controller_settings`, like every APF default) is chosen so that the force is :data:`DEFAULT_FORCE_AT_REFERENCE`
 = 5 N at a hull clearance of 0.2 m (the default ``d_safe``) with the default
 influence clearance of 1.0 m: ``|F| = k d (d - rho) c / rho^3`` with
 ``c = 0.2``, ``rho = 0.02``, ``d = 0.5`` gives ``|F| = 6000 k``, so
@@ -31,6 +32,14 @@ import math
 import numpy as np
 
 from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.scenario.controller_settings import (  # the defaults' one home: the controller's settings
+    DEFAULT_FORCE_AT_REFERENCE,
+    DEFAULT_INFLUENCE,
+    DEFAULT_K_REP,
+    DEFAULT_SENSOR_RANGE,
+    PAPER_INFLUENCE,
+    PAPER_K_REP,
+)
 
 __all__ = [
     "RepulsiveField",
@@ -49,16 +58,6 @@ __all__ = [
 
 MIN_CLEARANCE = 1e-3
 """Floor of the hull clearance in the barrier (m), so that rho never vanishes."""
-DEFAULT_INFLUENCE = 1.0
-"""Default influence distance of our mode, as a hull clearance (m)."""
-DEFAULT_SENSOR_RANGE = 5.0
-"""Default sensor range (m, vehicle centre to obstacle centre)."""
-DEFAULT_FORCE_AT_REFERENCE = 5.0
-"""Force (N) of the default gain at 0.2 m hull clearance and 1.0 m influence."""
-PAPER_K_REP = 1.0
-"""Gain of the published simulation."""
-PAPER_INFLUENCE = 1.0
-"""Influence distance ``d`` of the published simulation, in rho units (m^2)."""
 PAPER_MIN_CENTRE_DISTANCE = HULL_RADIUS
 """Floor (m) of the centre distance in the published APF term (its singularity guard)."""
 
@@ -100,9 +99,6 @@ def force_magnitude(clearance: float, influence: float, k_rep: float = 1.0) -> f
         return 0.0
     return k_rep * d * (d - rho) * clearance / rho**3
 
-
-DEFAULT_K_REP = DEFAULT_FORCE_AT_REFERENCE / force_magnitude(0.2, DEFAULT_INFLUENCE)
-"""Default gain of our mode: 5 N at 0.2 m clearance with 1.0 m influence (= 1/1200 J)."""
 
 
 def rotation_body_to_inertial(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -217,17 +213,23 @@ class RepulsiveField:
         self._offset = self.radii + self.hull_radius
 
     @classmethod
-    def from_scenario(cls, scenario) -> "RepulsiveField":
-        """Build the field of a :class:`~odin_cosim.scenario.definition.Scenario` (``nmpc`` mode)."""
-        ctrl = scenario.controller
-        centers = [o.center for o in scenario.obstacles]
-        radii = [o.radius for o in scenario.obstacles]
+    def for_obstacles(cls, obstacles, settings) -> "RepulsiveField":
+        """The field (``nmpc`` mode) around ``obstacles`` with the APF settings of ``settings``.
+
+        Parameters
+        ----------
+        obstacles : sequence of Obstacle
+            Each with ``center`` (m) and ``radius`` (m).
+        settings : odin_cosim.scenario.controller_settings.ControllerSettings
+            Supplies the gain, the influence distance (the mode defaults where
+            not set) and the sensor range.
+        """
         return cls(
-            centers,
-            radii,
-            k_rep=ctrl.resolved_k_rep(),
-            influence=ctrl.resolved_apf_influence(),
-            sensor_range=ctrl.sensor_range,
+            [o.center for o in obstacles],
+            [o.radius for o in obstacles],
+            k_rep=settings.resolved_k_rep(),
+            influence=settings.resolved_apf_influence(),
+            sensor_range=settings.sensor_range,
         )
 
     def __repr__(self) -> str:

@@ -1,10 +1,11 @@
-"""Settings of the tracking OCP: the one place its defaults live.
+"""Settings of the tracking OCP.
 
-Kept free of CasADi so that the scenario module can take the controller's
-defaults from here without importing the optimization stack:
-:class:`~odin_cosim.scenario.definition.ControllerSettings` declares the shared
-fields with these defaults, and :meth:`OCPSettings.from_controller` copies
-every shared field by name.
+The fields the OCP shares with the scenario's ``[controller]`` table
+(:data:`SHARED_FIELDS`) take their defaults from
+:class:`~odin_cosim.scenario.controller_settings.ControllerSettings`, their one
+home; :meth:`OCPSettings.from_controller` copies every shared field by name.
+The settings of the OCP alone (rate weight, clearance margin, slots, slack
+weights, ...) are defined here.  Free of CasADi.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from odin_cosim.scenario.controller_settings import ControllerSettings as _Controller
+
 __all__ = ["OCPSettings", "SHARED_FIELDS", "obstacle_slots_for"]
 
 
@@ -20,27 +23,27 @@ __all__ = ["OCPSettings", "SHARED_FIELDS", "obstacle_slots_for"]
 class OCPSettings:
     """Settings of the tracking OCP; defaults are the documented controller."""
 
-    sample_time: float = 0.1
+    sample_time: float = _Controller.sample_time
     """Controller period Ts (s); one shooting interval."""
-    horizon: int = 15
+    horizon: int = _Controller.horizon
     """Prediction horizon N (intervals)."""
-    control_horizon: int = 10
+    control_horizon: int = _Controller.control_horizon
     """Control horizon: inputs after it are held at the last free one."""
-    position_weight: float = 5.0
+    position_weight: float = _Controller.position_weight
     """Stage weight on each position error (1/m2)."""
-    angle_weight: float = 1.0
+    angle_weight: float = _Controller.angle_weight
     """Stage weight on each Euler angle error (1/rad2)."""
-    input_weight: float = 1e-3
+    input_weight: float = _Controller.input_weight
     """Weight on each thruster force deviation from hover (1/N2)."""
     rate_weight: float = 1e-2
     """Weight on the change of each thruster force between intervals (1/N2)."""
     thrust_limit: float = 30.0
     """Bound on each thruster force (N)."""
-    d_safe: float = 0.2
+    d_safe: float = _Controller.d_safe
     """Required hull clearance to every obstacle surface (m)."""
     clearance_margin: float = 0.06
     """Added to d_safe in the prediction, covering motion between samples (m)."""
-    obstacle_constraints: bool = True
+    obstacle_constraints: bool = _Controller.obstacle_constraints
     """Whether the clearance constraints are part of the problem."""
     obstacle_slots: int = 8
     """Obstacles constrained at once (the nearest; a clearance row per slot and stage, unused slots far away).

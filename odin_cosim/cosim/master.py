@@ -198,8 +198,8 @@ def run_scenario(
         wall_start = time.perf_counter()  # wall_s: the plant and the closed loop, not the controller's set-up
         if error is None:
             try:
-                if getattr(scenario, "plant", None) is not None:
-                    plant = open_plant(scenario, initial_state=x0)  # the user's own FMU
+                if scenario.plant is not None:
+                    plant = open_plant(scenario.plant, scenario.vehicle_parameters, initial_state=x0)  # the user's FMU
                 elif given_plant is None:
                     plant = Plant(fmu_path, plant_params, initial_state=x0, fmi_version=fmi_version)
                 else:
@@ -305,7 +305,7 @@ def run_scenario(
     rows = slice(0, recorded + 1)
     frame = _trajectory(scenario, states[rows], refs[rows], commands[rows], solve_ms[rows],
                         np.array(status_names, dtype=object)[status_index[rows]], h, thrust_max, plant_params)
-    limit = _limit(controller) if controller is not None else scenario.controller_thrust_limit()
+    limit = scenario.controller_thrust_limit()
     metrics = compute_metrics(
         frame,
         scenario,
@@ -354,6 +354,3 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     data["solve_ms"] = solve_ms
     return pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
 
-
-def _limit(controller) -> float:
-    return float(getattr(controller, "limit", controller.params.thrust_max))

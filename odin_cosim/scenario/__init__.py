@@ -7,6 +7,9 @@ specifications; :func:`load_scenario` reads one from a built-in name, a
 plant and the master take from a scenario what they need.
 
 Modules: :mod:`~odin_cosim.scenario.definition` (the dataclasses and loading),
+:mod:`~odin_cosim.scenario.controller_settings` (the ``[controller]`` table,
+the one home of the controller's defaults and of the thrust-limit rule),
+:mod:`~odin_cosim.scenario.plant` (the ``[plant]`` table),
 :mod:`~odin_cosim.scenario.schema` (validation helpers, messages naming file,
 field and problem), :mod:`~odin_cosim.scenario.requirements` (the requirements
 table), ``builtin/`` (the built-in scenario files).
@@ -25,12 +28,14 @@ from odin_cosim.scenario.definition import (
     scenario_from_dict,
     with_mode,
 )
+from odin_cosim.scenario.plant import PlantSpec
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
 __all__ = [
     "ControllerSettings",
     "Obstacle",
     "PathSpec",
+    "PlantSpec",
     "Scenario",
     "StartState",
     "Requirements",

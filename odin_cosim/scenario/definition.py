@@ -13,7 +13,7 @@ The layout (``docs/file-formats.md``, "Scenario file")::
     [controller]                 # the fields of ControllerSettings, every key optional
     [vehicle_parameters]         # overrides of the plant preset
     [model_parameters]           # overrides of the prediction-model preset
-    [plant]                      # a user's own plant FMU (odin_cosim.fmu.user_plant)
+    [plant]                      # a user's own plant FMU (odin_cosim.scenario.plant)
 
 Every :class:`Scenario` is validated when it is made (also by
 :meth:`Scenario.replace`); a problem raises
@@ -43,21 +43,17 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import tomli_w
 
-from odin_cosim.control.apf import DEFAULT_INFLUENCE, DEFAULT_K_REP, PAPER_INFLUENCE, PAPER_K_REP
-from odin_cosim.control.ocp_settings import OCPSettings as _OCP  # the defaults shared with the OCP
-from odin_cosim.scenario import schema
-from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
-
-if TYPE_CHECKING:
-    from odin_cosim.fmu.user_plant import PlantSpec
+from odin_cosim.scenario import schema
+from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
+from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
+from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
 __all__ = [
     "Obstacle",
@@ -141,67 +137,6 @@ class StartState:
             _tuples(self, ("position",))
 
 
-@dataclass(frozen=True)
-class ControllerSettings:
-    """Settings of the controller (the ``[controller]`` table)."""
-
-    mode: str = "nmpc"
-    """``"nmpc"`` (ours) or ``"paper"`` (the published algorithm, flaws included)."""
-    sample_time: float = _OCP.sample_time
-    """Controller period Ts (s); an integer multiple of the communication step."""
-    horizon: int = _OCP.horizon
-    """Prediction horizon (steps), >= control_horizon."""
-    control_horizon: int = _OCP.control_horizon
-    """Control horizon (steps), >= 1; inputs are held after it."""
-    d_safe: float = _OCP.d_safe
-    """Safety distance (m), hull to obstacle surface, >= 0."""
-    apf: bool = True
-    """Whether the APF repulsive term is added."""
-    obstacle_constraints: bool = _OCP.obstacle_constraints
-    """Whether the NMPC has the (soft) obstacle constraints of eq. 15."""
-    solver: str = "fast"
-    """``"fast"`` (real-time) or ``"ipopt"`` (fully converged)."""
-    model: str | None = None
-    """Preset of the prediction model; None means the vehicle's preset (resolved on load)."""
-    thrust_limit: float | None = None
-    """Limit (N) of each thruster force the controller respects; None: the model's ``thrust_max``."""
-    tau_limit: float | None = None
-    """Paper mode: bound on each tau component (N, N m); None: unbounded."""
-    k_rep: float | None = None
-    """APF gain; None: the mode default (paper 1.0, nmpc :data:`~odin_cosim.control.apf.DEFAULT_K_REP`)."""
-    apf_influence: float | None = None
-    """APF influence distance: paper mode d in rho units (default 1.0); nmpc mode a hull clearance (m, default 1.0)."""
-    sensor_range: float = 5.0
-    """Obstacles whose centre is farther (m) are not seen by the APF."""
-    position_weight: float = _OCP.position_weight
-    """Tracking weight of x, y, z."""
-    angle_weight: float = _OCP.angle_weight
-    """Tracking weight of phi, theta, psi."""
-    input_weight: float = _OCP.input_weight
-    """Weight of the inputs."""
-
-
-    def replace(self, **changes) -> "ControllerSettings":
-        """A copy with some fields changed, validated again."""
-        return dataclasses.replace(self, **changes)
-
-    def resolved_k_rep(self) -> float:
-        """The APF gain in use: ``k_rep`` or the mode default."""
-        if self.k_rep is not None:
-            return self.k_rep
-        return PAPER_K_REP if self.mode == "paper" else DEFAULT_K_REP
-
-    def resolved_apf_influence(self) -> float:
-        """The APF influence distance in use: ``apf_influence`` or the mode default."""
-        if self.apf_influence is not None:
-            return self.apf_influence
-        return PAPER_INFLUENCE if self.mode == "paper" else DEFAULT_INFLUENCE
-
-
-CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings))
-"""Keys of the ``[controller]`` table, in order."""
-
-
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
     """One closed-loop simulation: vehicle, path, obstacles, current, controller."""
@@ -234,7 +169,7 @@ class Scenario:
     """Overrides of the plant preset, sorted ``(name, value)`` pairs (a dict is accepted)."""
     model_parameters: tuple[tuple[str, float], ...] = ()
     """Overrides of the prediction-model preset, sorted pairs (a dict is accepted)."""
-    plant: "PlantSpec | None" = None
+    plant: PlantSpec | None = None
     """A user's own plant FMU (the ``[plant]`` table); None: the ODIN FMU."""
     source: str = field(default="<memory>", compare=False)
     """Where the scenario came from, for messages; not written to TOML, not compared."""
@@ -304,10 +239,8 @@ class Scenario:
         return PRESETS[self.model_name].replace(**dict(self.model_parameters))
 
     def controller_thrust_limit(self) -> float:
-        """Thruster limit (N) the controller respects: ``thrust_limit`` or the model's ``thrust_max``."""
-        if self.controller.thrust_limit is not None:
-            return self.controller.thrust_limit
-        return self.model_parameters_resolved().thrust_max
+        """Thruster limit (N) the controller respects (:meth:`ControllerSettings.thrust_limit_for` of the model)."""
+        return self.controller.thrust_limit_for(self.model_parameters_resolved())
 
     @property
     def start_position(self) -> tuple[float, float, float]:
@@ -474,9 +407,7 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
 
     kwargs = {k: data[k] for k in ("vehicle", "communication_step", "seed", "goal_tolerance") if k in data}
     if "plant" in data:
-        from odin_cosim.fmu.user_plant import plant_spec_from_table
-
-        kwargs["plant"] = plant_spec_from_table(data["plant"], source, dict(params["vehicle_parameters"]).items())
+        kwargs["plant"] = _checked_plant(data["plant"], source, dict(params["vehicle_parameters"]).items())
     scenario = Scenario(
         name=data["name"],
         duration=data["duration"],
@@ -492,6 +423,19 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
     )
     schema.check_applicable(scenario.controller, [k for k in table if k != "model"], source)
     return scenario.resolved()
+
+
+def _checked_plant(table, source: str, vehicle_parameters) -> PlantSpec:
+    """The ``[plant]`` table read, and its FMU checked against it (a bad FMU is refused at load, exit 2).
+
+    Opening the FMU is the FMU layer's (:func:`odin_cosim.fmu.user_plant.check_plant_spec`):
+    the one call above the scenario layer, made only for a scenario with a ``[plant]`` table.
+    """
+    from odin_cosim.fmu.user_plant import check_plant_spec
+
+    spec = plant_spec_from_table(table, source)
+    check_plant_spec(spec, source, vehicle_parameters)
+    return spec
 
 
 def _requirements_from_table(data, source: str) -> Requirements:

@@ -1,0 +1,127 @@
+"""The controller's settings (the ``[controller]`` table): plain data, and the one home of their defaults.
+
+:class:`ControllerSettings` is what a controller is configured with; the
+controllers of :mod:`odin_cosim.control` take one (they own their settings,
+they do not read a scenario), and the tracking OCP's
+:class:`~odin_cosim.control.ocp_settings.OCPSettings` takes the defaults of
+the fields the two share from here.  The defaults of the APF
+(:mod:`odin_cosim.control.apf`) live here too, because a ``None`` setting
+means "the mode's default" and the scenario resolves it.
+
+The thrust-limit rule ("the given ``thrust_limit``, else the prediction
+model's ``thrust_max``") is :meth:`ControllerSettings.thrust_limit_for`; every
+place that needs the limit in effect calls it.
+
+Example
+-------
+>>> ControllerSettings().horizon
+15
+>>> ControllerSettings(k_rep=2.0).resolved_k_rep()
+2.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+__all__ = [
+    "ControllerSettings",
+    "CONTROLLER_KEYS",
+    "DEFAULT_FORCE_AT_REFERENCE",
+    "DEFAULT_INFLUENCE",
+    "DEFAULT_K_REP",
+    "DEFAULT_SENSOR_RANGE",
+    "PAPER_INFLUENCE",
+    "PAPER_K_REP",
+]
+
+DEFAULT_INFLUENCE = 1.0
+"""Default APF influence distance of our mode, as a hull clearance (m)."""
+DEFAULT_SENSOR_RANGE = 5.0
+"""Default APF sensor range (m, vehicle centre to obstacle centre)."""
+DEFAULT_FORCE_AT_REFERENCE = 5.0
+"""APF force (N) of the default gain at 0.2 m hull clearance (the default ``d_safe``) and 1.0 m influence."""
+PAPER_K_REP = 1.0
+"""APF gain of the published simulation."""
+PAPER_INFLUENCE = 1.0
+"""APF influence distance ``d`` of the published simulation, in rho units (m^2)."""
+
+_REFERENCE_CLEARANCE = 0.2
+_RHO, _D = 0.5 * _REFERENCE_CLEARANCE**2, 0.5 * DEFAULT_INFLUENCE**2
+DEFAULT_K_REP = DEFAULT_FORCE_AT_REFERENCE / (_D * (_D - _RHO) * _REFERENCE_CLEARANCE / _RHO**3)
+"""Default APF gain of our mode (J): 5 N at 0.2 m clearance with 1.0 m influence (= 1/1200 J).
+
+``|F| = k d (d - rho) c / rho^3`` (:func:`odin_cosim.control.apf.force_magnitude`)
+with ``c = 0.2``, ``rho = c^2 / 2``, ``d = influence^2 / 2`` is ``6000 k``.
+"""
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Settings of the controller (the ``[controller]`` table); every field has a default."""
+
+    mode: str = "nmpc"
+    """``"nmpc"`` (ours) or ``"paper"`` (the published algorithm, flaws included)."""
+    sample_time: float = 0.1
+    """Controller period Ts (s); an integer multiple of the communication step."""
+    horizon: int = 15
+    """Prediction horizon (steps), >= control_horizon."""
+    control_horizon: int = 10
+    """Control horizon (steps), >= 1; inputs are held after it."""
+    d_safe: float = 0.2
+    """Safety distance (m), hull to obstacle surface, >= 0."""
+    apf: bool = True
+    """Whether the APF repulsive term is added."""
+    obstacle_constraints: bool = True
+    """Whether the NMPC has the (soft) obstacle constraints of eq. 15."""
+    solver: str = "fast"
+    """``"fast"`` (real-time) or ``"ipopt"`` (fully converged)."""
+    model: str | None = None
+    """Preset of the prediction model; None means the vehicle's preset (resolved on load)."""
+    thrust_limit: float | None = None
+    """Limit (N) of each thruster force the controller respects; None: the model's ``thrust_max``."""
+    tau_limit: float | None = None
+    """Paper mode: bound on each tau component (N, N m); None: unbounded."""
+    k_rep: float | None = None
+    """APF gain; None: the mode default (paper :data:`PAPER_K_REP`, nmpc :data:`DEFAULT_K_REP`)."""
+    apf_influence: float | None = None
+    """APF influence distance: paper mode d in rho units (default 1.0); nmpc mode a hull clearance (m, default 1.0)."""
+    sensor_range: float = DEFAULT_SENSOR_RANGE
+    """Obstacles whose centre is farther (m) are not seen by the APF."""
+    position_weight: float = 5.0
+    """Tracking weight of x, y, z."""
+    angle_weight: float = 1.0
+    """Tracking weight of phi, theta, psi."""
+    input_weight: float = 1e-3
+    """Weight of the inputs."""
+
+    def replace(self, **changes) -> "ControllerSettings":
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+    def resolved_k_rep(self) -> float:
+        """The APF gain in use: ``k_rep`` or the mode default."""
+        if self.k_rep is not None:
+            return self.k_rep
+        return PAPER_K_REP if self.mode == "paper" else DEFAULT_K_REP
+
+    def resolved_apf_influence(self) -> float:
+        """The APF influence distance in use: ``apf_influence`` or the mode default."""
+        if self.apf_influence is not None:
+            return self.apf_influence
+        return PAPER_INFLUENCE if self.mode == "paper" else DEFAULT_INFLUENCE
+
+    def thrust_limit_for(self, model) -> float:
+        """The thruster limit (N) in effect with the prediction model ``model``: ``thrust_limit``, else its ``thrust_max``.
+
+        Parameters
+        ----------
+        model : odin_cosim.model.parameters.VehicleParameters
+            The prediction model's parameters.
+        """
+        return float(self.thrust_limit if self.thrust_limit is not None else model.thrust_max)
+
+
+CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings))
+"""Keys of the ``[controller]`` table, in order."""
