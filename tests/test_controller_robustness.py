@@ -96,7 +96,7 @@ class _Stub:
 
 @pytest.fixture()
 def controller():
-    c = ctl.NMPCController(_scenario("guards", 5.0))
+    c = ctl.make_controller(_scenario("guards", 5.0))
     c._rescue = None  # no IPOPT rescue: the fallbacks themselves are under test
     return c
 
@@ -145,13 +145,13 @@ def test_non_finite_state_gives_finite_thrust(controller):
 
 
 def test_failed_fast_solve_is_rescued_by_ipopt_and_recorded():
-    c = ctl.NMPCController(_scenario("rescue", 5.0))
+    c = ctl.make_controller(_scenario("rescue", 5.0))
     c.solver = _Stub(c.problem, value=None, success=False)
     d = c.update(0.0, _state())
     assert d.status == ctl.STATUS_RESCUED
     assert d.solver_status.startswith("stubbed; ipopt:Solve_Succeeded")
     assert np.all(np.isfinite(d.thrust))
-    reference = ctl.NMPCController(_scenario("rescue", 5.0).replace(
+    reference = ctl.make_controller(_scenario("rescue", 5.0).replace(
         controller=_scenario("rescue", 5.0).controller.replace(solver="ipopt")))
     assert np.allclose(d.thrust, reference.update(0.0, _state()).thrust, atol=1e-6)
 
@@ -178,7 +178,7 @@ def test_obstacle_slots_follow_the_scenario():
     with pytest.raises(ValueError, match="n_obstacles=-1"):
         obstacle_slots_for(-1)
 
-    c = ctl.NMPCController(_scenario("slots", 5.0))
+    c = ctl.make_controller(_scenario("slots", 5.0))
     assert c.problem.obstacle_slots == 2
     centers, radii = c._nearest_obstacles(np.array([2.5, 0.6, 0.9]))
     assert radii.tolist() == [0.2, 0.3] and centers[0].tolist() == [2.5, 0.6, 0.5]
@@ -188,7 +188,7 @@ def test_obstacle_slots_follow_the_scenario():
 
 def test_first_update_is_warm():
     """The solver is warmed before t = 0: the first update starts from a solution of its own problem."""
-    c = ctl.NMPCController(_scenario("warm", 5.0))
+    c = ctl.make_controller(_scenario("warm", 5.0))
     assert c._warm is not None and c.warm_up_ms > 0
     calls = []
     solve = c.solver.solve
@@ -203,7 +203,7 @@ def test_first_update_is_warm():
     assert d.status == "ok"
     warm, iterations = calls[0]
     assert warm and iterations <= 2, calls
-    cold = ctl.NMPCController(_scenario("warm", 5.0))
+    cold = ctl.make_controller(_scenario("warm", 5.0))
     cold._warm = None
     # both stop once the first move changes by less than the solver's tol; the two
     # moves are then well within it of each other (0.085 N apart at tol = 1 N)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import odin_cosim.control.controller as controller_module
-from odin_cosim.control.controller import STATUS_OK, PaperController, matlab_cost_weights
+from odin_cosim.control.controller import STATUS_OK, PaperController, make_controller, matlab_cost_weights
 from odin_cosim.cosim.master import run_scenario
 from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.fmu.plant import Plant
@@ -44,7 +44,7 @@ class _NaNSolver:
 
 @pytest.fixture(scope="module")
 def paper():
-    return PaperController(_scenario())
+    return make_controller(_scenario())
 
 
 def test_matlab_weights_are_squared():
@@ -104,8 +104,8 @@ def test_nan_never_reaches_the_plant_and_is_recorded(fmu_path, monkeypatch):
     monkeypatch.setattr(Plant, "set_thrust", recording)
     real_init = PaperController.__init__
 
-    def init_with_nan_solver(self, scenario):
-        real_init(self, scenario)
+    def init_with_nan_solver(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
         self.solver = _NaNSolver(self.solver, {3, 4, 7})
 
     monkeypatch.setattr(PaperController, "__init__", init_with_nan_solver)

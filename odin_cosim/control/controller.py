@@ -1,10 +1,13 @@
 """The controllers the co-simulation master drives: our NMPC-APF and the published one.
 
-Both follow a setup-then-step lifecycle: construct from a scenario (builds the
-optimal control problem, the solver, the reference and the APF once), then call
-:meth:`update` every controller period with the measured state; it returns a
+Both follow a setup-then-step lifecycle: construct one from what it needs (the
+prediction model's parameters, its own :class:`ControllerSettings`, the path,
+the obstacles and the current; this builds the optimal control problem, the
+solver, the reference and the APF once), then call :meth:`update` every
+controller period with the measured state; it returns a
 :class:`ControlDecision` (the 8 thruster forces to apply, the reference used,
-the solver status and time).
+the solver status and time).  :func:`make_controller` takes those parts from a
+scenario.
 """
 
 from __future__ import annotations
@@ -27,10 +30,12 @@ from odin_cosim.errors import SolverError
 from odin_cosim.model.allocation import Allocator
 from odin_cosim.model.dynamics import N_STATES
 from odin_cosim.model.linearization import hover_point
-from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.model.parameters import HULL_RADIUS, VehicleParameters
+from odin_cosim.scenario.controller_settings import ControllerSettings
 
 __all__ = [
     "ControlDecision",
+    "ControllerSettings",
     "NMPCController",
     "PaperController",
     "make_controller",
@@ -118,14 +123,8 @@ def _paper_solver(sample_time: float, horizon: int, control_horizon: int, output
     # Building the paper OCP and its IPOPT instance takes 0.3-0.9 s; a campaign runs
     # hundreds of scenarios with the same settings in one worker process. The
     # IPOPT instance keeps no state between solves (the warm start is the controller's).
-    problem = build_paper_ocp(
-        sample_time=sample_time,
-        horizon=horizon,
-        control_horizon=control_horizon,
-        output_weights=list(output_weights),
-        rate_weight=rate_weight,
-        tau_limit=tau_limit,
-    )
+    problem = build_paper_ocp(sample_time=sample_time, horizon=horizon, control_horizon=control_horizon,
+                              output_weights=list(output_weights), rate_weight=rate_weight, tau_limit=tau_limit)
     return problem, IpoptSolver(problem)
 
 
@@ -138,24 +137,35 @@ def _obstacle_arrays(obstacles) -> tuple[np.ndarray, np.ndarray]:
 
 
 class NMPCController:
-    """Our NMPC-APF controller (scenario ``[controller] mode = "nmpc"``).
+    """Our NMPC-APF controller (``[controller] mode = "nmpc"``).
 
     Parameters
     ----------
-    scenario : odin_cosim.scenario.definition.Scenario
-        Supplies the controller settings, the path, the obstacles, the current
-        and the prediction-model parameters.
+    model : odin_cosim.model.parameters.VehicleParameters
+        The prediction model's parameters.
+    settings : ControllerSettings
+        The controller's settings (kept as :attr:`config`).
+    path : odin_cosim.scenario.definition.PathSpec
+        The waypoints and the speed of the reference.
+    obstacles : sequence of Obstacle, optional
+        Each with ``center`` and ``radius`` (m).
+    current : array_like, optional
+        The ocean current (m/s, inertial) the prediction assumes.
+    start_state : array_like, optional
+        The 12 states of the first update, solved in advance (see
+        :meth:`_warm_up`); default the origin at rest.
     """
 
-    def __init__(self, scenario) -> None:
-        cfg = scenario.controller
-        self.params = scenario.model_parameters_resolved()
+    def __init__(self, model: VehicleParameters, settings: ControllerSettings, path, obstacles=(),
+                 current=(0.0, 0.0, 0.0), *, start_state=None) -> None:
+        cfg = self.config = settings
+        self.params = model
         self._param_vector = self.params.to_vector()
-        self.limit = float(cfg.thrust_limit if cfg.thrust_limit is not None else self.params.thrust_max)
+        self.limit = cfg.thrust_limit_for(self.params)
         self.sample_time = float(cfg.sample_time)
-        self.current = np.asarray(scenario.current, dtype=float)
-        self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
-        self.reference = ReferencePath.from_scenario(scenario)
+        self.current = np.asarray(current, dtype=float)
+        self.centers, self.radii = _obstacle_arrays(obstacles)
+        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe)
         q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
         p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
         self.settings = OCPSettings.from_controller(
@@ -171,15 +181,7 @@ class NMPCController:
         self._rescue = None if cfg.solver == "ipopt" else False  # IPOPT fallback, made at the first need
         self.allocator = Allocator(self.params, self.limit)
         _, self.u_hover = hover_point(self.params)
-        self.apf = None
-        if cfg.apf and len(self.radii) > 0:
-            self.apf = RepulsiveField(
-                self.centers,
-                self.radii,
-                k_rep=cfg.resolved_k_rep(),
-                influence=cfg.resolved_apf_influence(),
-                sensor_range=cfg.sensor_range,
-            )
+        self.apf = RepulsiveField.for_obstacles(obstacles, cfg) if cfg.apf and len(self.radii) > 0 else None
         self._w = None
         self._lam_x = None
         self._lam_g = None
@@ -188,17 +190,15 @@ class NMPCController:
         self._u_prev = self.u_hover.copy()
         self._hold_state = None
         self._warm = None
-        self._warm_up(scenario)
+        self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
-    def _warm_up(self, scenario) -> None:
-        """Solve the first update's problem now, so that the solve at t = 0 starts warm.
+    def _warm_up(self, start_state) -> None:
+        """Solve the first update's problem from ``start_state`` now, so that the solve at t = 0 starts warm.
 
-        The start state is the scenario's ``start_state`` when it has one
-        (else the origin, where the master starts the plant); the solution is
-        the initial guess of the first update (not shifted: same time) and
-        nothing else changes.  Its time is in :attr:`warm_up_ms`.
+        The solution is the initial guess of the first update (not shifted:
+        same time) and nothing else changes.  Its time is in :attr:`warm_up_ms`.
         """
-        x0 = np.asarray(getattr(scenario, "start_state", np.zeros(N_STATES)), dtype=float)
+        x0 = np.asarray(start_state, dtype=float)
         self.warm_up_ms = 0.0
         """Wall time of the warm-up solve (ms)."""
         if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
@@ -415,20 +415,34 @@ def matlab_cost_weights(output_weights, rate_weight: float = PAPER_RATE_WEIGHT) 
 class PaperController:
     """The published NMPC-APF algorithm, flaws included (``mode = "paper"``).
 
-    Tau is the decision variable (with the scenario's ``tau_limit``), the
+    Tau is the decision variable (with the settings' ``tau_limit``), the
     reference is one path sample held over the horizon and advanced by sample
     counts, the APF uses the nearest obstacle centre and is subtracted from the
     body-frame forces unrotated, and tau reaches the plant through the
     minimum-norm allocation without saturation.  The cost weights are taken as
     MATLAB takes them (squared, :func:`matlab_cost_weights`).
+
+    Parameters
+    ----------
+    model : odin_cosim.model.parameters.VehicleParameters
+        The prediction model's parameters.
+    settings : ControllerSettings
+        The controller's settings (kept as :attr:`config`).
+    path : odin_cosim.scenario.definition.PathSpec
+        The waypoints and the speed of the reference.
+    obstacles : sequence of Obstacle, optional
+        Each with ``center`` and ``radius`` (m).
+    current : array_like, optional
+        The ocean current (m/s, inertial) the prediction assumes.
     """
 
-    def __init__(self, scenario) -> None:
-        cfg = scenario.controller
-        self.params = scenario.model_parameters_resolved()
+    def __init__(self, model: VehicleParameters, settings: ControllerSettings, path, obstacles=(),
+                 current=(0.0, 0.0, 0.0)) -> None:
+        cfg = self.config = settings
+        self.params = model
         self._param_vector = self.params.to_vector()
-        self.current = np.asarray(scenario.current, dtype=float)
-        self.centers, self.radii = _obstacle_arrays(scenario.obstacles)
+        self.current = np.asarray(current, dtype=float)
+        self.centers, self.radii = _obstacle_arrays(obstacles)
         q_diag, rate = matlab_cost_weights([cfg.position_weight] * 3 + [cfg.angle_weight] * 3)
         self.problem, self.solver = _paper_solver(
             cfg.sample_time,
@@ -438,7 +452,7 @@ class PaperController:
             cfg.tau_limit,
             rate,
         )
-        self.reference = ReferencePath.from_scenario(scenario)
+        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe)
         self.progress = PaperProgress.from_path(self.reference)
         self.allocator = Allocator(self.params)
         self.apf = bool(cfg.apf) and len(self.radii) > 0
@@ -500,11 +514,19 @@ class PaperController:
 
 
 def make_controller(scenario):
-    """The controller the scenario's ``[controller] mode`` asks for."""
-    mode = scenario.controller.mode
-    if mode == "nmpc":
-        return NMPCController(scenario)
-    if mode == "paper":
-        return PaperController(scenario)
-    raise ValueError(f"controller mode={mode!r} is unknown; choose 'nmpc' or 'paper'")
+    """The controller the scenario's ``[controller] mode`` asks for, given the parts of the scenario it needs.
+
+    Parameters
+    ----------
+    scenario : odin_cosim.scenario.definition.Scenario
+        Supplies the prediction model's parameters, the controller settings,
+        the path, the obstacles, the current and (nmpc) the start state.
+    """
+    settings = scenario.controller
+    parts = (scenario.model_parameters_resolved(), settings, scenario.path, scenario.obstacles, scenario.current)
+    if settings.mode == "nmpc":
+        return NMPCController(*parts, start_state=scenario.start_state)
+    if settings.mode == "paper":
+        return PaperController(*parts)
+    raise ValueError(f"controller mode={settings.mode!r} is unknown; choose 'nmpc' or 'paper'")
 

@@ -47,6 +47,7 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from odin_cosim.control.detour import Detour
 from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.scenario.controller_settings import ControllerSettings
 
 __all__ = [
     "ReferencePath",
@@ -61,7 +62,7 @@ __all__ = [
 DEFAULT_KEEP_OUT = 0.3
 """Hull clearance (m) the reference detour keeps from every obstacle (0 disables the detour)."""
 DETOUR_MARGIN = 0.1
-""":meth:`ReferencePath.from_scenario`: the detour keeps ``d_safe`` plus this (m)."""
+""":meth:`ReferencePath.for_path`: the detour keeps ``d_safe`` plus this (m)."""
 PAPER_SAMPLES = 10_000
 """Number of path samples of the published simulation."""
 
@@ -283,16 +284,30 @@ class ReferencePath:
         self._s_of_time = CubicHermiteSpline(self._time_grid, sg, self.speed / stretch)
 
     @classmethod
-    def from_scenario(cls, scenario, **kwargs) -> "ReferencePath":
-        """The path of a :class:`~odin_cosim.scenario.definition.Scenario`, detouring around its obstacles.
+    def for_path(cls, path, obstacles=(), d_safe: float = ControllerSettings.d_safe, **kwargs) -> "ReferencePath":
+        """The reference along ``path``, detouring around ``obstacles`` by ``d_safe +`` :data:`DETOUR_MARGIN`.
 
-        The detour keeps ``d_safe +`` :data:`DETOUR_MARGIN` of hull clearance
-        unless ``keep_out`` is given.
+        Parameters
+        ----------
+        path : odin_cosim.scenario.definition.PathSpec
+            The waypoints and the speed.
+        obstacles : sequence of Obstacle, optional
+            Each with ``center`` (m) and ``radius`` (m).
+        d_safe : float, optional
+            The controller's safety distance (m); the detour keeps it plus
+            :data:`DETOUR_MARGIN` of hull clearance unless ``keep_out`` is given.
+        **kwargs
+            Further arguments of :class:`ReferencePath` (``keep_out``, ...).
         """
-        centers = [o.center for o in scenario.obstacles]
-        radii = [o.radius for o in scenario.obstacles]
-        kwargs.setdefault("keep_out", float(scenario.controller.d_safe) + DETOUR_MARGIN)
-        return cls(scenario.path.waypoints, scenario.path.speed, centers=centers, radii=radii, **kwargs)
+        centers = [o.center for o in obstacles]
+        radii = [o.radius for o in obstacles]
+        kwargs.setdefault("keep_out", float(d_safe) + DETOUR_MARGIN)
+        return cls(path.waypoints, path.speed, centers=centers, radii=radii, **kwargs)
+
+    @classmethod
+    def from_scenario(cls, scenario, **kwargs) -> "ReferencePath":
+        """:meth:`for_path` with the path, the obstacles and ``d_safe`` of a scenario (a convenience)."""
+        return cls.for_path(scenario.path, scenario.obstacles, scenario.controller.d_safe, **kwargs)
 
     def __repr__(self) -> str:
         return (

@@ -151,7 +151,7 @@ def suite_scenarios(*, size: int = SUITE_SIZE, seed: int = SUITE_SEED, duration:
 
 def _cold_compile_s() -> float | None:
     """Build the fast solver once against an empty cache; seconds spent, None if not compiled."""
-    from odin_cosim.control.controller import NMPCController, _tracking_problem
+    from odin_cosim.control.controller import _tracking_problem, make_controller
 
     previous = os.environ.get("ODIN_COSIM_CACHE")
     with tempfile.TemporaryDirectory() as tmp:
@@ -159,7 +159,7 @@ def _cold_compile_s() -> float | None:
         try:
             _tracking_problem.cache_clear()
             start = time.perf_counter()
-            NMPCController(load_scenario("paper-3d"))
+            make_controller(load_scenario("paper-3d"))
             elapsed = time.perf_counter() - start
         finally:
             _tracking_problem.cache_clear()
