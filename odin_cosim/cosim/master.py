@@ -20,6 +20,11 @@ The recorded ``thrust_1..8`` and ``tau_*`` are what the plant applied: the
 FMU saturates each command at its ``thrust_max`` (``fmin(fmax(u, -max), max)``
 in the generated model code), so the master records ``clip(u, -max, max)``;
 the controller's commands are kept in ``thrust_cmd_1..8``.
+
+:func:`run_scenario` sets the run up (the controller, then the plant:
+:func:`_open_plant`), hands it to the loop (:func:`_closed_loop`, which writes
+into a :class:`_Recorder` and reports faults and solver failures to an
+:class:`_EventLog`) and assembles the result (:func:`_run_result`).
 """
 
 from __future__ import annotations
@@ -100,6 +105,227 @@ def _why_diverged(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, limits: Diverge
     return f"angular rate {text(x[9:12])} rad/s exceeds {limits.angular_rate_rad_s:g} rad/s"
 
 
+class _EventLog:
+    """The run's events and its fault (at most one: a fault ends the run)."""
+
+    def __init__(self, h: float) -> None:
+        self.h = h
+        self.events: list[dict] = []
+        self.error: dict | None = None
+        """``{"kind", "step", "time", "message"}`` of the fault; None while the run is sound."""
+
+    def fault(self, kind: str, step: int, message: str) -> None:
+        """Record the fault that ends the run at communication step ``step``."""
+        t = step * self.h
+        self.error = {"kind": kind, "step": int(step), "time": t, "message": message}
+        self.events.append({"time": t, "kind": kind, "message": message})
+
+    def solver_failure(self, t: float, decision) -> None:
+        """Record a control update whose solve failed (its fallback was applied)."""
+        self.events.append(
+            {
+                "time": t,
+                "kind": "solver_failure",
+                "message": f"solver returned {decision.solver_status}; applied {decision.status}",
+            }
+        )
+
+
+class _Recorder:
+    """Preallocated rows of every communication step, and the controller statuses as small integer codes."""
+
+    def __init__(self, n_steps: int, first_status: str) -> None:
+        n = n_steps + 1
+        self.states = np.zeros((n, 12))
+        self.commands = np.zeros((n, 8))
+        self.refs = np.zeros((n, 6))
+        self.solve_ms = np.full(n, np.nan)
+        self.status_index = np.zeros(n, dtype=np.int16)
+        self.status_names = [first_status]
+        self.statuses: list[str] = []
+        """The status of every control update, in order."""
+        self.recorded = -1
+        """The last row with a state."""
+
+    def status_code(self, status: str) -> int:
+        """Note the status of a control update; its code for the rows."""
+        self.statuses.append(status)
+        if status not in self.status_names:
+            self.status_names.append(status)
+        return self.status_names.index(status)
+
+    def append(self, x: np.ndarray, u: np.ndarray, ref: np.ndarray, code: int) -> None:
+        """Record one more row (the last measured state, after the final step)."""
+        row = self.recorded + 1
+        self.states[row], self.commands[row], self.refs[row], self.status_index[row] = x, u, ref, code
+        self.recorded = row
+
+    def trajectory(self, scenario, h: float, thrust_max: float, plant_params) -> pd.DataFrame:
+        """The recorded rows as the trajectory table."""
+        rows = slice(0, self.recorded + 1)
+        status = np.array(self.status_names, dtype=object)[self.status_index[rows]]
+        return _trajectory(scenario, self.states[rows], self.refs[rows], self.commands[rows], self.solve_ms[rows],
+                           status, h, thrust_max, plant_params)
+
+
+class _Progress:
+    """A progress bar over the communication steps."""
+
+    def __init__(self, n_steps: int, name: str) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=n_steps, desc=name, unit="step", leave=False, mininterval=0.5)
+        self.last = 0
+
+    def at(self, k: int) -> None:
+        """The run has reached step ``k``."""
+        self.bar.update(k - self.last)
+        self.last = k
+
+    def close(self, recorded: int) -> None:
+        """The run ended with ``recorded`` the last row."""
+        self.bar.update(max(0, recorded - self.last))
+        self.bar.close()
+
+
+@dataclass(frozen=True)
+class _LoopPlan:
+    """What the closed loop needs to know of the run, fixed before it starts."""
+
+    n_steps: int
+    """Communication steps of the run."""
+    ratio: int
+    """Communication steps per controller period."""
+    h: float
+    """Communication step (s)."""
+    lo: np.ndarray
+    """Lower bounds of a sane state (12)."""
+    hi: np.ndarray
+    """Upper bounds of a sane state (12)."""
+    divergence: DivergenceLimits
+    """When the run counts as diverged."""
+    stop_at_goal: bool
+    """End once the reference has ended and the vehicle is within ``goal_tolerance`` of ``goal``."""
+    goal: np.ndarray
+    """The last waypoint (m)."""
+    goal_tolerance: float
+    """Goal tolerance (m)."""
+    reference_end: float | None
+    """Time (s) the reference reaches the goal."""
+
+
+def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar) -> float:
+    """Step the plant and run the controller every ``plan.ratio`` steps until the end or a fault.
+
+    Every communication step is recorded into ``rec``; a fault is recorded in
+    ``log`` and ends the loop.  Returns the wall time spent in the controller (s).
+    """
+    n_steps, ratio, h, lo, hi, divergence = plan.n_steps, plan.ratio, plan.h, plan.lo, plan.hi, plan.divergence
+    stop_at_goal, goal, tolerance, reference_end = plan.stop_at_goal, plan.goal, plan.goal_tolerance, plan.reference_end
+    states, commands, refs, solve_ms, status_index = rec.states, rec.commands, rec.refs, rec.solve_ms, rec.status_index
+    fault = log.fault
+    controller_s = 0.0
+    recorded = rec.recorded
+    u = np.zeros(8)
+    ref = np.zeros(6)
+    code = 0
+    failed_in_row = 0
+    pending = True  # a measured state not yet recorded
+    for k in range(n_steps):
+        if k % ratio == 0:
+            t = k * h
+            if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
+                break
+            if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
+                fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
+                break
+            tick = time.perf_counter()
+            try:
+                decision = controller.update(t, x)
+            except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
+                controller_s += time.perf_counter() - tick
+                fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
+                break
+            controller_s += time.perf_counter() - tick
+            u_new = np.asarray(decision.thrust, dtype=float)
+            if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
+                fault(
+                    "controller_error",
+                    k,
+                    f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
+                    f"(status {decision.status}, solver {decision.solver_status}); not applied",
+                )
+                break
+            u = u_new
+            ref = decision.reference
+            solve_ms[k] = decision.solve_ms
+            code = rec.status_code(decision.status)
+            if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
+                failed_in_row += 1
+                log.solver_failure(t, decision)
+            else:
+                failed_in_row = 0
+            if bar is not None:
+                bar.at(k)
+            try:
+                plant.set_thrust(u)
+            except FMUError as exc:
+                fault("fmu_error", k, str(exc))
+                break
+            if failed_in_row >= divergence.consecutive_failed_updates:
+                fault(
+                    "divergence",
+                    k,
+                    f"persistent solver failure: {failed_in_row} control updates in a row failed "
+                    f"(limit {divergence.consecutive_failed_updates})",
+                )
+                break
+        states[k] = x
+        commands[k] = u
+        refs[k] = ref
+        status_index[k] = code
+        recorded = k
+        pending = False
+        try:
+            plant.step(h)
+            x = plant.state
+        except FMUError as exc:  # the ODIN FMU reports a non-finite state here
+            fault("fmu_error", k, str(exc))
+            break
+        pending = True
+    rec.recorded = recorded
+    if pending:
+        # the last measured state: after the final step, where stop_at_goal or a fault ended the run
+        rec.append(x, u, ref, code)
+    return controller_s
+
+
+def _set_up_controller(scenario, make_controller, log: _EventLog):
+    """(controller, reference end time, path points to draw); a set-up fault is recorded, the controller None."""
+    try:
+        controller = make_controller(scenario)
+        return controller, float(controller.reference.end_time), controller.reference.points(800)
+    except Exception as exc:  # noqa: BLE001 - any controller fault is recorded, never lost
+        log.fault("controller_error", 0, f"controller set-up failed: {type(exc).__name__}: {exc}")
+        return None, None, np.asarray(scenario.path.waypoints, dtype=float)
+
+
+def _open_plant(scenario, given_plant, fmu_path, fmi_version, x0: np.ndarray, plant_params):
+    """The plant of the run at the start state ``x0``: the scenario's own FMU, ``given_plant`` reset, or the ODIN FMU.
+
+    Raises
+    ------
+    FMUError
+        From the FMU's instantiation or initialization.
+    """
+    if scenario.plant is not None:
+        return open_plant(scenario.plant, scenario.vehicle_parameters, initial_state=x0)  # the user's own FMU
+    if given_plant is None:
+        return Plant(fmu_path, plant_params, initial_state=x0, fmi_version=fmi_version)
+    given_plant.reset(x0, params=plant_params)
+    return given_plant
+
+
 def run_scenario(
     scenario,
     *,
@@ -153,184 +379,72 @@ def run_scenario(
     h = scenario.communication_step
     n_steps, ratio = steps_of(scenario)
     plant_params = scenario.plant_parameters()
-    thrust_max = float(plant_params.thrust_max)
-    goal = np.asarray(scenario.path.waypoints[-1], dtype=float)
     x0 = scenario.start_state
-    lo, hi = _state_bounds(scenario, x0, divergence)
-
-    states = np.zeros((n_steps + 1, 12))
-    commands = np.zeros((n_steps + 1, 8))
-    refs = np.zeros((n_steps + 1, 6))
-    solve_ms = np.full(n_steps + 1, np.nan)
-    status_index = np.zeros(n_steps + 1, dtype=np.int16)
-    status_names = [STATUS_OK]
-    statuses: list[str] = []
-    events: list[dict] = []
-    error: dict | None = None
-
-    def fault(kind: str, step: int, message: str) -> None:
-        nonlocal error
-        error = {"kind": kind, "step": int(step), "time": step * h, "message": message}
-        events.append({"time": step * h, "kind": kind, "message": message})
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_steps, desc=scenario.name, unit="step", leave=False, mininterval=0.5)
-
+    log = _EventLog(h)
+    rec = _Recorder(n_steps, STATUS_OK)
+    bar = _Progress(n_steps, scenario.name) if progress else None
     controller_s = loop_s = 0.0
-    setup_start = wall_start = time.perf_counter()
-    last = 0
-    recorded = -1  # last row with a state
-    controller = None
-    reference_end = None
-    path_points = np.asarray(scenario.path.waypoints, dtype=float)
+    setup_start = time.perf_counter()
     given_plant, plant = plant, None
-    pending = False  # a measured state not yet recorded
     try:
-        try:
-            controller = make_controller(scenario)
-            reference_end = float(controller.reference.end_time)
-            path_points = controller.reference.points(800)
-        except Exception as exc:  # noqa: BLE001 - any controller fault is recorded, never lost
-            fault("controller_error", 0, f"controller set-up failed: {type(exc).__name__}: {exc}")
+        controller, reference_end, path_points = _set_up_controller(scenario, make_controller, log)
         wall_start = time.perf_counter()  # wall_s: the plant and the closed loop, not the controller's set-up
-        if error is None:
+        if log.error is None:
             try:
-                if scenario.plant is not None:
-                    plant = open_plant(scenario.plant, scenario.vehicle_parameters, initial_state=x0)  # the user's FMU
-                elif given_plant is None:
-                    plant = Plant(fmu_path, plant_params, initial_state=x0, fmi_version=fmi_version)
-                else:
-                    plant = given_plant
-                    plant.reset(x0, params=plant_params)
+                plant = _open_plant(scenario, given_plant, fmu_path, fmi_version, x0, plant_params)
                 plant.set_current(scenario.current)
                 x = plant.state
-                pending = True
             except FMUError as exc:
-                fault("fmu_error", 0, str(exc))
+                log.fault("fmu_error", 0, str(exc))
         setup_s = time.perf_counter() - setup_start
-        u = np.zeros(8)
-        ref = np.zeros(6)
-        code = 0
-        failed_in_row = 0
         loop_start = time.perf_counter()
-        for k in range(n_steps if error is None else 0):
-            if k % ratio == 0:
-                t = k * h
-                if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= scenario.goal_tolerance:
-                    break
-                if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
-                    fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
-                    break
-                tick = time.perf_counter()
-                try:
-                    decision = controller.update(t, x)
-                except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
-                    controller_s += time.perf_counter() - tick
-                    fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
-                    break
-                controller_s += time.perf_counter() - tick
-                u_new = np.asarray(decision.thrust, dtype=float)
-                if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
-                    fault(
-                        "controller_error",
-                        k,
-                        f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
-                        f"(status {decision.status}, solver {decision.solver_status}); not applied",
-                    )
-                    break
-                u = u_new
-                ref = decision.reference
-                solve_ms[k] = decision.solve_ms
-                statuses.append(decision.status)
-                if decision.status not in status_names:
-                    status_names.append(decision.status)
-                code = status_names.index(decision.status)
-                if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
-                    failed_in_row += 1
-                    events.append(
-                        {
-                            "time": t,
-                            "kind": "solver_failure",
-                            "message": f"solver returned {decision.solver_status}; applied {decision.status}",
-                        }
-                    )
-                else:
-                    failed_in_row = 0
-                if bar is not None:
-                    bar.update(k - last)
-                    last = k
-                try:
-                    plant.set_thrust(u)
-                except FMUError as exc:
-                    fault("fmu_error", k, str(exc))
-                    break
-                if failed_in_row >= divergence.consecutive_failed_updates:
-                    fault(
-                        "divergence",
-                        k,
-                        f"persistent solver failure: {failed_in_row} control updates in a row failed "
-                        f"(limit {divergence.consecutive_failed_updates})",
-                    )
-                    break
-            states[k] = x
-            commands[k] = u
-            refs[k] = ref
-            status_index[k] = code
-            recorded = k
-            pending = False
-            try:
-                plant.step(h)
-                x = plant.state
-            except FMUError as exc:  # the ODIN FMU reports a non-finite state here
-                fault("fmu_error", k, str(exc))
-                break
-            pending = True
-        if pending:
-            # the last measured state: after the final step, where stop_at_goal or a fault ended the run
-            row = recorded + 1
-            states[row], commands[row], refs[row], status_index[row] = x, u, ref, code
-            recorded = row
+        if log.error is None:
+            plan = _LoopPlan(n_steps, ratio, h, *_state_bounds(scenario, x0, divergence), divergence, stop_at_goal,
+                             np.asarray(scenario.path.waypoints[-1], dtype=float), scenario.goal_tolerance,
+                             reference_end)
+            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar)
         loop_s = time.perf_counter() - loop_start
     finally:
         if plant is not None and plant is not given_plant:
             plant.close()
     wall_s = time.perf_counter() - wall_start
     if bar is not None:
-        bar.update(max(0, recorded - last))
-        bar.close()
+        bar.close(rec.recorded)
+    timings = {"wall_s": wall_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
+    return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings)
 
-    rows = slice(0, recorded + 1)
-    frame = _trajectory(scenario, states[rows], refs[rows], commands[rows], solve_ms[rows],
-                        np.array(status_names, dtype=object)[status_index[rows]], h, thrust_max, plant_params)
-    limit = scenario.controller_thrust_limit()
+
+def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_end, path_points, plant_params,
+                timings: dict) -> RunResult:
+    """The :class:`RunResult` of a run: the trajectory table, the metrics (timings included) and the events."""
+    thrust_max = float(plant_params.thrust_max)
+    frame = rec.trajectory(scenario, log.h, thrust_max, plant_params)
     metrics = compute_metrics(
         frame,
         scenario,
-        wall_s=wall_s,
-        statuses=statuses,
-        thrust_limit=limit,
+        wall_s=timings["wall_s"],
+        statuses=rec.statuses,
+        thrust_limit=scenario.controller_thrust_limit(),
         reference_end_s=reference_end,
         plant_thrust_max=thrust_max,
     )
+    error = log.error
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error
     metrics["fmu_error"] = fmu_error
-    metrics["setup_s"] = setup_s
+    metrics["setup_s"] = timings["setup_s"]
     # the controller's first solve, made before t = 0 (in setup_s): the first update's work, done early
     metrics["warm_up_s"] = float(getattr(controller, "warm_up_ms", 0.0)) * 1e-3
-    metrics["loop_s"] = loop_s
-    metrics["controller_s"] = controller_s
-    steps_run = max(recorded, 1)
-    metrics["master_overhead_us_per_step"] = (loop_s - controller_s) / steps_run * 1e6
+    metrics["loop_s"] = timings["loop_s"]
+    metrics["controller_s"] = timings["controller_s"]
+    steps_run = max(rec.recorded, 1)
+    metrics["master_overhead_us_per_step"] = (timings["loop_s"] - timings["controller_s"]) / steps_run * 1e6
     return RunResult(
         scenario=scenario,
         trajectory=frame,
         metrics=metrics,
         path_points=path_points,
-        events=events,
+        events=log.events,
         fmu_error=fmu_error,
         error=error,
     )
