@@ -69,47 +69,67 @@ def _unsupported(what: str) -> ValueError:
     return ValueError(f"FastSolver supports the tracking OCP's structure only: {what}")
 
 
-def _analyse(problem: NLPProblem) -> _Structure:
-    """Stage-wise lifted layout of ``problem``; ValueError if it does not fit."""
-    lay = problem.layout["w"]
-    if set(lay) != {"X", "U", "S"}:
-        raise _unsupported(f"variable blocks {sorted(lay)!r} are not ['S', 'U', 'X']")
-    n, n_c, n_in = problem.n_intervals, problem.n_controls, problem.n_input
-    x_sl, u_sl, s_sl = lay["X"], lay["U"], lay["S"]
-    nx = (x_sl.stop - x_sl.start) // (n + 1)
-    if (x_sl.stop - x_sl.start) != nx * (n + 1) or (u_sl.stop - u_sl.start) != n_c * n_in:
-        raise _unsupported("block sizes do not match the horizon")
-    if (s_sl.stop - s_sl.start) != n:
-        raise _unsupported(f"{s_sl.stop - s_sl.start} slacks for {n} intervals")
-    X = lambda k: np.arange(x_sl.start + k * nx, x_sl.start + (k + 1) * nx)  # noqa: E731
-    U = lambda j: np.arange(u_sl.start + j * n_in, u_sl.start + (j + 1) * n_in)  # noqa: E731
-    S = lambda k: np.array([s_sl.start + k])  # noqa: E731
-    held = lambda k: min(k, n_c - 1)  # noqa: E731  (input used on interval k)
+@dataclass(frozen=True)
+class _Blocks:
+    """The variable blocks of the tracking NLP: ``X_0..X_N``, ``U_0..U_{Nc-1}``, ``S_0..S_{N-1}``."""
 
-    # lifted layout
+    n: int  # horizon N
+    n_c: int  # control horizon
+    n_in: int  # inputs per interval
+    nx: int  # states per stage
+    x_start: int
+    u_start: int
+    s_start: int
+
+    @classmethod
+    def of(cls, problem: NLPProblem) -> "_Blocks":
+        """The blocks of ``problem``; ValueError if they do not fit the tracking OCP."""
+        lay = problem.layout["w"]
+        if set(lay) != {"X", "U", "S"}:
+            raise _unsupported(f"variable blocks {sorted(lay)!r} are not ['S', 'U', 'X']")
+        n, n_c, n_in = problem.n_intervals, problem.n_controls, problem.n_input
+        x_sl, u_sl, s_sl = lay["X"], lay["U"], lay["S"]
+        nx = (x_sl.stop - x_sl.start) // (n + 1)
+        if (x_sl.stop - x_sl.start) != nx * (n + 1) or (u_sl.stop - u_sl.start) != n_c * n_in:
+            raise _unsupported("block sizes do not match the horizon")
+        if (s_sl.stop - s_sl.start) != n:
+            raise _unsupported(f"{s_sl.stop - s_sl.start} slacks for {n} intervals")
+        return cls(n, n_c, n_in, nx, x_sl.start, u_sl.start, s_sl.start)
+
+    def X(self, k: int) -> np.ndarray:  # noqa: N802 (the block's name)
+        """w indices of the state of stage ``k``."""
+        return np.arange(self.x_start + k * self.nx, self.x_start + (k + 1) * self.nx)
+
+    def U(self, j: int) -> np.ndarray:  # noqa: N802
+        """w indices of the free input ``j``."""
+        return np.arange(self.u_start + j * self.n_in, self.u_start + (j + 1) * self.n_in)
+
+    def S(self, k: int) -> np.ndarray:  # noqa: N802
+        """w index of the slack of interval ``k``."""
+        return np.array([self.s_start + k])
+
+    def held(self, k: int) -> int:
+        """The free input used on interval ``k``."""
+        return min(k, self.n_c - 1)
+
+
+def _lifted_layout(b: _Blocks, n_w: int) -> dict:
+    """Stage sizes, offsets, the z entry of every w variable per stage, and the copy dynamics."""
+    n = b.n
     nxs, nus, x_off, u_off, loc, z_src = [], [], [], [], [], []
     off = 0
     for k in range(n + 1):
         stage = {}
         x_off.append(off)
-        for v in X(k):
+        held_input = b.U(b.held(k - 1)) if 1 <= k <= n - 1 else []
+        for v in [*b.X(k), *held_input]:
             stage[int(v)] = off
             z_src.append(int(v))
             off += 1
-        if 1 <= k <= n - 1:
-            for v in U(held(k - 1)):
-                stage[int(v)] = off
-                z_src.append(int(v))
-                off += 1
         nxs.append(off - x_off[-1])
         u_off.append(off)
         if k < n:
-            if k < n_c:
-                for v in U(k):
-                    stage[int(v)] = off
-                    z_src.append(int(v))
-                    off += 1
-            for v in S(k):
+            for v in [*(b.U(k) if k < b.n_c else []), *b.S(k)]:
                 stage[int(v)] = off
                 z_src.append(int(v))
                 off += 1
@@ -118,34 +138,31 @@ def _analyse(problem: NLPProblem) -> _Structure:
     z_src = np.array(z_src)
     # primary location: the first one, i.e. the stage of the variable's own block
     # (X_k, U_j, S_k at stages k, j, k); the copies xi come later
-    w_primary = np.full(problem.n_w, -1)
+    w_primary = np.full(n_w, -1)
     for z in range(len(z_src) - 1, -1, -1):
         w_primary[z_src[z]] = z
     if np.any(w_primary < 0):
         raise _unsupported("a variable has no stage")
-
     # copy dynamics: xi_{k+1} copies U_k (primary at k) or xi_k
-    copy_src = []
-    for k in range(n):
-        if 1 <= k + 1 <= n - 1:
-            copy_src.append([loc[k][int(v)] for v in U(held(k))])
-        else:
-            copy_src.append([])
+    copy_src = [[loc[k][int(v)] for v in b.U(b.held(k))] if 1 <= k + 1 <= n - 1 else [] for k in range(n)]
+    return dict(nxs=nxs, nus=nus, x_off=x_off, u_off=u_off, n_z=len(z_src), z_src=z_src, w_primary=w_primary,
+                loc=loc, copy_src=copy_src)
 
-    # rows of g
+
+def _classify_rows(problem: NLPProblem, b: _Blocks, loc: list, deps: list) -> tuple[list, list, list, list]:
+    """(initial-state rows, their variables, dynamics rows per interval by state, the other rows with their deps)."""
     nlp = problem.nlp
     w, g = nlp["x"], nlp["g"]
-    deps = _dependencies(g, w)
     eq = problem.lbg == problem.ubg
     jac = ca.jacobian(g, w)
-    x_of = {int(v): (k, i) for k in range(n + 1) for i, v in enumerate(X(k))}
+    x_of = {int(v): (k, i) for k in range(b.n + 1) for i, v in enumerate(b.X(k))}
 
     def unit(row: int, var: int) -> bool:
         entry = jac[row, var]
         return entry.is_constant() and float(ca.DM(entry)) == 1.0
 
     init_rows, init_vars = [], []
-    dyn = [dict() for _ in range(n)]
+    dyn = [dict() for _ in range(b.n)]
     others = []
     for r, d in enumerate(deps):
         d = [int(v) for v in d]
@@ -165,20 +182,30 @@ def _analyse(problem: NLPProblem) -> _Structure:
                 dyn[top - 1][i] = r
                 continue
         others.append((r, d))
-    if sorted(init_vars) != sorted(int(v) for v in X(0)):
+    if sorted(init_vars) != sorted(int(v) for v in b.X(0)):
         raise _unsupported("the initial-state rows X_0 = x0 were not found")
     if np.any(np.isfinite(problem.lbw[init_vars])) or np.any(np.isfinite(problem.ubw[init_vars])):
         raise _unsupported("X_0 has variable bounds besides the initial-state rows")
+    return init_rows, init_vars, dyn, others
+
+
+def _dynamics_rows(b: _Blocks, dyn: list, deps: list) -> dict:
+    """Per interval: the dynamics rows in state order, their variables but ``X_{k+1}``, and ``X_{k+1}``."""
     dyn_rows, dyn_vars, next_vars = [], [], []
-    for k in range(n):
-        if sorted(dyn[k]) != list(range(nx)):
+    for k in range(b.n):
+        if sorted(dyn[k]) != list(range(b.nx)):
             raise _unsupported(f"the dynamics rows of interval {k} were not found")
-        rows = [dyn[k][i] for i in range(nx)]
-        dv = sorted({int(v) for r in rows for v in deps[r]} - set(int(v) for v in X(k + 1)))
+        rows = [dyn[k][i] for i in range(b.nx)]
+        dv = sorted({int(v) for r in rows for v in deps[r]} - set(int(v) for v in b.X(k + 1)))
         dyn_rows.append(np.array(rows))
         dyn_vars.append(np.array(dv, dtype=int))
-        next_vars.append(X(k + 1))
+        next_vars.append(b.X(k + 1))
+    return dict(dyn_rows=dyn_rows, dyn_vars=dyn_vars, next_vars=next_vars)
 
+
+def _path_rows(b: _Blocks, loc: list, deps: list, others: list) -> dict:
+    """The other rows placed at the stage whose variables they use (substituting ``X_{k+1}`` where needed)."""
+    n = b.n
     path_rows = [[] for _ in range(n + 1)]
     path_subst = [False] * (n + 1)
     for r, d in others:
@@ -192,7 +219,7 @@ def _analyse(problem: NLPProblem) -> _Structure:
                 break
         if not placed:
             for k in range(n):
-                nxt = set(int(v) for v in X(k + 1))
+                nxt = set(int(v) for v in b.X(k + 1))
                 if all(v in loc[k] or v in nxt for v in d):
                     if path_rows[k] and not path_subst[k]:
                         raise _unsupported(f"row {r} mixes direct and substituted rows at stage {k}")
@@ -204,11 +231,16 @@ def _analyse(problem: NLPProblem) -> _Structure:
             raise _unsupported(f"constraint row {r} couples more than two stages")
     path_vars = []
     for k in range(n + 1):
-        nxt = set(int(v) for v in X(k + 1)) if k < n else set()
+        nxt = set(int(v) for v in b.X(k + 1)) if k < n else set()
         pv = sorted({int(v) for r in path_rows[k] for v in deps[r]} - nxt)
         path_vars.append(np.array(pv, dtype=int))
+    return dict(path_rows=[np.array(r, dtype=int) for r in path_rows], path_vars=path_vars, path_subst=path_subst)
 
-    # cost terms by stage
+
+def _stage_terms(problem: NLPProblem, n: int, loc: list) -> list:
+    """The cost's additive terms, by the stage whose variables they use."""
+    nlp = problem.nlp
+    w = nlp["x"]
     terms = _additive_terms(nlp["f"])
     term_deps = _dependencies(ca.vertcat(*terms), w) if terms else []
     stage_terms = [[] for _ in range(n + 1)]
@@ -221,30 +253,22 @@ def _analyse(problem: NLPProblem) -> _Structure:
                 break
         else:
             raise _unsupported("a cost term couples variables of non-adjacent stages")
+    return stage_terms
 
-    ngs = [len(r) for r in path_rows]
-    return _Structure(
-        n=n,
-        nxs=nxs,
-        nus=nus,
-        ngs=ngs,
-        x_off=x_off,
-        u_off=u_off,
-        n_z=len(z_src),
-        z_src=z_src,
-        w_primary=w_primary,
-        loc=loc,
-        init_rows=np.array(init_rows),
-        init_vars=np.array(init_vars),
-        dyn_rows=dyn_rows,
-        dyn_vars=dyn_vars,
-        next_vars=next_vars,
-        copy_src=copy_src,
-        path_rows=[np.array(r, dtype=int) for r in path_rows],
-        path_vars=path_vars,
-        path_subst=path_subst,
-        terms=stage_terms,
-    )
+
+def _analyse(problem: NLPProblem) -> _Structure:
+    """Stage-wise lifted layout of ``problem``; ValueError if it does not fit."""
+    b = _Blocks.of(problem)
+    layout = _lifted_layout(b, problem.n_w)
+    loc = layout["loc"]
+    deps = _dependencies(problem.nlp["g"], problem.nlp["x"])
+    init_rows, init_vars, dyn, others = _classify_rows(problem, b, loc, deps)
+    dynamics = _dynamics_rows(b, dyn, deps)
+    path = _path_rows(b, loc, deps, others)
+    terms = _stage_terms(problem, b.n, loc)
+    ngs = [len(r) for r in path["path_rows"]]
+    return _Structure(n=b.n, ngs=ngs, init_rows=np.array(init_rows), init_vars=np.array(init_vars), terms=terms,
+                      **layout, **dynamics, **path)
 
 
 # --------------------------------------------------------------------------- functions
@@ -383,15 +407,15 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
     return ca.Function("stage", ins, outs, [f"in{i}" for i in range(len(ins))], names)
 
 
-def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
+def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict]:
+    """(the dynamics function of every interval, shared when identical; their residual-only and full cores).
+
+    A core is ``(core, pre)`` of :func:`_hoisted_core`, keyed by the id of the shared dynamics function.
+    """
     nlp = problem.nlp
     w, p, g = nlp["x"], nlp["p"], nlp["g"]
-    n = st.n
-    nx = len(st.next_vars[0])
-
-    # dynamics cores, one per interval, shared when identical
     dyn = []
-    for k in range(n):
+    for k in range(st.n):
         v = ca.SX.sym("v", len(st.dyn_vars[k]))
         xn = ca.SX.sym("xn", nx)
         rows = st.dyn_rows[k]
@@ -420,9 +444,15 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
             cores[id(fn)] = _hoisted_core(
                 f"odin_dyn_{len(cores)}", sx_in[:2], fn.call(sx_in), sx_in[2], ["v", "xn"], ["r", "j"]
             )
+    return dyn, residuals, cores
 
+
+def _path_functions(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict]:
+    """(the path function of every stage, None where it has no path rows; their value-only variants by id)."""
+    nlp = problem.nlp
+    w, p, g = nlp["x"], nlp["p"], nlp["g"]
     path = []
-    for k in range(n + 1):
+    for k in range(st.n + 1):
         rows = st.path_rows[k]
         if len(rows) == 0:
             path.append(None)
@@ -433,15 +463,8 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
         if st.path_subst[k]:
             old.append(w[st.next_vars[k].tolist()])
         expr = ca.substitute(g[rows.tolist()], ca.vertcat(*old), ca.vertcat(v, xn))
-        path.append(
-            ca.Function(
-                "path",
-                [v, xn, p],
-                [expr, ca.jacobian(expr, v), ca.jacobian(expr, xn)],
-                ["v", "xn", "p"],
-                ["h", "gv", "gx"],
-            )
-        )
+        outputs = [expr, ca.jacobian(expr, v), ca.jacobian(expr, xn)]
+        path.append(ca.Function("path", [v, xn, p], outputs, ["v", "xn", "p"], ["h", "gv", "gx"]))
     present = _renamed(_dedupe([f for f in path if f is not None]), "odin_path")
     it = iter(present)
     path = [next(it) if f is not None else None for f in path]
@@ -449,11 +472,17 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     for fn in present:
         sx_in = fn.sx_in()
         path_h_fns[id(fn)] = ca.Function(fn.name() + "_h", sx_in, [fn.call(sx_in)[0]], ["v", "xn", "p"], ["h"])
+    return path, path_h_fns
 
+
+def _lifted_cost(problem: NLPProblem, st: _Structure) -> tuple[np.ndarray, ca.Function, ca.Function]:
+    """(the constant Hessian in z order, ``odin_cost_grad(z, p)``, ``odin_cost(z, p)``) of the lifted cost."""
+    nlp = problem.nlp
+    w, p = nlp["x"], nlp["p"]
     # lifted cost: sum of stage terms with stage-local variables
     z = ca.SX.sym("z", st.n_z)
     f_lift = ca.SX(0)
-    for k in range(n + 1):
+    for k in range(st.n + 1):
         if not st.terms[k]:
             continue
         vars_k = sorted(st.loc[k])
@@ -464,7 +493,13 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     hess = np.array(ca.densify(ca.DM(hess)))
     cost_grad = ca.Function("odin_cost_grad", [z, p], [grad], ["z", "p"], ["q"])
     cost_value = ca.Function("odin_cost", [z, p], [f_lift], ["z", "p"], ["f"])
+    return hess, cost_grad, cost_value
 
+
+def _init_function(problem: NLPProblem, st: _Structure, nx: int) -> tuple[np.ndarray, np.ndarray, ca.Function]:
+    """(the initial-state rows and variables in state order, ``odin_init(x0, p)``: their g values)."""
+    nlp = problem.nlp
+    w, p, g = nlp["x"], nlp["p"], nlp["g"]
     order = np.argsort(st.init_vars)
     init_rows, init_vars = st.init_rows[order], st.init_vars[order]
     if not np.array_equal([st.w_primary[v] for v in init_vars], np.arange(nx)):
@@ -473,6 +508,17 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     init_fn = ca.Function(
         "odin_init", [v0, p], [ca.substitute(g[init_rows.tolist()], w[init_vars.tolist()], v0)], ["x0", "p"], ["g"]
     )
+    return init_rows, init_vars, init_fn
+
+
+def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
+    """The CasADi functions of the QP data and the merit, for the compiled driver, from the structure ``st``."""
+    n = st.n
+    nx = len(st.next_vars[0])
+    dyn, residuals, cores = _dynamics_cores(problem, st, nx)
+    path, path_h_fns = _path_functions(problem, st, nx)
+    hess, cost_grad, cost_value = _lifted_cost(problem, st)
+    init_rows, init_vars, init_fn = _init_function(problem, st, nx)
 
     # the flat QP data in MX, calling the cores
     W = ca.MX.sym("w", problem.n_w)

@@ -422,18 +422,9 @@ class PaperController:
     minimum-norm allocation without saturation.  The cost weights are taken as
     MATLAB takes them (squared, :func:`matlab_cost_weights`).
 
-    Parameters
-    ----------
-    model : odin_cosim.model.parameters.VehicleParameters
-        The prediction model's parameters.
-    settings : ControllerSettings
-        The controller's settings (kept as :attr:`config`).
-    path : odin_cosim.scenario.definition.PathSpec
-        The waypoints and the speed of the reference.
-    obstacles : sequence of Obstacle, optional
-        Each with ``center`` and ``radius`` (m).
-    current : array_like, optional
-        The ocean current (m/s, inertial) the prediction assumes.
+    The parameters are those of :class:`NMPCController` (``model``,
+    ``settings``, ``path``, ``obstacles``, ``current``) but ``start_state``:
+    the published controller solves nothing ahead of the run.
     """
 
     def __init__(self, model: VehicleParameters, settings: ControllerSettings, path, obstacles=(),

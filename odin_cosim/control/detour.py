@@ -251,31 +251,33 @@ class Detour:
             inside |= np.abs((s - s0) / w) < 1.0
         return np.flatnonzero(inside)
 
-    def offset(self, s) -> np.ndarray:
-        """``D(s)`` (m, inertial) at arc lengths ``s``: (m, 3)."""
+    def _on_support(self, s, inside) -> np.ndarray:
+        """``inside(s_in)`` (m, 3) at the arc lengths ``s`` inside some bump, 0 elsewhere: (m, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         out = np.zeros((s.size, 3))
         idx = self._support(s)
-        if idx.size == 0:
-            return out
-        s = s[idx]
+        if idx.size:
+            out[idx] = inside(s[idx])
+        return out
+
+    def offset(self, s) -> np.ndarray:
+        """``D(s)`` (m, inertial) at arc lengths ``s``: (m, 3)."""
+        return self._on_support(s, self._offset_inside)
+
+    def _offset_inside(self, s: np.ndarray) -> np.ndarray:
         t = self._tangent(s)
         acc = np.zeros((s.size, 3))
         for s0, w, a, n in self.bumps:
             phi, _ = _bump((s - s0) / w)
             across = n - (t @ n)[:, None] * t
             acc += (a * phi)[:, None] * across
-        out[idx] = acc * self._taper(s)[0][:, None]
-        return out
+        return acc * self._taper(s)[0][:, None]
 
     def derivative(self, s) -> np.ndarray:
         """``dD/ds`` at arc lengths ``s``: (m, 3)."""
-        s = np.atleast_1d(np.asarray(s, dtype=float))
-        out = np.zeros((s.size, 3))
-        idx = self._support(s)
-        if idx.size == 0:
-            return out
-        s = s[idx]
+        return self._on_support(s, self._derivative_inside)
+
+    def _derivative_inside(self, s: np.ndarray) -> np.ndarray:
         t = self._tangent(s)
         k = self._curvature(s)
         raw = np.zeros((s.size, 3))
@@ -288,5 +290,4 @@ class Detour:
             raw += (a * phi)[:, None] * across
             draw += (a * dphi / w)[:, None] * across + (a * phi)[:, None] * d_across
         tau, dtau = self._taper(s)
-        out[idx] = dtau[:, None] * raw + tau[:, None] * draw
-        return out
+        return dtau[:, None] * raw + tau[:, None] * draw

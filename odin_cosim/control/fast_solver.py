@@ -425,21 +425,11 @@ class FastSolver:
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
         if retry_mode is not None and (retry_mode != qp_mode or n2):
-            self._retry = FastSolver(
-                problem,
-                cache_dir=cache_dir,
-                max_iter=max_iter,
-                cold_max_iter=cold_max_iter,
-                tol=tol,
-                convergence=convergence,
-                line_search=line_search,
-                max_backtracks=max_backtracks,
-                qp_blocks=problem.n_intervals,
-                qp_iter_max=2 * qp_iter_max,
-                qp_tol=qp_tol,
-                qp_mode=retry_mode,
-                qp_mu0=qp_mu0,
-                retry_mode=None,
+            self._retry = FastSolver(  # the same SQP, a more robust QP: every stage its own block, twice the iterations
+                problem, cache_dir=cache_dir, max_iter=max_iter, cold_max_iter=cold_max_iter, tol=tol,
+                convergence=convergence, line_search=line_search, max_backtracks=max_backtracks,
+                qp_blocks=problem.n_intervals, qp_iter_max=2 * qp_iter_max, qp_tol=qp_tol, qp_mode=retry_mode,
+                qp_mu0=qp_mu0, retry_mode=None,
             )
         self.setup_s = time.perf_counter() - start
         """Wall time of the construction (s), compilation included."""

@@ -189,25 +189,24 @@ HYDRO_SOURCES: dict[str, str] = {
 }
 """Source of each value the ``hydro`` preset changes."""
 
+_TRANSLATION = ("x", "y", "z")
+_ROTATION = ("roll", "pitch", "yaw")
+
+
+def _on_axes(quantity: str, value: float, axes: tuple[str, ...]) -> dict[str, float]:
+    """``{"<quantity>_<axis>": value}`` for every axis: one coefficient, the same on each axis."""
+    return {f"{quantity}_{axis}": value for axis in axes}
+
+
 PRESETS: dict[str, VehicleParameters] = {
     "paper": VehicleParameters(),
     "hydro": VehicleParameters(
         cg_z=0.02,
-        added_mass_x=_SPHERE_ADDED_MASS,
-        added_mass_y=_SPHERE_ADDED_MASS,
-        added_mass_z=_SPHERE_ADDED_MASS,
-        damping_linear_x=2.0,
-        damping_linear_y=2.0,
-        damping_linear_z=2.0,
-        damping_linear_roll=1.0,
-        damping_linear_pitch=1.0,
-        damping_linear_yaw=1.0,
-        damping_quadratic_x=_SPHERE_DRAG,
-        damping_quadratic_y=_SPHERE_DRAG,
-        damping_quadratic_z=_SPHERE_DRAG,
-        damping_quadratic_roll=0.5,
-        damping_quadratic_pitch=0.5,
-        damping_quadratic_yaw=0.5,
+        **_on_axes("added_mass", _SPHERE_ADDED_MASS, _TRANSLATION),
+        **_on_axes("damping_linear", 2.0, _TRANSLATION),
+        **_on_axes("damping_linear", 1.0, _ROTATION),
+        **_on_axes("damping_quadratic", _SPHERE_DRAG, _TRANSLATION),
+        **_on_axes("damping_quadratic", 0.5, _ROTATION),
         thrust_max=30.0,
     ),
 }
