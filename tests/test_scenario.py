@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import subprocess
+import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 import tomli_w
@@ -331,6 +335,26 @@ def test_controller_defaults_resolve():
     assert nmpc.resolved_apf_influence() == 1.0
     assert nmpc.resolved_k_rep() == pytest.approx(5.0 / 6000.0)
     assert ControllerSettings(k_rep=2.0).resolved_k_rep() == 2.0
+
+
+def test_the_thrust_limit_rule_is_the_given_limit_else_the_models_thrust_max():
+    hydro = PRESETS["hydro"]
+    assert ControllerSettings().thrust_limit_for(hydro) == hydro.thrust_max
+    assert ControllerSettings(thrust_limit=12.0).thrust_limit_for(hydro) == 12.0
+    s = load_scenario("paper-3d")
+    assert s.controller_thrust_limit() == s.controller.thrust_limit_for(s.model_parameters_resolved())
+
+
+def test_the_scenario_layer_loads_without_the_layers_above():
+    """Loading a scenario (no [plant] table) imports nothing of control, fmu, cosim, verify, report or the CLI."""
+    code = (
+        "import sys; from odin_cosim.scenario import load_scenario; load_scenario('paper-3d').to_toml(); "
+        "above = sorted(m for m in sys.modules if m.split('.')[1:2] and m.split('.')[0] == 'odin_cosim' "
+        "and m.split('.')[1] in ('control', 'fmu', 'cosim', 'verify', 'report', 'cli')); print(above)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert out.stdout.strip() == "[]"
 
 
 def test_apply_controller_overrides():
