@@ -67,3 +67,12 @@ def test_version_and_a_plain_help(capsys):
         main(["--help"])
     text = capsys.readouterr().out
     assert "``" not in text and ":mod:" not in text and "Exit codes" in text
+
+
+def test_a_requirements_error_names_the_key_once(tmp_path, capsys):
+    """``requirements.foo is not a requirement``: not ``[requirements] unknown key 'foo' in [requirements]``."""
+    path = tmp_path / "needs.toml"
+    path.write_text("[requirements]\nfoo = 1\n", encoding="utf-8")
+    assert main(["verify", "--requirements", str(path), "--out", str(tmp_path / "v")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: requirements.foo is not a requirement" in err and err.count("requirements") == 2

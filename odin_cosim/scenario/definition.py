@@ -449,16 +449,13 @@ def _requirements_from_table(data, source: str) -> Requirements:
         )
     try:
         return Requirements.from_dict(dict(table))
-    except (RequirementsError, TypeError) as exc:
-        text = str(exc)
-        key = next((k for k in table if text.startswith(f"{k}=")), None)
-        if key is None:
-            key = next((k for k in table if repr(k) in text), "")
-        if key and text.startswith(f"{key}="):
-            problem = "= " + text[len(key) + 1 :]
-        else:
-            problem = text
-        raise ScenarioError(source, f"requirements.{key}" if key else "requirements", problem) from None
+    except RequirementsError as exc:
+        raise requirements_error(source, exc) from None
+
+
+def requirements_error(source: str, exc: RequirementsError) -> ScenarioError:
+    """The ScenarioError of a bad ``[requirements]`` table: ``SOURCE: requirements.KEY PROBLEM``."""
+    return ScenarioError(source, f"requirements.{exc.key}" if exc.key else "requirements", exc.problem)
 
 
 def with_mode(scenario: Scenario, mode: str, **changes) -> Scenario:

@@ -24,7 +24,20 @@ __all__ = ["Requirements", "RequirementsError", "REQUIREMENT_KEYS"]
 
 
 class RequirementsError(ValueError):
-    """A ``[requirements]`` table is malformed; the message names the key and the problem."""
+    """A ``[requirements]`` table is malformed.
+
+    Parameters
+    ----------
+    key : str
+        The offending key ("" when the table itself is wrong).
+    problem : str
+        What is wrong, quoting the value, e.g. ``= -1.0 must be > 0``.
+    """
+
+    def __init__(self, key: str, problem: str) -> None:
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{key} {problem}" if key else problem)
 
 
 @dataclass(frozen=True)
@@ -54,18 +67,18 @@ class Requirements:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise RequirementsError(f"{f.name}={value!r} must be a number")
+                raise RequirementsError(f.name, f"= {value!r} must be a number")
             if not math.isfinite(value):
-                raise RequirementsError(f"{f.name}={value!r} must be finite")
+                raise RequirementsError(f.name, f"= {value!r} must be finite")
             if f.name in _MAY_BE_ZERO:
                 if value < 0:
-                    raise RequirementsError(f"{f.name}={value!r} must be >= 0")
+                    raise RequirementsError(f.name, f"= {value!r} must be >= 0")
             elif value <= 0:
-                raise RequirementsError(f"{f.name}={value!r} must be > 0")
+                raise RequirementsError(f.name, f"= {value!r} must be > 0")
             object.__setattr__(self, f.name, float(value))
         if self.max_failed_solve_fraction > 1:
             raise RequirementsError(
-                f"max_failed_solve_fraction={self.max_failed_solve_fraction!r} must be <= 1"
+                "max_failed_solve_fraction", f"= {self.max_failed_solve_fraction!r} must be <= 1"
             )
 
     @classmethod
@@ -74,11 +87,11 @@ class Requirements:
         if data is None:
             return cls()
         if not isinstance(data, dict):
-            raise RequirementsError(f"[requirements] must be a table, not {type(data).__name__}")
+            raise RequirementsError("", f"must be a table, not {type(data).__name__}")
         unknown = sorted(set(data) - set(REQUIREMENT_KEYS))
         if unknown:
             raise RequirementsError(
-                f"unknown key {unknown[0]!r} in [requirements]; known keys: {', '.join(REQUIREMENT_KEYS)}"
+                unknown[0], f"is not a requirement; the requirements are {', '.join(REQUIREMENT_KEYS)}"
             )
         return cls(**data)
 

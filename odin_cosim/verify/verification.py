@@ -14,6 +14,7 @@ from pathlib import Path
 
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
+from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
 __all__ = [
@@ -91,9 +92,7 @@ def load_requirements(path: Path | None) -> Requirements:
     try:
         return Requirements.from_dict(data["requirements"])
     except RequirementsError as exc:
-        raise ScenarioError(source, "[requirements]", str(exc)) from None
-    except TypeError as exc:  # a dataclass refusing a key
-        raise ScenarioError(source, "[requirements]", str(exc)) from None
+        raise requirements_error(source, exc) from None
 
 
 def margin_value(outcome) -> float | None:

@@ -30,8 +30,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from odin_cosim.scenario import schema
-from odin_cosim.scenario.requirements import REQUIREMENT_KEYS, Requirements, RequirementsError
+from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.definition import (
+    requirements_error,
     CONTROLLER_KEYS,
     Scenario,
     apply_controller_overrides,
@@ -446,10 +447,7 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
     try:
         requirements = Requirements.from_dict(data.get("requirements"))
     except RequirementsError as exc:
-        key, _, rest = str(exc).partition("=")
-        if key in REQUIREMENT_KEYS:
-            raise ScenarioError(source, f"requirements.{key}", f"= {rest}") from None
-        raise ScenarioError(source, "requirements", str(exc)) from None
+        raise requirements_error(source, exc) from None
     spec = CampaignSpec(
         name=name,
         seed=seed,
