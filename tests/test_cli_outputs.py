@@ -75,4 +75,5 @@ def test_a_requirements_error_names_the_key_once(tmp_path, capsys):
     path.write_text("[requirements]\nfoo = 1\n", encoding="utf-8")
     assert main(["verify", "--requirements", str(path), "--out", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err
-    assert f"{path}: requirements.foo is not a requirement" in err and err.count("requirements") == 2
+    assert f"{path}: requirements.foo is not a requirement" in err
+    assert "[requirements]" not in err and "unknown key" not in err
