@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from odin_cosim.cosim.metric_definitions import BENCH_KEYS
 from odin_cosim.scenario.definition import load_scenario, scenario_from_dict
 
 __all__ = ["dense_scenario", "suite_scenarios", "bench", "bench_command", "per_update_minimum", "RUN_KEYS", "SUITE_SIZE", "FAST_REPEATS"]
@@ -50,23 +51,8 @@ SUITE_SEED = 2026
 FAST_REPEATS = 4
 """Closed-loop runs of the fast solver per scenario, half before and half after its IPOPT run; solve times are per-update minima over them."""
 
-RUN_KEYS = (
-    "solve_ms_median",
-    "solve_ms_p95",
-    "solve_ms_max",
-    "solve_ms_p99",
-    "tracking_cost",
-    "tracking_rmse_m",
-    "min_clearance_m",
-    "safety_violations",
-    "solver_failures",
-    "master_overhead_us_per_step",
-    "wall_s",
-    "real_time_factor",
-    "controller_s",
-    "control_updates",
-)
-"""Keys reported for every (scenario, solver) run."""
+RUN_KEYS = BENCH_KEYS
+"""Keys reported for every (scenario, solver) run (defined in :mod:`odin_cosim.cosim.metric_definitions`)."""
 
 
 def dense_scenario(duration: float | None = None):

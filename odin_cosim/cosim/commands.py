@@ -8,28 +8,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from odin_cosim.cosim.metric_definitions import summary_rows
 from odin_cosim.cosim.metrics import summary_notes
 from odin_cosim.scenario.definition import builtin_names, load_scenario
 from odin_cosim.errors import InputError
 
 __all__ = ["run_command", "scenarios_command", "format_summary", "check_output_dir"]
 
-_SUMMARY_ROWS = (
-    ("min_clearance_m", "min hull clearance", "m"),
-    ("min_centre_distance_m", "min centre distance", "m"),
-    ("safety_violations", "steps below required", ""),
-    ("collisions", "steps in collision", ""),
-    ("tracking_rmse_m", "tracking RMSE", "m"),
-    ("final_error_m", "final error", "m"),
-    ("goal_reached", "goal reached", ""),
-    ("time_to_goal_s", "time to goal", "s"),
-    ("max_thrust_n", "max thrust applied", "N"),
-    ("solver_failures", "solver failures", ""),
-    ("solve_ms_median", "solve time median", "ms"),
-    ("solve_ms_max", "solve time max", "ms"),
-    ("wall_s", "wall time", "s"),
-    ("real_time_factor", "real-time factor", "x"),
-)
+_SUMMARY_ROWS = summary_rows()
+"""``(key, label, unit)`` of the summary's rows, from the metric definitions."""
 
 
 def _fmt(value) -> str:

@@ -1,9 +1,13 @@
-"""Metrics of a closed-loop run (the ``metrics.json`` keys of ``docs/file-formats.md``)."""
+"""Metrics of a closed-loop run (the ``metrics.json`` keys of ``docs/file-formats.md``).
+
+What each key means, its unit and who shows it: :mod:`odin_cosim.cosim.metric_definitions`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.parameters import HULL_RADIUS
 
 __all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
@@ -82,12 +86,9 @@ def time_to_goal(time: np.ndarray, goal_dist: np.ndarray, tolerance: float, refe
 
 def _empty_metrics(wall_s: float) -> dict:
     """The contract keys of a run that recorded no step (a fault before the first)."""
-    return {
-        "min_clearance_m": None, "collisions": 0, "safety_violations": 0, "tracking_rmse_m": None,
-        "final_error_m": None, "goal_reached": False, "time_to_goal_s": None, "max_thrust_n": None,
-        "solver_failures": 0, "solve_ms_median": None, "solve_ms_p95": None, "solve_ms_max": None,
-        "wall_s": float(wall_s), "real_time_factor": None,
-    }  # fmt: skip
+    out = {key: METRICS[key].empty for key in CONTRACT_KEYS}
+    out["wall_s"] = float(wall_s)
+    return out
 
 
 def compute_metrics(
@@ -153,10 +154,11 @@ def compute_metrics(
         has_obstacles = bool(scenario.obstacles)
         simulated = round(float(time[-1] - time[0]), 9) if n > 1 else 0.0
         final_error = float(goal_dist[-1])
+        required_clearance = req.min_clearance_m
         out = {
             "min_clearance_m": float(np.min(clearance)) if has_obstacles else None,
             "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,
-            "safety_violations": int(np.sum(clearance < req.min_clearance_m)) if has_obstacles else 0,
+            "safety_violations": int(np.sum(clearance < required_clearance)) if has_obstacles else 0,
             "tracking_rmse_m": float(np.sqrt(np.mean(np.sum((pos - ref) ** 2, axis=1)))),
             "final_error_m": final_error,
             "goal_reached": bool(final_error <= req.goal_tolerance_m),
@@ -232,9 +234,9 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
 def summary_notes(metrics: dict) -> list[str]:
     """Sentences the summary and the report add to the table: what a number alone would hide."""
     notes = []
-    required, d_safe = metrics.get("min_clearance_required_m"), metrics.get("d_safe_m")
-    if required is not None:
-        text = f"required hull clearance {required:g} m"
+    required_clearance, d_safe = metrics.get("min_clearance_required_m"), metrics.get("d_safe_m")
+    if required_clearance is not None:
+        text = f"required hull clearance {required_clearance:g} m"
         notes.append(text + (f" (the controller plans with d_safe = {d_safe:g} m)" if d_safe is not None else ""))
     net = metrics.get("net_weight_n")
     if net is not None and abs(net) > 1e-9:

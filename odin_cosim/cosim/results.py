@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 
 __all__ = [
@@ -59,23 +60,9 @@ vehicle centre to the nearest obstacle centre (the published "distance"),
 NaN between control updates.
 """
 
-METRIC_KEYS = (
-    "min_clearance_m",
-    "collisions",
-    "safety_violations",
-    "tracking_rmse_m",
-    "final_error_m",
-    "goal_reached",
-    "time_to_goal_s",
-    "max_thrust_n",
-    "solver_failures",
-    "solve_ms_median",
-    "solve_ms_p95",
-    "solve_ms_max",
-    "wall_s",
-    "real_time_factor",
-)
-"""Keys of ``metrics.json`` that are a stable contract (``docs/file-formats.md``)."""
+METRIC_KEYS = CONTRACT_KEYS
+"""Keys of ``metrics.json`` that are a stable contract (``docs/file-formats.md``), defined in
+:mod:`odin_cosim.cosim.metric_definitions`."""
 
 
 @dataclass

@@ -29,6 +29,7 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, KPI_KEYS, METRICS, describe
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.report.figures import clearance_figure as _clearance_figure
 from odin_cosim.report.figures import clearance_range as _clearance_range
@@ -61,44 +62,8 @@ __all__ = [
 MAX_EVENTS_SHOWN = 200
 """Events listed in the report; the rest are counted."""
 
-METRIC_FORMATS: dict[str, tuple[str, str, str]] = {
-    "min_clearance_m": ("Minimum hull clearance", "m", ".3f"),
-    "min_centre_distance_m": ("Minimum centre distance", "m", ".3f"),
-    "collisions": ("Collision steps (clearance < 0)", "steps", "d"),
-    "safety_violations": ("Safety violations (clearance < required minimum)", "steps", "d"),
-    "min_clearance_required_m": ("Required hull clearance (requirement)", "m", ".3f"),
-    "d_safe_m": ("d_safe (controller design margin)", "m", ".3f"),
-    "tracking_rmse_m": ("Tracking RMSE", "m", ".3f"),
-    "final_error_m": ("Final position error", "m", ".3f"),
-    "goal_reached": ("Goal reached", "", "bool"),
-    "time_to_goal_s": ("Time to goal", "s", ".2f"),
-    "max_thrust_n": ("Maximum thruster force applied", "N", ".2f"),
-    "max_thrust_cmd_n": ("Maximum thruster force commanded", "N", ".2f"),
-    "saturated_steps": ("Steps with a command beyond the plant's thrust_max", "steps", "d"),
-    "net_weight_n": ("Net weight W \u2212 B of the plant", "N", ".3g"),
-    "thrust_limit_n": ("Thruster force limit", "N", ".2f"),
-    "solver_failures": ("Solver failures", "", "d"),
-    "solve_ms_median": ("Solve time, median", "ms", ".2f"),
-    "solve_ms_p95": ("Solve time, 95th percentile", "ms", ".2f"),
-    "solve_ms_max": ("Solve time, maximum", "ms", ".2f"),
-    "wall_s": ("Wall-clock time", "s", ".2f"),
-    "real_time_factor": ("Real-time factor", "\u00d7", ".2f"),
-}
-"""Label, unit and format of the known metrics; other keys get a unit from their suffix."""
-
-_SUFFIX_UNITS = (
-    ("_ms", "ms"),
-    ("_nm", "N m"),
-    ("_mps", "m/s"),
-    ("_deg", "deg"),
-    ("_rad", "rad"),
-    ("_hz", "Hz"),
-    ("_pct", "%"),
-    ("_kg", "kg"),
-    ("_m", "m"),
-    ("_s", "s"),
-    ("_n", "N"),
-)
+METRIC_FORMATS: dict[str, tuple[str, str, str]] = {m.key: (m.label, m.unit, m.fmt) for m in METRICS.values() if m.fmt}
+"""Label, unit and format of the metrics with a format of their own (from the metric definitions)."""
 
 
 @dataclass(frozen=True)
@@ -148,17 +113,8 @@ def format_metric(key: str, value) -> tuple[str, str, str]:
     -------
     label, value, unit : str
     """
-    key = str(key)
-    if key in METRIC_FORMATS:
-        label, unit, fmt = METRIC_FORMATS[key]
-    else:
-        unit, stem = "", key
-        for suffix, suffix_unit in _SUFFIX_UNITS:
-            if key.lower().endswith(suffix) and len(key) > len(suffix):
-                unit, stem = suffix_unit, key[: -len(suffix)]
-                break
-        label = stem.replace("_", " ").strip().capitalize() or key
-        fmt = ""
+    definition = describe(key)
+    label, unit, fmt = definition.label, definition.unit, definition.fmt
     if _is_missing(value):
         return label, "\u2014", unit
     if isinstance(value, (bool, np.bool_)):
@@ -215,9 +171,7 @@ def metric_rows(metrics: Mapping, *, d_safe: float | None = None) -> list[Metric
     -------
     list of MetricRow
     """
-    from odin_cosim.cosim.results import METRIC_KEYS
-
-    order = [k for k in METRIC_KEYS if k in metrics] + [k for k in metrics if k not in METRIC_KEYS]
+    order = [k for k in CONTRACT_KEYS if k in metrics] + [k for k in metrics if k not in CONTRACT_KEYS]
     rows = []
     for key in order:
         label, value, unit = format_metric(key, metrics[key])
@@ -459,23 +413,13 @@ def _metadata(result, name: str, generated: str) -> list[MetaItem]:
 
 
 def _kpis(rows: list[MetricRow]) -> list[MetricRow]:
-    wanted = ("goal_reached", "min_clearance_m", "collisions", "safety_violations", "tracking_rmse_m", "final_error_m", "solve_ms_p95")
-    short = {
-        "goal_reached": "Goal reached",
-        "min_clearance_m": "Min clearance",
-        "collisions": "Collisions",
-        "safety_violations": "Safety violations",
-        "tracking_rmse_m": "Tracking RMSE",
-        "final_error_m": "Final error",
-        "solve_ms_p95": "Solve time p95",
-    }
     by_key = {r.key: r for r in rows}
     out = []
-    for key in wanted:
+    for key in KPI_KEYS:
         if key in by_key:
             r = by_key[key]
             unit = "" if r.unit == "steps" else r.unit
-            out.append(MetricRow(r.key, short[key], r.value, unit, r.tone))
+            out.append(MetricRow(r.key, METRICS[key].kpi_label, r.value, unit, r.tone))
     return out
 
 

@@ -49,7 +49,6 @@ def build_tasks(spec: CampaignSpec, skip: set[tuple[str, int]] = frozenset()) ->
 
     Every scenario is built and validated here, in the client, before anything runs.
     """
-    req = spec.requirements
     tasks = []
     for idx in range(spec.runs):
         if all((c.name, idx) in skip for c in spec.configs):
@@ -57,7 +56,7 @@ def build_tasks(spec: CampaignSpec, skip: set[tuple[str, int]] = frozenset()) ->
         for name, scenario in spec.scenarios_at(idx).items():
             if (name, idx) in skip:
                 continue
-            tasks.append(RunTask(name, idx, _scenario_text(scenario, spec, name, idx), req.min_clearance_m, req.goal_tolerance_m))
+            tasks.append(RunTask(name, idx, _scenario_text(scenario, spec, name, idx)))
     return tasks
 
 

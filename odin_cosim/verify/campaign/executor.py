@@ -93,11 +93,8 @@ class RunTask:
     idx: int
     """Scenario index."""
     scenario_toml: str
-    """The resolved scenario (what ``odin-cosim run`` replays)."""
-    min_clearance_m: float
-    """``requirements.min_clearance_m``: the safety-violation threshold (m)."""
-    goal_tolerance_m: float
-    """``requirements.goal_tolerance_m``: final distance that counts as goal reached (m)."""
+    """The resolved scenario (what ``odin-cosim run`` replays), with the campaign's ``[requirements]``:
+    its run's metrics are judged against them."""
 
 
 # ---------------------------------------------------------------- the worker process
@@ -204,19 +201,29 @@ def _finite_or_none(value):
     return value if math.isfinite(value) else None
 
 
-def _outcome(result, task: RunTask) -> dict:
-    """The row's measured columns, computed from the trajectory against the requirements."""
+def _stored_metrics(metrics: dict) -> dict:
+    """The run's metrics that the store keeps, as column values (a non-finite number as None)."""
+    from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
+
+    row = {}
+    for key in STORED_KEYS:
+        kind = METRICS[key].kind
+        row[key] = _finite_or_none(metrics.get(key)) if kind is float else kind(metrics.get(key))
+    return row
+
+
+def _outcome(result) -> dict:
+    """The row's measured columns: the run's own metrics (judged against the scenario's requirements,
+    which are the campaign's), its loop time and whether it failed."""
     from odin_cosim.cosim.metrics import columns_of
     from odin_cosim.cosim.results import STATE_COLUMNS
 
     frame = result.trajectory
     metrics = result.metrics
     scenario = result.scenario
-    clearance = frame["clearance_m"].to_numpy()
+    if frame.empty:
+        raise RuntimeError(f"the run recorded no step: {(result.error or {}).get('message', 'no state was measured')}")
     states = columns_of(frame, STATE_COLUMNS)
-    has_obstacles = bool(scenario.obstacles)
-    goal = np.asarray(scenario.path.waypoints[-1], dtype=float)
-    final_error = float(np.linalg.norm(states[-1, 0:3] - goal))
     n_steps = max(len(frame) - 1, 1)
     # the closed loop: the controller (its warm-up solve before t = 0 included) and the plant steps
     loop_s = (
@@ -225,20 +232,9 @@ def _outcome(result, task: RunTask) -> dict:
         + float(metrics.get("master_overhead_us_per_step", 0.0)) * n_steps * 1e-6
     )
     row = {
-        "min_clearance_m": _finite_or_none(np.min(clearance)) if has_obstacles else None,
-        "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,
-        "safety_violations": int(np.sum(clearance < task.min_clearance_m)) if has_obstacles else 0,
-        "final_error_m": _finite_or_none(final_error),
-        "goal_reached": bool(np.isfinite(final_error) and final_error <= task.goal_tolerance_m),
-        "solver_failures": int(metrics.get("solver_failures", 0)),
-        "solve_ms_median": _finite_or_none(metrics.get("solve_ms_median")),
-        "solve_ms_max": _finite_or_none(metrics.get("solve_ms_max")),
+        **_stored_metrics(metrics),
         "vehicle": scenario.vehicle,
         "n_obstacles": len(scenario.obstacles),
-        "tracking_rmse_m": _finite_or_none(metrics.get("tracking_rmse_m")),
-        "time_to_goal_s": _finite_or_none(metrics.get("time_to_goal_s")),
-        "simulated_s": _finite_or_none(metrics.get("simulated_s")),
-        "control_updates": int(metrics.get("control_updates", 0)),
         "loop_s": loop_s,
     }
     problems = []
@@ -263,7 +259,7 @@ def execute_task(task: RunTask) -> dict:
     try:
         scenario = scenario_from_dict(tomllib.loads(task.scenario_toml), source=f"<campaign run {task.config}/{task.idx}>")
         result = run_scenario(scenario, plant=_WorkerState.get_plant())
-        row = {"config": task.config, "idx": task.idx, "scenario_toml": task.scenario_toml, **_outcome(result, task)}
+        row = {"config": task.config, "idx": task.idx, "scenario_toml": task.scenario_toml, **_outcome(result)}
         if row["status"] != "ok":
             _WorkerState.drop_plant()  # an FMU in its error state is not reused
     except Exception as exc:  # noqa: BLE001 - a fault boundary: any run error is recorded, the campaign goes on

@@ -14,36 +14,49 @@ import json
 import sqlite3
 from pathlib import Path
 
+from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
 from odin_cosim.errors import InputError
 
 __all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "RunStore"]
 
-COLUMNS: tuple[tuple[str, str], ...] = (
-    ("config", "TEXT NOT NULL"),
-    ("idx", "INTEGER NOT NULL"),
-    ("status", "TEXT NOT NULL CHECK (status IN ('ok', 'failed'))"),
-    ("scenario_toml", "TEXT NOT NULL"),
-    ("min_clearance_m", "REAL"),
-    ("collisions", "INTEGER"),
-    ("safety_violations", "INTEGER"),
-    ("final_error_m", "REAL"),
-    ("goal_reached", "INTEGER"),
-    ("solver_failures", "INTEGER"),
-    ("solve_ms_median", "REAL"),
-    ("solve_ms_max", "REAL"),
-    ("wall_s", "REAL"),
-    ("worker", "TEXT"),
-    ("error", "TEXT"),
-    ("vehicle", "TEXT"),
-    ("n_obstacles", "INTEGER"),
-    ("tracking_rmse_m", "REAL"),
-    ("time_to_goal_s", "REAL"),
-    ("simulated_s", "REAL"),
-    ("control_updates", "INTEGER"),
-    ("loop_s", "REAL"),
-    ("overhead_ms", "REAL"),
-)
+_COLUMN_ORDER = (
+    "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
+    "final_error_m", "goal_reached", "solver_failures", "solve_ms_median", "solve_ms_max", "wall_s", "worker",
+    "error", "vehicle", "n_obstacles", "tracking_rmse_m", "time_to_goal_s", "simulated_s", "control_updates",
+    "loop_s", "overhead_ms",
+)  # fmt: skip
+"""The order of the ``runs`` table's columns."""
+
+_TASK_COLUMNS = {
+    "config": "TEXT NOT NULL",
+    "idx": "INTEGER NOT NULL",
+    "status": "TEXT NOT NULL CHECK (status IN ('ok', 'failed'))",
+    "scenario_toml": "TEXT NOT NULL",
+    "wall_s": "REAL",
+    "worker": "TEXT",
+    "error": "TEXT",
+    "vehicle": "TEXT",
+    "n_obstacles": "INTEGER",
+    "loop_s": "REAL",
+    "overhead_ms": "REAL",
+}
+"""The columns that describe the task, not a metric of its run, and their SQL types.
+
+``wall_s`` here is the whole task's wall time on the worker (scenario parsing and
+controller construction included), not the run's ``metrics.json`` ``wall_s``.
+"""
+
+
+def _columns() -> tuple[tuple[str, str], ...]:
+    if set(_TASK_COLUMNS) & set(STORED_KEYS) or set(_COLUMN_ORDER) != set(_TASK_COLUMNS) | set(STORED_KEYS):
+        raise RuntimeError("the runs table's column order must name every task column and stored metric once")
+    return tuple((name, _TASK_COLUMNS[name] if name in _TASK_COLUMNS else METRICS[name].column) for name in _COLUMN_ORDER)
+
+
+COLUMNS: tuple[tuple[str, str], ...] = _columns()
 """Columns of the ``runs`` table and their SQL types; the first 15 are the contract of docs/file-formats.md.
+
+The metric columns take their SQL types from :mod:`odin_cosim.cosim.metric_definitions`.
 
 ``min_clearance_m`` is NULL for a field without obstacles; ``collisions`` and
 ``safety_violations`` count communication steps with hull clearance < 0 and
