@@ -41,6 +41,7 @@ import numpy as np
 
 from odin_cosim.cosim.metric_definitions import BENCH_KEYS
 from odin_cosim.scenario.definition import load_scenario, scenario_from_dict
+from odin_cosim.scenario.fields import NumpyDraws, admissible, current_velocity
 
 __all__ = ["dense_scenario", "suite_scenarios", "bench", "bench_command", "per_update_minimum", "RUN_KEYS", "SUITE_SIZE", "FAST_REPEATS"]
 
@@ -78,32 +79,29 @@ def dense_scenario(duration: float | None = None):
     return scenario_from_dict(data, source="<bench dense-8>")
 
 
-def _random_field(rng: np.random.Generator, index: int, duration: float | None):
+def _random_field(draws: NumpyDraws, index: int, duration: float | None):
     """One field of the suite: a 3-D path of 3 waypoints, 4-10 spheres near it, start and goal free."""
     from odin_cosim.control.reference import ReferencePath
     from odin_cosim.model.parameters import HULL_RADIUS, preset
 
     waypoints = [np.zeros(3)]
     for _ in range(2):
-        step = rng.normal(size=3)
+        step = draws.normals(3)
         step[2] *= 0.4
         waypoints.append(waypoints[-1] + 3.5 * step / np.linalg.norm(step))
     waypoints = np.round(np.array(waypoints), 3)
+    keep_free = (waypoints[0], waypoints[-1])
     obstacles: list[tuple[np.ndarray, float]] = []
-    wanted = int(rng.integers(4, 11))
+    wanted = draws.integer(4, 10)
     for _ in range(400):
         if len(obstacles) == wanted:
             break
-        radius = float(rng.uniform(0.2, 0.5))
-        leg = int(rng.integers(0, 2))
-        point = waypoints[leg] + rng.uniform(0.1, 0.9) * (waypoints[leg + 1] - waypoints[leg])
-        center = np.round(point + rng.normal(size=3) * (radius + HULL_RADIUS) * 0.8, 3)
-        need = radius + HULL_RADIUS + 0.8
-        if min(np.linalg.norm(center - waypoints[0]), np.linalg.norm(center - waypoints[-1])) < need:
-            continue
-        if any(np.linalg.norm(center - c) - radius - r < 0.9 for c, r in obstacles):
-            continue
-        obstacles.append((center, round(radius, 3)))
+        radius = draws.uniform(0.2, 0.5)
+        leg = draws.integer(0, 1)
+        point = waypoints[leg] + draws.uniform(0.1, 0.9) * (waypoints[leg + 1] - waypoints[leg])
+        center = np.round(point + draws.normals(3) * (radius + HULL_RADIUS) * 0.8, 3)
+        if admissible(center, radius, keep_free, obstacles, endpoint_clearance_m=0.8, passage_m=0.9):
+            obstacles.append((center, round(radius, 3)))
     hydro = index % 2 == 1
     data = {
         "name": f"field-{index:02d}",
@@ -113,12 +111,11 @@ def _random_field(rng: np.random.Generator, index: int, duration: float | None):
         "obstacles": [{"center": c.tolist(), "radius": r} for c, r in obstacles],
     }
     if hydro:
-        heading = rng.uniform(0, 2 * np.pi)
-        speed = rng.uniform(0.05, 0.15)
-        data["current"] = {"velocity": [round(float(speed * np.cos(heading)), 4), round(float(speed * np.sin(heading)), 4), 0.0]}
+        heading = draws.uniform(0, 2 * np.pi)
+        data["current"] = {"velocity": current_velocity(heading, draws.uniform(0.05, 0.15))}
         base = preset("hydro")
-        mass = float(rng.uniform(0.85, 1.15))
-        damping = float(rng.uniform(0.8, 1.2))
+        mass = draws.uniform(0.85, 1.15)
+        damping = draws.uniform(0.8, 1.2)
         plant = {"mass": base.mass * mass, "buoyancy": base.buoyancy * mass}
         for axis in ("x", "y", "z"):
             plant[f"damping_quadratic_{axis}"] = getattr(base, f"damping_quadratic_{axis}") * damping
@@ -131,8 +128,8 @@ def _random_field(rng: np.random.Generator, index: int, duration: float | None):
 
 def suite_scenarios(*, size: int = SUITE_SIZE, seed: int = SUITE_SEED, duration: float | None = None) -> list:
     """The bench suite's random fields (deterministic in ``seed``)."""
-    rng = np.random.default_rng(seed)
-    return [_random_field(rng, i, duration) for i in range(size)]
+    draws = NumpyDraws(np.random.default_rng(seed))
+    return [_random_field(draws, i, duration) for i in range(size)]
 
 
 def _cold_compile_s() -> float | None:

@@ -121,45 +121,25 @@ class Metric:
         return {int: 0, bool: False}.get(self.kind)
 
 
-MIN_CLEARANCE = Metric(
-    "min_clearance_m", "smallest clearance of the vehicle to the nearest obstacle surface over the run (m); None without obstacles",
-    label="Minimum hull clearance", unit="m", fmt=".3f", contract=True,
-    summary_label="min hull clearance", summary_unit="m", kpi_label="Min clearance", column="REAL",
-)  # fmt: skip
-COLLISIONS = Metric(
-    "collisions", "communication steps with a clearance < 0", kind=int,
-    label="Collision steps (clearance < 0)", unit="steps", fmt="d", contract=True,
-    summary_label="steps in collision", kpi_label="Collisions", column="INTEGER",
-)  # fmt: skip
-SAFETY_VIOLATIONS = Metric(
-    "safety_violations", "communication steps with a clearance below the required clearance", kind=int,
-    label="Safety violations (clearance < required minimum)", unit="steps", fmt="d", contract=True,
-    summary_label="steps below required", kpi_label="Safety violations", column="INTEGER",
-)  # fmt: skip
-FINAL_ERROR = Metric(
-    "final_error_m", "distance of the last position from the goal (the path's last waypoint) (m)",
-    label="Final position error", unit="m", fmt=".3f", contract=True,
-    summary_label="final error", summary_unit="m", kpi_label="Final error", column="REAL",
-)  # fmt: skip
-GOAL_REACHED = Metric(
-    "goal_reached", "whether the final error is within the required goal tolerance", kind=bool,
-    label="Goal reached", unit="", fmt="bool", contract=True,
-    summary_label="goal reached", kpi_label="Goal reached", column="INTEGER",
-)  # fmt: skip
-REQUIRED_CLEARANCE = Metric(
-    "min_clearance_required_m", "the clearance the requirements ask for (requirements.min_clearance_m) (m)",
-    label="Required hull clearance (requirement)", unit="m", fmt=".3f",
-)  # fmt: skip
-
 _DEFINITIONS = (
-    MIN_CLEARANCE,
-    COLLISIONS,
-    SAFETY_VIOLATIONS,
+    Metric("min_clearance_m", "smallest clearance of the vehicle to the nearest obstacle surface over the run (m); None without obstacles",
+           label="Minimum hull clearance", unit="m", fmt=".3f", contract=True,
+           summary_label="min hull clearance", summary_unit="m", kpi_label="Min clearance", column="REAL"),
+    Metric("collisions", "communication steps with a clearance < 0", kind=int,
+           label="Collision steps (clearance < 0)", unit="steps", fmt="d", contract=True,
+           summary_label="steps in collision", kpi_label="Collisions", column="INTEGER"),
+    Metric("safety_violations", "communication steps with a clearance below the required clearance", kind=int,
+           label="Safety violations (clearance < required minimum)", unit="steps", fmt="d", contract=True,
+           summary_label="steps below required", kpi_label="Safety violations", column="INTEGER"),
     Metric("tracking_rmse_m", "root mean square distance of the position from the reference (m)",
            label="Tracking RMSE", unit="m", fmt=".3f", contract=True,
            summary_label="tracking RMSE", summary_unit="m", kpi_label="Tracking RMSE", column="REAL"),
-    FINAL_ERROR,
-    GOAL_REACHED,
+    Metric("final_error_m", "distance of the last position from the goal (the path's last waypoint) (m)",
+           label="Final position error", unit="m", fmt=".3f", contract=True,
+           summary_label="final error", summary_unit="m", kpi_label="Final error", column="REAL"),
+    Metric("goal_reached", "whether the final error is within the required goal tolerance", kind=bool,
+           label="Goal reached", unit="", fmt="bool", contract=True,
+           summary_label="goal reached", kpi_label="Goal reached", column="INTEGER"),
     Metric("time_to_goal_s", "first arrival within the goal tolerance (s); None if the run never arrived",
            label="Time to goal", unit="s", fmt=".2f", contract=True,
            summary_label="time to goal", summary_unit="s", column="REAL"),
@@ -183,7 +163,8 @@ _DEFINITIONS = (
     Metric("real_time_factor", "simulated time over wall time",
            label="Real-time factor", unit="\u00d7", fmt=".2f", contract=True,
            summary_label="real-time factor", summary_unit="x"),
-    REQUIRED_CLEARANCE,
+    Metric("min_clearance_required_m", "the clearance the requirements ask for (requirements.min_clearance_m) (m)",
+           label="Required hull clearance (requirement)", unit="m", fmt=".3f"),
     Metric("d_safe_m", "the controller's planning margin d_safe (m), a design parameter; None outside NMPC mode",
            label="d_safe (controller design margin)", unit="m", fmt=".3f"),
     Metric("goal_tolerance_m", "the required goal tolerance (requirements.goal_tolerance_m) (m)"),
@@ -246,6 +227,19 @@ BENCH_KEYS: tuple[str, ...] = (
 
 STORED_KEYS: tuple[str, ...] = tuple(m.key for m in _DEFINITIONS if m.column is not None)
 """The metrics the campaign store keeps as columns of its ``runs`` table."""
+
+MIN_CLEARANCE = METRICS["min_clearance_m"]
+"""The measured clearance: the smallest over the run."""
+REQUIRED_CLEARANCE = METRICS["min_clearance_required_m"]
+"""The clearance the requirements ask for (``requirements.min_clearance_m``)."""
+COLLISIONS = METRICS["collisions"]
+"""Steps in contact."""
+SAFETY_VIOLATIONS = METRICS["safety_violations"]
+"""Steps below the required clearance."""
+FINAL_ERROR = METRICS["final_error_m"]
+"""Distance from the goal at the end."""
+GOAL_REACHED = METRICS["goal_reached"]
+"""Whether the run ended within the goal tolerance."""
 
 
 def _check_views() -> None:

@@ -1,25 +1,19 @@
 """Hypothesis strategies for waypoint paths, obstacle fields and whole scenarios.
 
-The search space covers what users run (see ``docs/verification.md``):
-
-* both plant presets (``paper`` and ``hydro``), the prediction model of the
-  same preset, optionally with a plant/model mismatch;
-* paths of 2-4 waypoints anywhere in a 12 m cube (legs of 3 m or more);
-  where scenario files have a ``[start]`` table (the vehicle starts at the
-  first waypoint) the first waypoint is away from the origin and the vehicle
-  may also start off its path, otherwise the path starts at the origin, where
-  the plant starts;
-* 0-10 obstacles placed *near the path* (so they matter): each sits at a
-  point of the waypoint polyline, offset sideways by at most its radius plus
-  the hull radius plus a little, so that most of them block the straight
-  line.  They do not overlap (surface gaps leave room for the hull on both
-  sides), and the start and the goal stay free by a margin;
-* ocean currents up to what the thrusters can hold while the vehicle makes
-  its path speed against them (:func:`odin_cosim.verify.currents.current_bound`).
+The strategies draw from the one random-field generator,
+:mod:`odin_cosim.scenario.fields` (the space is described there), through
+hypothesis (:class:`~odin_cosim.scenario.fields.HypothesisDraws`), so a search
+seed fixes every example and failing examples shrink.  What the verification
+adds to that space (see ``docs/verification.md``): both plant presets with
+the prediction model of the same preset; paths of 2-4 waypoints in a 12 m
+cube with legs of 3 m or more; where scenario files have a ``[start]`` table
+the first waypoint is away from the origin and the vehicle may start off its
+path, otherwise the path starts at the origin, where the plant starts; 0-10
+obstacles, the k-th of n in the k-th n-th of the path.  Defaults are in
+:class:`FieldSettings`.
 
 Every example becomes an ordinary :class:`~odin_cosim.scenario.definition.Scenario`
-through the same validation as a scenario file.  Strategies draw only from
-hypothesis, so a search seed fixes every example.
+through the same validation as a scenario file.
 """
 
 from __future__ import annotations
@@ -34,6 +28,8 @@ from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.errors import ScenarioError
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS, preset
+from odin_cosim.scenario import fields as random_fields
+from odin_cosim.scenario.fields import HypothesisDraws, unit_or_x
 from odin_cosim.verify.currents import current_bound
 
 __all__ = [
@@ -126,23 +122,6 @@ _PLACEMENT_TRIES = 3
 """Candidates drawn for one obstacle before it is left out (crowding, an endpoint too near)."""
 
 
-def _polyline(waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    legs = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
-    return legs, np.concatenate([[0.0], np.cumsum(legs)])
-
-
-def _point_on(waypoints: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
-    legs, cum = _polyline(waypoints)
-    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(legs) - 1))
-    direction = (waypoints[i + 1] - waypoints[i]) / legs[i]
-    return waypoints[i] + direction * (s - cum[i]), direction
-
-
-def _unit_or_x(vector: np.ndarray) -> np.ndarray:
-    norm = np.linalg.norm(vector)
-    return vector / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-
-
 @st.composite
 def waypoint_paths(draw, settings: FieldSettings | None = None, *, from_origin: bool | None = None) -> np.ndarray:
     """A path of 2..max_waypoints waypoints in a cube, legs at least ``min_leg_m`` long.
@@ -156,17 +135,10 @@ def waypoint_paths(draw, settings: FieldSettings | None = None, *, from_origin: 
     cfg = settings or FieldSettings()
     if from_origin is None:
         from_origin = not SCENARIO_HAS_START
-    coord = st.floats(-cfg.box_m, cfg.box_m, allow_nan=False, allow_infinity=False)
-    n = draw(st.integers(cfg.min_waypoints, cfg.max_waypoints))
-    first = np.zeros(3) if from_origin else np.array([draw(coord), draw(coord), draw(coord)])
-    points = [np.round(first, 3)]
-    for _ in range(n - 1):
-        nxt = np.array([draw(coord), draw(coord), draw(coord)])
-        if np.linalg.norm(nxt - points[-1]) < cfg.min_leg_m:
-            # push it out along the drawn direction (or +x) to the minimum leg
-            nxt = points[-1] + _unit_or_x(nxt - points[-1]) * cfg.min_leg_m
-        points.append(np.round(nxt, 3))
-    return np.array(points)
+    draws = HypothesisDraws(draw)
+    n = draws.integer(cfg.min_waypoints, cfg.max_waypoints)
+    first = np.zeros(3) if from_origin else draws.uniforms(-cfg.box_m, cfg.box_m, 3)
+    return random_fields.draw_path(draws, n, first, cfg.box_m, cfg.min_leg_m)
 
 
 @st.composite
@@ -180,31 +152,22 @@ def obstacle_fields(draw, waypoints: np.ndarray, settings: FieldSettings | None 
     start position when it differs from the first waypoint.
     """
     cfg = settings or FieldSettings()
-    _, cum = _polyline(waypoints)
+    draws = HypothesisDraws(draw)
+    _, cum = random_fields.polyline(waypoints)
     length = float(cum[-1])
-    n = draw(st.integers(0, cfg.max_obstacles))
+    n = draws.integer(0, cfg.max_obstacles)
     placed: list[tuple[np.ndarray, float]] = []
     keep_free = [waypoints[0], waypoints[-1]] + ([np.asarray(start, dtype=float)] if start is not None else [])
     for k in range(n):
         for _ in range(_PLACEMENT_TRIES):
-            radius = draw(st.floats(cfg.min_radius_m, cfg.max_radius_m))
+            radius = draws.uniform(cfg.min_radius_m, cfg.max_radius_m)
             # the k-th obstacle in the k-th n-th of the path, so that a crowded field spreads along it
-            s = (k + draw(st.floats(0.0, 1.0))) / n * length
-            lateral = draw(st.floats(0.0, radius + HULL_RADIUS + 0.3))
-            angle = draw(st.floats(0.0, 2.0 * np.pi))
-            point, direction = _point_on(waypoints, s)
-            helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-            e1 = np.cross(direction, helper)
-            e1 /= np.linalg.norm(e1)
-            e2 = np.cross(direction, e1)
-            center = np.round(point + lateral * (np.cos(angle) * e1 + np.sin(angle) * e2), 3)
-            need = radius + HULL_RADIUS + cfg.endpoint_clearance_m
-            if any(np.linalg.norm(center - p) < need for p in keep_free):
-                continue
-            if any(np.linalg.norm(center - c) - radius - r < cfg.passage_m for c, r in placed):
-                continue
-            placed.append((center, round(radius, 3)))
-            break
+            s = (k + draws.uniform(0.0, 1.0)) / n * length
+            lateral = draws.uniform(0.0, radius + HULL_RADIUS + random_fields.LATERAL_MARGIN_M)
+            center = random_fields.beside_path(waypoints, s, lateral, draws.uniform(0.0, 2.0 * np.pi))
+            if random_fields.admissible(center, radius, keep_free, placed, cfg.endpoint_clearance_m, cfg.passage_m):
+                placed.append((center, round(radius, 3)))
+                break
     return placed
 
 
@@ -242,22 +205,23 @@ def scenarios(
     """
     cfg = settings or FieldSettings()
     controller = dict(controller or {})
+    draws = HypothesisDraws(draw)
     if vehicle is None:
-        vehicle = draw(st.sampled_from(cfg.vehicles))
+        vehicle = draws.choice(cfg.vehicles)
     elif vehicle not in PRESETS:
         raise ValueError(f"vehicle={vehicle!r} is unknown; choose one of {sorted(PRESETS)}")
     waypoints = draw(waypoint_paths(cfg))
     start = None
-    if SCENARIO_HAS_START and cfg.max_start_offset_m > 0 and draw(st.booleans()):
-        direction = _unit_or_x(np.array([draw(st.floats(-1.0, 1.0)) for _ in range(3)]))
-        start = np.round(waypoints[0] + direction * draw(st.floats(0.0, cfg.max_start_offset_m)), 3)
+    if SCENARIO_HAS_START and cfg.max_start_offset_m > 0 and draws.boolean():
+        direction = unit_or_x(np.array([draws.uniform(-1.0, 1.0) for _ in range(3)]))
+        start = np.round(waypoints[0] + direction * draws.uniform(0.0, cfg.max_start_offset_m), 3)
     field = draw(obstacle_fields(waypoints, cfg, start=start))
     # a start within the controller's d_safe of an obstacle is bad input: drop such obstacles
     d_safe = controller.get("d_safe")
     if isinstance(d_safe, (int, float)) and not isinstance(d_safe, bool):
         origin = waypoints[0] if start is None else start
         field = [(c, r) for c, r in field if np.linalg.norm(c - origin) - r - HULL_RADIUS > d_safe]
-    speed = draw(st.sampled_from([0.3, 0.4, 0.5]))
+    speed = draws.choice([0.3, 0.4, 0.5])
     data = {
         "name": "verify-example",
         "duration": 1.0,  # replaced below: the reference's end time plus the slack
@@ -268,35 +232,20 @@ def scenarios(
     }
     if start is not None:
         data["start"] = {"position": start.tolist()}
-    if with_current and draw(st.booleans()):
+    if with_current and draws.boolean():
         bound = current_bound(
             preset(vehicle), _thrust_limit(controller), path_speed=speed, force_fraction=cfg.current_force_fraction
         )
         if cfg.max_current_mps is not None:
             bound = min(bound, cfg.max_current_mps)
-        heading = draw(st.floats(0.0, 2.0 * np.pi))
-        magnitude = draw(st.floats(0.0, 1.0)) * bound
-        data["current"] = {"velocity": [round(magnitude * np.cos(heading), 4), round(magnitude * np.sin(heading), 4), 0.0]}
-    if with_mismatch and draw(st.booleans()):
-        data["vehicle_parameters"] = _mismatch(draw, vehicle, cfg.mismatch)
+        heading = draws.uniform(0.0, 2.0 * np.pi)
+        data["current"] = {"velocity": random_fields.current_velocity(heading, draws.uniform(0.0, 1.0) * bound)}
+    if with_mismatch and draws.boolean():
+        factors = [draws.uniform(1.0 - cfg.mismatch, 1.0 + cfg.mismatch) for _ in range(3)]
+        data["vehicle_parameters"] = random_fields.mismatch_parameters(vehicle, *factors)
     if requirements is not None and SCENARIO_HAS_REQUIREMENTS:
         data["requirements"] = requirements.to_dict()
     scenario = scenario_from_dict(data, source="<hypothesis example>")
     # the spline is longer than the polyline and slows near obstacles: time it exactly
     end_time = ReferencePath.from_scenario(scenario).end_time
     return scenario.replace(duration=float(np.ceil(end_time + cfg.slack_time_s)))
-
-
-def _mismatch(draw, vehicle: str, spread: float) -> dict[str, float]:
-    base = preset(vehicle)
-    factor = st.floats(1.0 - spread, 1.0 + spread)
-    mass = draw(factor)
-    added = draw(factor)
-    damping = draw(factor)
-    out = {"mass": base.mass * mass, "buoyancy": base.buoyancy * mass}  # stays neutrally buoyant
-    for axis in ("x", "y", "z"):
-        out[f"added_mass_{axis}"] = getattr(base, f"added_mass_{axis}") * added
-    for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
-        out[f"damping_linear_{axis}"] = getattr(base, f"damping_linear_{axis}") * damping
-        out[f"damping_quadratic_{axis}"] = getattr(base, f"damping_quadratic_{axis}") * damping
-    return {k: round(float(v), 6) for k, v in out.items()}

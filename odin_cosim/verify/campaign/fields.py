@@ -1,16 +1,13 @@
 """Seeded random obstacle fields: scenario ``i`` of a campaign is a pure function of ``(seed, i)``.
 
-:func:`random_field` draws one scenario table with numpy's
-:class:`~numpy.random.Generator` seeded from ``SeedSequence([seed, i])``, so
-the same campaign gives the same scenarios on any number of workers and in
-any order.  The space is the one of the hypothesis strategies in
-:mod:`odin_cosim.verify.strategies` (paths of 2-4 waypoints in a cube,
-non-overlapping spheres on or beside the path, start and goal kept free,
-an optional current, an optional plant/model mismatch), widened as issue 8
-asks: both plant presets, currents up to what the thrusters can hold while
-the vehicle makes its path speed against them (the strategies' bound,
-:func:`odin_cosim.verify.currents.current_bound`), starts away from the
-origin and 0-10 obstacles.  Shared defaults come from
+:func:`random_field` draws one scenario table from the one random-field
+generator, :mod:`odin_cosim.scenario.fields` (the space is described there),
+with numpy's :class:`~numpy.random.Generator` seeded from
+``SeedSequence([seed, i])``, so the same campaign gives the same scenarios on
+any number of workers and in any order.  It is the space of the hypothesis
+strategies (:mod:`odin_cosim.verify.strategies`), widened as issue 8 asks: both
+plant presets, starts away from the origin and 0-10 obstacles drawn from one
+budget of candidates for the whole field.  Shared defaults come from
 :class:`~odin_cosim.verify.strategies.FieldSettings` where the two agree.
 """
 
@@ -23,6 +20,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS
+from odin_cosim.scenario.fields import (
+    LATERAL_MARGIN_M,
+    NumpyDraws,
+    admissible,
+    beside_path,
+    current_velocity,
+    draw_path,
+    mismatch_parameters,
+    polyline,
+)
 from odin_cosim.verify.currents import current_bound
 from odin_cosim.verify.strategies import FieldSettings
 
@@ -120,21 +127,22 @@ def _check_settings(s: RandomFieldSettings) -> None:
     if not isinstance(s.vehicles, tuple) or not s.vehicles or any(v not in PRESETS for v in s.vehicles):
         raise ValueError(f"vehicles = {list(s.vehicles) if isinstance(s.vehicles, tuple) else s.vehicles!r} "
                          f"must be a non-empty array of presets ({', '.join(map(repr, PRESETS))})")
+    def ordered(low, high):
+        if getattr(s, high) < getattr(s, low):
+            raise ValueError(f"{high} = {getattr(s, high)!r} must be >= {low} = {getattr(s, low)!r}")
+
     integer("min_waypoints", 2)
     integer("max_waypoints", 2)
-    if s.max_waypoints < s.min_waypoints:
-        raise ValueError(f"max_waypoints = {s.max_waypoints!r} must be >= min_waypoints = {s.min_waypoints!r}")
+    ordered("min_waypoints", "max_waypoints")
     number("box_m", gt=0)
     number("start_box_m", ge=0)
     number("min_leg_m", gt=0)
     integer("min_obstacles", 0)
     integer("max_obstacles", 0)
-    if s.max_obstacles < s.min_obstacles:
-        raise ValueError(f"max_obstacles = {s.max_obstacles!r} must be >= min_obstacles = {s.min_obstacles!r}")
+    ordered("min_obstacles", "max_obstacles")
     number("min_radius_m", gt=0)
     number("max_radius_m", gt=0)
-    if s.max_radius_m < s.min_radius_m:
-        raise ValueError(f"max_radius_m = {s.max_radius_m!r} must be >= min_radius_m = {s.min_radius_m!r}")
+    ordered("min_radius_m", "max_radius_m")
     number("endpoint_clearance_m", ge=0)
     number("passage_m", ge=0)
     number("current_probability", ge=0, le=1)
@@ -159,75 +167,31 @@ def draw_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, index])))
 
 
-def _polyline(waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    legs = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
-    return legs, np.concatenate([[0.0], np.cumsum(legs)])
+def _path(draws: NumpyDraws, cfg: RandomFieldSettings) -> np.ndarray:
+    n = draws.integer(cfg.min_waypoints, cfg.max_waypoints)
+    start = np.round(draws.uniforms(-cfg.start_box_m, cfg.start_box_m, 3), 3) if cfg.start_box_m > 0 else np.zeros(3)
+    return draw_path(draws, n, start, cfg.box_m, cfg.min_leg_m, centre=start, keep_legs_after_rounding=True)
 
 
-def _point_on(waypoints: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
-    legs, cum = _polyline(waypoints)
-    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(legs) - 1))
-    direction = (waypoints[i + 1] - waypoints[i]) / legs[i]
-    return waypoints[i] + direction * (s - cum[i]), direction
-
-
-def _path(rng: np.random.Generator, cfg: RandomFieldSettings) -> np.ndarray:
-    n = int(rng.integers(cfg.min_waypoints, cfg.max_waypoints + 1))
-    start = np.round(rng.uniform(-cfg.start_box_m, cfg.start_box_m, 3), 3) if cfg.start_box_m > 0 else np.zeros(3)
-    points = [start]
-    for _ in range(n - 1):
-        nxt = start + rng.uniform(-cfg.box_m, cfg.box_m, 3)
-        d = nxt - points[-1]
-        norm = float(np.linalg.norm(d))
-        if norm < cfg.min_leg_m:  # push it out along the drawn direction (or +x) to the minimum leg
-            d = d / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-            nxt = points[-1] + d * cfg.min_leg_m
-        nxt = np.round(nxt, 3)
-        if np.linalg.norm(nxt - points[-1]) < cfg.min_leg_m - 1e-3:  # rounding: stay a proper leg
-            nxt = np.round(points[-1] + (nxt - points[-1]) * 1.01, 3)
-        points.append(nxt)
-    return np.array(points)
-
-
-def _obstacles(rng: np.random.Generator, waypoints: np.ndarray, cfg: RandomFieldSettings) -> list[tuple]:
-    _, cum = _polyline(waypoints)
+def _obstacles(draws: NumpyDraws, waypoints: np.ndarray, cfg: RandomFieldSettings) -> list[tuple]:
+    """Up to the drawn count of obstacles, from a budget of candidates shared by the whole field."""
+    _, cum = polyline(waypoints)
     length = float(cum[-1])
-    start, goal = waypoints[0], waypoints[-1]
+    keep_free = (waypoints[0], waypoints[-1])
     placed: list[tuple[np.ndarray, float]] = []
-    n = int(rng.integers(cfg.min_obstacles, cfg.max_obstacles + 1))
+    n = draws.integer(cfg.min_obstacles, cfg.max_obstacles)
     for _ in range(_ATTEMPTS_PER_OBSTACLE * n):
         if len(placed) == n:
             break
-        radius = float(rng.uniform(cfg.min_radius_m, cfg.max_radius_m))
-        s = float(rng.uniform(0.0, 1.0)) * length
-        lateral = float(rng.uniform(0.0, radius + HULL_RADIUS + 0.3))
-        angle = float(rng.uniform(0.0, 2.0 * np.pi))
-        point, direction = _point_on(waypoints, s)
-        helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        e1 = np.cross(direction, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(direction, e1)
-        center = np.round(point + lateral * (np.cos(angle) * e1 + np.sin(angle) * e2), 3)
+        radius = draws.uniform(cfg.min_radius_m, cfg.max_radius_m)
+        s = draws.uniform(0.0, 1.0) * length
+        lateral = draws.uniform(0.0, radius + HULL_RADIUS + LATERAL_MARGIN_M)
+        angle = draws.uniform(0.0, 2.0 * np.pi)
+        center = beside_path(waypoints, s, lateral, angle)
         radius = round(radius, 3)
-        need = radius + HULL_RADIUS + cfg.endpoint_clearance_m
-        if np.linalg.norm(center - start) < need or np.linalg.norm(center - goal) < need:
-            continue
-        if any(np.linalg.norm(center - c) - radius - r < cfg.passage_m for c, r in placed):
-            continue
-        placed.append((center, radius))
+        if admissible(center, radius, keep_free, placed, cfg.endpoint_clearance_m, cfg.passage_m):
+            placed.append((center, radius))
     return placed
-
-
-def _mismatch(rng: np.random.Generator, vehicle: str, spread: float) -> dict[str, float]:
-    base = PRESETS[vehicle]
-    mass, added, damping = rng.uniform(1.0 - spread, 1.0 + spread, 3)
-    out = {"mass": base.mass * mass, "buoyancy": base.buoyancy * mass}  # stays neutrally buoyant
-    for axis in ("x", "y", "z"):
-        out[f"added_mass_{axis}"] = getattr(base, f"added_mass_{axis}") * added
-    for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
-        out[f"damping_linear_{axis}"] = getattr(base, f"damping_linear_{axis}") * damping
-        out[f"damping_quadratic_{axis}"] = getattr(base, f"damping_quadratic_{axis}") * damping
-    return {k: round(float(v), 6) for k, v in out.items() if getattr(base, k) != 0}
 
 
 def random_field(seed: int, index: int, settings: RandomFieldSettings | None = None, *, name: str = "field") -> dict:
@@ -257,14 +221,15 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
     if not isinstance(cfg, RandomFieldSettings):
         raise TypeError(f"settings={settings!r} must be RandomFieldSettings")
     rng = draw_rng(seed, index)
-    vehicle = cfg.vehicles[int(rng.integers(len(cfg.vehicles)))]
-    waypoints = _path(rng, cfg)
-    field = _obstacles(rng, waypoints, cfg)
-    speed = float(cfg.speeds[int(rng.integers(len(cfg.speeds)))])
+    draws = NumpyDraws(rng)
+    vehicle = draws.choice(cfg.vehicles)
+    waypoints = _path(draws, cfg)
+    field = _obstacles(draws, waypoints, cfg)
+    speed = float(draws.choice(cfg.speeds))
     has_current = bool(rng.uniform() < cfg.current_probability)
-    heading, magnitude_u = rng.uniform(0.0, 1.0, 2)
+    heading, magnitude_u = draws.uniforms(0.0, 1.0, 2)
     has_mismatch = bool(rng.uniform() < cfg.mismatch_probability)
-    mismatch_rng = rng.spawn(1)[0]
+    mismatch_draws = NumpyDraws(rng.spawn(1)[0])
     data = {
         "name": name,
         "duration": 1.0,
@@ -278,11 +243,10 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
         top = current_bound(PRESETS[vehicle], path_speed=speed, force_fraction=cfg.current_force_fraction)
         if cfg.max_current_mps is not None:
             top = min(top, cfg.max_current_mps)
-        magnitude = float(magnitude_u) * top
-        angle = float(heading) * 2.0 * np.pi
-        data["current"] = {"velocity": [round(magnitude * math.cos(angle), 4), round(magnitude * math.sin(angle), 4), 0.0]}
+        data["current"] = {"velocity": current_velocity(float(heading) * 2.0 * np.pi, float(magnitude_u) * top)}
     if has_mismatch and cfg.mismatch > 0:
-        data["vehicle_parameters"] = _mismatch(mismatch_rng, vehicle, cfg.mismatch)
+        factors = mismatch_draws.uniforms(1.0 - cfg.mismatch, 1.0 + cfg.mismatch, 3)
+        data["vehicle_parameters"] = mismatch_parameters(vehicle, *factors, drop_zero=True)
     if cfg.duration_s is not None:
         data["duration"] = float(cfg.duration_s)
     else:
