@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS
+from odin_cosim.files import atomic_write_text
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 
 __all__ = [
@@ -138,8 +139,10 @@ class RunResult:
 
         Notes
         -----
-        Files are written to temporary names and renamed at the end, so a
-        failure leaves no half-written file.
+        Every text is made before the first file is written, and each file is
+        written atomically (:func:`odin_cosim.files.atomic_write_text`: a unique
+        temporary name, then a rename), so a failure leaves no half-written file
+        and concurrent writers of one folder do not collide.
         """
         if extra is not None and not isinstance(extra, dict):
             raise TypeError(f"extra={extra!r} must be a dict of file name to text")
@@ -151,22 +154,7 @@ class RunResult:
             "scenario.toml": self.scenario.to_toml(),
         }
         contents.update(extra or {})
-        written = {}
-        try:
-            for name, text in contents.items():
-                tmp = out_dir / f".{name}.tmp"
-                tmp.write_text(text, encoding="utf-8")
-                written[name] = tmp
-        except BaseException:
-            for tmp in written.values():
-                tmp.unlink(missing_ok=True)
-            raise
-        final = {}
-        for name, tmp in written.items():
-            target = out_dir / name
-            tmp.replace(target)
-            final[name] = target
-        return final
+        return {name: atomic_write_text(out_dir / name, text) for name, text in contents.items()}
 
 
 def _json_safe(value):

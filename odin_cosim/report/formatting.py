@@ -104,7 +104,7 @@ def tone_of_bool(value) -> str:
     return "ok" if value else "bad"
 
 
-def file_stem(name: str) -> str:
-    """``name`` as a safe file-name stem (letters, digits, ``-`` and ``_``)."""
-    return re.sub(r"[^A-Za-z0-9_-]+", "_", str(name)).strip("_") or "property"
+def file_stem(name: str, default: str = "property") -> str:
+    """``name`` as a safe file-name stem (letters, digits, ``-`` and ``_``); ``default`` when none is left."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", str(name)).strip("_") or default
 

@@ -21,7 +21,6 @@ import gzip
 import hashlib
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import plotly.graph_objects as go
 from markupsafe import Markup
 
 from odin_cosim import __version__
+from odin_cosim.files import atomic_write_text
 from odin_cosim.report.plots import figure_json
 
 __all__ = ["Figure", "MetaItem", "environment", "plotly_js", "plotly_js_packed", "render_page", "format_timestamp"]
@@ -166,10 +166,7 @@ def plotly_js_packed() -> str:
     text = base64.b64encode(gzip.compress(source, compresslevel=9, mtime=0)).decode("ascii")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        atomic_write_text(path, text, encoding="ascii")
     except OSError:
         pass
     return text

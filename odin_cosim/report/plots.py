@@ -243,17 +243,8 @@ def envelope_indices(values, max_points: int = MAX_POINTS) -> np.ndarray:
 
 
 def compact(values) -> np.ndarray:
-    """Values as float32, the precision plots need (half the bytes of float64 in the page).
-
-    Parameters
-    ----------
-    values : array_like
-
-    Returns
-    -------
-    numpy.ndarray
-        float32 array; non-finite entries as NaN.
-    """
+    """``values`` (array_like) as a float32 array, non-finite entries as NaN: the precision plots
+    need, in half the bytes of float64 in the page."""
     return finite_or_nan(values).astype(np.float32)
 
 
