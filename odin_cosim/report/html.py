@@ -39,17 +39,12 @@ _ID_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 
 @dataclass(frozen=True)
 class MetaItem:
-    """One label/value pair of a page's metadata block.
-
-    Attributes
-    ----------
-    label : str
-    value : str
-        Shown as text (escaped).
-    """
+    """One label/value pair of a page's metadata block."""
 
     label: str
+    """What the value is, e.g. ``"Scenario"``."""
     value: str
+    """The value, shown as text (escaped)."""
 
 
 @dataclass(frozen=True)

@@ -513,24 +513,18 @@ def scene_figure(
                     visible="legendonly",
                 )
             )
-    if path.shape[0]:
-        p = path[stride_indices(path.shape[0], max_points)]
-        fig.add_trace(
-            go.Scatter3d(
-                x=compact(p[:, 0]), y=compact(p[:, 1]), z=compact(p[:, 2]), mode="lines", name="reference path",
-                line={"color": COLORS["reference"], "width": 4, "dash": "dash"},
-                hovertemplate="reference<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
+    for points, name, hover, line in (
+        (path, "reference path", "reference", {"color": COLORS["reference"], "width": 4, "dash": "dash"}),
+        (pos, "vehicle", "vehicle", {"color": COLORS["vehicle"], "width": 6}),
+    ):
+        if points.shape[0]:
+            kept = points[stride_indices(points.shape[0], max_points)]
+            fig.add_trace(
+                go.Scatter3d(
+                    x=compact(kept[:, 0]), y=compact(kept[:, 1]), z=compact(kept[:, 2]), mode="lines", name=name,
+                    line=line, hovertemplate=f"{hover}<br>x %{{x:.2f}} m<br>y %{{y:.2f}} m<br>z %{{z:.2f}} m<extra></extra>",
+                )
             )
-        )
-    if pos.shape[0]:
-        q = pos[stride_indices(pos.shape[0], max_points)]
-        fig.add_trace(
-            go.Scatter3d(
-                x=compact(q[:, 0]), y=compact(q[:, 1]), z=compact(q[:, 2]), mode="lines", name="vehicle",
-                line={"color": COLORS["vehicle"], "width": 6},
-                hovertemplate="vehicle<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
-            )
-        )
     markers = []
     start = path[0] if path.shape[0] else (pos[0] if pos.shape[0] else None)
     goal = path[-1] if path.shape[0] else None

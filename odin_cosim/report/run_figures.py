@@ -23,17 +23,8 @@ from odin_cosim.report.figures import clearance_range as _clearance_range
 from odin_cosim.report.figures import column as _column
 from odin_cosim.report.figures import d_safe_of as _d_safe
 from odin_cosim.report.metric_table import is_missing
-from odin_cosim.report.plots import (
-    COLORS,
-    MAX_POINTS,
-    PALETTE,
-    REPORT_TEMPLATE,
-    add_hline,
-    downsample,
-    finite_or_nan,
-    new_figure,
-    scene_figure,
-)
+from odin_cosim.report.plots import COLORS, MAX_POINTS, PALETTE, REPORT_TEMPLATE
+from odin_cosim.report.plots import add_hline, downsample, finite_or_nan, new_figure, scene_figure
 
 __all__ = ["run_figures", "clearance_note", "solve_times", "obstacles_of", "required_clearance", "thrust_limit"]
 

@@ -150,12 +150,12 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
     generated_at : datetime.datetime, optional
         Date shown as the run date (default: now).
     max_points : int, optional
-        Upper bound on the points per plotted trace.
+        The most points a plotted trace keeps (envelope-preserving downsampling).
 
     Returns
     -------
     str
-        The HTML page; every user-given string in it is escaped.
+        One self-contained HTML document, user-given strings escaped.
     """
     for attr in ("scenario", "trajectory", "metrics", "path_points"):
         if not hasattr(result, attr):
@@ -221,20 +221,10 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
 
 
 def write_run_report(result, path: str | os.PathLike, **kwargs) -> Path:
-    """Render the run report and write it to ``path`` (atomically, see :func:`odin_cosim.files.atomic_write_text`).
+    """Render the run report of ``result`` (:func:`render_run_report`, with ``kwargs``) into ``path``.
 
-    Parameters
-    ----------
-    result : odin_cosim.cosim.results.RunResult
-    path : str or os.PathLike
-        Target file, e.g. ``reports/paper-3d/report.html``; its folder is created.
-    **kwargs
-        Passed to :func:`render_run_report`.
-
-    Returns
-    -------
-    pathlib.Path
-        The written file.
+    The folder is created; the file is written atomically
+    (:func:`odin_cosim.files.atomic_write_text`).  Returns the written path.
     """
     target = Path(path)
     html = render_run_report(result, **kwargs)
