@@ -10,6 +10,7 @@ The Python API for scripts and notebooks::
     result.failures()                                        # why it failed ([] when it did not)
     result.write("reports/mine")                             # trajectory.csv, metrics.json, scenario.toml
     odin_cosim.write_run_outputs(result, "reports/mine")     # the same and report.html
+    odin_cosim.METRICS["min_clearance_m"].unit               # what a metrics.json key means: "m"
 
 The names are imported on first use, so ``import odin_cosim`` stays cheap.
 """
@@ -29,6 +30,8 @@ __all__ = [
     "Scenario",
     "Requirements",
     "write_run_outputs",
+    "Metric",
+    "METRICS",
 ]
 
 _LAZY = {
@@ -39,6 +42,8 @@ _LAZY = {
     "RunResult": ("odin_cosim.cosim.results", "RunResult"),
     "Requirements": ("odin_cosim.scenario.requirements", "Requirements"),
     "write_run_outputs": ("odin_cosim.report.run_report", "write_run_outputs"),
+    "Metric": ("odin_cosim.cosim.metric_definitions", "Metric"),
+    "METRICS": ("odin_cosim.cosim.metric_definitions", "METRICS"),
 }
 
 
