@@ -101,15 +101,15 @@ def check_safety(result, requirements: Requirements | None = None) -> Verdict:
     without obstacles has nothing to measure: held, margin None, note
     ``"no obstacles"``.
     """
-    req = requirements_of(result.scenario, requirements)
+    required_clearance = requirements_of(result.scenario, requirements).min_clearance_m
     frame = result.trajectory
     d_safe = _controller_d_safe(result.scenario)
     clearance = frame["clearance_m"].to_numpy()
-    base = {"required_clearance_m": req.min_clearance_m, "controller_d_safe_m": d_safe}
+    base = {"required_clearance_m": required_clearance, "controller_d_safe_m": d_safe}
     if not result.scenario.obstacles or not np.isfinite(clearance).any():
         return Verdict("safety", True, None, "m", {"min_clearance_m": None, **base}, note=NO_OBSTACLES)
     worst = int(np.nanargmin(clearance))
-    margin = float(clearance[worst] - req.min_clearance_m)
+    margin = float(clearance[worst] - required_clearance)
     return Verdict(
         "safety",
         margin >= 0.0,
@@ -119,7 +119,7 @@ def check_safety(result, requirements: Requirements | None = None) -> Verdict:
             "min_clearance_m": float(clearance[worst]),
             **base,
             "at_time_s": float(frame["time"].iloc[worst]),
-            "violating_steps": int(np.sum(clearance < req.min_clearance_m)),
+            "violating_steps": int(np.sum(clearance < required_clearance)),
         },
     )
 
