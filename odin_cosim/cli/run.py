@@ -8,26 +8,12 @@ import time
 from pathlib import Path
 
 from odin_cosim.cli.common import check_output_dir, show_progress
+from odin_cosim.cosim.metric_definitions import summary_rows
 
 __all__ = ["add_run_parser", "add_scenarios_parser", "run_command", "scenarios_command", "format_summary"]
 
-_SUMMARY_ROWS = (
-    ("min_clearance_m", "min hull clearance", "m"),
-    ("min_centre_distance_m", "min centre distance", "m"),
-    ("safety_violations", "steps below required", ""),
-    ("collisions", "steps in collision", ""),
-    ("tracking_rmse_m", "tracking RMSE", "m"),
-    ("final_error_m", "final error", "m"),
-    ("goal_reached", "goal reached", ""),
-    ("time_to_goal_s", "time to goal", "s"),
-    ("max_thrust_n", "max thrust applied", "N"),
-    ("solver_failures", "solver failures", ""),
-    ("solve_ms_median", "solve time median", "ms"),
-    ("solve_ms_max", "solve time max", "ms"),
-    ("wall_s", "wall time", "s"),
-    ("real_time_factor", "real-time factor", "x"),
-)
-"""The headline metrics ``run`` prints: key, label and unit."""
+_SUMMARY_ROWS = summary_rows()
+"""``(key, label, unit)`` of the summary's rows, from the metric definitions."""
 
 
 def add_run_parser(sub) -> None:

@@ -21,7 +21,6 @@ import gzip
 import hashlib
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import plotly.graph_objects as go
 from markupsafe import Markup
 
 from odin_cosim import __version__
+from odin_cosim.files import atomic_write_text
 from odin_cosim.report.plots import figure_json
 
 __all__ = ["Figure", "MetaItem", "environment", "plotly_js", "plotly_js_packed", "render_page", "format_timestamp"]
@@ -39,17 +39,12 @@ _ID_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 
 @dataclass(frozen=True)
 class MetaItem:
-    """One label/value pair of a page's metadata block.
-
-    Attributes
-    ----------
-    label : str
-    value : str
-        Shown as text (escaped).
-    """
+    """One label/value pair of a page's metadata block."""
 
     label: str
+    """What the value is, e.g. ``"Scenario"``."""
     value: str
+    """The value, shown as text (escaped)."""
 
 
 @dataclass(frozen=True)
@@ -166,10 +161,7 @@ def plotly_js_packed() -> str:
     text = base64.b64encode(gzip.compress(source, compresslevel=9, mtime=0)).decode("ascii")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        atomic_write_text(path, text, encoding="ascii")
     except OSError:
         pass
     return text
