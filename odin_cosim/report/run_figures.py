@@ -158,17 +158,23 @@ def required_clearance(metrics: Mapping) -> float | None:
     return float(value)
 
 
-def thrust_limit(metrics: Mapping, scenario=None) -> float | None:
-    """``metrics["thrust_limit_n"]``, else the scenario's ``controller.thrust_limit``."""
-    value = metrics.get("thrust_limit_n")
-    if is_missing(value):
-        value = getattr(getattr(scenario, "controller", None), "thrust_limit", None)
+def thrust_limit(metrics: Mapping | None, scenario=None) -> float | None:
+    """``metrics["thrust_limit_n"]``, else the limit the scenario's controller respects.
+
+    The fallback is the one thrust-limit rule,
+    :meth:`~odin_cosim.scenario.Scenario.controller_thrust_limit`; None when
+    neither is known or the value is not a finite number.
+    """
+    value = (metrics or {}).get("thrust_limit_n")
+    if (is_missing(value) or isinstance(value, bool)) and hasattr(scenario, "controller_thrust_limit"):
+        value = scenario.controller_thrust_limit()
     if is_missing(value) or isinstance(value, bool):
         return None
     try:
-        return abs(float(value))
+        v = abs(float(value))
     except (TypeError, ValueError):
         return None
+    return v if math.isfinite(v) else None
 
 
 def run_figures(result, *, max_points: int = MAX_POINTS) -> dict[str, go.Figure | None]:

@@ -27,6 +27,7 @@ from odin_cosim.report.figures import (
     tracking_error as _tracking_error,
 )
 from odin_cosim.report.formatting import is_number as _is_number
+from odin_cosim.report.run_figures import thrust_limit
 from odin_cosim.report.plots import (
     COLORS,
     MAX_POINTS,
@@ -62,18 +63,6 @@ def _thrust_peaks(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray] | None:
     peak[~np.isfinite(peak)] = np.nan
     numbers_ = np.array([int(re.sub(r"\D", "", c) or k + 1) for k, c in enumerate(present)])
     return peak, numbers_[which]
-
-
-def _thrust_limit(result) -> float | None:
-    value = (getattr(result, "metrics", None) or {}).get("thrust_limit_n")
-    if value is None or isinstance(value, bool):
-        scenario = getattr(result, "scenario", None)
-        value = getattr(getattr(scenario, "controller", None), "thrust_limit", None)
-    try:
-        v = abs(float(value))
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def _spans(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -321,7 +310,7 @@ def property_figures(
     elif name == "tracking":
         out["detail"] = _tracking_figure(df, details, req, max_points, height)
     elif name == "actuators":
-        out["detail"] = _actuator_figure(df, _thrust_limit(result), max_points, height)
+        out["detail"] = _actuator_figure(df, thrust_limit(getattr(result, "metrics", None), getattr(result, "scenario", None)), max_points, height)
     elif name == "solver_health":
         out["detail"] = _solver_figure(df, max_points, height)
     return out
