@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
 from odin_cosim.cosim.metrics import RESOLVED_STATUSES, compute_metrics, obstacle_distances
 from odin_cosim.cosim.results import (
     REFERENCE_COLUMNS,
@@ -53,26 +54,6 @@ from odin_cosim.model.allocation import allocation_matrix
 __all__ = ["DivergenceLimits", "DIVERGENCE", "run_scenario", "steps_of"]
 
 
-@dataclass(frozen=True)
-class DivergenceLimits:
-    """When a run has diverged and is ended (exit 1) instead of integrated on.
-
-    A state beyond any of these is not a motion of the vehicle but of the
-    numerics: ODIN moves at about 1 m/s and turns at well under 1 rad/s.
-    """
-
-    position_beyond_path_m: float = 1e3
-    """Distance (m) beyond the bounding box of the path's waypoints and the start."""
-    speed_mps: float = 50.0
-    """Largest body-frame speed component |u|, |v|, |w| (m/s)."""
-    angular_rate_rad_s: float = 50.0
-    """Largest body angular rate |p|, |q|, |r| (rad/s)."""
-    consecutive_failed_updates: int = 30
-    """Control updates in a row whose solve failed (the fallback was applied)."""
-
-
-DIVERGENCE = DivergenceLimits()
-"""The limits :func:`run_scenario` uses by default."""
 
 
 def steps_of(scenario) -> tuple[int, int]:

@@ -27,6 +27,7 @@ z axis gives ``[0, 0, 0, (z_g W - z_b B) c(theta) s(phi), (z_g W - z_b B) s(thet
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from odin_cosim.model.parameters import PARAMETER_NAMES
 
@@ -43,6 +44,7 @@ __all__ = [
     "rotation_angular",
     "allocation_matrix",
     "mass_matrix",
+    "mass_matrix_value",
     "coriolis_matrix",
     "damping_matrix",
     "restoring_vector",
@@ -147,6 +149,18 @@ def mass_matrix(p):
         ca.horzcat(m * s_rg, _inertia(p)),
     )
     return m_rb + ca.diag(_added_mass(p))
+
+
+_MASS_MATRIX_FUNCTION: ca.Function | None = None
+
+
+def mass_matrix_value(params) -> np.ndarray:
+    """The numeric 6x6 mass matrix M = M_RB + M_A of a :class:`VehicleParameters` (symmetric)."""
+    global _MASS_MATRIX_FUNCTION
+    if _MASS_MATRIX_FUNCTION is None:
+        p = ca.SX.sym("p", N_PARAMS)
+        _MASS_MATRIX_FUNCTION = ca.Function("odin_mass_matrix", [p], [mass_matrix(p)])
+    return np.array(_MASS_MATRIX_FUNCTION(params.to_vector()))
 
 
 def coriolis_matrix(nu, p):

@@ -14,8 +14,11 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import parse_toml
+from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
 from odin_cosim.model.parameters import HULL_RADIUS, PARAMETER_NAMES, PRESETS
 
 __all__ = [
@@ -39,6 +42,7 @@ __all__ = [
     "check_controller",
     "check_parameter_overrides",
     "check_start",
+    "check_mass_matrix",
     "inapplicable_reason",
     "check_applicable",
 ]
@@ -250,12 +254,28 @@ def check_applicable(ctrl, keys, source: str, prefix: str = "controller.") -> No
             )
 
 
-def check_start(source: str, start) -> None:
-    """The ``[start]`` table: position (3, or None for the first waypoint), attitude (3), velocity (6)."""
+def check_start(source: str, start, limits: DivergenceLimits = DIVERGENCE) -> None:
+    """The ``[start]`` table: position (3, or None for the first waypoint), attitude (3), velocity (6).
+
+    A start velocity beyond the limits at which the master ends a run as
+    diverged (:data:`~odin_cosim.scenario.limits.DIVERGENCE`) is refused: such a
+    run could only end at its first step.
+    """
     if start.position is not None:
         _vector(source, "start.position", start.position, 3)
     _vector(source, "start.attitude", start.attitude, 3)
-    _vector(source, "start.velocity", start.velocity, 6)
+    velocity = _vector(source, "start.velocity", start.velocity, 6)
+    for i, (name, bound, unit, what) in enumerate(
+        [(n, limits.speed_mps, "m/s", "body speed") for n in ("u", "v", "w")]
+        + [(n, limits.angular_rate_rad_s, "rad/s", "angular rate") for n in ("p", "q", "r")]
+    ):
+        if abs(velocity[i]) > bound:
+            raise ScenarioError(
+                source,
+                "start.velocity",
+                f"= {fmt(list(velocity))} has |{name}| = {abs(velocity[i]):.4g} {unit}, beyond the {what} "
+                f"{bound:g} {unit} at which a run counts as diverged",
+            )
 
 
 # ---------------------------------------------------------------- the scenario
@@ -276,9 +296,33 @@ def check_parameter_overrides(source: str, field: str, pairs, preset_name: str) 
             rest = str(exc).split(" ", 1)[1] if " " in str(exc) else str(exc)
             raise ScenarioError(source, f"{field}.{name}", f"= {fmt(value)} {rest}") from None
     try:
-        base.replace(**dict(pairs))
+        params = base.replace(**dict(pairs))
     except ValueError as exc:
         raise ScenarioError(source, field, f"is invalid on the {preset_name!r} preset: {exc}") from None
+    if pairs:
+        check_mass_matrix(source, field, params, preset_name)
+
+
+def check_mass_matrix(source: str, field: str, params, preset_name: str) -> None:
+    """The mass matrix M = M_RB + M_A must be positive definite, or the plant cannot be integrated.
+
+    M_RB couples translation and rotation through the centre of gravity r_G: it
+    is positive definite only when each inertia exceeds about the mass times the
+    squared offset of r_G across that axis.
+    """
+    from odin_cosim.model.dynamics import mass_matrix_value
+
+    m = mass_matrix_value(params)
+    smallest = float(np.linalg.eigvalsh(0.5 * (m + m.T)).min())
+    if not smallest > 0:
+        raise ScenarioError(
+            source,
+            field,
+            f"give a mass matrix M = M_RB + M_A that is not positive definite on the {preset_name!r} preset "
+            f"(smallest eigenvalue {smallest:.3g}): the equations of motion cannot be solved for the "
+            f"accelerations; each inertia must exceed the mass times the squared distance of the centre of "
+            f"gravity (cg_x, cg_y, cg_z) from that axis",
+        )
 
 
 def check_controller(ctrl, communication_step: float, source: str, prefix: str = "controller.") -> None:
