@@ -36,7 +36,7 @@ from odin_cosim.report.verification_report import (
     render_verification_report,
     write_verification_report,
 )
-from odin_cosim.verify.properties import evaluate_all
+from odin_cosim.cosim.properties import evaluate_all
 from odin_cosim.verify.search import PropertyOutcome, SearchReport
 from test_report import (  # tests/ is on sys.path (rootdir conftest, no package)
     CHROMIUM,

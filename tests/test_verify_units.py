@@ -13,7 +13,7 @@ from odin_cosim.cosim.results import TRAJECTORY_COLUMNS, RunResult
 from odin_cosim.scenario.definition import scenario_from_dict
 from odin_cosim.model.allocation import allocation_matrix
 from odin_cosim.model.parameters import HULL_RADIUS
-from odin_cosim.verify.properties import (
+from odin_cosim.cosim.properties import (
     check_actuators,
     check_safety,
     check_solver_health,

@@ -20,7 +20,7 @@ import pytest
 from odin_cosim.cli import main
 from odin_cosim.cosim.master import run_scenario
 from odin_cosim.scenario.definition import load_scenario
-from odin_cosim.verify.properties import PROPERTIES
+from odin_cosim.cosim.properties import PROPERTIES
 
 pytestmark = pytest.mark.slow
 

@@ -86,10 +86,12 @@ def run_command(args: argparse.Namespace) -> int:
         f"closed loop {m['loop_s']:.2f} s, writing {write_s:.2f} s"
     )
     print(f"wrote {', '.join(str(p) for p in files.values())}")
-    failures = result.failures()
-    for reason in failures:
+    for missed in result.failures()[len(result.faults()):]:
+        print(f"  requirement missed: {missed}")
+    faults = result.faults()
+    for reason in faults:
         print(f"odin-cosim: run failed: {reason}", file=sys.stderr)
-    return 1 if failures else 0
+    return 1 if faults else 0
 
 
 def scenarios_command(args: argparse.Namespace) -> int:

@@ -321,8 +321,10 @@ def run_scenario(
 
     Parameters
     ----------
-    scenario : Scenario
-        A validated scenario.
+    scenario : Scenario, str, pathlib.Path or Mapping
+        A validated scenario, or what :func:`~odin_cosim.scenario.load_scenario`
+        takes: a built-in name (``"paper-xy"``), a ``.toml`` path or a table
+        in the file's layout.
     fmu_path : path, optional
         The ODIN plant FMU; default: the project's built ODIN.fmu (built if stale).
         A scenario's ``[plant]`` table names its own FMU instead.
@@ -354,7 +356,9 @@ def run_scenario(
     from odin_cosim.scenario.definition import Scenario
 
     if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario={scenario!r} must be a Scenario (see odin_cosim.load_scenario)")
+        from odin_cosim.scenario.definition import load_scenario
+
+        scenario = load_scenario(scenario)  # a name, a path or a table; TypeError for anything else
     if not isinstance(divergence, DivergenceLimits):
         raise TypeError(f"divergence={divergence!r} must be a DivergenceLimits")
     h = scenario.communication_step

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS
+from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.files import atomic_write_text
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 
@@ -62,6 +62,7 @@ NaN between control updates.
 """
 
 METRIC_KEYS = CONTRACT_KEYS
+_FLOAT_METRICS = frozenset(k for k, m in METRICS.items() if m.kind is float)
 """Keys of ``metrics.json`` that are a stable contract (``docs/file-formats.md``), defined in
 :mod:`odin_cosim.cosim.metric_definitions`."""
 
@@ -97,8 +98,11 @@ class RunResult:
     fmu_error: str | None = None
     error: dict | None = None
 
-    def failures(self) -> list[str]:
-        """Why the run counts as failed (empty when it did not): a fault, too many failed solves.
+    def faults(self) -> list[str]:
+        """What went wrong with the run itself (empty when nothing did): a fault, too many failed solves.
+
+        These decide ``odin-cosim run``'s exit code 1; a run without faults can
+        still miss its requirements (:meth:`failures`).
 
         Returns
         -------
@@ -120,6 +124,79 @@ class RunResult:
                 f"{100 * m.get('max_failed_solve_fraction', 0.0):g} % the requirements allow"
             )
         return out
+
+    def verdicts(self, requirements=None) -> dict:
+        """Each property's :class:`~odin_cosim.cosim.properties.Verdict` against the requirements.
+
+        Parameters
+        ----------
+        requirements : Requirements, optional
+            What to judge against (default: the scenario's own ``[requirements]``).
+        """
+        from odin_cosim.cosim.properties import evaluate_all
+
+        return evaluate_all(self, requirements)
+
+    def failures(self, requirements=None) -> list[str]:
+        """Why the run failed (empty when it passed): its faults, then each requirement it missed.
+
+        Parameters
+        ----------
+        requirements : Requirements, optional
+            What to judge against (default: the scenario's own ``[requirements]``).
+
+        Returns
+        -------
+        list of str
+            The :meth:`faults`, then one sentence per property that does not
+            hold, naming the requirement, e.g. ``"safety: min clearance 0.031 m
+            < requirements.min_clearance_m = 0.2 m (214 steps below)"``.
+        """
+        out = self.faults()
+        for verdict in self.verdicts(requirements).values():
+            if not verdict.held:
+                out.append(_missed(verdict))
+        return out
+
+    @property
+    def passed(self) -> bool:
+        """True when the run had no fault and met every requirement of its scenario."""
+        return not self.failures()
+
+    @classmethod
+    def read(cls, out_dir) -> "RunResult":
+        """Read a run written by :meth:`write` (or ``odin-cosim run``) back from its folder.
+
+        The trajectory, the metrics and the scenario are as written (the
+        scenario replays the run exactly); the reference path is drawn from the
+        scenario again, and ``events`` is empty (``metrics.json`` keeps only the
+        fault that ended the run, as ``error``).
+
+        Raises
+        ------
+        InputError
+            When the folder lacks ``trajectory.csv``, ``metrics.json`` or ``scenario.toml``.
+        """
+        from odin_cosim.errors import InputError
+        from odin_cosim.scenario import load_scenario
+
+        out_dir = Path(out_dir)
+        missing = [n for n in ("trajectory.csv", "metrics.json", "scenario.toml") if not (out_dir / n).is_file()]
+        if missing:
+            raise InputError(f"{out_dir}: not a written run: {', '.join(missing)} missing")
+        scenario = load_scenario(out_dir / "scenario.toml")
+        trajectory = pd.read_csv(out_dir / "trajectory.csv")
+        metrics = json.loads((out_dir / "metrics.json").read_text(encoding="utf-8"))
+        metrics = {k: (math.nan if v is None and k in _FLOAT_METRICS else v) for k, v in metrics.items()}
+        error = metrics.get("error")
+        return cls(
+            scenario=scenario,
+            trajectory=trajectory,
+            metrics=metrics,
+            path_points=_path_points(scenario),
+            fmu_error=metrics.get("fmu_error"),
+            error=error if isinstance(error, dict) else None,
+        )
 
     def write(self, out_dir: Path, *, extra: dict[str, str] | None = None) -> dict[str, Path]:
         """Write trajectory.csv, metrics.json and scenario.toml (and ``extra`` files) into ``out_dir``.
@@ -155,6 +232,40 @@ class RunResult:
         }
         contents.update(extra or {})
         return {name: atomic_write_text(out_dir / name, text) for name, text in contents.items()}
+
+
+def _path_points(scenario) -> np.ndarray:
+    """The reference path of ``scenario`` as drawn in reports (the waypoints when it cannot be built)."""
+    try:
+        from odin_cosim.control.controller import make_controller
+
+        return make_controller(scenario).reference.points(800)
+    except (ValueError, RuntimeError, ArithmeticError):
+        return np.asarray(scenario.path.waypoints, dtype=float)
+
+
+def _missed(verdict) -> str:
+    """The sentence of a property that does not hold, naming the requirement it misses."""
+    d = verdict.details
+    if verdict.name == "safety":
+        return (f"safety: min clearance {d.get('min_clearance_m'):.3f} m < requirements.min_clearance_m = "
+                f"{d.get('required_clearance_m'):g} m ({d.get('violating_steps')} steps below)")
+    if verdict.name == "tracking":
+        parts = []
+        if d.get("rmse_free_m", 0.0) > d.get("required_rmse_m", math.inf) or not math.isfinite(d.get("rmse_free_m", 0.0)):
+            parts.append(f"RMS error {d.get('rmse_free_m'):.3f} m > requirements.tracking_rmse_m = {d.get('required_rmse_m'):g} m")
+        if not d.get("final_error_m", 0.0) <= d.get("goal_tolerance_m", math.inf):
+            parts.append(f"final error {d.get('final_error_m'):.3f} m > requirements.goal_tolerance_m = {d.get('goal_tolerance_m'):g} m")
+        return "tracking: " + ("; ".join(parts) or f"margin {verdict.margin:.4g} m")
+    if verdict.name == "actuators":
+        return (f"actuators: max thrust {d.get('max_thrust_n'):.4g} N beyond the limit {d.get('thrust_limit_n'):g} N "
+                f"(+ requirements.thrust_tolerance_n), or tau mismatch {d.get('tau_mismatch'):.3g} > requirements.tau_tolerance")
+    if verdict.name == "solver_health":
+        if d.get("nan_or_fmu_error"):
+            return "solver_health: NaN in the trajectory or an FMU error"
+        return (f"solver_health: {d.get('failed_solves')} of {d.get('control_updates')} solves failed, more than "
+                f"requirements.max_failed_solve_fraction = {d.get('allowed_fraction'):g}")
+    return f"{verdict.name}: margin {verdict.margin} {verdict.unit}"
 
 
 def _json_safe(value):

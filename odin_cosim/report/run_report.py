@@ -174,7 +174,7 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
     metrics = dict(result.metrics or {})
     requirement = metrics.get("min_clearance_required_m")
     rows = metric_rows(metrics, d_safe=requirement if isinstance(requirement, numbers.Real) else d_safe)
-    failures = result.failures() if hasattr(result, "failures") else []
+    failures = result.faults() if hasattr(result, "faults") else []
     from odin_cosim.cosim.metrics import summary_notes
 
     notes = summary_notes(metrics)

@@ -122,7 +122,7 @@ class _Verdict:
 
 
 def _verdict_view(verdict) -> _Verdict | None:
-    """The page's view of a property's :class:`~odin_cosim.verify.properties.Verdict` (None: no verdict given)."""
+    """The page's view of a property's :class:`~odin_cosim.cosim.properties.Verdict` (None: no verdict given)."""
     if verdict is None:
         return None
     raw = dict(verdict.details or {})

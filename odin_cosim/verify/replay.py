@@ -50,13 +50,13 @@ def replay_in_fresh_process(
     path : str or Path
         A counterexample scenario file.
     prop : str
-        A key of :data:`odin_cosim.verify.properties.PROPERTIES`.
+        A key of :data:`odin_cosim.cosim.properties.PROPERTIES`.
     requirements : Requirements
         What the replay is judged against (the search's requirements).
     timeout_s : float
         Seconds before the child is stopped (then: not reproduced, saying so).
     """
-    from odin_cosim.verify.properties import PROPERTIES
+    from odin_cosim.cosim.properties import PROPERTIES
 
     if prop not in PROPERTIES:
         raise ValueError(f"prop={prop!r} is unknown; choose one of {sorted(PROPERTIES)}")
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     """Child process: run FILE, evaluate PROPERTY against the REQUIREMENTS JSON, print the verdict."""
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.scenario.definition import load_scenario
-    from odin_cosim.verify.properties import PROPERTIES
+    from odin_cosim.cosim.properties import PROPERTIES
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 3:

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, Phase, given, seed, settings, target
 
 from odin_cosim.files import atomic_write_text
 from odin_cosim.scenario.requirements import Requirements
-from odin_cosim.verify.properties import PROPERTIES, evaluate_all
+from odin_cosim.cosim.properties import PROPERTIES, evaluate_all
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
 __all__ = [
@@ -113,7 +113,7 @@ class PropertyOutcome:
     first_counterexample: object = None
     """RunResult of the first falsifying example the search met (before shrinking)."""
     worst_verdict: object = None
-    """:class:`~odin_cosim.verify.properties.Verdict` of the property on ``worst``."""
+    """:class:`~odin_cosim.cosim.properties.Verdict` of the property on ``worst``."""
     counterexample_verdict: object = None
     """Verdict of the property on ``counterexample``."""
     first_counterexample_verdict: object = None
