@@ -439,7 +439,7 @@ def test_python_api_at_the_package_top(tmp_path, fmu_path):
     scenario = odin_cosim.load_scenario(data)
     result = odin_cosim.run_scenario(scenario)
     assert isinstance(result, odin_cosim.RunResult) and isinstance(result.trajectory, pd.DataFrame)
-    assert result.metrics["goal_reached"] in (True, False) and result.failures() == []
+    assert result.metrics["goal_reached"] in (True, False) and result.faults() == []
     written = result.write(tmp_path / "api")
     assert set(written) == {"trajectory.csv", "metrics.json", "scenario.toml"}
     assert set(odin_cosim.write_run_outputs(result, tmp_path / "api2")) == FOUR_FILES

@@ -153,6 +153,8 @@ class RunResult:
             < requirements.min_clearance_m = 0.2 m (214 steps below)"``.
         """
         out = self.faults()
+        if self.trajectory is None or len(self.trajectory) == 0:
+            return out or ["the run recorded no step"]
         for verdict in self.verdicts(requirements).values():
             if not verdict.held:
                 out.append(_missed(verdict))
