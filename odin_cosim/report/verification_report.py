@@ -27,7 +27,7 @@ The page is assembled here from :mod:`~odin_cosim.report.verification_figures`
 (the property plots, the clearance plot shared with the run report through
 :mod:`~odin_cosim.report.figures`), :mod:`~odin_cosim.report.verification_linear`
 (the linear-analysis section), :mod:`~odin_cosim.report.formatting` and
-:mod:`~odin_cosim.report.provenance`.
+:mod:`~odin_cosim.provenance`.
 
 Example
 -------
@@ -60,7 +60,7 @@ from odin_cosim.report.formatting import (
 )
 from odin_cosim.report.html import Figure, MetaItem, format_timestamp, render_page
 from odin_cosim.report.plots import MAX_POINTS
-from odin_cosim.report.provenance import VERSION_PACKAGES, git_revision, package_versions
+from odin_cosim.provenance import VERSION_PACKAGES, git_revision, package_versions
 from odin_cosim.report.run_report import format_metric
 from odin_cosim.report.verification_figures import DETAIL_CAPTIONS as _DETAIL_CAPTIONS
 from odin_cosim.report.verification_figures import DETAIL_EMPTY as _DETAIL_EMPTY

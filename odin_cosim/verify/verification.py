@@ -9,6 +9,8 @@ counterexample is replayed from its file in a fresh process.
 
 from __future__ import annotations
 
+import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,8 +25,7 @@ __all__ = [
     "load_requirements",
     "run_verification",
     "replay_counterexamples",
-    "margin_value",
-]
+    "margin_value", "verify"]
 
 _CONFIG_KEYS = {"controller", "vehicle"}
 
@@ -219,3 +220,67 @@ def run_verification(
     # one preset's linear analysis: the pinned one, else hydro (the preset with damping and saturation)
     linear = analyze(report.vehicles[0] if len(report.vehicles) == 1 else "hydro")
     return VerificationResult(report, linear)
+
+
+def _requirements(value):
+    if value is None or isinstance(value, Requirements):
+        return value if value is not None else Requirements()
+    if isinstance(value, Mapping):
+        return Requirements.from_dict(dict(value))
+    return load_requirements(Path(value))
+
+
+def _controller(value) -> tuple[dict, str | None]:
+    if value is None:
+        return {}, None
+    if isinstance(value, Mapping):
+        return dict(value), None
+    return load_config(Path(value))
+
+
+def verify(
+    *,
+    controller=None,
+    requirements=None,
+    vehicle: str | None = None,
+    profile: str = "quick",
+    max_examples: int | None = None,
+    seed: int = 0,
+    out=None,
+    progress: bool = False,
+):
+    """Search for scenarios that falsify the properties, as ``odin-cosim verify`` does.
+
+    Parameters
+    ----------
+    controller : Mapping or path, optional
+        A ``[controller]`` table (dict), or a ``--config`` TOML file (which may
+        also pin ``vehicle``); default: our controller's defaults.
+    requirements : Requirements, Mapping or path, optional
+        What runs are judged against: an object, a ``[requirements]`` table or
+        a ``--requirements`` file; default: the defaults.
+    vehicle : {"paper", "hydro"}, optional
+        Draw examples on this plant preset only (default: both).
+    profile : {"quick", "thorough"}
+    max_examples : int, optional
+        Examples per property (default: the profile's).
+    seed : int
+        Seed of the search: the same seed gives the same examples.
+    out : path, optional
+        Where the counterexample files go (``OUT/counterexamples/``); default:
+        a new temporary folder.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    odin_cosim.verify.verification.VerificationResult
+        ``.all_held``, ``.search`` (verdicts, counterexamples, replays),
+        ``.linear``; ``.to_dict()`` is ``verification.json``.
+    """
+    table, pinned = _controller(controller)
+    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
+    return run_verification(
+        controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
+        out_dir=out_dir, progress=progress, requirements=_requirements(requirements),
+    )

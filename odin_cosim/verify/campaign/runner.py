@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from odin_cosim.errors import InputError
-from odin_cosim.report.provenance import git_revision, package_versions
+from odin_cosim.provenance import git_revision, package_versions
 from odin_cosim.verify.campaign.executor import RunTask, run_dask, run_serial
 from odin_cosim.verify.campaign.spec import CampaignSpec
 from odin_cosim.verify.campaign.store import RunStore
@@ -99,7 +99,7 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> set[tuple[str,
 
 
 def versions() -> dict[str, str]:
-    """Versions of odin-cosim, Python and :data:`VERSION_PACKAGES` (see :mod:`odin_cosim.report.provenance`)."""
+    """Versions of odin-cosim, Python and :data:`VERSION_PACKAGES` (see :mod:`odin_cosim.provenance`)."""
     return dict(package_versions(VERSION_PACKAGES))
 
 
