@@ -331,7 +331,7 @@ def test_typical_run_is_downsampled_and_keeps_the_minimum():
         for trace in spec["data"]:
             if trace["type"] in ("scatter", "scatter3d"):
                 assert _array_len(trace["x"]) <= plots.MAX_POINTS, (fig_id, trace.get("name"))
-    line = next(t for t in specs["fig-clearance"]["data"] if t["name"] == "hull clearance")
+    line = next(t for t in specs["fig-clearance"]["data"] if t["name"] == "vehicle clearance")
     assert _array(line["y"]).min() == pytest.approx(res.trajectory["clearance_m"].min())
     for trace in specs["fig-thrust"]["data"]:  # saturation is kept
         assert np.abs(_array(trace["y"])).max() == pytest.approx(10.0)
@@ -368,8 +368,8 @@ def test_render_rejects_what_is_not_a_result(result):
 @pytest.mark.parametrize(
     ("key", "value", "expected"),
     [
-        ("min_clearance_m", 0.123456, ("Minimum hull clearance", "0.123", "m")),
-        ("min_clearance_m", -0.05, ("Minimum hull clearance", "\u22120.050", "m")),
+        ("min_clearance_m", 0.123456, ("Minimum vehicle clearance (hull and pods)", "0.123", "m")),
+        ("min_clearance_m", -0.05, ("Minimum vehicle clearance (hull and pods)", "\u22120.050", "m")),
         ("collisions", 0, ("Collision steps (clearance < 0)", "0", "steps")),
         ("goal_reached", False, ("Goal reached", "no", "")),
         ("time_to_goal_s", None, ("Time to goal", "\u2014", "s")),

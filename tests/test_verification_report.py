@@ -252,7 +252,7 @@ def test_worst_case_figures_carry_the_data(page, search_report):
     scene = specs["fig-worst-0-scene"]["data"]
     assert {"obstacles", "vehicle", "reference path", "minimum clearance"} <= {t.get("name") for t in scene}
     clearance = specs["fig-worst-0-detail"]
-    line = next(t for t in clearance["data"] if t["name"] == "hull clearance")
+    line = next(t for t in clearance["data"] if t["name"] == "vehicle clearance")
     assert _array(line["y"]).min() == pytest.approx(worst.trajectory["clearance_m"].min(), abs=1e-6)
     assert any(t["name"] == "below the requirement" for t in clearance["data"])
     # contact, the required clearance and the controller's d_safe (both 0.2 m here)

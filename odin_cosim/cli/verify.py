@@ -58,7 +58,7 @@ def _print_verdicts(report) -> None:
     print(f"verification ({report.profile}, seed {report.seed}): {report.examples_run} examples, {report.runs} runs")
     d_safe = "-" if report.controller_d_safe_m is None else f"{report.controller_d_safe_m:g} m"
     print(
-        f"  requirement: hull clearance >= {report.requirements.min_clearance_m:g} m, "
+        f"  requirement: vehicle clearance (hull and pods) >= {report.requirements.min_clearance_m:g} m, "
         f"tracking RMSE <= {report.requirements.tracking_rmse_m:g} m, "
         f"goal within {report.requirements.goal_tolerance_m:g} m; controller d_safe = {d_safe} (design parameter)"
     )

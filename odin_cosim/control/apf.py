@@ -213,7 +213,7 @@ class RepulsiveField:
         self._offset = self.radii + self.hull_radius
 
     @classmethod
-    def for_obstacles(cls, obstacles, settings) -> "RepulsiveField":
+    def for_obstacles(cls, obstacles, settings, *, hull_radius: float = HULL_RADIUS) -> "RepulsiveField":
         """The field (``nmpc`` mode) around ``obstacles`` with the APF settings of ``settings``.
 
         Parameters
@@ -223,6 +223,9 @@ class RepulsiveField:
         settings : odin_cosim.scenario.controller_settings.ControllerSettings
             Supplies the gain, the influence distance (the mode defaults where
             not set) and the sensor range.
+        hull_radius : float
+            The radius around the centre whose clearance the field acts on (the
+            controller's keep-clear radius: the whole vehicle's bounding sphere).
         """
         return cls(
             [o.center for o in obstacles],
@@ -230,6 +233,7 @@ class RepulsiveField:
             k_rep=settings.resolved_k_rep(),
             influence=settings.resolved_apf_influence(),
             sensor_range=settings.sensor_range,
+            hull_radius=hull_radius,
         )
 
     def __repr__(self) -> str:

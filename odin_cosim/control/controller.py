@@ -30,7 +30,7 @@ from odin_cosim.errors import SolverError
 from odin_cosim.model.allocation import Allocator
 from odin_cosim.model.dynamics import N_STATES
 from odin_cosim.model.linearization import hover_point
-from odin_cosim.model.parameters import HULL_RADIUS, VehicleParameters
+from odin_cosim.model.parameters import VehicleParameters
 from odin_cosim.scenario.controller_settings import ControllerSettings
 
 __all__ = [
@@ -165,12 +165,14 @@ class NMPCController:
         self.sample_time = float(cfg.sample_time)
         self.current = np.asarray(current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(obstacles)
-        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe)
+        self.keep_clear_radius = cfg.keep_clear_radius_for(self.params)
+        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe, hull_radius=self.keep_clear_radius)
         q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
         p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
         self.settings = OCPSettings.from_controller(
             cfg,
             thrust_limit=self.limit,
+            vehicle_radius=self.keep_clear_radius,
             obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
             obstacle_slots=obstacle_slots_for(len(self.radii), MAX_OBSTACLES),
             terminal_weight=p_term,
@@ -181,7 +183,8 @@ class NMPCController:
         self._rescue = None if cfg.solver == "ipopt" else False  # IPOPT fallback, made at the first need
         self.allocator = Allocator(self.params, self.limit)
         _, self.u_hover = hover_point(self.params)
-        self.apf = RepulsiveField.for_obstacles(obstacles, cfg) if cfg.apf and len(self.radii) > 0 else None
+        self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
+                    if cfg.apf and len(self.radii) > 0 else None)
         self._w = None
         self._lam_x = None
         self._lam_g = None
@@ -271,7 +274,7 @@ class NMPCController:
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
         if not np.isfinite(reach):
             return None
-        clearance = np.linalg.norm(centers - pos, axis=1) - radii - HULL_RADIUS
+        clearance = np.linalg.norm(centers - pos, axis=1) - radii - st.vehicle_radius
         return int(np.sum((radii > 0) & (clearance <= reach)))
 
     def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> tuple[SolveOutput, str]:

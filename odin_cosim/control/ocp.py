@@ -36,7 +36,6 @@ from odin_cosim.model.dynamics import (
     rk4_function,
 )
 from odin_cosim.control.ocp_settings import OCPSettings
-from odin_cosim.model.parameters import HULL_RADIUS
 
 __all__ = ["OCPSettings", "NLPProblem", "build_tracking_ocp", "build_paper_ocp", "MAX_OBSTACLES", "FAR_AWAY"]
 
@@ -227,7 +226,7 @@ def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
             pos = X[0:3, k + 1]
             for j in range(m):
                 dist = ca.sqrt(ca.sumsqr(pos - centers[:, j]) + 1e-9)
-                g.append(dist - radii[j] - HULL_RADIUS - required + S[k])
+                g.append(dist - radii[j] - settings.vehicle_radius - required + S[k])
                 lbg.append(0.0)
                 ubg.append(ca.inf)
     e_n = X[:, n] - x_term

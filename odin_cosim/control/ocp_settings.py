@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from odin_cosim.model.parameters import HULL_RADIUS
+
 from odin_cosim.scenario.controller_settings import ControllerSettings as _Controller
 
 __all__ = ["OCPSettings", "SHARED_FIELDS", "obstacle_slots_for"]
@@ -41,6 +43,8 @@ class OCPSettings:
     """Bound on each thruster force (N)."""
     d_safe: float = _Controller.d_safe
     """Required hull clearance to every obstacle surface (m)."""
+    vehicle_radius: float = HULL_RADIUS
+    """Radius (m) around the centre that the obstacle constraints keep ``d_safe`` (+ margin) from each obstacle."""
     clearance_margin: float = 0.06
     """Added to d_safe in the prediction, covering motion between samples (m)."""
     obstacle_constraints: bool = _Controller.obstacle_constraints

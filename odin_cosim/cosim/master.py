@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
+from odin_cosim.model.geometry import VehicleShape
 from odin_cosim.cosim.metrics import RESOLVED_STATUSES, compute_metrics, obstacle_distances
 from odin_cosim.cosim.results import (
     REFERENCE_COLUMNS,
@@ -373,7 +374,6 @@ def run_scenario(
     given_plant, plant = plant, None
     try:
         controller, reference_end, path_points = _set_up_controller(scenario, make_controller, log)
-        wall_start = time.perf_counter()  # wall_s: the plant and the closed loop, not the controller's set-up
         if log.error is None:
             try:
                 plant = _open_plant(scenario, given_plant, fmu_path, fmi_version, x0, plant_params)
@@ -392,10 +392,10 @@ def run_scenario(
     finally:
         if plant is not None and plant is not given_plant:
             plant.close()
-    wall_s = time.perf_counter() - wall_start
     if bar is not None:
         bar.close(rec.recorded)
-    timings = {"wall_s": wall_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
+    # wall_s is the closed loop's (plant steps and controller updates): opening the plant is set-up
+    timings = {"wall_s": loop_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
     return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings)
 
 
@@ -439,7 +439,7 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     """The trajectory table; thrust and tau as the plant applied them (saturated at ``thrust_max``)."""
     n = len(states)
     applied = np.clip(commands, -thrust_max, thrust_max)
-    clearance, centre = obstacle_distances(states[:, 0:3], scenario.obstacles)
+    clearance, hull, centre = obstacle_distances(states, scenario.obstacles, VehicleShape.of(plant_params))
     tau = applied @ allocation_matrix(plant_params).T
     data = {"time": np.arange(n) * h}
     data.update(dict(zip(STATE_COLUMNS, states.T)))
@@ -448,6 +448,7 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     data.update(dict(zip(TAU_COLUMNS, tau.T)))
     data.update(dict(zip(THRUST_CMD_COLUMNS, commands.T)))
     data["clearance_m"] = clearance
+    data["hull_clearance_m"] = hull
     data["centre_distance_m"] = centre
     data["solver_status"] = status
     data["solve_ms"] = solve_ms

@@ -122,9 +122,14 @@ class Metric:
 
 
 _DEFINITIONS = (
-    Metric("min_clearance_m", "smallest clearance of the vehicle to the nearest obstacle surface over the run (m); None without obstacles",
-           label="Minimum hull clearance", unit="m", fmt=".3f", contract=True,
-           summary_label="min hull clearance", summary_unit="m", kpi_label="Min clearance", column="REAL"),
+    Metric("min_clearance_m", "smallest clearance of the whole vehicle (hull sphere and thruster pods) to the "
+           "nearest obstacle surface over the run (m); None without obstacles",
+           label="Minimum vehicle clearance (hull and pods)", unit="m", fmt=".3f", contract=True,
+           summary_label="min vehicle clearance", summary_unit="m", kpi_label="Min clearance", column="REAL"),
+    Metric("min_hull_clearance_m", "smallest clearance of the hull sphere alone (R = 0.2 m) to the nearest "
+           "obstacle surface (m); None without obstacles",
+           label="Minimum hull clearance (sphere only)", unit="m", fmt=".3f",
+           summary_label="min hull clearance", summary_unit="m", column="REAL"),
     Metric("collisions", "communication steps with a clearance < 0", kind=int,
            label="Collision steps (clearance < 0)", unit="steps", fmt="d", contract=True,
            summary_label="steps in collision", kpi_label="Collisions", column="INTEGER"),
@@ -157,14 +162,15 @@ _DEFINITIONS = (
     Metric("solve_ms_max", "longest solve (ms)",
            label="Solve time, maximum", unit="ms", fmt=".2f", contract=True,
            summary_label="solve time max", summary_unit="ms", column="REAL"),
-    Metric("wall_s", "wall time of the plant and the closed loop, without the controller's set-up (s)",
+    Metric("wall_s", "wall time of the closed loop: the plant's steps and the controller's updates, without "
+           "opening the plant or setting up the controller (s)",
            label="Wall-clock time", unit="s", fmt=".2f", contract=True,
            summary_label="wall time", summary_unit="s"),
     Metric("real_time_factor", "simulated time over wall time",
            label="Real-time factor", unit="\u00d7", fmt=".2f", contract=True,
            summary_label="real-time factor", summary_unit="x"),
     Metric("min_clearance_required_m", "the clearance the requirements ask for (requirements.min_clearance_m) (m)",
-           label="Required hull clearance (requirement)", unit="m", fmt=".3f"),
+           label="Required vehicle clearance (requirement)", unit="m", fmt=".3f"),
     Metric("d_safe_m", "the controller's planning margin d_safe (m), a design parameter; None outside NMPC mode",
            label="d_safe (controller design margin)", unit="m", fmt=".3f"),
     Metric("goal_tolerance_m", "the required goal tolerance (requirements.goal_tolerance_m) (m)"),
@@ -206,7 +212,8 @@ CONTRACT_KEYS: tuple[str, ...] = tuple(m.key for m in _DEFINITIONS if m.contract
 """The ``metrics.json`` keys that are a stable contract, in the file's order."""
 
 SUMMARY_KEYS: tuple[str, ...] = (
-    "min_clearance_m", "min_centre_distance_m", "safety_violations", "collisions", "tracking_rmse_m",
+    "min_clearance_m", "min_hull_clearance_m", "min_centre_distance_m", "safety_violations", "collisions",
+    "tracking_rmse_m",
     "final_error_m", "goal_reached", "time_to_goal_s", "max_thrust_n", "solver_failures",
     "solve_ms_median", "solve_ms_max", "wall_s", "real_time_factor",
 )  # fmt: skip

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
-from odin_cosim.model.parameters import HULL_RADIUS
+from odin_cosim.model.geometry import VehicleShape, hull_clearance, vehicle_clearance
 
 __all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
 
@@ -20,27 +20,43 @@ repeated here so that metrics need not import the controller (and CasADi).
 """
 
 
-def obstacle_distances(positions: np.ndarray, obstacles) -> tuple[np.ndarray, np.ndarray]:
-    """Hull clearance to the nearest obstacle surface and centre distance to the nearest centre.
+def obstacle_distances(states: np.ndarray, obstacles, shape: VehicleShape | None = None):
+    """The clearances of the whole vehicle and of its hull, and the centre distance, at each step.
 
     Parameters
     ----------
-    positions : (n, 3) array
+    states : (n, 6) or (n, 12) array
+        Position x, y, z and attitude phi, theta, psi first (the plant's states).
     obstacles : sequence of objects with ``center`` and ``radius``
+    shape : VehicleShape, optional
+        The vehicle: hull sphere and thruster pods (default: the paper's, :mod:`odin_cosim.model.geometry`).
 
     Returns
     -------
-    clearance, centre_distance : (n,) arrays (NaN where there is no obstacle)
+    clearance, hull_clearance, centre_distance : (n,) arrays
+        Hull or pod to the nearest obstacle surface, hull sphere alone, centre
+        to the nearest obstacle centre (each NaN where there is no obstacle).
     """
-    positions = np.asarray(positions, dtype=float)
+    states = np.asarray(states, dtype=float)
+    positions, attitudes = states[:, 0:3], states[:, 3:6]
     if not obstacles:
         nan = np.full(len(positions), np.nan)
-        return nan, nan.copy()
+        return nan, nan.copy(), nan.copy()
     centers = np.array([o.center for o in obstacles], dtype=float)
-    radii = np.array([o.radius for o in obstacles], dtype=float)
     dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)
-    clearance = (dist - radii[None, :] - HULL_RADIUS).min(axis=1)
-    return clearance, dist.min(axis=1)
+    shape = VehicleShape.of() if shape is None else shape
+    return (
+        vehicle_clearance(positions, attitudes, obstacles, shape),
+        hull_clearance(positions, obstacles, shape.hull_radius),
+        dist.min(axis=1),
+    )
+
+
+def _hull_minimum(frame) -> float | None:
+    """Smallest hull-sphere clearance of a trajectory (None for a table without the column)."""
+    if "hull_clearance_m" not in frame:
+        return None
+    return float(np.min(frame["hull_clearance_m"].to_numpy()))
 
 
 def columns_of(frame, names) -> np.ndarray:
@@ -122,7 +138,7 @@ def compute_metrics(
 
     Notes
     -----
-    ``safety_violations`` counts the steps with a hull clearance below
+    ``safety_violations`` counts the steps with a vehicle clearance (hull and pods) below
     ``requirements.min_clearance_m`` (the user's need), not below the
     controller's ``d_safe`` (a design parameter); both are reported
     (``min_clearance_required_m``, ``d_safe_m``).  ``max_thrust_n`` is the
@@ -205,7 +221,7 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
         "net_weight_n": net_weight(scenario.plant_parameters()),
     }
     if n == 0:
-        out.update({"tracking_cost": None, "min_centre_distance_m": None, "simulated_s": 0.0,
+        out.update({"tracking_cost": None, "min_centre_distance_m": None, "min_hull_clearance_m": None, "simulated_s": 0.0,
                     "max_thrust_cmd_n": None, "saturated_steps": 0})  # fmt: skip
         return out
     time = frame["time"].to_numpy()
@@ -221,6 +237,7 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
         {
             "tracking_cost": float(np.sum(stage * dt)),
             "min_centre_distance_m": float(np.min(centre)) if has_obstacles else None,
+            "min_hull_clearance_m": _hull_minimum(frame) if has_obstacles else None,
             "simulated_s": round(float(time[-1] - time[0]), 9) if n > 1 else 0.0,
             "max_thrust_cmd_n": float(np.max(np.abs(commands))) if commands is not None else None,
             "saturated_steps": (
@@ -236,7 +253,7 @@ def summary_notes(metrics: dict) -> list[str]:
     notes = []
     required_clearance, d_safe = metrics.get("min_clearance_required_m"), metrics.get("d_safe_m")
     if required_clearance is not None:
-        text = f"required hull clearance {required_clearance:g} m"
+        text = f"required clearance {required_clearance:g} m of the whole vehicle (hull and thruster pods)"
         notes.append(text + (f" (the controller plans with d_safe = {d_safe:g} m)" if d_safe is not None else ""))
     net = metrics.get("net_weight_n")
     if net is not None and abs(net) > 1e-9:

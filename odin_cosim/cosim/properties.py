@@ -94,7 +94,7 @@ def _controller_d_safe(scenario) -> float | None:
 
 
 def check_safety(result, requirements: Requirements | None = None) -> Verdict:
-    """Hull clearance >= ``requirements.min_clearance_m`` at every communication step.
+    """Vehicle clearance (hull and thruster pods) >= ``requirements.min_clearance_m`` at every communication step.
 
     The margin is the minimum clearance minus the required clearance (m).
     The controller's ``d_safe`` is reported in the details, not used.  A run
@@ -193,7 +193,8 @@ def check_solver_health(result, requirements: Requirements | None = None) -> Ver
     """No NaN anywhere and failed solves within ``max_failed_solve_fraction``; margin = allowed - actual fraction."""
     req = requirements_of(result.scenario, requirements)
     frame = result.trajectory
-    numeric = frame.drop(columns=["solver_status", "solve_ms", "clearance_m", "centre_distance_m"])
+    numeric = frame.drop(columns=["solver_status", "solve_ms", "clearance_m", "hull_clearance_m", "centre_distance_m"],
+                         errors="ignore")
     has_nan = bool(numeric.isna().to_numpy().any()) or result.fmu_error is not None
     updates = max(1, int(result.metrics.get("control_updates", 1)))
     failures = int(result.metrics.get("solver_failures", 0))

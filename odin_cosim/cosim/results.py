@@ -50,11 +50,14 @@ TRAJECTORY_COLUMNS = (
     + THRUST_COLUMNS
     + TAU_COLUMNS
     + THRUST_CMD_COLUMNS
-    + ["clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
+    + ["clearance_m", "hull_clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
 )
 """Columns of ``trajectory.csv``, in order.
 
-``clearance_m`` is hull to nearest obstacle surface, ``centre_distance_m`` the
+``clearance_m`` is the whole vehicle's clearance (the hull sphere or any of its
+eight thruster pods, attitude applied, to the nearest obstacle surface;
+:mod:`odin_cosim.model.geometry`), ``hull_clearance_m`` the hull sphere's alone,
+``centre_distance_m`` the
 vehicle centre to the nearest obstacle centre (the published "distance"),
 ``solver_status`` the controller's status at its latest solve ("ok",
 "fallback_shifted", "fallback_hold", ...), ``solve_ms`` that solve's wall time,

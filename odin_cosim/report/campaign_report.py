@@ -2,7 +2,7 @@
 
 Sections: the verdict table (rates with exact 95 % intervals per
 configuration, the acceptance gate), figures of the rates with their
-intervals, the distribution of each run's minimum hull clearance and the
+intervals, the distribution of each run's minimum vehicle clearance and the
 obstacle count against it, the paired table of configurations run on the same
 fields, the failing runs with their replay commands, and the run metadata
 (versions, seed, git revision, workers).  Built on
@@ -64,8 +64,8 @@ def _rates_figure(configs: dict) -> go.Figure:
 
 
 def _clearance_figure(rows: list[dict], configs: list[str], min_clearance: float) -> go.Figure:
-    fig = new_figure(title="Minimum hull clearance of each run", height=380, barmode="overlay",
-                     xaxis_title="min hull clearance (m)", yaxis_title="runs", hovermode="closest")
+    fig = new_figure(title="Minimum vehicle clearance (hull and pods) of each run", height=380, barmode="overlay",
+                     xaxis_title="min vehicle clearance (m)", yaxis_title="runs", hovermode="closest")
     for j, name in enumerate(configs):
         values = [r["min_clearance_m"] for r in rows if r["config"] == name and r["status"] == "ok" and r["min_clearance_m"] is not None]
         fig.add_histogram(x=values, name=name, opacity=0.6, nbinsx=40, marker_color=PALETTE[j % len(PALETTE)])
@@ -76,7 +76,7 @@ def _clearance_figure(rows: list[dict], configs: list[str], min_clearance: float
 
 def _obstacles_figure(rows: list[dict], configs: list[str], min_clearance: float) -> go.Figure:
     fig = new_figure(title="Obstacle count against minimum clearance", height=380, boxmode="group",
-                     xaxis_title="obstacles in the field", yaxis_title="min hull clearance (m)", hovermode="closest")
+                     xaxis_title="obstacles in the field", yaxis_title="min vehicle clearance (m)", hovermode="closest")
     for j, name in enumerate(configs):
         sel = [r for r in rows if r["config"] == name and r["status"] == "ok" and r["min_clearance_m"] is not None]
         fig.add_box(x=[r["n_obstacles"] for r in sel], y=[r["min_clearance_m"] for r in sel], name=name,

@@ -81,7 +81,7 @@ def clearance_figure(
     *,
     required: float | None = None,
 ) -> go.Figure | None:
-    """Hull clearance over time, with contact, d_safe and (optionally) the required clearance.
+    """Vehicle clearance (hull and thruster pods) over time, with contact, d_safe and (optionally) the required clearance.
 
     Parameters
     ----------
@@ -121,7 +121,7 @@ def clearance_figure(
     tc, yc = downsample(t, c, max_points)
     fig.add_trace(
         go.Scatter(
-            x=tc, y=yc, mode="lines", name="hull clearance", line={"color": COLORS["vehicle"], "width": 2},
+            x=tc, y=yc, mode="lines", name="vehicle clearance", line={"color": COLORS["vehicle"], "width": 2},
             hovertemplate="clearance %{y:.3f} m<extra></extra>",
         )
     )

@@ -607,7 +607,7 @@ def mark_clearance_minimum(fig, t, c, d_safe=None, *, alarm_below: float = 0.0, 
     ----------
     fig : plotly.graph_objects.Figure
     t, c : array_like
-        Time (s) and hull clearance (m); ``c`` must have a finite entry.
+        Time (s) and vehicle clearance (m); ``c`` must have a finite entry.
     d_safe : float, optional
         Safety distance (m); a dashed line when given.
     alarm_below : float

@@ -2,7 +2,7 @@
 
 One self-contained file that works offline: header and metadata, key figures,
 the metrics table, an interactive 3D view (reference path, trajectory,
-obstacles), positions against the reference, hull clearance against
+obstacles), positions against the reference, vehicle clearance (hull and pods) against
 ``d_safe``, thruster forces against their limit, a histogram of solve times,
 the run's events (and FMU error) and the resolved scenario TOML.
 

@@ -317,7 +317,7 @@ def property_figures(
 
 
 DETAIL_CAPTIONS = {
-    "safety": "Hull clearance to the nearest obstacle surface; the shaded band is below the required clearance, red where "
+    "safety": "Vehicle clearance (hull sphere and thruster pods) to the nearest obstacle surface; the shaded band is below the required clearance, red where "
               "the run is in it; the controller's d_safe (its design margin) is the separate dashed line.",
     "tracking": "Distance from the vehicle to its reference; shaded spans are near an obstacle (within the influence "
                 "distance), where tracking error is excused.",

@@ -86,7 +86,7 @@ __all__ = [
 PROPERTY_INFO: dict[str, tuple[str, str]] = {
     "safety": (
         "Safety",
-        "Hull clearance stays at or above the required clearance (min_clearance_m) at every communication step. "
+        "The clearance of the whole vehicle (hull sphere and its eight thruster pods) stays at or above the required clearance (min_clearance_m) at every communication step. "
         "Margin: minimum clearance \u2212 required clearance. The controller's d_safe is a design parameter, "
         "shown beside the requirement, never the pass mark.",
     ),

@@ -122,6 +122,20 @@ class ControllerSettings:
         """
         return float(self.thrust_limit if self.thrust_limit is not None else model.thrust_max)
 
+    def keep_clear_radius_for(self, model) -> float:
+        """The radius (m) around the vehicle centre that the controller keeps ``d_safe`` from every obstacle.
+
+        ``nmpc``: the bounding sphere of the whole vehicle, the hull and its
+        eight thruster pods (0.408 m with the paper's geometry,
+        :attr:`odin_cosim.model.geometry.VehicleShape.bounding_radius` of the
+        prediction model ``model``), so that the planned clearance holds for the
+        pods at any attitude.  ``paper``: the hull sphere, as published.
+        """
+        from odin_cosim.model.geometry import VehicleShape
+        from odin_cosim.model.parameters import HULL_RADIUS
+
+        return HULL_RADIUS if self.mode == "paper" else VehicleShape.of(model).bounding_radius
+
 
 CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings))
 """Keys of the ``[controller]`` table, in order."""

@@ -43,7 +43,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from odin_cosim.model.parameters import HULL_RADIUS, PRESETS
+from odin_cosim.model.geometry import VehicleShape
+from odin_cosim.model.parameters import PRESETS
+
+KEEP_CLEAR_RADIUS = VehicleShape.of().bounding_radius
+"""The whole vehicle's bounding sphere (hull and thruster pods, m): endpoints clear obstacles by their margin beyond it."""
 
 __all__ = [
     "NumpyDraws",
@@ -215,15 +219,15 @@ def admissible(center: np.ndarray, radius: float, keep_free, placed, endpoint_cl
     center : (3,) array
     radius : float
     keep_free : sequence of (3,) arrays
-        Points (start, goal) the hull must clear by ``endpoint_clearance_m``.
+        Points (start, goal) the whole vehicle (its bounding sphere) must clear by ``endpoint_clearance_m``.
     placed : sequence of (center, radius)
         Obstacles already in the field.
     endpoint_clearance_m : float
-        Hull clearance from each point of ``keep_free`` (m).
+        Vehicle clearance from each point of ``keep_free`` (m).
     passage_m : float
         Smallest gap between two obstacle surfaces (m).
     """
-    need = radius + HULL_RADIUS + endpoint_clearance_m
+    need = radius + KEEP_CLEAR_RADIUS + endpoint_clearance_m
     if any(np.linalg.norm(center - p) < need for p in keep_free):
         return False
     return not any(np.linalg.norm(center - c) - radius - r < passage_m for c, r in placed)

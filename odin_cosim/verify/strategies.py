@@ -220,7 +220,7 @@ def scenarios(
     d_safe = controller.get("d_safe")
     if isinstance(d_safe, (int, float)) and not isinstance(d_safe, bool):
         origin = waypoints[0] if start is None else start
-        field = [(c, r) for c, r in field if np.linalg.norm(c - origin) - r - HULL_RADIUS > d_safe]
+        field = [(c, r) for c, r in field if np.linalg.norm(c - origin) - r - random_fields.KEEP_CLEAR_RADIUS > d_safe]
     speed = draws.choice([0.3, 0.4, 0.5])
     data = {
         "name": "verify-example",

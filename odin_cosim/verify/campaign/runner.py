@@ -24,7 +24,7 @@ from odin_cosim.errors import InputError
 from odin_cosim.provenance import git_revision, package_versions
 from odin_cosim.verify.campaign.executor import RunTask, run_dask, run_serial
 from odin_cosim.verify.campaign.spec import CampaignSpec
-from odin_cosim.verify.campaign.store import RunStore
+from odin_cosim.verify.campaign.store import COLUMNS as STORE_COLUMNS, RunStore
 from odin_cosim.verify.campaign.verdicts import campaign_verdicts, outcome_flags
 
 __all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
@@ -83,10 +83,17 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> set[tuple[str,
             tables = {r[0] for r in probe.execute("SELECT name FROM sqlite_master WHERE type='table'")}
             done = {(c, int(i)) for c, i in probe.execute("SELECT config, idx FROM runs")} if "runs" in tables else set()
             fp = probe.execute("SELECT value FROM meta WHERE key='fingerprint'").fetchone() if "meta" in tables else None
+            have = {r[1] for r in probe.execute("PRAGMA table_info(runs)")} if "runs" in tables else None
         finally:
             probe.close()
     except sqlite3.DatabaseError as exc:
         raise InputError(f"--db {db}: not a campaign database ({exc})") from None
+    missing = [] if have is None else [n for n, _ in STORE_COLUMNS if n not in have]
+    if missing:
+        raise InputError(
+            f"{db}: written by an earlier odin-cosim (no column {missing[0]}: its min_clearance_m is the hull "
+            "sphere's alone, not the whole vehicle's); run the campaign into a new --out or --db"
+        )
     if fp is not None and json.loads(fp[0]) != spec.fingerprint():
         raise InputError(
             f"{db}: holds another campaign (its name, seed, scenario source, configurations or requirements "

@@ -23,7 +23,7 @@ _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
     "final_error_m", "goal_reached", "solver_failures", "solve_ms_median", "solve_ms_max", "wall_s", "worker",
     "error", "vehicle", "n_obstacles", "tracking_rmse_m", "time_to_goal_s", "simulated_s", "control_updates",
-    "loop_s", "overhead_ms",
+    "loop_s", "overhead_ms", "min_hull_clearance_m",
 )  # fmt: skip
 """The order of the ``runs`` table's columns."""
 
@@ -93,6 +93,14 @@ class RunStore:
         columns = ",\n  ".join(f"{n} {t}" for n, t in COLUMNS)
         self._db.execute(f"CREATE TABLE IF NOT EXISTS runs (\n  {columns},\n  UNIQUE (config, idx)\n)")
         self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        have = {row[1] for row in self._db.execute("PRAGMA table_info(runs)")}
+        missing = [n for n, _ in COLUMNS if n not in have]
+        if missing:
+            self._db.close()
+            raise InputError(
+                f"{self.path}: written by an earlier odin-cosim (no column {missing[0]}: its min_clearance_m is the "
+                "hull sphere's alone, not the whole vehicle's); run the campaign into a new --out or --db"
+            )
 
     # ------------------------------------------------------------ meta
     def meta(self, key: str):
