@@ -10,7 +10,6 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
-from contextlib import contextmanager
 
 import casadi as ca
 import fmpy
@@ -18,19 +17,18 @@ import numpy as np
 import pandas as pd
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Model, FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Boolean, fmi3Float64, fmi3IntermediateUpdateCallback
-from fmpy.fmi3 import fmi3LogMessageCallback
+from fmpy.fmi3 import fmi3Boolean, fmi3Float64, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from fmu_helpers import ERROR, OK, RawInstance, zip_fmu
 
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu import build
 from odin_cosim.fmu.plant import Plant
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES, ode_function
-from odin_cosim.model.parameters import PARAMETER_NAMES, PRESETS, VehicleParameters
+from odin_cosim.model.parameters import PARAMETER_NAMES, PRESETS
 
-OK, ERROR = 0, 3
 SOME = settings(max_examples=40, deadline=None)
 DERS = [f"der({n})" for n in STATE_NAMES]
 INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
@@ -47,117 +45,6 @@ def fmu3_path():
 # ------------------------------------------------------------------------------------------
 
 
-class Instance3:
-    """An FMI 3.0 instance (ME or CS) of the ODIN FMU."""
-
-    def __init__(self, unzipped, kind: str) -> None:
-        directory, md = unzipped
-        cls = FMU3Model if kind == "ME" else FMU3Slave
-        self.md = md
-        self.kind = kind
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.fmu = cls(guid=md.guid, unzipDirectory=directory, modelIdentifier="ODIN", instanceName="test")
-        self.dll = self.fmu.dll
-        self.log: list[str] = []
-        self._logger = fmi3LogMessageCallback(lambda env, status, cat, msg: self.log.append(msg.decode()))
-        if kind == "ME":
-            self.c = self.dll.fmi3InstantiateModelExchange(b"test", md.guid.encode(), None, False, False, None,
-                                                           self._logger)
-        else:
-            self.c = self.dll.fmi3InstantiateCoSimulation(b"test", md.guid.encode(), None, False, False, False,
-                                                          False, None, 0, None, self._logger,
-                                                          fmi3IntermediateUpdateCallback())
-        assert self.c, self.log
-
-    def _vrs(self, names):
-        return (ctypes.c_uint * len(names))(*[self.vr[k] for k in names])
-
-    def set(self, names, values) -> int:
-        n = len(names)
-        return self.dll.fmi3SetFloat64(self.c, self._vrs(names), n, (ctypes.c_double * n)(*values), n)
-
-    def get(self, names) -> np.ndarray:
-        n = len(names)
-        out = (ctypes.c_double * n)()
-        assert self.dll.fmi3GetFloat64(self.c, self._vrs(names), n, out, n) == OK, self.log
-        return np.array(out)
-
-    def initialize(self, params: VehicleParameters | None = None, x0=None, rk4_step: float | None = None) -> None:
-        if params is not None:
-            assert self.set(PARAMETER_NAMES, params.to_vector()) == OK, self.log
-        if x0 is not None:
-            assert self.set(STATE_NAMES, x0) == OK, self.log
-        if rk4_step is not None:
-            assert self.set(["rk4_step"], [rk4_step]) == OK, self.log
-        assert self.dll.fmi3EnterInitializationMode(self.c, False, 0.0, 0.0, False, 0.0) == OK, self.log
-        assert self.dll.fmi3ExitInitializationMode(self.c) == OK, self.log
-
-    def do_step(self, t: float, h: float) -> int:
-        flags = [fmi3Boolean() for _ in range(3)]
-        last = fmi3Float64()
-        status = self.dll.fmi3DoStep(self.c, t, h, False, *[ctypes.byref(f) for f in flags], ctypes.byref(last))
-        if status == OK:
-            assert not any(f.value for f in flags) and last.value == pytest.approx(t + h, abs=0, rel=0)
-        return status
-
-    def reset(self) -> None:
-        assert self.dll.fmi3Reset(self.c) == OK, self.log
-        self.log.clear()
-
-    def close(self) -> None:
-        self.dll.fmi3FreeInstance(self.c)
-        self.fmu.freeLibrary()
-
-
-class Instance2:
-    """An FMI 2.0 instance (ME or CS): the reference the FMI 3.0 FMU must equal."""
-
-    def __init__(self, unzipped, kind: str) -> None:
-        directory, md = unzipped
-        cls = FMU2Model if kind == "ME" else FMU2Slave
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.vr.setdefault("time", 0)  # the FMI 2.0 description may leave time implicit; the C code answers vr 0
-        self.fmu = cls(guid=md.guid, unzipDirectory=directory, modelIdentifier="ODIN", instanceName="test2")
-        self.dll = self.fmu.dll
-        self.log: list[str] = []
-        self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.log.append(msg.decode()))
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self.callbacks.freeMemory = defaultCallbacks.freeMemory
-        self.c = self.dll.fmi2Instantiate(b"test2", 0 if kind == "ME" else 1, md.guid.encode(), b"",
-                                          ctypes.byref(self.callbacks), 0, 0)
-        assert self.c, self.log
-
-    def set(self, names, values) -> int:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        return self.dll.fmi2SetReal(self.c, vr, n, (ctypes.c_double * n)(*values))
-
-    def get(self, names) -> np.ndarray:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        out = (ctypes.c_double * n)()
-        assert self.dll.fmi2GetReal(self.c, vr, n, out) == OK, self.log
-        return np.array(out)
-
-    def initialize(self, params=None, x0=None, rk4_step=None) -> None:
-        assert self.dll.fmi2Reset(self.c) == OK
-        if params is not None:
-            assert self.set(PARAMETER_NAMES, params.to_vector()) == OK, self.log
-        if x0 is not None:
-            assert self.set(STATE_NAMES, x0) == OK, self.log
-        if rk4_step is not None:
-            assert self.set(["rk4_step"], [rk4_step]) == OK, self.log
-        assert self.dll.fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 0, 0.0) == OK, self.log
-        assert self.dll.fmi2EnterInitializationMode(self.c) == OK, self.log
-        assert self.dll.fmi2ExitInitializationMode(self.c) == OK, self.log
-
-    def close(self) -> None:
-        self.dll.fmi2FreeInstance(self.c)
-        self.fmu.freeLibrary()
-
-
 @pytest.fixture(scope="module")
 def unzipped3(fmu3_path):
     directory = extract(str(fmu3_path))
@@ -172,36 +59,27 @@ def unzipped2(fmu_path):
     shutil.rmtree(directory, ignore_errors=True)
 
 
-@contextmanager
-def opened(cls, unzipped, kind):
-    inst = cls(unzipped, kind)
-    try:
-        yield inst
-    finally:
-        inst.close()
-
-
 @pytest.fixture(scope="module")
-def me3(unzipped3):
-    with opened(Instance3, unzipped3, "ME") as inst:
+def me3(fmu3_path):
+    with RawInstance(fmu3_path, "ME") as inst:
         yield inst
 
 
 @pytest.fixture(scope="module")
-def cs3(unzipped3):
-    with opened(Instance3, unzipped3, "CS") as inst:
+def cs3(fmu3_path):
+    with RawInstance(fmu3_path, "CS") as inst:
         yield inst
 
 
 @pytest.fixture(scope="module")
-def me2(unzipped2):
-    with opened(Instance2, unzipped2, "ME") as inst:
+def me2(fmu_path):
+    with RawInstance(fmu_path, "ME", instance_name="test2") as inst:
         yield inst
 
 
 @pytest.fixture(scope="module")
-def cs2(unzipped2):
-    with opened(Instance2, unzipped2, "CS") as inst:
+def cs2(fmu_path):
+    with RawInstance(fmu_path, "CS", instance_name="test2") as inst:
         yield inst
 
 
@@ -228,7 +106,7 @@ presets = st.sampled_from([PRESETS["paper"], PRESETS["hydro"]])
 masses = _floats(5.0, 80.0)
 
 
-def _me3_at(me3: Instance3, params, x, u, v_c) -> None:
+def _me3_at(me3: RawInstance, params, x, u, v_c) -> None:
     me3.reset()
     me3.initialize(params)
     assert me3.dll.fmi3EnterContinuousTimeMode(me3.c) == OK, me3.log
@@ -237,7 +115,8 @@ def _me3_at(me3: Instance3, params, x, u, v_c) -> None:
     assert me3.set(INPUTS, np.concatenate([u, v_c])) == OK, me3.log
 
 
-def _me2_at(me2: Instance2, params, x, u, v_c) -> None:
+def _me2_at(me2: RawInstance, params, x, u, v_c) -> None:
+    me2.reset()
     me2.initialize(params)
     assert me2.dll.fmi2EnterContinuousTimeMode(me2.c) == OK, me2.log
     assert me2.dll.fmi2SetContinuousStates(me2.c, (ctypes.c_double * 12)(*x), 12) == OK, me2.log
@@ -271,7 +150,7 @@ def test_fmi3_binary_rebuilds_from_its_sources(fmu3_path, tmp_path):
     lib.unlink()
     subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(lib), *[str(src / s) for s in sources], "-lm"],
                    check=True, cwd=src, capture_output=True)
-    with opened(Instance3, (str(tmp_path / "fmu"), read_model_description(str(fmu3_path))), "CS") as inst:
+    with RawInstance(zip_fmu(tmp_path / "fmu", tmp_path / "rebuilt.fmu"), "CS") as inst:
         inst.initialize()
         assert inst.set(["thrust_1"], [3.0]) == OK and inst.do_step(0.0, 0.5) == OK, inst.log
         assert inst.get(["x"])[0] > 0.0
@@ -356,6 +235,7 @@ def test_model_exchange_derivatives_equal_fmi2(me3, me2, base, mass, x, u, v_c):
 def test_cosimulation_step_equals_fmi2(cs3, cs2, base, x, u, v_c, h, rk4_step):
     cs3.reset()
     cs3.initialize(base, x0=x, rk4_step=rk4_step)
+    cs2.reset()
     cs2.initialize(base, x0=x, rk4_step=rk4_step)
     assert cs3.set(INPUTS, np.concatenate([u, v_c])) == OK, cs3.log
     assert cs2.set(INPUTS, np.concatenate([u, v_c])) == OK, cs2.log
@@ -372,7 +252,7 @@ KNOWNS = list(STATE_NAMES) + INPUTS + list(PARAMETER_NAMES)
 UNKNOWNS = DERS + list(STATE_NAMES)
 
 
-def _jacobian_fmi3(inst: Instance3, function: str) -> np.ndarray:
+def _jacobian_fmi3(inst: RawInstance, function: str) -> np.ndarray:
     """The Jacobian d UNKNOWNS / d KNOWNS by unit seeds: columns (directional) or rows (adjoint)."""
     n_k, n_u = len(KNOWNS), len(UNKNOWNS)
     vk = (ctypes.c_uint * n_k)(*[inst.vr[k] for k in KNOWNS])
@@ -392,7 +272,7 @@ def _jacobian_fmi3(inst: Instance3, function: str) -> np.ndarray:
     return jac
 
 
-def _jacobian_fmi2(inst: Instance2) -> np.ndarray:
+def _jacobian_fmi2(inst: RawInstance) -> np.ndarray:
     n_k, n_u = len(KNOWNS), len(UNKNOWNS)
     vk = (ctypes.c_uint * n_k)(*[inst.vr[k] for k in KNOWNS])
     vu = (ctypes.c_uint * n_u)(*[inst.vr[k] for k in UNKNOWNS])
@@ -437,7 +317,7 @@ def test_directional_and_adjoint_derivatives_equal_fmi2_and_casadi(me3, me2, bas
 # ------------------------------------------------------------------------------------------
 
 
-def _step_n(inst: Instance3, t0: float, n: int, h: float = 0.01) -> float:
+def _step_n(inst: RawInstance, t0: float, n: int, h: float = 0.01) -> float:
     t = t0
     for _ in range(n):
         assert inst.do_step(t, h) == OK, inst.log
@@ -445,7 +325,7 @@ def _step_n(inst: Instance3, t0: float, n: int, h: float = 0.01) -> float:
     return t
 
 
-def test_fmu_state_restore_and_serialization_are_bit_exact(cs3, unzipped3, cs2):
+def test_fmu_state_restore_and_serialization_are_bit_exact(cs3, cs2):
     cs3.reset()
     cs3.initialize(PRESETS["hydro"], x0=np.r_[np.zeros(6), 0.3, 0.1, 0.0, 0.5, 0.0, -0.4])
     assert cs3.set(INPUTS, np.r_[np.linspace(-20, 20, 8), -0.1, 0.0, 0.05]) == OK
@@ -463,7 +343,7 @@ def test_fmu_state_restore_and_serialization_are_bit_exact(cs3, unzipped3, cs2):
     blob = (ctypes.c_uint8 * size.value)()
     assert cs3.dll.fmi3SerializeFMUState(cs3.c, state, blob, size) == OK
     assert cs3.dll.fmi3FreeFMUState(cs3.c, ctypes.byref(state)) == OK and not state.value
-    with opened(Instance3, unzipped3, "CS") as other:
+    with RawInstance(cs3.path, "CS") as other:
         other.initialize()
         restored = ctypes.c_void_p()
         assert other.dll.fmi3DeserializeFMUState(other.c, blob, size, ctypes.byref(restored)) == OK, other.log
@@ -475,6 +355,7 @@ def test_fmu_state_restore_and_serialization_are_bit_exact(cs3, unzipped3, cs2):
         assert other.dll.fmi3DeserializeFMUState(other.c, blob, size.value - 8, ctypes.byref(restored)) == ERROR
         assert "size" in other.log[-1] and "expected" in other.log[-1]
         fmi2_state = ctypes.c_void_p()
+        cs2.reset()
         cs2.initialize()
         assert cs2.dll.fmi2GetFMUstate(cs2.c, ctypes.byref(fmi2_state)) == OK
         size2 = ctypes.c_size_t()
@@ -507,7 +388,7 @@ def test_non_finite_state_after_a_step_is_an_error_and_recoverable(cs3):
 # ------------------------------------------------------------------------------------------
 
 
-def _get1(i: Instance3) -> int:
+def _get1(i: RawInstance) -> int:
     return i.dll.fmi3GetFloat64(i.c, (ctypes.c_uint * 1)(1), 1, (ctypes.c_double * 1)(), 1)
 
 

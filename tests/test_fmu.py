@@ -9,7 +9,6 @@ import os
 import shutil
 import subprocess
 import zipfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import casadi as ca
@@ -17,17 +16,11 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Model,
-    FMU2Slave,
-    defaultCallbacks,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2EventInfo,
-    fmi2FMUstate,
-)
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2EventInfo, fmi2FMUstate
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from fmu_helpers import ERROR, OK, RawInstance, fmi2_callbacks, zip_fmu
 
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu import build
@@ -35,7 +28,6 @@ from odin_cosim.fmu import _codegen
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES, ode_function
 from odin_cosim.model.parameters import PARAMETER_NAMES, PRESETS, VehicleParameters
 
-OK, ERROR = 0, 3
 SOME = settings(max_examples=100, deadline=None)
 
 # ------------------------------------------------------------------------------------------
@@ -142,77 +134,15 @@ def unzipped(fmu_path):
     shutil.rmtree(directory, ignore_errors=True)
 
 
-class Instance:
-    """An FMU instance (ME or CS) with every FMI function at hand and the log captured."""
-
-    def __init__(self, unzipped, kind: str) -> None:
-        directory, md = unzipped
-        cls = FMU2Model if kind == "ME" else FMU2Slave
-        self.md = md
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.vr["time"] = 0  # the implicit independent variable: not declared, answered by the C code at vr 0
-        self.fmu = cls(guid=md.guid, unzipDirectory=directory, modelIdentifier="ODIN", instanceName="test")
-        self.dll = self.fmu.dll
-        self.log: list[str] = []
-        self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.log.append(msg.decode()))
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self.callbacks.freeMemory = defaultCallbacks.freeMemory
-        self.kind = 0 if kind == "ME" else 1
-        self.c = self.dll.fmi2Instantiate(b"test", self.kind, md.guid.encode(), b"", ctypes.byref(self.callbacks), 0, 0)
-        assert self.c, self.log
-
-    def set(self, names, values) -> int:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        return self.dll.fmi2SetReal(self.c, vr, n, (ctypes.c_double * n)(*values))
-
-    def get(self, names) -> np.ndarray:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        out = (ctypes.c_double * n)()
-        assert self.dll.fmi2GetReal(self.c, vr, n, out) == OK, self.log
-        return np.array(out)
-
-    def initialize(self, params: VehicleParameters | None = None, x0=None, rk4_step: float | None = None) -> None:
-        if params is not None:
-            assert self.set(PARAMETER_NAMES, params.to_vector()) == OK, self.log
-        if x0 is not None:
-            assert self.set(STATE_NAMES, x0) == OK, self.log
-        if rk4_step is not None:
-            assert self.set(["rk4_step"], [rk4_step]) == OK, self.log
-        assert self.dll.fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 0, 0.0) == OK, self.log
-        assert self.dll.fmi2EnterInitializationMode(self.c) == OK, self.log
-        assert self.dll.fmi2ExitInitializationMode(self.c) == OK, self.log
-
-    def reset(self) -> None:
-        assert self.dll.fmi2Reset(self.c) == OK, self.log
-        self.log.clear()
-
-    def close(self) -> None:
-        self.dll.fmi2FreeInstance(self.c)
-        self.fmu.freeLibrary()
-
-
-@contextmanager
-def instance(unzipped, kind: str = "CS"):
-    inst = Instance(unzipped, kind)
-    try:
-        yield inst
-    finally:
-        inst.close()
-
-
 @pytest.fixture(scope="module")
-def me(unzipped):
-    with instance(unzipped, "ME") as inst:
+def me(fmu_path):
+    with RawInstance(fmu_path, "ME") as inst:
         yield inst
 
 
 @pytest.fixture(scope="module")
-def cs(unzipped):
-    with instance(unzipped, "CS") as inst:
+def cs(fmu_path):
+    with RawInstance(fmu_path, "CS") as inst:
         yield inst
 
 
@@ -268,7 +198,7 @@ DERS = [f"der({n})" for n in STATE_NAMES]
 INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
 
 
-def _me_at(me: Instance, params, x, u, v_c) -> None:
+def _me_at(me: RawInstance, params, x, u, v_c) -> None:
     me.reset()
     me.initialize(params)
     assert me.dll.fmi2EnterContinuousTimeMode(me.c) == OK, me.log
@@ -457,7 +387,7 @@ def test_simulate_fmu_runs(fmu_path, fmi_type):
     np.testing.assert_allclose(final, reference[[0, 1, 2, 5]], rtol=tol, atol=tol)
 
 
-def _step_n(inst: Instance, t0: float, n: int, h: float = 0.01) -> float:
+def _step_n(inst: RawInstance, t0: float, n: int, h: float = 0.01) -> float:
     t = t0
     for _ in range(n):
         assert inst.dll.fmi2DoStep(inst.c, t, h, 0) == OK, inst.log
@@ -484,7 +414,7 @@ def test_fmu_state_get_set_reproduces_steps_bit_exactly(cs):
     blob = ctypes.create_string_buffer(size.value)
     assert cs.dll.fmi2SerializeFMUstate(cs.c, state, blob, size) == OK
     assert cs.dll.fmi2FreeFMUstate(cs.c, ctypes.byref(state)) == OK and not state.value
-    with instance(cs_unzipped_of(cs), "CS") as other:
+    with RawInstance(cs.path, "CS") as other:
         other.initialize()
         restored = fmi2FMUstate()
         assert other.dll.fmi2DeSerializeFMUstate(other.c, blob, size, ctypes.byref(restored)) == OK, other.log
@@ -502,10 +432,6 @@ def test_fmu_state_get_set_reproduces_steps_bit_exactly(cs):
         forged_buf = ctypes.create_string_buffer(bytes(forged), len(forged))
         assert other.dll.fmi2DeSerializeFMUstate(other.c, forged_buf, size, ctypes.byref(restored)) == ERROR
         assert other.dll.fmi2FreeFMUstate(other.c, ctypes.byref(restored)) == OK
-
-
-def cs_unzipped_of(inst: Instance):
-    return inst.fmu.unzipDirectory, inst.md
 
 
 def _rss_bytes() -> int:
@@ -718,11 +644,7 @@ def test_non_finite_state_after_a_step_is_an_error_and_recoverable(cs):
 
 def test_instantiate_refuses_a_wrong_guid_or_type(cs):
     log = []
-    logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: log.append(msg.decode()))
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = logger
-    callbacks.allocateMemory = defaultCallbacks.allocateMemory
-    callbacks.freeMemory = defaultCallbacks.freeMemory
+    callbacks = fmi2_callbacks(log)
     assert not cs.dll.fmi2Instantiate(b"x", 1, b"{wrong}", b"", ctypes.byref(callbacks), 0, 0)
     assert 'GUID "{wrong}" does not match' in log[-1]
     assert not cs.dll.fmi2Instantiate(b"x", 7, cs.md.guid.encode(), b"", ctypes.byref(callbacks), 0, 0)
@@ -765,7 +687,7 @@ def test_fmu_contents_and_rebuild_from_sources(fmu_path, tmp_path):
     lib.unlink()
     subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(lib), *[str(src / s) for s in sources], "-lm"],
                    check=True, cwd=src, capture_output=True)
-    with instance((str(tmp_path / "fmu"), read_model_description(str(fmu_path))), "CS") as inst:
+    with RawInstance(zip_fmu(tmp_path / "fmu", tmp_path / "rebuilt.fmu"), "CS") as inst:
         inst.initialize()
         assert inst.dll.fmi2DoStep(inst.c, 0.0, 0.01, 1) == OK
 
