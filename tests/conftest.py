@@ -1,20 +1,11 @@
-"""Shared fixtures of the library tests."""
+"""Fixtures of the library tests (the FMU fixture ``fmu_path`` is in the root conftest.py)."""
 
 from __future__ import annotations
 
 import importlib
 import os
-from pathlib import Path
 
 import pytest
-
-from odin_cosim.fmu.build import ensure_fmu
-
-
-@pytest.fixture(scope="session")
-def fmu_path() -> Path:
-    """The ODIN FMU at the default path, built first if stale."""
-    return ensure_fmu()
 
 
 @pytest.fixture(scope="session")

@@ -27,13 +27,6 @@ PRESETS = ("paper", "hydro")
 
 
 @pytest.fixture(scope="module")
-def fmu_path():
-    from odin_cosim.fmu.build import ensure_fmu
-
-    return ensure_fmu()
-
-
-@pytest.fixture(scope="module")
 def hydro_analysis(fmu_path):
     return lin.analyze("hydro", fmu_path=fmu_path)
 

@@ -49,7 +49,7 @@ def _verify(tmp_path, config_text: str | None, seed: int = 0, max_examples: int 
     return proc.returncode, summary, out
 
 
-def test_default_controller_holds_every_property(tmp_path, fmu_ready):
+def test_default_controller_holds_every_property(tmp_path, fmu_path):
     code, summary, out = _verify(tmp_path, None)
     assert summary["examples_run"] >= 1
     failed = {k: v for k, v in summary["properties"].items() if not v["held"]}
@@ -59,7 +59,7 @@ def test_default_controller_holds_every_property(tmp_path, fmu_ready):
 
 
 @pytest.mark.parametrize("label,config,prop,seed,examples", WEAKENED, ids=[w[0] for w in WEAKENED])
-def test_weakened_controller_is_caught_and_replays(tmp_path, fmu_ready, label, config, prop, seed, examples):
+def test_weakened_controller_is_caught_and_replays(tmp_path, fmu_path, label, config, prop, seed, examples):
     code, summary, out = _verify(tmp_path, config, seed, examples)
     assert code == 1
     verdict = summary["properties"][prop]
@@ -123,7 +123,7 @@ def test_bad_requirements_file_exits_2_and_writes_nothing(tmp_path, capsys, text
     assert not out.exists()
 
 
-def test_replay_in_a_fresh_process_judges_against_the_given_requirement(tmp_path, fmu_ready):
+def test_replay_in_a_fresh_process_judges_against_the_given_requirement(tmp_path, fmu_path):
     from odin_cosim.scenario.requirements import Requirements
     from odin_cosim.verify.replay import replay_in_fresh_process
 
