@@ -25,11 +25,14 @@ from odin_cosim.verify.properties import PROPERTIES
 pytestmark = pytest.mark.slow
 
 WEAKENED = [
-    # label, [controller] table, property, seed, examples (None: the quick profile's)
-    # the reference detours around obstacles now: without APF and constraints it takes more fields to collide
-    ("no-avoidance", "apf = false\nobstacle_constraints = false\n", "safety", 0, 16),
-    ("zero-margin", "d_safe = 0.0\n", "safety", 4, 30),
-    ("thrust-too-small", "thrust_limit = 0.05\n", "tracking", 0, None),
+    # label, [controller] table, property, seed, examples.  Seed and budget are the fewest examples that
+    # still falsify: the properties that hold run every example they are given (closed loops of up to
+    # ~100 s), and the falsified one adds the quick profile's shrink runs.  Without APF and constraints
+    # seed 5's 2nd field collides; with d_safe = 0 seed 2's 2nd field grazes an obstacle; with a 0.05 N
+    # thrust limit the first (simplest) field misses the goal.
+    ("no-avoidance", "apf = false\nobstacle_constraints = false\n", "safety", 5, 2),
+    ("zero-margin", "d_safe = 0.0\n", "safety", 2, 2),
+    ("thrust-too-small", "thrust_limit = 0.05\n", "tracking", 0, 1),
 ]
 
 
