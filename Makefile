@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test bench fmu verify campaign clean
+.PHONY: demo test test-quick bench fmu verify campaign clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ demo: fmu
 # one pytest worker per core; the FMU is built before, so no two workers build it at once
 test: fmu
 	$(BIN)/python -m pytest -q -n auto
+
+# the pre-commit loop: everything but the tests marked slow (closed loops, searches, builds)
+test-quick: fmu
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json

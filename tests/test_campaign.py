@@ -118,6 +118,7 @@ def test_serial_and_two_workers_give_identical_tables(reference, tmp_path):
     assert not any(w.endswith(f":{os.getpid()}") for w in workers)  # ran in the worker processes
 
 
+@pytest.mark.slow  # a campaign killed and resumed
 def test_kill_minus_nine_then_resume_gives_the_uninterrupted_table(reference, tmp_path):
     out = tmp_path / "out"
     db = out / "campaign.db"

@@ -171,6 +171,7 @@ def _copied_cache(setup, tmp_path):
     return first
 
 
+@pytest.mark.slow  # compiles the solver library again
 def test_corrupted_library_is_rebuilt(setup, tmp_path):
     pr = setup["problem"]
     first = _copied_cache(setup, tmp_path)
@@ -187,6 +188,7 @@ def test_corrupted_library_is_rebuilt(setup, tmp_path):
     assert np.allclose(first.solve(p, w0).w, second.solve(p, w0).w)
 
 
+@pytest.mark.slow  # compiles the solver library again
 def test_stale_entry_is_rebuilt(setup, tmp_path):
     pr = setup["problem"]
     first = _copied_cache(setup, tmp_path)

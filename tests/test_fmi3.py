@@ -524,6 +524,7 @@ def test_debug_logging_categories(cs3):
 # ------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # two FMU builds
 def test_build_fmi_versions_do_not_take_each_other_for_up_to_date(tmp_path):
     out = tmp_path / "X.fmu"
     build.build_fmu(out, fmi_version=3)
@@ -535,6 +536,7 @@ def test_build_fmi_versions_do_not_take_each_other_for_up_to_date(tmp_path):
     assert build.default_fmu_path(3).name == "ODIN3.fmu" and build.default_fmu_path().name == "ODIN.fmu"
 
 
+@pytest.mark.slow  # an FMU build in a fresh process
 def test_cli_fmu_build_fmi3_writes_the_out_path(tmp_path):
     out = tmp_path / "odin3.fmu"
     result = subprocess.run([sys.executable, "-m", "odin_cosim.cli", "fmu", "build", "--fmi", "3", "--out", str(out)],

@@ -692,6 +692,7 @@ def test_fmu_contents_and_rebuild_from_sources(fmu_path, tmp_path):
         assert inst.dll.fmi2DoStep(inst.c, 0.0, 0.01, 1) == OK
 
 
+@pytest.mark.slow  # an FMU build
 def test_build_is_cached_and_atomic(tmp_path, monkeypatch):
     out = tmp_path / "sub" / "ODIN.fmu"
     path = build.build_fmu(out)

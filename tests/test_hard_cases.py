@@ -60,7 +60,7 @@ CASES = {
         "obstacles": [{"center": [4.0, 0.85, 0.0], "radius": 0.4}, {"center": [4.0, -0.85, 0.0], "radius": 0.4}],
     },
 }
-SLOW = {"cross_current", "saturated", "tight_passage"}
+pytestmark = pytest.mark.slow  # every case is two closed loops of 10-30 s
 
 
 def _scenario(name: str, solver: str):
@@ -78,9 +78,7 @@ def _run(name: str, solver: str):
     return _RESULTS[(name, solver)]
 
 
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CASES]
-)
+@pytest.mark.parametrize("name", list(CASES))
 def test_fast_is_as_robust_as_ipopt(name, fmu_path):
     fast, ipopt = _run(name, "fast").metrics, _run(name, "ipopt").metrics
     for label, m in (("ipopt", ipopt), ("fast", fast)):

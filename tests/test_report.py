@@ -643,6 +643,7 @@ CHROMIUM = find_chromium()
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (/usr/bin/chromium, chromium, chromium-browser)")
 
 
+@pytest.mark.slow  # a headless browser
 @needs_chromium
 def test_report_renders_in_headless_chromium(tmp_path):
     res = make_result(5500, name=HOSTILE, message=f"bad {HOSTILE}")
@@ -681,6 +682,7 @@ def test_chromium_harness_reports_errors(tmp_path):
     assert probe["plots"] == 0
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_chromium_catches_a_report_whose_figures_fail(tmp_path, result):
     """Without plotly.js (or with a broken figure) the page logs a console error the test sees."""

@@ -547,6 +547,7 @@ def _open(page: Path, *, timeout: float = 90.0) -> tuple[dict, dict, list[str]]:
             browser.close()
 
 
+@pytest.mark.slow  # a headless browser
 @needs_chromium
 def test_report_renders_in_headless_chromium(tmp_path):
     report = make_search_report(out=tmp_path, controller={"solver": HOSTILE})
@@ -563,6 +564,7 @@ def test_report_renders_in_headless_chromium(tmp_path):
     assert state["copy"] == "Copy" and after_click["copy"] in ("Copied", "Selected"), after_click
 
 
+@pytest.mark.slow
 @needs_chromium
 def test_chromium_sees_a_broken_figure(tmp_path, page):
     broken = tmp_path / "broken.html"

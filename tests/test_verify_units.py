@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from hypothesis import given, settings
 
 from odin_cosim.scenario.requirements import Requirements
@@ -58,6 +59,7 @@ def test_generated_fields_are_valid_and_near_the_path(scenario):
         assert min(dists) <= o.radius + HULL_RADIUS + 0.3 + 1e-3
 
 
+@pytest.mark.slow  # draws hundreds of fields
 def test_search_space_covers_what_users_run():
     # both presets, starts away from the origin, strong currents and crowded fields all occur
     seen = {"vehicles": set(), "start_far": False, "strong_current": False, "obstacles": 0}
@@ -246,6 +248,7 @@ def _fake_runner(clearance: float):
     return run
 
 
+@pytest.mark.slow  # property searches over closed loops
 def test_search_judges_against_the_requirement_and_reports_d_safe_apart(tmp_path):
     from odin_cosim.verify.search import search
 
@@ -272,6 +275,7 @@ def test_search_without_obstacles_reports_no_safety_margin():
     assert safety.note == "no obstacles" and safety.not_applicable == report.examples_run >= 1
 
 
+@pytest.mark.slow
 def test_a_shrunk_counterexample_that_does_not_replay_gives_way_to_the_first_failure(tmp_path, monkeypatch):
     from odin_cosim.verify import replay as replay_module
     from odin_cosim.verify.commands import _replay_counterexamples
@@ -299,6 +303,7 @@ def test_a_shrunk_counterexample_that_does_not_replay_gives_way_to_the_first_fai
     assert "first falsifying run, unshrunk" in safety.counterexample_path.read_text().splitlines()[3]
 
 
+@pytest.mark.slow
 def test_search_examples_do_not_depend_on_the_modules_loaded_before(tmp_path, monkeypatch):
     # hypothesis draws some numbers from the literals of the local modules in sys.modules: a module
     # imported between two searches (e.g. the linear analysis and the report after a first verify)
