@@ -16,21 +16,61 @@ import logging
 import zipfile
 from pathlib import Path
 
+import math
+
 import numpy as np
 import pytest
 from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+from hypothesis import strategies as st
 
 from odin_cosim.fmu.instance import CO_SIMULATION, MODEL_EXCHANGE, FMUInstance
-from odin_cosim.model.dynamics import STATE_NAMES
+from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.model.parameters import PARAMETER_NAMES, VehicleParameters
 
-__all__ = ["OK", "ERROR", "RawInstance", "fmi2_callbacks", "zip_fmu"]
+__all__ = [
+    "OK",
+    "ERROR",
+    "DERS",
+    "INPUTS",
+    "RawInstance",
+    "fmi2_callbacks",
+    "zip_fmu",
+    "floats_in",
+    "vectors_in",
+    "states",
+    "thrusts",
+    "currents",
+]
 
 OK, ERROR = 0, 3
 """``fmi2OK`` / ``fmi3OK`` and ``fmi2Error`` / ``fmi3Error``."""
 
+DERS = [f"der({n})" for n in STATE_NAMES]
+"""The state derivatives' variable names."""
+INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
+"""The input variables: the eight thrusts, then the current."""
+
 _INTERFACES = {"CS": CO_SIMULATION, "ME": MODEL_EXCHANGE}
+
+
+def floats_in(lo, hi):
+    """Finite floats in [lo, hi]."""
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+def vectors_in(lo, hi, n):
+    """Arrays of ``n`` finite floats in [lo, hi]."""
+    return st.lists(floats_in(lo, hi), min_size=n, max_size=n).map(np.array)
+
+
+states = st.tuples(vectors_in(-50, 50, 3), vectors_in(-math.pi, math.pi, 1), vectors_in(-1.3, 1.3, 1),
+                   vectors_in(-math.pi, math.pi, 1), vectors_in(-2, 2, 6)).map(np.concatenate)
+"""States: positions, Euler angles (pitch away from +-90 deg), velocities."""
+thrusts = vectors_in(-60.0, 60.0, 8)
+"""Thrusts beyond the hydro limit of 30 N: saturation is exercised."""
+currents = vectors_in(-1.0, 1.0, 3)
+"""Water currents."""
 
 
 class _MessageList(logging.Handler):

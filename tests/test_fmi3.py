@@ -21,17 +21,15 @@ from fmpy.fmi3 import fmi3Boolean, fmi3Float64, fmi3IntermediateUpdateCallback, 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fmu_helpers import ERROR, OK, RawInstance, zip_fmu
+from fmu_helpers import DERS, ERROR, INPUTS, OK, RawInstance, currents, floats_in, states, thrusts, zip_fmu
 
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu import build
 from odin_cosim.fmu.plant import Plant
-from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES, ode_function
+from odin_cosim.model.dynamics import STATE_NAMES, ode_function
 from odin_cosim.model.parameters import PARAMETER_NAMES, PRESETS
 
 SOME = settings(max_examples=40, deadline=None)
-DERS = [f"der({n})" for n in STATE_NAMES]
-INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
 
 
 @pytest.fixture(scope="session")
@@ -87,23 +85,8 @@ def cs2(fmu_path):
 # Strategies
 # ------------------------------------------------------------------------------------------
 
-finite = dict(allow_nan=False, allow_infinity=False)
-
-
-def _floats(lo, hi):
-    return st.floats(lo, hi, **finite)
-
-
-def _vec(lo, hi, n):
-    return st.lists(_floats(lo, hi), min_size=n, max_size=n).map(np.array)
-
-
-states = st.tuples(_vec(-50, 50, 3), _vec(-math.pi, math.pi, 1), _vec(-1.3, 1.3, 1), _vec(-math.pi, math.pi, 1),
-                   _vec(-2, 2, 6)).map(np.concatenate)
-thrusts = _vec(-60.0, 60.0, 8)  # beyond the hydro limit of 30 N: saturation is exercised
-currents = _vec(-1.0, 1.0, 3)
 presets = st.sampled_from([PRESETS["paper"], PRESETS["hydro"]])
-masses = _floats(5.0, 80.0)
+masses = floats_in(5.0, 80.0)
 
 
 def _me3_at(me3: RawInstance, params, x, u, v_c) -> None:
@@ -231,7 +214,7 @@ def test_model_exchange_derivatives_equal_fmi2(me3, me2, base, mass, x, u, v_c):
 
 
 @SOME
-@given(base=presets, x=states, u=thrusts, v_c=currents, h=_floats(0.001, 0.08), rk4_step=_floats(0.002, 0.02))
+@given(base=presets, x=states, u=thrusts, v_c=currents, h=floats_in(0.001, 0.08), rk4_step=floats_in(0.002, 0.02))
 def test_cosimulation_step_equals_fmi2(cs3, cs2, base, x, u, v_c, h, rk4_step):
     cs3.reset()
     cs3.initialize(base, x0=x, rk4_step=rk4_step)

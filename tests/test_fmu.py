@@ -20,7 +20,19 @@ from fmpy.fmi2 import fmi2CallbackFunctions, fmi2EventInfo, fmi2FMUstate
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fmu_helpers import ERROR, OK, RawInstance, fmi2_callbacks, zip_fmu
+from fmu_helpers import (
+    DERS,
+    ERROR,
+    INPUTS,
+    OK,
+    RawInstance,
+    currents,
+    floats_in,
+    fmi2_callbacks,
+    states,
+    thrusts,
+    zip_fmu,
+)
 
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu import build
@@ -150,42 +162,27 @@ def cs(fmu_path):
 # Strategies
 # ------------------------------------------------------------------------------------------
 
-finite = dict(allow_nan=False, allow_infinity=False)
-
-
-def _floats(lo, hi):
-    return st.floats(lo, hi, **finite)
-
-
-def _vec(lo, hi, n):
-    return st.lists(_floats(lo, hi), min_size=n, max_size=n).map(np.array)
-
-
-states = st.tuples(_vec(-50, 50, 3), _vec(-math.pi, math.pi, 1), _vec(-1.3, 1.3, 1), _vec(-math.pi, math.pi, 1),
-                   _vec(-2, 2, 6)).map(np.concatenate)
-thrusts = _vec(-60.0, 60.0, 8)  # beyond the hydro limit of 30 N: saturation is exercised
-currents = _vec(-1.0, 1.0, 3)
 
 
 @st.composite
 def vehicle_params(draw) -> VehicleParameters:
     base = draw(st.sampled_from([PRESETS["paper"], PRESETS["hydro"]]))
     changes = {
-        "mass": draw(_floats(5.0, 80.0)),
-        "inertia_x": draw(_floats(1.0, 10.0)),
-        "inertia_y": draw(_floats(1.0, 10.0)),
-        "inertia_z": draw(_floats(1.0, 10.0)),
-        "cg_x": draw(_floats(-0.05, 0.05)),
-        "cg_y": draw(_floats(-0.05, 0.05)),
-        "cg_z": draw(_floats(-0.05, 0.05)),
-        "cb_z": draw(_floats(-0.05, 0.05)),
-        "buoyancy": draw(_floats(0.0, 700.0)),
-        "added_mass_y": draw(_floats(0.0, 30.0)),
-        "added_inertia_z": draw(_floats(0.0, 2.0)),
-        "damping_quadratic_x": draw(_floats(0.0, 40.0)),
-        "damping_linear_pitch": draw(_floats(0.0, 5.0)),
-        "thruster_radius_vertical": draw(_floats(0.1, 0.5)),
-        "thrust_max": draw(_floats(1.0, 100.0)),
+        "mass": draw(floats_in(5.0, 80.0)),
+        "inertia_x": draw(floats_in(1.0, 10.0)),
+        "inertia_y": draw(floats_in(1.0, 10.0)),
+        "inertia_z": draw(floats_in(1.0, 10.0)),
+        "cg_x": draw(floats_in(-0.05, 0.05)),
+        "cg_y": draw(floats_in(-0.05, 0.05)),
+        "cg_z": draw(floats_in(-0.05, 0.05)),
+        "cb_z": draw(floats_in(-0.05, 0.05)),
+        "buoyancy": draw(floats_in(0.0, 700.0)),
+        "added_mass_y": draw(floats_in(0.0, 30.0)),
+        "added_inertia_z": draw(floats_in(0.0, 2.0)),
+        "damping_quadratic_x": draw(floats_in(0.0, 40.0)),
+        "damping_linear_pitch": draw(floats_in(0.0, 5.0)),
+        "thruster_radius_vertical": draw(floats_in(0.1, 0.5)),
+        "thrust_max": draw(floats_in(1.0, 100.0)),
     }
     return base.replace(**changes)
 
@@ -194,8 +191,6 @@ _F = ode_function()
 _X, _U, _VC, _PP = ca.SX.sym("x", 12), ca.SX.sym("u", 8), ca.SX.sym("v_c", 3), ca.SX.sym("p", len(PARAMETER_NAMES))
 _JAC = ca.Function("odin_jacobian", [_X, _U, _VC, _PP], [ca.jacobian(_F(_X, _U, _VC, _PP), ca.vertcat(_X, _U, _VC, _PP))])
 
-DERS = [f"der({n})" for n in STATE_NAMES]
-INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
 
 
 def _me_at(me: RawInstance, params, x, u, v_c) -> None:
@@ -276,7 +271,7 @@ def test_directional_derivatives_equal_casadi_jacobian(me, params, x, u, v_c):
 
 @SOME
 @given(params=vehicle_params(), x=states, u=thrusts, v_c=currents,
-       h=_floats(0.001, 0.08), rk4_step=_floats(0.002, 0.02))
+       h=floats_in(0.001, 0.08), rk4_step=floats_in(0.002, 0.02))
 def test_cosimulation_step_equals_numpy_rk4(cs, params, x, u, v_c, h, rk4_step):
     cs.reset()
     cs.initialize(params, x0=x, rk4_step=rk4_step)
