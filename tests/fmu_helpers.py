@@ -6,17 +6,17 @@ library keeps to itself on purpose: every message of the FMU in order
 (:attr:`RawInstance.log`, so a test can check the last one), setters that
 return the status instead of raising (to check what the FMU refuses), and the
 FMI functions at hand (:attr:`RawInstance.dll` with :attr:`RawInstance.c`)
-for calls out of sequence or with bad arguments.
+for calls out of sequence or with bad arguments.  Beside it, the hypothesis
+strategies of the FMU's inputs that the FMI 2.0 and 3.0 tests share.
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import zipfile
 from pathlib import Path
-
-import math
 
 import numpy as np
 import pytest
