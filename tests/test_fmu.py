@@ -9,7 +9,6 @@ import os
 import shutil
 import subprocess
 import zipfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import casadi as ca
@@ -17,17 +16,23 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Model,
-    FMU2Slave,
-    defaultCallbacks,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2EventInfo,
-    fmi2FMUstate,
-)
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2EventInfo, fmi2FMUstate
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from fmu_helpers import (
+    DERS,
+    ERROR,
+    INPUTS,
+    OK,
+    RawInstance,
+    currents,
+    floats_in,
+    fmi2_callbacks,
+    states,
+    thrusts,
+    zip_fmu,
+)
 
 from odin_cosim.compiler import CompilerError, run_compiler
 from odin_cosim.errors import FMUError, InputError
@@ -36,7 +41,6 @@ from odin_cosim.fmu import _codegen
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES, ode_function
 from odin_cosim.model.parameters import PARAMETER_NAMES, PRESETS, VehicleParameters
 
-OK, ERROR = 0, 3
 SOME = settings(max_examples=100, deadline=None)
 
 # ------------------------------------------------------------------------------------------
@@ -143,77 +147,15 @@ def unzipped(fmu_path):
     shutil.rmtree(directory, ignore_errors=True)
 
 
-class Instance:
-    """An FMU instance (ME or CS) with every FMI function at hand and the log captured."""
-
-    def __init__(self, unzipped, kind: str) -> None:
-        directory, md = unzipped
-        cls = FMU2Model if kind == "ME" else FMU2Slave
-        self.md = md
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.vr["time"] = 0  # the implicit independent variable: not declared, answered by the C code at vr 0
-        self.fmu = cls(guid=md.guid, unzipDirectory=directory, modelIdentifier="ODIN", instanceName="test")
-        self.dll = self.fmu.dll
-        self.log: list[str] = []
-        self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.log.append(msg.decode()))
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self.callbacks.freeMemory = defaultCallbacks.freeMemory
-        self.kind = 0 if kind == "ME" else 1
-        self.c = self.dll.fmi2Instantiate(b"test", self.kind, md.guid.encode(), b"", ctypes.byref(self.callbacks), 0, 0)
-        assert self.c, self.log
-
-    def set(self, names, values) -> int:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        return self.dll.fmi2SetReal(self.c, vr, n, (ctypes.c_double * n)(*values))
-
-    def get(self, names) -> np.ndarray:
-        n = len(names)
-        vr = (ctypes.c_uint * n)(*[self.vr[k] for k in names])
-        out = (ctypes.c_double * n)()
-        assert self.dll.fmi2GetReal(self.c, vr, n, out) == OK, self.log
-        return np.array(out)
-
-    def initialize(self, params: VehicleParameters | None = None, x0=None, rk4_step: float | None = None) -> None:
-        if params is not None:
-            assert self.set(PARAMETER_NAMES, params.to_vector()) == OK, self.log
-        if x0 is not None:
-            assert self.set(STATE_NAMES, x0) == OK, self.log
-        if rk4_step is not None:
-            assert self.set(["rk4_step"], [rk4_step]) == OK, self.log
-        assert self.dll.fmi2SetupExperiment(self.c, 0, 0.0, 0.0, 0, 0.0) == OK, self.log
-        assert self.dll.fmi2EnterInitializationMode(self.c) == OK, self.log
-        assert self.dll.fmi2ExitInitializationMode(self.c) == OK, self.log
-
-    def reset(self) -> None:
-        assert self.dll.fmi2Reset(self.c) == OK, self.log
-        self.log.clear()
-
-    def close(self) -> None:
-        self.dll.fmi2FreeInstance(self.c)
-        self.fmu.freeLibrary()
-
-
-@contextmanager
-def instance(unzipped, kind: str = "CS"):
-    inst = Instance(unzipped, kind)
-    try:
-        yield inst
-    finally:
-        inst.close()
-
-
 @pytest.fixture(scope="module")
-def me(unzipped):
-    with instance(unzipped, "ME") as inst:
+def me(fmu_path):
+    with RawInstance(fmu_path, "ME") as inst:
         yield inst
 
 
 @pytest.fixture(scope="module")
-def cs(unzipped):
-    with instance(unzipped, "CS") as inst:
+def cs(fmu_path):
+    with RawInstance(fmu_path, "CS") as inst:
         yield inst
 
 
@@ -221,42 +163,27 @@ def cs(unzipped):
 # Strategies
 # ------------------------------------------------------------------------------------------
 
-finite = dict(allow_nan=False, allow_infinity=False)
-
-
-def _floats(lo, hi):
-    return st.floats(lo, hi, **finite)
-
-
-def _vec(lo, hi, n):
-    return st.lists(_floats(lo, hi), min_size=n, max_size=n).map(np.array)
-
-
-states = st.tuples(_vec(-50, 50, 3), _vec(-math.pi, math.pi, 1), _vec(-1.3, 1.3, 1), _vec(-math.pi, math.pi, 1),
-                   _vec(-2, 2, 6)).map(np.concatenate)
-thrusts = _vec(-60.0, 60.0, 8)  # beyond the hydro limit of 30 N: saturation is exercised
-currents = _vec(-1.0, 1.0, 3)
 
 
 @st.composite
 def vehicle_params(draw) -> VehicleParameters:
     base = draw(st.sampled_from([PRESETS["paper"], PRESETS["hydro"]]))
     changes = {
-        "mass": draw(_floats(5.0, 80.0)),
-        "inertia_x": draw(_floats(1.0, 10.0)),
-        "inertia_y": draw(_floats(1.0, 10.0)),
-        "inertia_z": draw(_floats(1.0, 10.0)),
-        "cg_x": draw(_floats(-0.05, 0.05)),
-        "cg_y": draw(_floats(-0.05, 0.05)),
-        "cg_z": draw(_floats(-0.05, 0.05)),
-        "cb_z": draw(_floats(-0.05, 0.05)),
-        "buoyancy": draw(_floats(0.0, 700.0)),
-        "added_mass_y": draw(_floats(0.0, 30.0)),
-        "added_inertia_z": draw(_floats(0.0, 2.0)),
-        "damping_quadratic_x": draw(_floats(0.0, 40.0)),
-        "damping_linear_pitch": draw(_floats(0.0, 5.0)),
-        "thruster_radius_vertical": draw(_floats(0.1, 0.5)),
-        "thrust_max": draw(_floats(1.0, 100.0)),
+        "mass": draw(floats_in(5.0, 80.0)),
+        "inertia_x": draw(floats_in(1.0, 10.0)),
+        "inertia_y": draw(floats_in(1.0, 10.0)),
+        "inertia_z": draw(floats_in(1.0, 10.0)),
+        "cg_x": draw(floats_in(-0.05, 0.05)),
+        "cg_y": draw(floats_in(-0.05, 0.05)),
+        "cg_z": draw(floats_in(-0.05, 0.05)),
+        "cb_z": draw(floats_in(-0.05, 0.05)),
+        "buoyancy": draw(floats_in(0.0, 700.0)),
+        "added_mass_y": draw(floats_in(0.0, 30.0)),
+        "added_inertia_z": draw(floats_in(0.0, 2.0)),
+        "damping_quadratic_x": draw(floats_in(0.0, 40.0)),
+        "damping_linear_pitch": draw(floats_in(0.0, 5.0)),
+        "thruster_radius_vertical": draw(floats_in(0.1, 0.5)),
+        "thrust_max": draw(floats_in(1.0, 100.0)),
     }
     return base.replace(**changes)
 
@@ -265,11 +192,9 @@ _F = ode_function()
 _X, _U, _VC, _PP = ca.SX.sym("x", 12), ca.SX.sym("u", 8), ca.SX.sym("v_c", 3), ca.SX.sym("p", len(PARAMETER_NAMES))
 _JAC = ca.Function("odin_jacobian", [_X, _U, _VC, _PP], [ca.jacobian(_F(_X, _U, _VC, _PP), ca.vertcat(_X, _U, _VC, _PP))])
 
-DERS = [f"der({n})" for n in STATE_NAMES]
-INPUTS = list(THRUSTER_NAMES) + list(CURRENT_NAMES)
 
 
-def _me_at(me: Instance, params, x, u, v_c) -> None:
+def _me_at(me: RawInstance, params, x, u, v_c) -> None:
     me.reset()
     me.initialize(params)
     assert me.dll.fmi2EnterContinuousTimeMode(me.c) == OK, me.log
@@ -347,7 +272,7 @@ def test_directional_derivatives_equal_casadi_jacobian(me, params, x, u, v_c):
 
 @SOME
 @given(params=vehicle_params(), x=states, u=thrusts, v_c=currents,
-       h=_floats(0.001, 0.08), rk4_step=_floats(0.002, 0.02))
+       h=floats_in(0.001, 0.08), rk4_step=floats_in(0.002, 0.02))
 def test_cosimulation_step_equals_numpy_rk4(cs, params, x, u, v_c, h, rk4_step):
     cs.reset()
     cs.initialize(params, x0=x, rk4_step=rk4_step)
@@ -458,7 +383,7 @@ def test_simulate_fmu_runs(fmu_path, fmi_type):
     np.testing.assert_allclose(final, reference[[0, 1, 2, 5]], rtol=tol, atol=tol)
 
 
-def _step_n(inst: Instance, t0: float, n: int, h: float = 0.01) -> float:
+def _step_n(inst: RawInstance, t0: float, n: int, h: float = 0.01) -> float:
     t = t0
     for _ in range(n):
         assert inst.dll.fmi2DoStep(inst.c, t, h, 0) == OK, inst.log
@@ -485,7 +410,7 @@ def test_fmu_state_get_set_reproduces_steps_bit_exactly(cs):
     blob = ctypes.create_string_buffer(size.value)
     assert cs.dll.fmi2SerializeFMUstate(cs.c, state, blob, size) == OK
     assert cs.dll.fmi2FreeFMUstate(cs.c, ctypes.byref(state)) == OK and not state.value
-    with instance(cs_unzipped_of(cs), "CS") as other:
+    with RawInstance(cs.path, "CS") as other:
         other.initialize()
         restored = fmi2FMUstate()
         assert other.dll.fmi2DeSerializeFMUstate(other.c, blob, size, ctypes.byref(restored)) == OK, other.log
@@ -503,10 +428,6 @@ def test_fmu_state_get_set_reproduces_steps_bit_exactly(cs):
         forged_buf = ctypes.create_string_buffer(bytes(forged), len(forged))
         assert other.dll.fmi2DeSerializeFMUstate(other.c, forged_buf, size, ctypes.byref(restored)) == ERROR
         assert other.dll.fmi2FreeFMUstate(other.c, ctypes.byref(restored)) == OK
-
-
-def cs_unzipped_of(inst: Instance):
-    return inst.fmu.unzipDirectory, inst.md
 
 
 def _rss_bytes() -> int:
@@ -719,11 +640,7 @@ def test_non_finite_state_after_a_step_is_an_error_and_recoverable(cs):
 
 def test_instantiate_refuses_a_wrong_guid_or_type(cs):
     log = []
-    logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: log.append(msg.decode()))
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = logger
-    callbacks.allocateMemory = defaultCallbacks.allocateMemory
-    callbacks.freeMemory = defaultCallbacks.freeMemory
+    callbacks = fmi2_callbacks(log)
     assert not cs.dll.fmi2Instantiate(b"x", 1, b"{wrong}", b"", ctypes.byref(callbacks), 0, 0)
     assert 'GUID "{wrong}" does not match' in log[-1]
     assert not cs.dll.fmi2Instantiate(b"x", 7, cs.md.guid.encode(), b"", ctypes.byref(callbacks), 0, 0)
@@ -766,11 +683,12 @@ def test_fmu_contents_and_rebuild_from_sources(fmu_path, tmp_path):
     lib.unlink()
     subprocess.run(["cc", "-O1", "-fPIC", "-shared", "-o", str(lib), *[str(src / s) for s in sources], "-lm"],
                    check=True, cwd=src, capture_output=True)
-    with instance((str(tmp_path / "fmu"), read_model_description(str(fmu_path))), "CS") as inst:
+    with RawInstance(zip_fmu(tmp_path / "fmu", tmp_path / "rebuilt.fmu"), "CS") as inst:
         inst.initialize()
         assert inst.dll.fmi2DoStep(inst.c, 0.0, 0.01, 1) == OK
 
 
+@pytest.mark.slow  # an FMU build
 def test_build_is_cached_and_atomic(tmp_path, monkeypatch):
     out = tmp_path / "sub" / "ODIN.fmu"
     path = build.build_fmu(out)

@@ -25,11 +25,14 @@ from odin_cosim.cosim.properties import PROPERTIES
 pytestmark = pytest.mark.slow
 
 WEAKENED = [
-    # label, [controller] table, property, seed, examples (None: the quick profile's)
-    # the reference detours around obstacles now: without APF and constraints it takes more fields to collide
-    ("no-avoidance", "apf = false\nobstacle_constraints = false\n", "safety", 0, 16),
-    ("zero-margin", "d_safe = 0.0\n", "safety", 4, 30),
-    ("thrust-too-small", "thrust_limit = 0.05\n", "tracking", 0, None),
+    # label, [controller] table, property, seed, examples.  Seed and budget are the fewest examples that
+    # still falsify: the properties that hold run every example they are given (closed loops of up to
+    # ~100 s), and the falsified one adds the quick profile's shrink runs.  Without APF and constraints
+    # seed 5's 2nd field collides; with d_safe = 0 seed 2's 2nd field grazes an obstacle; with a 0.05 N
+    # thrust limit the first (simplest) field misses the goal.
+    ("no-avoidance", "apf = false\nobstacle_constraints = false\n", "safety", 5, 2),
+    ("zero-margin", "d_safe = 0.0\n", "safety", 2, 2),
+    ("thrust-too-small", "thrust_limit = 0.05\n", "tracking", 0, 1),
 ]
 
 
@@ -49,7 +52,7 @@ def _verify(tmp_path, config_text: str | None, seed: int = 0, max_examples: int 
     return proc.returncode, summary, out
 
 
-def test_default_controller_holds_every_property(tmp_path, fmu_ready):
+def test_default_controller_holds_every_property(tmp_path, fmu_path):
     code, summary, out = _verify(tmp_path, None)
     assert summary["examples_run"] >= 1
     failed = {k: v for k, v in summary["properties"].items() if not v["held"]}
@@ -59,7 +62,7 @@ def test_default_controller_holds_every_property(tmp_path, fmu_ready):
 
 
 @pytest.mark.parametrize("label,config,prop,seed,examples", WEAKENED, ids=[w[0] for w in WEAKENED])
-def test_weakened_controller_is_caught_and_replays(tmp_path, fmu_ready, label, config, prop, seed, examples):
+def test_weakened_controller_is_caught_and_replays(tmp_path, fmu_path, label, config, prop, seed, examples):
     code, summary, out = _verify(tmp_path, config, seed, examples)
     assert code == 1
     verdict = summary["properties"][prop]
@@ -123,7 +126,7 @@ def test_bad_requirements_file_exits_2_and_writes_nothing(tmp_path, capsys, text
     assert not out.exists()
 
 
-def test_replay_in_a_fresh_process_judges_against_the_given_requirement(tmp_path, fmu_ready):
+def test_replay_in_a_fresh_process_judges_against_the_given_requirement(tmp_path, fmu_path):
     from odin_cosim.scenario.requirements import Requirements
     from odin_cosim.verify.replay import replay_in_fresh_process
 
