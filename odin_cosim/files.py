@@ -25,7 +25,7 @@ from pathlib import Path
 
 from odin_cosim.errors import ScenarioError
 
-__all__ = ["read_toml", "parse_toml", "atomic_write_bytes", "atomic_write_text", "temporary_name"]
+__all__ = ["read_toml", "parse_toml", "atomic_write_bytes", "atomic_write_text", "temporary_name", "cache_home"]
 
 _TOML_POSITION = re.compile(r"\(at (line \d+, column \d+|end of document)\)\s*$")
 
@@ -136,3 +136,16 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 def atomic_write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8") -> Path:
     """Write ``text`` to ``path`` atomically, encoded (UTF-8 by default), with ``\\n`` line ends."""
     return atomic_write_bytes(path, text.encode(encoding))
+
+
+def cache_home() -> Path:
+    """The folder of odin-cosim's caches: ``$XDG_CACHE_HOME/odin-cosim``.
+
+    ``~/.cache/odin-cosim`` when ``XDG_CACHE_HOME`` is unset or not absolute
+    (the XDG base directory rule).  The FMU of an installed package, the
+    compiled NMPC solvers (``nmpc/``) and the compressed plotly.js
+    (``plotly/``) live here; ``$ODIN_COSIM_CACHE`` moves the last two.
+    """
+    cache = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(cache) if cache and Path(cache).is_absolute() else Path.home() / ".cache"
+    return base / "odin-cosim"

@@ -31,7 +31,7 @@ def git_revision(repo: str | os.PathLike | None = None) -> str:
         The abbreviated commit hash; ``"unknown"`` when git is not
         installed, the folder is not a git checkout or git fails.
     """
-    folder = Path(repo) if repo is not None else Path(__file__).resolve().parents[2]
+    folder = Path(repo) if repo is not None else Path(__file__).resolve().parents[1]
     try:
         proc = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FRAGMENT = "<!-- example: fragment of a scenario file -->"
 _FENCE = re.compile(r"^```(\w*)\s*$")
-_OTHER_PROGRAMS = {"python3", "dask", "pip", ".venv/bin/pip", ".venv/bin/python", "cd", "git", "curl", "openssl"}
+_OTHER_PROGRAMS = {"python3", "dask", "pip", ".venv/bin/pip", ".venv/bin/python", "cd", "git", "curl", "openssl", "for", "done"}
 
 
 def _blocks():
@@ -172,6 +172,7 @@ def test_shell_example_parses(block):
     assert seen, f"{doc.name}:{line}: an empty shell block"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", _of("python"), ids=_ids(_of("python")))
 def test_python_example_runs(block, tmp_path):
     doc, line, _, text, _ = block

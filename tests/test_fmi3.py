@@ -522,7 +522,7 @@ def test_build_fmi_versions_do_not_take_each_other_for_up_to_date(tmp_path):
 @pytest.mark.slow  # an FMU build in a fresh process
 def test_cli_fmu_build_fmi3_writes_the_out_path(tmp_path):
     out = tmp_path / "odin3.fmu"
-    result = subprocess.run([sys.executable, "-m", "odin_cosim.cli", "fmu", "build", "--fmi", "3", "--out", str(out)],
+    result = subprocess.run([sys.executable, "-m", "odin_cosim.cli", "fmu", "build", "--no-solvers", "--fmi", "3", "--out", str(out)],
                             capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == str(out.resolve())

@@ -88,7 +88,7 @@ def test_installed_wheel_builds_the_fmu_and_runs_a_scenario_from_any_folder(whee
                            capture_output=True, text=True, cwd=elsewhere, env=env, check=True).stdout
     assert str(purelib) in where and str(REPO) not in where, where
     cli = env_dir / "bin" / "odin-cosim"
-    build = subprocess.run([str(cli), "fmu", "build"], capture_output=True, text=True, cwd=elsewhere, env=env,
+    build = subprocess.run([str(cli), "fmu", "build", "--no-solvers"], capture_output=True, text=True, cwd=elsewhere, env=env,
                            timeout=600)
     assert build.returncode == 0, build.stdout + build.stderr
     fmu = tmp_path / "cache" / "odin-cosim" / "ODIN.fmu"

@@ -15,6 +15,7 @@ writes them.
 from __future__ import annotations
 
 import argparse
+import logging
 import shlex
 import sys
 
@@ -70,8 +71,20 @@ def _dispatch(args: argparse.Namespace) -> int:
     return command(args)
 
 
+def _show_notices() -> None:
+    """Lines of the ``odin_cosim.notice`` logger (e.g. "compiling the NMPC solver ...") go to stderr."""
+    notice = logging.getLogger("odin_cosim.notice")
+    if not notice.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("odin-cosim: %(message)s"))
+        notice.addHandler(handler)
+        notice.setLevel(logging.INFO)
+        notice.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``odin-cosim``; returns the exit code."""
+    _show_notices()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -16,6 +16,8 @@ def add_fmu_parser(sub) -> None:
     fmu_build = fmu_sub.add_parser("build", help="build ODIN.fmu (only when its sources changed)")
     fmu_build.add_argument("--out", type=Path, default=None, help="where to write the .fmu")
     fmu_build.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    fmu_build.add_argument("--no-solvers", action="store_true",
+                           help="do not also compile the NMPC solvers of the built-in scenarios (cached once)")
     fmu_build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                            help="FMI version: 2 (default, build/fmu/ODIN.fmu) or 3 (build/fmu/ODIN3.fmu)")
     fmu_validate = fmu_sub.add_parser("validate", help="validate an FMU with fmpy")
@@ -36,6 +38,11 @@ def fmu_command(args: argparse.Namespace) -> int:
             check_output_file(args.out)
         path = fmu_build.build_fmu(args.out, force=args.force, fmi_version=args.fmi)
         print(path)
+        if not args.no_solvers:
+            from odin_cosim.control.controller import prepare_solvers
+            from odin_cosim.scenario import builtin_names, load_scenario
+
+            prepare_solvers(load_scenario(name) for name in builtin_names())
         return 0
     if args.fmu_command == "export":
         from odin_cosim.fmu.export import export_fmu

@@ -53,7 +53,7 @@ import casadi as ca
 import numpy as np
 
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
-from odin_cosim.files import atomic_write_bytes, temporary_name
+from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
 
 __all__ = [
     "CompileError",
@@ -67,6 +67,8 @@ __all__ = [
 ]
 
 LOG = logging.getLogger(__name__)
+NOTICE = logging.getLogger("odin_cosim.notice")
+"""What a user waits for: ``odin-cosim`` shows these lines on stderr (see :func:`odin_cosim.cli.main`)."""
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 """Compiler flags of every build (part of the cache key)."""
@@ -135,7 +137,10 @@ def compile_count() -> int:
 
 
 def cache_root(cache_dir=None) -> Path:
-    """The cache root: ``cache_dir``, else ``$ODIN_COSIM_CACHE``, else ``~/.cache/odin-cosim/nmpc``."""
+    """The cache root: ``cache_dir``, else ``$ODIN_COSIM_CACHE``, else ``$XDG_CACHE_HOME/odin-cosim/nmpc``.
+
+    (:func:`odin_cosim.files.cache_home`: ``~/.cache/odin-cosim/nmpc`` when ``XDG_CACHE_HOME`` is unset.)
+    """
     if cache_dir is not None:
         if not isinstance(cache_dir, (str, os.PathLike)):
             raise TypeError(f"cache_dir={cache_dir!r} must be a path")
@@ -143,7 +148,7 @@ def cache_root(cache_dir=None) -> Path:
     env = os.environ.get("ODIN_COSIM_CACHE")
     if env:
         return Path(env)
-    return Path.home() / ".cache" / "odin-cosim" / "nmpc"
+    return cache_home() / "nmpc"
 
 
 def _generate(functions: list[ca.Function], name: str) -> str:
@@ -374,6 +379,7 @@ def load_or_build(
         if loaded is not None:
             return loaded
         LOG.info("NMPC code cache %s: %s, building", entry, reason)
+        NOTICE.info("compiling the NMPC solver for this problem shape (once: cached in %s)", entry.parent)
         if lazy:
             functions, extra_source = functions()
             functions = list(functions)

@@ -45,8 +45,7 @@ __all__ = [
     "STATUS_RESCUED",
     "STATUS_SHIFTED",
     "STATUS_HOLD",
-    "SUCCESS_STATUSES",
-]
+    "SUCCESS_STATUSES", "prepare_solvers"]
 
 LOG = logging.getLogger(__name__)
 
@@ -524,3 +523,17 @@ def make_controller(scenario):
         return PaperController(*parts)
     raise ValueError(f"controller mode={settings.mode!r} is unknown; choose 'nmpc' or 'paper'")
 
+
+def prepare_solvers(scenarios) -> int:
+    """Compile (or find in the cache) the solvers the controllers of ``scenarios`` use; returns how many.
+
+    The fast solver's C code is compiled once per problem shape and cached
+    (:mod:`odin_cosim.control.codegen_cache`); ``odin-cosim fmu build`` calls
+    this for the built-in scenarios so that their first run does not wait
+    for the compiler.
+    """
+    count = 0
+    for scenario in scenarios:
+        make_controller(scenario)
+        count += 1
+    return count

@@ -36,8 +36,8 @@ DEFAULT_CURVES = Path(__file__).resolve().parents[2] / "tests" / "data" / "paper
 _CURVE_OF = {"paper-xy": "xy_centre_distance_m", "paper-climb": "climb_centre_distance_m"}
 
 PUBLISHED = {
-    "paper-xy": {"min_centre_distance_m": 0.78, "min_clearance_m": 0.08},
-    "paper-climb": {"min_centre_distance_m": 0.77, "min_clearance_m": 0.27},
+    "paper-xy": {"min_centre_distance_m": 0.78, "min_hull_clearance_m": 0.08},
+    "paper-climb": {"min_centre_distance_m": 0.77, "min_hull_clearance_m": 0.27},
     "paper-3d": {"time_to_goal_s": 42.0, "max_thrust_n": 28.0},
 }
 """What the published figures show (``docs/published-method.md``, "Published results"; nothing else was published)."""
@@ -51,7 +51,8 @@ class _Column(NamedTuple):
 
 
 _COLUMNS = (
-    _Column("min_clearance_m", "min hull clearance (m)", "{:.3f}"),
+    _Column("min_clearance_m", "min vehicle clearance, hull and pods (m)", "{:.3f}"),
+    _Column("min_hull_clearance_m", "min hull clearance (m)", "{:.3f}"),
     _Column("min_centre_distance_m", "min centre distance (m)", "{:.3f}"),
     _Column("tracking_rmse_m", "tracking RMSE (m)", "{:.3f}"),
     _Column("time_to_goal_s", "time to goal (s)", "{:.1f}"),

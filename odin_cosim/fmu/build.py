@@ -46,7 +46,7 @@ import casadi as ca
 
 from odin_cosim.compiler import CompilerError, run_compiler
 from odin_cosim.errors import FMUError, InputError
-from odin_cosim.files import atomic_write_text, temporary_name
+from odin_cosim.files import atomic_write_text, cache_home, temporary_name
 from odin_cosim.fmu import _build3, _codegen, _description
 
 __all__ = [
@@ -74,7 +74,6 @@ _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 _COMPILE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fvisibility=hidden")
 _DIGEST_FORMAT = "odin-fmu-digest-2"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed timestamps: the same sources give the same archive
-_CACHE_NAME = "odin-cosim"
 
 
 def sources_dir() -> Path:
@@ -122,9 +121,7 @@ def default_fmu_path(fmi_version: int = 2) -> Path:
     name = f"{MODEL_IDENTIFIER}3.fmu" if _check_fmi_version(fmi_version) == 3 else f"{MODEL_IDENTIFIER}.fmu"
     if _is_checkout():
         return _REPO_ROOT / "build" / "fmu" / name
-    cache = os.environ.get("XDG_CACHE_HOME", "")
-    base = Path(cache) if cache and Path(cache).is_absolute() else Path.home() / ".cache"
-    return base / _CACHE_NAME / name
+    return cache_home() / name
 
 
 def _digest_inputs() -> list[tuple[str, Path]]:

@@ -29,7 +29,7 @@ import plotly.graph_objects as go
 from markupsafe import Markup
 
 from odin_cosim import __version__
-from odin_cosim.files import atomic_write_text
+from odin_cosim.files import atomic_write_text, cache_home
 from odin_cosim.report.plots import figure_json
 
 __all__ = ["Figure", "MetaItem", "environment", "plotly_js", "plotly_js_packed", "render_page", "format_timestamp"]
@@ -130,7 +130,7 @@ def plotly_js() -> Markup:
 
 def _cache_dir() -> Path:
     root = os.environ.get("ODIN_COSIM_CACHE")
-    return (Path(root) if root else Path.home() / ".cache" / "odin-cosim") / "plotly"
+    return (Path(root) if root else cache_home()) / "plotly"
 
 
 @functools.lru_cache(maxsize=1)
