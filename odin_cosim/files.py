@@ -17,15 +17,22 @@ umask), like any file ``open()`` creates.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import os
 import re
 import secrets
+import threading
 import tomllib
 from pathlib import Path
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import InputError, ScenarioError
 
-__all__ = ["read_toml", "parse_toml", "atomic_write_bytes", "atomic_write_text", "temporary_name", "cache_home"]
+__all__ = [
+    "read_toml", "parse_toml", "atomic_write_bytes", "atomic_write_text", "temporary_name", "cache_home",
+    "FolderInUse", "folder_lock", "LOCK_NAME",
+]
 
 _TOML_POSITION = re.compile(r"\(at (line \d+, column \d+|end of document)\)\s*$")
 
@@ -149,3 +156,61 @@ def cache_home() -> Path:
     cache = os.environ.get("XDG_CACHE_HOME", "")
     base = Path(cache) if cache and Path(cache).is_absolute() else Path.home() / ".cache"
     return base / "odin-cosim"
+
+
+LOCK_NAME = "locks"
+"""The folder under :func:`cache_home` that holds one lock file per output folder in use."""
+
+
+_LOCAL = threading.local()
+"""Per thread: ``held``, the folders this thread holds (a lock is taken once per thread and folder)."""
+
+
+class FolderInUse(InputError):
+    """Another process is writing into the output folder (exit 2 from the CLI)."""
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike, *, wait: bool, option: str = "--out"):
+    """Hold the output folder ``folder`` for one writer (created when missing).
+
+    Parameters
+    ----------
+    folder : path-like
+        The output folder.  Its lock is a file in ``cache_home()/locks/``
+        named by a hash of the folder's absolute path, so that nothing but the
+        results lands in the folder.
+    wait : bool
+        Wait for another writer to finish (the later one wins, with a whole and
+        consistent set of files), or refuse at once.
+    option : str
+        The option the folder came from, for the message.
+
+    Raises
+    ------
+    FolderInUse
+        With ``wait=False``, when another process holds the folder.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    key = str(folder.resolve())
+    held = _LOCAL.__dict__.setdefault("held", set())
+    if key in held:  # this thread holds it already (the command around a library write)
+        yield folder
+        return
+    locks = cache_home() / LOCK_NAME
+    locks.mkdir(parents=True, exist_ok=True)
+    name = hashlib.sha256(key.encode()).hexdigest()[:32] + ".lock"
+    with open(locks / name, "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise FolderInUse(
+                f"{option} {str(folder)!r} is in use by another odin-cosim run; wait for it or choose another folder"
+            ) from None
+        held.add(key)
+        try:
+            yield folder
+        finally:
+            held.discard(key)
+            fcntl.flock(handle, fcntl.LOCK_UN)

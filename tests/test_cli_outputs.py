@@ -77,3 +77,45 @@ def test_a_requirements_error_names_the_key_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{path}: requirements.foo is not a requirement" in err
     assert "[requirements]" not in err and "unknown key" not in err
+
+
+def test_an_output_folder_in_use_is_refused_and_concurrent_writes_stay_whole(tmp_path, capsys, fmu_path):
+    """Two runs into one folder: the second is refused (exit 2); library writers never collide."""
+    import json
+    import threading
+
+    import odin_cosim
+    from odin_cosim.files import folder_lock
+
+    out = tmp_path / "busy"
+    with folder_lock(out, wait=True):
+        import subprocess
+        import sys
+
+        code = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
+        proc = subprocess.run([sys.executable, "-c", code, "run", "paper-xy", "--out", str(out), "--no-progress"],
+                              capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "is in use by another odin-cosim run" in proc.stderr
+    assert not (out / "metrics.json").exists()
+
+    short = {"name": "w", "duration": 0.5, "path": {"waypoints": [[0, 0, 0], [1, 0, 0]]}}
+    results = [odin_cosim.run_scenario({**short, "duration": d}) for d in (0.3, 0.6)]
+    errors = []
+
+    def write(result):
+        try:
+            for _ in range(30):
+                result.write(tmp_path / "shared")
+        except Exception as exc:  # noqa: BLE001 - the test collects what a writer raised
+            errors.append(exc)
+
+    threads = [threading.Thread(target=write, args=(r,)) for r in results for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    back = odin_cosim.RunResult.read(tmp_path / "shared")  # one run's set, whole: its length matches its scenario
+    assert len(back.trajectory) == round(back.scenario.duration / back.scenario.communication_step) + 1
+    assert json.loads((tmp_path / "shared" / "metrics.json").read_text())["simulated_s"] == back.scenario.duration
+    assert not [p for p in (tmp_path / "shared").iterdir() if p.name.endswith(".tmp")]

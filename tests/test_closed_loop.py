@@ -79,3 +79,29 @@ def test_metrics_count_the_controllers_success_statuses_as_resolved():
     from odin_cosim.cosim.metrics import RESOLVED_STATUSES
 
     assert tuple(RESOLVED_STATUSES) == tuple(SUCCESS_STATUSES)
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_reported_clearance_is_the_whole_vehicles(ours, name):
+    """min_clearance_m agrees with a step-by-step computation of hull and pods from eq. 12's moment arms."""
+    from odin_cosim.control.apf import rotation_body_to_inertial
+    from odin_cosim.model.allocation import allocation_matrix
+
+    result = ours[name]
+    params = result.scenario.plant_parameters()
+    e = allocation_matrix(params)
+    pods = []
+    for i in range(8):  # the pod centre: the foot of the perpendicular to the line of force, from r x f = moment
+        f, moment = e[:3, i], e[3:, i]
+        pods.append(np.cross(f, moment) / float(f @ f))
+    frame = result.trajectory
+    worst = np.inf
+    for row in frame.itertuples():
+        p = np.array([row.x, row.y, row.z])
+        rot = rotation_body_to_inertial(row.phi, row.theta, row.psi)
+        for o in result.scenario.obstacles:
+            c = np.asarray(o.center)
+            worst = min(worst, np.linalg.norm(p - c) - o.radius - 0.2)
+            worst = min(worst, min(np.linalg.norm(p + rot @ b - c) for b in pods) - o.radius - 0.052)
+    assert abs(result.metrics["min_clearance_m"] - worst) <= 5e-3
+    assert result.metrics["min_clearance_m"] >= 0.2 and result.metrics["min_hull_clearance_m"] > result.metrics["min_clearance_m"]

@@ -80,3 +80,31 @@ def test_ctrl_c_in_a_campaign_keeps_its_rows_and_says_how_to_resume(tmp_path, fm
     assert resumed.returncode in (0, 1), resumed.stderr
     assert f"({kept} resumed)" in resumed.stdout
     assert _rows(db) == 4
+
+
+def test_ctrl_c_during_a_run_ends_it_like_a_fault_and_writes_what_ran(tmp_path, fmu_path, monkeypatch, capsys):
+    import json
+
+    from odin_cosim.cli import main
+    from odin_cosim.fmu.plant import Plant
+
+    real_step = Plant.step
+    calls = {"n": 0}
+
+    def step(self, h):
+        calls["n"] += 1
+        if calls["n"] == 150:
+            raise KeyboardInterrupt
+        return real_step(self, h)
+
+    monkeypatch.setattr(Plant, "step", step)
+    out = tmp_path / "run"
+    assert main(["run", "paper-xy", "--out", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err
+    written = sorted(p.name for p in out.iterdir())
+    assert written == ["metrics.json", "report.html", "scenario.toml", "trajectory.csv"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["error"]["kind"] == "interrupted" and metrics["error"]["step"] == 149
+    rows = (out / "trajectory.csv").read_text().strip().splitlines()
+    assert len(rows) - 1 == 150  # the 149 stepped states and the one measured before the interrupted step

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from odin_cosim.cli.common import check_output_dir, show_progress
 from odin_cosim.cosim.metric_definitions import summary_rows
+from odin_cosim.files import folder_lock
 
 __all__ = ["add_run_parser", "add_scenarios_parser", "run_command", "scenarios_command", "format_summary"]
 
@@ -72,12 +73,13 @@ def run_command(args: argparse.Namespace) -> int:
     from odin_cosim.cosim.master import run_scenario
 
     import_s = time.perf_counter() - tick
-    result = run_scenario(scenario, progress=show_progress(args), fmi_version=args.fmi)
-    tick = time.perf_counter()
     from odin_cosim.report.run_report import write_run_outputs
 
-    files = write_run_outputs(result, out_dir)
-    write_s = time.perf_counter() - tick
+    with folder_lock(out_dir, wait=False):  # another run writing here: exit 2 before any work
+        result = run_scenario(scenario, progress=show_progress(args), fmi_version=args.fmi, keep_on_interrupt=True)
+        tick = time.perf_counter()
+        files = write_run_outputs(result, out_dir)
+        write_s = time.perf_counter() - tick
     m = result.metrics
     print(f"{scenario.name}: {scenario.controller.mode} controller, {m['simulated_s']:g} s simulated")
     print(format_summary(m))
@@ -91,6 +93,8 @@ def run_command(args: argparse.Namespace) -> int:
     faults = result.faults()
     for reason in faults:
         print(f"odin-cosim: run failed: {reason}", file=sys.stderr)
+    if result.error is not None and result.error.get("kind") == "interrupted":
+        return 130
     return 1 if faults else 0
 
 

@@ -165,7 +165,11 @@ class NMPCController:
         self.current = np.asarray(current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(obstacles)
         self.keep_clear_radius = cfg.keep_clear_radius_for(self.params)
-        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe, hull_radius=self.keep_clear_radius)
+        # the detour is one of the three ways it avoids obstacles: with neither the APF nor the constraints,
+        # none is left, and the reference follows the path itself
+        avoids = bool(cfg.apf) or bool(cfg.obstacle_constraints)
+        self.reference = ReferencePath.for_path(path, obstacles if avoids else (), cfg.d_safe,
+                                                hull_radius=self.keep_clear_radius)
         q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
         p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
         self.settings = OCPSettings.from_controller(

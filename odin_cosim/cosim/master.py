@@ -213,68 +213,72 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     code = 0
     failed_in_row = 0
     pending = True  # a measured state not yet recorded
-    for k in range(n_steps):
-        if k % ratio == 0:
-            t = k * h
-            if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
-                break
-            if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
-                fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
-                break
-            tick = time.perf_counter()
-            try:
-                decision = controller.update(t, x)
-            except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
+    k = 0
+    try:
+        for k in range(n_steps):
+            if k % ratio == 0:
+                t = k * h
+                if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
+                    break
+                if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
+                    fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
+                    break
+                tick = time.perf_counter()
+                try:
+                    decision = controller.update(t, x)
+                except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
+                    controller_s += time.perf_counter() - tick
+                    fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
+                    break
                 controller_s += time.perf_counter() - tick
-                fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
-                break
-            controller_s += time.perf_counter() - tick
-            u_new = np.asarray(decision.thrust, dtype=float)
-            if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
-                fault(
-                    "controller_error",
-                    k,
-                    f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
-                    f"(status {decision.status}, solver {decision.solver_status}); not applied",
-                )
-                break
-            u = u_new
-            ref = decision.reference
-            solve_ms[k] = decision.solve_ms
-            code = rec.status_code(decision.status)
-            if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
-                failed_in_row += 1
-                log.solver_failure(t, decision)
-            else:
-                failed_in_row = 0
-            if bar is not None:
-                bar.at(k)
+                u_new = np.asarray(decision.thrust, dtype=float)
+                if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
+                    fault(
+                        "controller_error",
+                        k,
+                        f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
+                        f"(status {decision.status}, solver {decision.solver_status}); not applied",
+                    )
+                    break
+                u = u_new
+                ref = decision.reference
+                solve_ms[k] = decision.solve_ms
+                code = rec.status_code(decision.status)
+                if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
+                    failed_in_row += 1
+                    log.solver_failure(t, decision)
+                else:
+                    failed_in_row = 0
+                if bar is not None:
+                    bar.at(k)
+                try:
+                    plant.set_thrust(u)
+                except FMUError as exc:
+                    fault("fmu_error", k, str(exc))
+                    break
+                if failed_in_row >= divergence.consecutive_failed_updates:
+                    fault(
+                        "divergence",
+                        k,
+                        f"persistent solver failure: {failed_in_row} control updates in a row failed "
+                        f"(limit {divergence.consecutive_failed_updates})",
+                    )
+                    break
+            states[k] = x
+            commands[k] = u
+            refs[k] = ref
+            status_index[k] = code
+            recorded = k
+            pending = False
             try:
-                plant.set_thrust(u)
-            except FMUError as exc:
+                plant.step(h)
+                x = plant.state
+            except FMUError as exc:  # the ODIN FMU reports a non-finite state here
                 fault("fmu_error", k, str(exc))
                 break
-            if failed_in_row >= divergence.consecutive_failed_updates:
-                fault(
-                    "divergence",
-                    k,
-                    f"persistent solver failure: {failed_in_row} control updates in a row failed "
-                    f"(limit {divergence.consecutive_failed_updates})",
-                )
-                break
-        states[k] = x
-        commands[k] = u
-        refs[k] = ref
-        status_index[k] = code
-        recorded = k
-        pending = False
-        try:
-            plant.step(h)
-            x = plant.state
-        except FMUError as exc:  # the ODIN FMU reports a non-finite state here
-            fault("fmu_error", k, str(exc))
-            break
-        pending = True
+            pending = True
+    except KeyboardInterrupt:  # Ctrl-C ends the run like a fault: what ran is kept and written
+        fault("interrupted", k, "interrupted by the user (Ctrl-C)")
     rec.recorded = recorded
     if pending:
         # the last measured state: after the final step, where stop_at_goal or a fault ended the run
@@ -317,6 +321,7 @@ def run_scenario(
     stop_at_goal: bool = False,
     divergence: DivergenceLimits = DIVERGENCE,
     fmi_version: int | None = None,
+    keep_on_interrupt: bool = False,
 ) -> RunResult:
     """Run ``scenario`` closed loop and return its :class:`RunResult`.
 
@@ -346,6 +351,11 @@ def run_scenario(
         within the goal tolerance.
     divergence : DivergenceLimits
         When the run counts as diverged and is ended.
+    keep_on_interrupt : bool
+        On Ctrl-C (KeyboardInterrupt) during the closed loop, return the run up
+        to that step with ``error.kind = "interrupted"`` (``odin-cosim run``
+        writes it) instead of raising KeyboardInterrupt (the default, so that a
+        search or a campaign stops).
 
     Returns
     -------
@@ -396,6 +406,8 @@ def run_scenario(
         bar.close(rec.recorded)
     # wall_s is the closed loop's (plant steps and controller updates): opening the plant is set-up
     timings = {"wall_s": loop_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
+    if log.error is not None and log.error.get("kind") == "interrupted" and not keep_on_interrupt:
+        raise KeyboardInterrupt
     return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
-from odin_cosim.files import atomic_write_text
+from odin_cosim.files import atomic_write_text, folder_lock
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 
 __all__ = [
@@ -236,7 +236,8 @@ class RunResult:
             "scenario.toml": self.scenario.to_toml(),
         }
         contents.update(extra or {})
-        return {name: atomic_write_text(out_dir / name, text) for name, text in contents.items()}
+        with folder_lock(out_dir, wait=True):  # concurrent writers of one folder: the later set wins whole
+            return {name: atomic_write_text(out_dir / name, text) for name, text in contents.items()}
 
 
 def _path_points(scenario) -> np.ndarray:
