@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench fmu verify campaign clean
+.PHONY: demo test test-quick bench fmu verify campaign screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,15 @@ verify: fmu
 # 200 random fields, ours vs paper mode, one worker per core; --resume: a re-run only re-renders
 campaign: fmu
 	$(BIN)/odin-cosim campaign campaigns/fields-200.toml --out reports/campaign --resume
+
+# docs/run-report.png and docs/verification-report.png, drawn from the current code by headless Chromium
+CHROMIUM ?= chromium
+SHOT := $(CHROMIUM) --headless --no-sandbox --disable-gpu --hide-scrollbars --virtual-time-budget=15000 --window-size=1280,2200
+screenshots: fmu
+	$(BIN)/odin-cosim run paper-3d --out reports/paper-3d --no-progress
+	$(BIN)/odin-cosim verify --seed 0 --out reports/verification --no-progress; test $$? -le 1
+	$(SHOT) --screenshot=docs/run-report.png file://$(CURDIR)/reports/paper-3d/report.html
+	$(SHOT) --screenshot=docs/verification-report.png file://$(CURDIR)/reports/verification/verification.html
 
 clean:
 	rm -rf build reports/*/ $(VENV)

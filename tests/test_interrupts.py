@@ -108,3 +108,27 @@ def test_ctrl_c_during_a_run_ends_it_like_a_fault_and_writes_what_ran(tmp_path, 
     assert metrics["error"]["kind"] == "interrupted" and metrics["error"]["step"] == 149
     rows = (out / "trajectory.csv").read_text().strip().splitlines()
     assert len(rows) - 1 == 150  # the 149 stepped states and the one measured before the interrupted step
+
+
+def test_ctrl_c_during_verify_writes_the_report_of_what_ran(tmp_path, fmu_path, monkeypatch, capsys):
+    import json
+
+    from odin_cosim.cli import main
+    from odin_cosim.fmu.plant import Plant
+
+    real_step = Plant.step
+    calls = {"n": 0}
+
+    def step(self, h):
+        calls["n"] += 1
+        if calls["n"] == 2500:  # in the second or a later run of the search
+            raise KeyboardInterrupt
+        return real_step(self, h)
+
+    monkeypatch.setattr(Plant, "step", step)
+    out = tmp_path / "verification"
+    assert main(["verify", "--seed", "0", "--max-examples", "3", "--out", str(out), "--no-progress"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    doc = json.loads((out / "verification.json").read_text())
+    assert doc["interrupted"] is True and doc["runs"] >= 1
+    assert "interrupted (Ctrl-C)" in (out / "verification.html").read_text()

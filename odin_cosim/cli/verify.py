@@ -9,6 +9,7 @@ when one was falsified.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from odin_cosim.cli.common import check_output_dir, show_progress, write_json_file
@@ -94,4 +95,8 @@ def verify_command(args: argparse.Namespace) -> int:
     write_verification(result, args.out)
     _print_verdicts(result.search)
     print(f"wrote {Path(args.out) / 'verification.html'}")
+    if result.search.interrupted:
+        print(f"odin-cosim: interrupted: the report holds the {result.search.runs} runs made until then",
+              file=sys.stderr)
+        return 130
     return 0 if result.all_held else 1

@@ -200,9 +200,10 @@ def render_page(template_name: str, *, meta: list[MetaItem], generated_at: _dt.d
         Further template variables.  ``figures`` (list of :class:`Figure`)
         lists the page's figures: plotly.js is embedded only when it is not
         empty.  ``nav`` (list of ``(anchor, label)``) is the section bar.
-        ``pack_plotly=True`` embeds plotly.js gzip-compressed (see
-        :func:`plotly_js_packed`); the page unpacks it with the browser's
-        ``DecompressionStream`` before it draws the figures.
+        plotly.js is embedded gzip-compressed (see :func:`plotly_js_packed`;
+        every report alike, about half the size); the page unpacks it with the
+        browser's ``DecompressionStream`` before it draws the figures.
+        ``pack_plotly=False`` embeds it as plain text instead.
 
     Returns
     -------
@@ -213,7 +214,7 @@ def render_page(template_name: str, *, meta: list[MetaItem], generated_at: _dt.d
     template = environment().get_template(template_name)
     context.setdefault("figures", [])
     context.setdefault("nav", [])
-    packed = bool(context.pop("pack_plotly", False)) and bool(context["figures"])
+    packed = bool(context.pop("pack_plotly", True)) and bool(context["figures"])
     return template.render(
         meta=meta,
         version=__version__,

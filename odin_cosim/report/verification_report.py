@@ -358,6 +358,8 @@ def _headline(report, lin: LinearView, linear_present: bool, n_counterexamples: 
     n_props = len(report.outcomes)
     n_falsified = sum(not o.held for o in report.outcomes.values())
     pills = []
+    if getattr(report, "interrupted", False):
+        pills.append({"text": "interrupted (Ctrl-C): the verdicts of the runs made until then", "tone": "warn"})
     if n_props:
         if n_falsified:
             pills.append({"text": f"{n_falsified} of {n_props} properties falsified", "tone": "bad"})

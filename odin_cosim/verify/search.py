@@ -151,6 +151,8 @@ class SearchReport:
     controller_d_safe_m: float | None = None
     """The controller's d_safe (a design parameter, shown beside ``requirements.min_clearance_m``)."""
     vehicles: tuple[str, ...] = ()
+    interrupted: bool = False
+    """Ctrl-C ended the search early: the verdicts are those of the runs made until then."""
     """Plant presets the examples were drawn from."""
 
     @property
@@ -334,9 +336,13 @@ def search(
     phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if prof.shrink else [])
 
     start = time.perf_counter()
+    interrupted = False
     with _no_local_constants():
-        for name in PROPERTIES:
-            _search_property(state, name, strategy, n_examples, phases, seed_value)
+        try:
+            for name in PROPERTIES:
+                _search_property(state, name, strategy, n_examples, phases, seed_value)
+        except KeyboardInterrupt:  # Ctrl-C: report what ran, marked as cut short
+            interrupted = True
     wall = time.perf_counter() - start
     state.finish()
     if out_dir is not None:
@@ -356,6 +362,7 @@ def search(
         requirements=requirements,
         controller_d_safe_m=controller_d_safe(controller),
         vehicles=(vehicle,) if vehicle is not None else tuple(field_settings.vehicles),
+        interrupted=interrupted,
     )
 
 

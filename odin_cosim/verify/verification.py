@@ -150,6 +150,7 @@ class VerificationResult:
         report = self.search
         return {
             "all_held": report.all_held,
+            "interrupted": report.interrupted,
             "examples_run": report.examples_run,
             "runs": report.runs,
             "seed": report.seed,
@@ -214,6 +215,8 @@ def run_verification(
     )
     if bar is not None:
         bar.close()
+    if report.interrupted:  # Ctrl-C: the report of what ran, without the replays and the linear analysis
+        return VerificationResult(report, None)
     replay_counterexamples(report, out_dir)
     from odin_cosim.verify.linear import analyze
 
