@@ -375,7 +375,8 @@ def test_user_strings_are_escaped(tmp_path):
     assert "<script>alert" not in page
     assert "alert(1)</script>" not in page
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
-    tags = re.findall(r"<script\b[^>]*>", page)
+    packed = '<script type="application/gzip+base64" data-plotly-packed>'  # plotly.js, compressed
+    tags = [t for t in re.findall(r"<script\b[^>]*>", page) if t != packed]
     assert all(t == "<script>" or re.fullmatch(r'<script type="application/json" data-figure="fig-[a-z0-9-]+">', t) for t in tags), tags
     assert tags.count("<script>") == re.findall(r"<script\b[^>]*>", benign).count("<script>")
     assert len(tags) - tags.count("<script>") == len(_figure_specs(page))
@@ -390,7 +391,7 @@ def new_titled_figure(title: str) -> go.Figure:
     return fig
 
 
-def test_page_is_offline_and_plotly_is_inline_once(page):
+def test_page_is_offline_and_plotly_is_inline_once_compressed(page):
     scripts = re.findall(r"<script\b[^>]*>", page, flags=re.I)
     assert not [s for s in scripts if "src" in s.lower()], "no external script"
     markup = _markup(page)
@@ -398,9 +399,16 @@ def test_page_is_offline_and_plotly_is_inline_once(page):
     assert not re.search(r"@import|url\(\s*['\"]?(https?:)?//", markup, flags=re.I)
     assert not re.search(r"""\b(src|href)\s*=\s*["']?(https?:)?//""", markup, flags=re.I)
     assert not re.search(r"https?://", markup)
+    import base64
+    import gzip
+
     from plotly.offline import get_plotlyjs
 
-    assert page.count(get_plotlyjs()[:200]) == 1
+    # plotly.js is embedded once, gzip-compressed as in the run report (the page unpacks it)
+    packed = re.findall(r"<script type=\"application/gzip\+base64\" data-plotly-packed>(.*?)</script>", page, flags=re.S)
+    assert len(packed) == 1
+    assert gzip.decompress(base64.b64decode(packed[0])).decode("utf-8") == get_plotlyjs()
+    assert get_plotlyjs()[:200] not in page
     assert page.count("Plotly.newPlot(") == 1
 
 
