@@ -165,11 +165,7 @@ class NMPCController:
         self.current = np.asarray(current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(obstacles)
         self.keep_clear_radius = cfg.keep_clear_radius_for(self.params)
-        # the detour is one of the three ways it avoids obstacles: with neither the APF nor the constraints,
-        # none is left, and the reference follows the path itself
-        avoids = bool(cfg.apf) or bool(cfg.obstacle_constraints)
-        self.reference = ReferencePath.for_path(path, obstacles if avoids else (), cfg.d_safe,
-                                                hull_radius=self.keep_clear_radius)
+        self.reference = ReferencePath.for_controller(path, obstacles, cfg, self.params)
         q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
         p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
         self.settings = OCPSettings.from_controller(
@@ -449,7 +445,7 @@ class PaperController:
             cfg.tau_limit,
             rate,
         )
-        self.reference = ReferencePath.for_path(path, obstacles, cfg.d_safe)
+        self.reference = ReferencePath.for_controller(path, obstacles, cfg, self.params)
         self.progress = PaperProgress.from_path(self.reference)
         self.allocator = Allocator(self.params)
         self.apf = bool(cfg.apf) and len(self.radii) > 0

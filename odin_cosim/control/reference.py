@@ -305,9 +305,26 @@ class ReferencePath:
         return cls(path.waypoints, path.speed, centers=centers, radii=radii, **kwargs)
 
     @classmethod
+    def for_controller(cls, path, obstacles, settings, model, **kwargs) -> "ReferencePath":
+        """The reference the controller of ``settings`` tracks along ``path`` (the one rule for it).
+
+        ``paper`` mode: :meth:`for_path` around the hull sphere, as published.
+        ``nmpc``: around the vehicle's keep-clear radius
+        (:meth:`~odin_cosim.scenario.controller_settings.ControllerSettings.keep_clear_radius_for`
+        the prediction model ``model``), and with neither the APF nor the
+        obstacle constraints no detour at all (nothing of the avoidance left).
+        """
+        if settings.mode == "paper":
+            return cls.for_path(path, obstacles, settings.d_safe, **kwargs)
+        avoids = bool(settings.apf) or bool(settings.obstacle_constraints)
+        kwargs.setdefault("hull_radius", settings.keep_clear_radius_for(model))
+        return cls.for_path(path, obstacles if avoids else (), settings.d_safe, **kwargs)
+
+    @classmethod
     def from_scenario(cls, scenario, **kwargs) -> "ReferencePath":
-        """:meth:`for_path` with the path, the obstacles and ``d_safe`` of a scenario (a convenience)."""
-        return cls.for_path(scenario.path, scenario.obstacles, scenario.controller.d_safe, **kwargs)
+        """:meth:`for_controller` of a scenario's path, obstacles, controller and prediction model (a convenience)."""
+        return cls.for_controller(scenario.path, scenario.obstacles, scenario.controller,
+                                  scenario.model_parameters_resolved(), **kwargs)
 
     def __repr__(self) -> str:
         return (
