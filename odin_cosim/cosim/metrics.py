@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
-from odin_cosim.model.geometry import VehicleShape, hull_clearance, vehicle_clearance
+from odin_cosim.model.geometry import VehicleShape, pod_clearance
 
 __all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
 
@@ -43,13 +43,11 @@ def obstacle_distances(states: np.ndarray, obstacles, shape: VehicleShape | None
         nan = np.full(len(positions), np.nan)
         return nan, nan.copy(), nan.copy()
     centers = np.array([o.center for o in obstacles], dtype=float)
-    dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)
+    radii = np.array([o.radius for o in obstacles], dtype=float)
+    dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)  # once, for the hull and the centre
     shape = VehicleShape.of() if shape is None else shape
-    return (
-        vehicle_clearance(positions, attitudes, obstacles, shape),
-        hull_clearance(positions, obstacles, shape.hull_radius),
-        dist.min(axis=1),
-    )
+    hull = (dist - radii[None, :] - shape.hull_radius).min(axis=1)
+    return np.minimum(hull, pod_clearance(positions, attitudes, obstacles, shape)), hull, dist.min(axis=1)
 
 
 def _hull_minimum(frame) -> float | None:

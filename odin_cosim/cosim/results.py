@@ -160,7 +160,7 @@ class RunResult:
             return out or ["the run recorded no step"]
         for verdict in self.verdicts(requirements).values():
             if not verdict.held:
-                out.append(_missed(verdict))
+                out.append(verdict.missed())
         return out
 
     @property
@@ -248,30 +248,6 @@ def _path_points(scenario) -> np.ndarray:
         return make_controller(scenario).reference.points(800)
     except (ValueError, RuntimeError, ArithmeticError):
         return np.asarray(scenario.path.waypoints, dtype=float)
-
-
-def _missed(verdict) -> str:
-    """The sentence of a property that does not hold, naming the requirement it misses."""
-    d = verdict.details
-    if verdict.name == "safety":
-        return (f"safety: min clearance {d.get('min_clearance_m'):.3f} m < requirements.min_clearance_m = "
-                f"{d.get('required_clearance_m'):g} m ({d.get('violating_steps')} steps below)")
-    if verdict.name == "tracking":
-        parts = []
-        if d.get("rmse_free_m", 0.0) > d.get("required_rmse_m", math.inf) or not math.isfinite(d.get("rmse_free_m", 0.0)):
-            parts.append(f"RMS error {d.get('rmse_free_m'):.3f} m > requirements.tracking_rmse_m = {d.get('required_rmse_m'):g} m")
-        if not d.get("final_error_m", 0.0) <= d.get("goal_tolerance_m", math.inf):
-            parts.append(f"final error {d.get('final_error_m'):.3f} m > requirements.goal_tolerance_m = {d.get('goal_tolerance_m'):g} m")
-        return "tracking: " + ("; ".join(parts) or f"margin {verdict.margin:.4g} m")
-    if verdict.name == "actuators":
-        return (f"actuators: max thrust {d.get('max_thrust_n'):.4g} N beyond the limit {d.get('thrust_limit_n'):g} N "
-                f"(+ requirements.thrust_tolerance_n), or tau mismatch {d.get('tau_mismatch'):.3g} > requirements.tau_tolerance")
-    if verdict.name == "solver_health":
-        if d.get("nan_or_fmu_error"):
-            return "solver_health: NaN in the trajectory or an FMU error"
-        return (f"solver_health: {d.get('failed_solves')} of {d.get('control_updates')} solves failed, more than "
-                f"requirements.max_failed_solve_fraction = {d.get('allowed_fraction'):g}")
-    return f"{verdict.name}: margin {verdict.margin} {verdict.unit}"
 
 
 def _json_safe(value):

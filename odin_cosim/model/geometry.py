@@ -46,6 +46,7 @@ __all__ = [
     "VehicleShape",
     "pod_positions_body",
     "hull_clearance",
+    "pod_clearance",
     "vehicle_clearance",
 ]
 
@@ -157,15 +158,23 @@ def vehicle_clearance(positions, attitudes, obstacles, shape: VehicleShape | Non
         when there is no obstacle.
     """
     shape = VehicleShape.of() if shape is None else shape
+    hull = hull_clearance(positions, obstacles, shape.hull_radius)
+    return np.minimum(hull, pod_clearance(positions, attitudes, obstacles, shape))
+
+
+def pod_clearance(positions, attitudes, obstacles, shape: VehicleShape | None = None) -> np.ndarray:
+    """Clearance of the nearest thruster pod to the nearest obstacle surface, (n,) in m (NaN without obstacles).
+
+    Parameters as :func:`vehicle_clearance`, whose value is the smaller of this and the hull's.
+    """
+    shape = VehicleShape.of() if shape is None else shape
     positions = np.asarray(positions, dtype=float).reshape(-1, 3)
     attitudes = np.asarray(attitudes, dtype=float).reshape(-1, 3)
     if len(attitudes) != len(positions):
         raise ValueError(f"{len(positions)} positions but {len(attitudes)} attitudes")
-    hull = hull_clearance(positions, obstacles, shape.hull_radius)
     if not obstacles:
-        return hull
+        return np.full(len(positions), np.nan)
     centres, radii = _obstacle_arrays(obstacles)
     pods = positions[:, None, :] + np.einsum("nij,kj->nki", _rotations(attitudes), shape.pod_centres)
     dist = np.linalg.norm(pods[:, :, None, :] - centres[None, None, :, :], axis=3)
-    pod = (dist - radii[None, None, :] - shape.pod_radius).min(axis=(1, 2))
-    return np.minimum(hull, pod)
+    return (dist - radii[None, None, :] - shape.pod_radius).min(axis=(1, 2))
