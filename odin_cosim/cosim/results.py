@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from odin_cosim.cosim.csv_writer import frame_to_csv
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.files import atomic_write_text, folder_lock
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
@@ -231,7 +232,7 @@ class RunResult:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         contents = {
-            "trajectory.csv": self.trajectory.to_csv(index=False, float_format="%.10g"),
+            "trajectory.csv": frame_to_csv(self.trajectory),
             "metrics.json": json.dumps(_json_safe(self.metrics), indent=2, sort_keys=False) + "\n",
             "scenario.toml": self.scenario.to_toml(),
         }

@@ -216,6 +216,7 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
         notes=notes,
         toml=toml_text,
         max_points=max_points,
+        n_samples=len(result.trajectory),
         pack_plotly=True,
     )
 
