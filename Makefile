@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench fmu verify campaign screenshots clean
+.PHONY: demo test test-quick bench long-run-bench fmu verify campaign screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ test-quick: fmu
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json
+
+# a 3,000 s run: its closed loop against writing trajectory.csv, metrics, scenario and the report
+long-run-bench: fmu
+	$(BIN)/odin-cosim bench --long-run 3000 --out reports/long-run.json
 
 verify: fmu
 	$(BIN)/odin-cosim verify --out reports/verification

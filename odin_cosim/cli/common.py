@@ -12,7 +12,7 @@ from pathlib import Path
 from odin_cosim.errors import InputError
 from odin_cosim.files import atomic_write_text
 
-__all__ = ["positive_int", "check_output_dir", "check_output_file", "show_progress", "write_json_file"]
+__all__ = ["positive_int", "positive_float", "check_output_dir", "check_output_file", "show_progress", "write_json_file"]
 
 
 def positive_int(text: str) -> int:
@@ -23,6 +23,17 @@ def positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (the message quotes the value)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
     return value
 
 

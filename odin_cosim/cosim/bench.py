@@ -314,3 +314,54 @@ def _plant_step_us(n: int = 5000) -> float:
             _ = plant.state
             samples[i] = time.perf_counter() - t0
     return float(np.median(samples) * 1e6)
+
+
+LONG_RUN_SCENARIO = "paper-xy"
+"""The built-in scenario :func:`long_run` stretches to a long duration."""
+
+
+def long_run(duration: float = 3000.0, *, render=None) -> dict:
+    """Time a long run's closed loop against the writing of its files (issue 21 item 4).
+
+    Parameters
+    ----------
+    duration : float, optional
+        Run length (s); the built-in :data:`LONG_RUN_SCENARIO` is run for it
+        (the vehicle holds the goal after the path ends).
+    render : callable, optional
+        ``render(result) -> str``, the run report's HTML (the command layer
+        passes :func:`odin_cosim.report.run_report.render_run_report`); timed too.
+
+    Returns
+    -------
+    dict
+        ``duration_s``, ``rows``, ``closed_loop_s`` (the loop's wall time),
+        ``write_s`` (``trajectory.csv``, ``metrics.json``, ``scenario.toml``),
+        ``trajectory_csv_bytes``, ``pandas_csv_s`` (the same text by pandas'
+        own ``to_csv``, for comparison), ``report_s`` and ``report_bytes``
+        (with ``render``), ``write_share`` (writing and report over the closed loop).
+    """
+    from odin_cosim.cosim.csv_writer import pandas_csv
+    from odin_cosim.cosim.master import run_scenario
+
+    scenario = load_scenario(LONG_RUN_SCENARIO).replace(duration=float(duration))
+    result = run_scenario(scenario)
+    out = {"duration_s": float(duration), "rows": int(len(result.trajectory)),
+           "closed_loop_s": float(result.metrics.get("wall_s", float("nan")))}
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        files = result.write(tmp)
+        out["write_s"] = time.perf_counter() - start
+        out["trajectory_csv_bytes"] = os.path.getsize(files["trajectory.csv"])
+    start = time.perf_counter()
+    pandas_csv(result.trajectory)
+    out["pandas_csv_s"] = time.perf_counter() - start
+    written = out["write_s"]
+    if render is not None:
+        start = time.perf_counter()
+        html = render(result)
+        out["report_s"] = time.perf_counter() - start
+        out["report_bytes"] = len(html.encode("utf-8"))
+        written += out["report_s"]
+    out["write_share"] = written / out["closed_loop_s"] if out["closed_loop_s"] > 0 else None
+    return out
