@@ -82,3 +82,16 @@ def test_the_run_report_says_when_its_plots_draw_fewer_samples_than_the_run_has(
     assert 'id="decimation-note"' in decimated
     assert f"{len(result.trajectory):,} samples" in decimated
     assert 'id="decimation-note"' not in render_run_report(result, max_points=len(result.trajectory))
+
+
+def test_bench_long_run_times_the_loop_against_the_writing(capsys):
+    import json
+
+    from odin_cosim.cli import main
+
+    assert main(["bench", "--long-run", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rows"] == 201
+    assert out["closed_loop_s"] > 0 and out["write_s"] > 0 and out["report_s"] > 0
+    assert out["write_share"] == pytest.approx((out["write_s"] + out["report_s"]) / out["closed_loop_s"])
+    assert out["trajectory_csv_bytes"] > 201 * 46
