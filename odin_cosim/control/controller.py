@@ -45,7 +45,7 @@ __all__ = [
     "STATUS_RESCUED",
     "STATUS_SHIFTED",
     "STATUS_HOLD",
-    "SUCCESS_STATUSES", "prepare_solvers"]
+    "SUCCESS_STATUSES", "prepare_solvers", "TrackingDesign", "tracking_design"]
 
 LOG = logging.getLogger(__name__)
 
@@ -135,6 +135,63 @@ def _obstacle_arrays(obstacles) -> tuple[np.ndarray, np.ndarray]:
     return centers, radii
 
 
+@dataclass(frozen=True)
+class TrackingDesign:
+    """What :class:`NMPCController` derives from its model and settings before any solve (see :func:`tracking_design`)."""
+
+    limit: float
+    """The thruster limit in effect (N)."""
+    sample_time: float
+    """The controller period (s)."""
+    keep_clear_radius: float
+    """The radius (m) around the centre kept ``d_safe`` from every obstacle."""
+    terminal_weight: np.ndarray
+    """The 12x12 terminal cost (discrete LQR at hover)."""
+    lqr_gain: np.ndarray
+    """The 8x12 LQR gain of the station-keeping fallback."""
+    settings: OCPSettings
+    """The tracking OCP's settings."""
+    solver_key: tuple
+    """``(settings, terminal weight bytes)``: the key of the shared problem and solvers."""
+    problem: object
+    """The tracking OCP (:class:`~odin_cosim.control.ocp.NLPProblem`, shared by every controller of these settings)."""
+
+
+def tracking_design(model: VehicleParameters, settings: ControllerSettings, n_obstacles: int, *,
+                    obstacle_slots: int | None = None) -> TrackingDesign:
+    """The limit, radii, LQR terminal cost and gain, OCP settings and problem of our controller.
+
+    Parameters
+    ----------
+    model : VehicleParameters
+        The prediction model's parameters.
+    settings : ControllerSettings
+        The controller's settings.
+    n_obstacles : int
+        How many obstacles the scenario has (the constraints are compiled in only with some, in
+        :func:`~odin_cosim.control.ocp_settings.obstacle_slots_for` slots).
+    obstacle_slots : int, optional
+        Slots to compile instead (the controller FMU's export option); with it the constraints are
+        compiled in whenever the settings ask for them, obstacles or none.
+    """
+    limit = settings.thrust_limit_for(model)
+    sample_time = float(settings.sample_time)
+    keep_clear_radius = settings.keep_clear_radius_for(model)
+    q_diag = [settings.position_weight] * 3 + [settings.angle_weight] * 3
+    p_term, lqr_gain = terminal_weight(model, sample_time, q_diag, settings.input_weight)
+    constrained = n_obstacles > 0 or obstacle_slots is not None
+    ocp = OCPSettings.from_controller(
+        settings,
+        thrust_limit=limit,
+        vehicle_radius=keep_clear_radius,
+        obstacle_constraints=bool(settings.obstacle_constraints) and constrained,
+        obstacle_slots=obstacle_slots_for(n_obstacles, MAX_OBSTACLES) if obstacle_slots is None else obstacle_slots,
+        terminal_weight=p_term,
+    )
+    key = (ocp, p_term.tobytes())
+    return TrackingDesign(limit, sample_time, keep_clear_radius, p_term, lqr_gain, ocp, key, _tracking_problem(*key))
+
+
 class NMPCController:
     """Our NMPC-APF controller (``[controller] mode = "nmpc"``).
 
@@ -160,24 +217,17 @@ class NMPCController:
         cfg = self.config = settings
         self.params = model
         self._param_vector = self.params.to_vector()
-        self.limit = cfg.thrust_limit_for(self.params)
-        self.sample_time = float(cfg.sample_time)
         self.current = np.asarray(current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(obstacles)
-        self.keep_clear_radius = cfg.keep_clear_radius_for(self.params)
         self.reference = ReferencePath.for_controller(path, obstacles, cfg, self.params)
-        q_diag = [cfg.position_weight] * 3 + [cfg.angle_weight] * 3
-        p_term, self.lqr_gain = terminal_weight(self.params, self.sample_time, q_diag, cfg.input_weight)
-        self.settings = OCPSettings.from_controller(
-            cfg,
-            thrust_limit=self.limit,
-            vehicle_radius=self.keep_clear_radius,
-            obstacle_constraints=bool(cfg.obstacle_constraints) and len(self.radii) > 0,
-            obstacle_slots=obstacle_slots_for(len(self.radii), MAX_OBSTACLES),
-            terminal_weight=p_term,
-        )
-        self._solver_key = (self.settings, p_term.tobytes())
-        self.problem = _tracking_problem(*self._solver_key)
+        design = tracking_design(model, cfg, len(self.radii))
+        self.limit = design.limit
+        self.sample_time = design.sample_time
+        self.keep_clear_radius = design.keep_clear_radius
+        self.lqr_gain = design.lqr_gain
+        self.settings = design.settings
+        self._solver_key = design.solver_key
+        self.problem = design.problem
         self.solver = _solver_for(cfg.solver, *self._solver_key)
         self._rescue = None if cfg.solver == "ipopt" else False  # IPOPT fallback, made at the first need
         self.allocator = Allocator(self.params, self.limit)

@@ -83,6 +83,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import inspect
 import logging
 import time
 import weakref
@@ -102,6 +103,12 @@ from odin_cosim.errors import SolverError
 
 __all__ = [
     "FastSolver",
+    "GeneratedCode",
+    "DriverVectors",
+    "generate_code",
+    "driver_vectors",
+    "DEFAULT_OPTIONS",
+    "FUNCTION_NAMES",
     "STATUS_CONVERGED",
     "STATUS_MAX_ITER",
     "STATUS_QP_FAILED",
@@ -212,17 +219,45 @@ class _Compiled:
     dims: tuple[int, ...]
 
 
+@dataclass(frozen=True)
+class GeneratedCode:
+    """What the compiled driver of one problem is made from (see :func:`generate_code`)."""
+
+    functions: tuple[ca.Function, ...]
+    """The CasADi functions ``odin_qp_data`` and ``odin_merit``, to generate to C (:data:`FUNCTION_NAMES` order)."""
+    tables: str
+    """The problem tables (macros ``ODIN_*`` and constant arrays ``odin_*``) the driver is compiled with."""
+    core_instructions: int
+    """Instructions of one interval's hoisted dynamics (a size measure)."""
+
+
+FUNCTION_NAMES = _FUNCTIONS
+"""Names of the generated functions the driver ``odin_sqp.c`` calls."""
+
+
+def generate_code(problem: NLPProblem) -> GeneratedCode:
+    """Analyse ``problem`` and build what its driver is compiled from: the functions and the tables.
+
+    The one generator of the fast solver's code: :class:`FastSolver` compiles
+    it with the driver (cached), and the controller FMU
+    (:mod:`odin_cosim.fmu.controller_export`) writes the same functions and
+    tables into its sources.  The driver text is :func:`driver_source`.
+    """
+    structure = _analyse(problem)
+    functions = _build_functions(problem, structure)
+    tables = problem_tables(problem, structure, functions, _PI_SIGN)
+    return GeneratedCode((functions.qp_data, functions.merit), tables, functions.core_instructions)
+
+
 def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
     global _GENERATOR_DIGEST
     if _GENERATOR_DIGEST is None:
         _GENERATOR_DIGEST = _generator_digest()
 
     def generate():
-        structure = _analyse(problem)
-        functions = _build_functions(problem, structure)
-        tables = problem_tables(problem, structure, functions, _PI_SIGN)
-        LOG.info("fast solver: %d instructions per interval", functions.core_instructions)
-        return [functions.qp_data, functions.merit], "\n" + tables + driver_source()
+        code = generate_code(problem)
+        LOG.info("fast solver: %d instructions per interval", code.core_instructions)
+        return list(code.functions), "\n" + code.tables + driver_source()
 
     flags, libs = _hpipm_flags()
     _load_hpipm()
@@ -248,6 +283,83 @@ def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
 
 def _pointer(a: np.ndarray):
     return a.ctypes.data_as(_DOUBLE_P)
+
+
+@dataclass(frozen=True)
+class DriverVectors:
+    """The numbers a :class:`FastSolver` passes to the compiled driver (``odin_sqp.c``), from its options."""
+
+    setup: np.ndarray
+    """``odin_sqp_create``'s setup: qp_iter_max, qp_tol, qp_tol (complementarity), partial-condensing blocks
+    (0: none), HPIPM mode, Riccati variant, mu0."""
+    run: np.ndarray
+    """``odin_sqp_solve``'s run vector: max_iter (replaced per solve), tol, min_iter, convergence, line search,
+    max_backtracks, Armijo factor, penalty factor, path rows (replaced per solve; -1 all)."""
+    max_iter: int
+    """SQP iterations of a warm-started solve (``run[0]`` when multipliers are passed)."""
+    cold_max_iter: int
+    """SQP iterations of a cold solve (``run[0]`` without multipliers)."""
+    tol: float
+    """Convergence threshold on the step (``run[1]``)."""
+    retry_options: dict | None
+    """The options of the retry instance after a failed QP (None: no retry); its vectors are
+    ``driver_vectors(problem, **retry_options)``."""
+
+
+def driver_vectors(
+    problem: NLPProblem,
+    *,
+    max_iter,
+    cold_max_iter,
+    tol,
+    convergence,
+    line_search,
+    max_backtracks,
+    qp_blocks,
+    qp_iter_max,
+    qp_tol,
+    qp_mode,
+    qp_mu0,
+    retry_mode,
+) -> DriverVectors:
+    """Check :class:`FastSolver`'s options and turn them into the driver's vectors (see its parameters).
+
+    The controller FMU passes the same vectors to the same driver
+    (:mod:`odin_cosim.fmu.controller_export`; :data:`DEFAULT_OPTIONS` are
+    :class:`FastSolver`'s defaults).
+
+    Raises
+    ------
+    ValueError
+        An option out of range, naming it.
+    """
+    if retry_mode is not None and retry_mode not in _MODES:
+        raise ValueError(f"retry_mode={retry_mode!r} must be None or one of {sorted(_MODES)}")
+    max_iter_checked = _positive_int("max_iter", max_iter)
+    cold_max_iter = _positive_int("cold_max_iter", cold_max_iter)
+    tol = _positive_float("tol", tol)
+    max_backtracks = _positive_int("max_backtracks", max_backtracks)
+    qp_blocks = _positive_int("qp_blocks", qp_blocks)
+    qp_iter_max = _positive_int("qp_iter_max", qp_iter_max)
+    qp_tol = _positive_float("qp_tol", qp_tol)
+    qp_mu0 = _positive_float("qp_mu0", qp_mu0)
+    if qp_mode not in _MODES:
+        raise ValueError(f"qp_mode={qp_mode!r} must be one of {sorted(_MODES)}")
+    if convergence not in _CONVERGENCE:
+        raise ValueError(f"convergence={convergence!r} must be one of {sorted(_CONVERGENCE)}")
+    n2 = qp_blocks if qp_blocks < problem.n_intervals else 0
+    setup = np.array([qp_iter_max, qp_tol, qp_tol, n2, _MODES[qp_mode], 1, qp_mu0], dtype=float)
+    run = np.array(
+        [max_iter, tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2, -1]
+    )
+    retry = None
+    if retry_mode is not None and (retry_mode != qp_mode or n2):
+        retry = dict(
+            max_iter=max_iter, cold_max_iter=cold_max_iter, tol=tol, convergence=convergence,
+            line_search=line_search, max_backtracks=max_backtracks, qp_blocks=problem.n_intervals,
+            qp_iter_max=2 * qp_iter_max, qp_tol=qp_tol, qp_mode=retry_mode, qp_mu0=qp_mu0, retry_mode=None,
+        )
+    return DriverVectors(setup, run, max_iter_checked, cold_max_iter, tol, retry)
 
 
 class FastSolver:
@@ -382,20 +494,14 @@ class FastSolver:
     ) -> None:
         if not isinstance(problem, NLPProblem):
             raise TypeError(f"problem={type(problem).__name__!r} must be an NLPProblem")
-        if retry_mode is not None and retry_mode not in _MODES:
-            raise ValueError(f"retry_mode={retry_mode!r} must be None or one of {sorted(_MODES)}")
-        self.max_iter = _positive_int("max_iter", max_iter)
-        self.cold_max_iter = _positive_int("cold_max_iter", cold_max_iter)
-        self.tol = _positive_float("tol", tol)
-        max_backtracks = _positive_int("max_backtracks", max_backtracks)
-        qp_blocks = _positive_int("qp_blocks", qp_blocks)
-        qp_iter_max = _positive_int("qp_iter_max", qp_iter_max)
-        qp_tol = _positive_float("qp_tol", qp_tol)
-        qp_mu0 = _positive_float("qp_mu0", qp_mu0)
-        if qp_mode not in _MODES:
-            raise ValueError(f"qp_mode={qp_mode!r} must be one of {sorted(_MODES)}")
-        if convergence not in _CONVERGENCE:
-            raise ValueError(f"convergence={convergence!r} must be one of {sorted(_CONVERGENCE)}")
+        vectors = driver_vectors(
+            problem, max_iter=max_iter, cold_max_iter=cold_max_iter, tol=tol, convergence=convergence,
+            line_search=line_search, max_backtracks=max_backtracks, qp_blocks=qp_blocks, qp_iter_max=qp_iter_max,
+            qp_tol=qp_tol, qp_mode=qp_mode, qp_mu0=qp_mu0, retry_mode=retry_mode,
+        )
+        self.max_iter = vectors.max_iter
+        self.cold_max_iter = vectors.cold_max_iter
+        self.tol = vectors.tol
         self.convergence = convergence
         self.problem = problem
         start = time.perf_counter()
@@ -403,9 +509,7 @@ class FastSolver:
         self.cache: CacheResult = compiled.cache
         """How the compiled library was obtained (hit or built, and why)."""
         self._lib = compiled.library
-        n2 = qp_blocks if qp_blocks < problem.n_intervals else 0
-        setup = np.array([qp_iter_max, qp_tol, qp_tol, n2, _MODES[qp_mode], 1, qp_mu0], dtype=float)
-        handle = self._lib.odin_sqp_create(_pointer(setup))
+        handle = self._lib.odin_sqp_create(_pointer(vectors.setup))
         if not handle:
             raise SolverError("the compiled NMPC driver could not allocate its workspaces")
         self._handle = ctypes.c_void_p(handle)
@@ -413,9 +517,7 @@ class FastSolver:
         # buffers bound once: the C call reads and writes them in place
         self._w0 = np.zeros(problem.n_w)
         self._p = np.zeros(problem.n_p)
-        self._run = np.array(
-            [max_iter, self.tol, 1, _CONVERGENCE[convergence], float(bool(line_search)), max_backtracks, 1e-4, 1.2, -1]
-        )
+        self._run = vectors.run.copy()
         self._w = np.zeros(problem.n_w)
         self._lam_x = np.zeros(problem.n_w)
         self._lam_g = np.zeros(problem.lbg.size)
@@ -424,13 +526,9 @@ class FastSolver:
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
-        if retry_mode is not None and (retry_mode != qp_mode or n2):
-            self._retry = FastSolver(  # the same SQP, a more robust QP: every stage its own block, twice the iterations
-                problem, cache_dir=cache_dir, max_iter=max_iter, cold_max_iter=cold_max_iter, tol=tol,
-                convergence=convergence, line_search=line_search, max_backtracks=max_backtracks,
-                qp_blocks=problem.n_intervals, qp_iter_max=2 * qp_iter_max, qp_tol=qp_tol, qp_mode=retry_mode,
-                qp_mu0=qp_mu0, retry_mode=None,
-            )
+        if vectors.retry_options is not None:
+            # the same SQP, a more robust QP: every stage its own block, twice the iterations
+            self._retry = FastSolver(problem, cache_dir=cache_dir, **vectors.retry_options)
         self.setup_s = time.perf_counter() - start
         """Wall time of the construction (s), compilation included."""
         self.last_info: dict = {}
@@ -514,3 +612,11 @@ class FastSolver:
             solve_ms=solve_ms,
             iterations=iterations,
         )
+
+
+DEFAULT_OPTIONS: dict = {
+    name: parameter.default
+    for name, parameter in inspect.signature(FastSolver.__init__).parameters.items()
+    if parameter.kind is inspect.Parameter.KEYWORD_ONLY and name != "cache_dir"
+}
+"""The options of :class:`FastSolver` and their defaults (from its signature, their one home)."""
