@@ -1,11 +1,11 @@
 """The ``odin-cosim`` command line.
 
 Subcommands: ``run``, ``verify``, ``fmu build``, ``fmu validate``, ``fmu export``,
-``linearize``, ``bench``, ``scenarios``, ``campaign``.  Invalid input exits with code 2 and a
+``controller export``, ``linearize``, ``bench``, ``scenarios``, ``campaign``.  Invalid input exits with code 2 and a
 one-paragraph message; nothing is half-written.
 
 Each command family has its module here (:mod:`~odin_cosim.cli.run`,
-:mod:`~odin_cosim.cli.verify`, :mod:`~odin_cosim.cli.fmu`,
+:mod:`~odin_cosim.cli.verify`, :mod:`~odin_cosim.cli.fmu`, :mod:`~odin_cosim.cli.controller`,
 :mod:`~odin_cosim.cli.linearize`, :mod:`~odin_cosim.cli.bench`,
 :mod:`~odin_cosim.cli.campaign`): its arguments, what it prints and the files it
 writes.  The library below returns results; only this package prints and
@@ -21,6 +21,7 @@ import sys
 
 from odin_cosim.cli.bench import add_bench_parser, bench_command
 from odin_cosim.cli.campaign import add_campaign_parser, campaign_command
+from odin_cosim.cli.controller import add_controller_parser, controller_command
 from odin_cosim.cli.fmu import add_fmu_parser, fmu_command
 from odin_cosim.cli.linearize import add_linearize_parser, linearize_command
 from odin_cosim.cli.run import add_run_parser, add_scenarios_parser, run_command, scenarios_command
@@ -33,6 +34,7 @@ _COMMANDS = {
     "run": (add_run_parser, run_command),
     "verify": (add_verify_parser, verify_command),
     "fmu": (add_fmu_parser, fmu_command),
+    "controller": (add_controller_parser, controller_command),
     "linearize": (add_linearize_parser, linearize_command),
     "bench": (add_bench_parser, bench_command),
     "scenarios": (add_scenarios_parser, scenarios_command),

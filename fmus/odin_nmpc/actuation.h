@@ -1,0 +1,37 @@
+/*
+ * actuation.h -- what lies between the NMPC's move and the thrusters: the
+ * APF's repulsive force (odin_cosim.control.apf.RepulsiveField) and the
+ * thruster allocation (odin_cosim.model.allocation.Allocator), in the
+ * operation order of the Python code.  No FMI types, no state.
+ */
+#ifndef ODIN_NMPC_ACTUATION_H
+#define ODIN_NMPC_ACTUATION_H
+
+/* R1(eta), the body-to-inertial rotation of paper eq. 3 (Z-Y-X Euler angles), row-major. */
+void nmpc_rotation(double phi, double theta, double psi, double r[9]);
+
+/* The APF's parameters (RepulsiveField's attributes). */
+typedef struct {
+    double k_rep;         /* gain (J) */
+    double d;             /* influence in rho units: influence^2 / 2 (m^2) */
+    double sensor_range;  /* m, centre to centre */
+    double hull_radius;   /* m: the keep-clear radius */
+    double min_clearance; /* floor of the hull clearance (m) */
+} NmpcApf;
+
+/* NmpcApf of an influence distance given as a hull clearance (m). */
+NmpcApf nmpc_apf(double k_rep, double influence, double sensor_range, double hull_radius, double min_clearance);
+
+/* RepulsiveField.body_force: the repulsive force at eta[0:3] rotated into the body frame by R1(eta)^T (N). */
+void nmpc_apf_body_force(const NmpcApf *apf, const double eta[6], const double *centers, const double *radii,
+                         int n_obstacles, double force[3]);
+
+/* tau = E u (E: 6 x 8, row-major). */
+void nmpc_allocation_tau(const double e[48], const double u[8], double tau[6]);
+
+/* Allocator.bounded: E^+ tau when within +-limit, else the redistributed pseudo-inverse
+   (bounded_allocation with 8 passes at most); e_pinv: 8 x 6, row-major. */
+void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const double tau[6], double limit,
+                             double u[8]);
+
+#endif /* ODIN_NMPC_ACTUATION_H */

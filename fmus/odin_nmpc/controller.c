@@ -1,0 +1,473 @@
+/*
+ * controller.c -- NMPCController.update with the fast solver, in C (see controller.h).
+ *
+ * The functions are named after the methods of
+ * odin_cosim.control.controller.NMPCController they reproduce, and follow
+ * them operation by operation; the dimensions, the layouts of the OCP's
+ * variables w and parameters p, the exported settings and the tables (hover
+ * thrust, LQR gain, allocation matrix and its pseudo-inverse, the prediction
+ * model's parameters, the driver's vectors) are in the generated
+ * odin_nmpc_design.h.
+ */
+#define _POSIX_C_SOURCE 200112L /* clock_gettime */
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "actuation.h"
+#include "controller.h"
+#include "odin_nmpc_design.h"
+#include "reference.h"
+#include "solver.h"
+
+#define NX NMPC_N_STATES
+#define NU NMPC_N_THRUSTERS
+#define N_INFO 12
+#define N_RUN 9
+
+/* the outcome of one solve (SolveOutput, reduced to what the controller reads) */
+typedef struct {
+    int success;
+    int failure;      /* NMPC_FAILURE_* when not a success */
+    int retried;      /* the robust retry produced this result */
+    int converged;    /* driver status 0 (else 1: iteration limit) */
+    int hpipm_status;
+    int iterations;
+} Solve;
+
+struct NmpcController {
+    odin_reference *reference;
+    double *centers, *radii; /* every obstacle, n x 3 and n */
+    int n_obstacles;
+    double *waypoints;
+    int n_waypoints;
+    NmpcTunables tunables;
+    NmpcApf apf;
+    int apf_on;   /* cfg.apf and obstacles */
+    void *solver; /* the FastSolver's driver instance */
+    void *retry;  /* its retry instance (robust mode, no condensing), or NULL */
+    /* buffers of one update */
+    double p[NMPC_NP], w0[NMPC_NW], w[NMPC_NW], lam_x[NMPC_NW], lam_g[NMPC_NG], info[N_INFO], run[N_RUN];
+    double ref[(NMPC_N + 1) * 6];
+    /* NMPCController's state between updates */
+    int updates;
+    int have_w, have_lam; /* _w and _lam_g are not None */
+    double w_last[NMPC_NW];
+    int have_plan, plan_age;
+    double plan[NMPC_NC * NU];
+    double u_prev[NU];
+    int have_hold;
+    double hold_state[NX];
+    int have_warm;
+    double warm_w[NMPC_NW];
+};
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void nmpc_default_tunables(NmpcTunables *t) {
+    t->speed = NMPC_SPEED;
+    t->k_rep = NMPC_K_REP;
+    t->apf_influence = NMPC_APF_INFLUENCE;
+    t->sensor_range = NMPC_SENSOR_RANGE;
+}
+
+void nmpc_hover_thrust(double thrust[NU]) { memcpy(thrust, nmpc_u_hover, sizeof(nmpc_u_hover)); }
+
+int nmpc_controller_obstacle_slots(void) { return NMPC_SLOTS; }
+
+int nmpc_controller_constraints_compiled(void) { return NMPC_CONSTRAINTS; }
+
+double nmpc_controller_reference_end_time(const NmpcController *c) { return odin_reference_end_time(c->reference); }
+
+/* ReferencePath.for_controller: keep d_safe + DETOUR_MARGIN around the keep-clear radius, no obstacles when
+   neither the APF nor the constraints avoid them */
+static odin_reference *make_reference(const NmpcController *c, double speed, char *error, size_t size) {
+    const int n = NMPC_AVOIDS ? c->n_obstacles : 0;
+    return odin_reference_create(c->waypoints, c->n_waypoints, speed, c->centers, c->radii, n,
+                                 NMPC_D_SAFE + NMPC_DETOUR_MARGIN, NMPC_KEEP_CLEAR_RADIUS,
+                                 NMPC_SAMPLES_PER_SEGMENT, error, size);
+}
+
+static int create_solvers(NmpcController *c) {
+    c->solver = odin_sqp_create(nmpc_setup);
+    c->retry = NMPC_HAS_RETRY ? odin_sqp_create(nmpc_retry_setup) : NULL;
+    return c->solver && (c->retry || !NMPC_HAS_RETRY);
+}
+
+static void free_solvers(NmpcController *c) {
+    if (c->solver) odin_sqp_free(c->solver);
+    if (c->retry) odin_sqp_free(c->retry);
+    c->solver = c->retry = NULL;
+}
+
+static void clear_state(NmpcController *c) {
+    c->updates = 0;
+    c->have_w = c->have_lam = c->have_plan = c->have_hold = c->have_warm = 0;
+    c->plan_age = 0;
+    memcpy(c->u_prev, nmpc_u_hover, sizeof(c->u_prev));
+}
+
+static void set_apf(NmpcController *c) {
+    c->apf = nmpc_apf(c->tunables.k_rep, c->tunables.apf_influence, c->tunables.sensor_range,
+                      NMPC_KEEP_CLEAR_RADIUS, NMPC_MIN_CLEARANCE);
+}
+
+NmpcController *nmpc_controller_create(const double *centers, const double *radii, int n_obstacles,
+                                       const double *waypoints, int n_waypoints, const NmpcTunables *tunables,
+                                       char *error, size_t error_size) {
+    NmpcController *c = (NmpcController *)calloc(1, sizeof(NmpcController));
+    const size_t n_obs = (size_t)(n_obstacles > 0 ? n_obstacles : 0);
+    if (!c) {
+        snprintf(error, error_size, "out of memory (the controller instance)");
+        return NULL;
+    }
+    c->n_obstacles = (int)n_obs;
+    c->n_waypoints = n_waypoints;
+    c->centers = (double *)calloc(3 * n_obs + 1, sizeof(double));
+    c->radii = (double *)calloc(n_obs + 1, sizeof(double));
+    c->waypoints = (double *)calloc(3 * (size_t)(n_waypoints > 0 ? n_waypoints : 0) + 1, sizeof(double));
+    if (!c->centers || !c->radii || !c->waypoints || !create_solvers(c)) {
+        snprintf(error, error_size, "out of memory (the controller's tables and solver workspaces)");
+        nmpc_controller_free(c);
+        return NULL;
+    }
+    if (n_obs) {
+        memcpy(c->centers, centers, sizeof(double) * 3 * n_obs);
+        memcpy(c->radii, radii, sizeof(double) * n_obs);
+    }
+    if (n_waypoints > 0) memcpy(c->waypoints, waypoints, sizeof(double) * 3 * (size_t)n_waypoints);
+    c->tunables = *tunables;
+    c->apf_on = NMPC_APF && c->n_obstacles > 0;
+    set_apf(c);
+    c->reference = make_reference(c, tunables->speed, error, error_size);
+    if (!c->reference) {
+        nmpc_controller_free(c);
+        return NULL;
+    }
+    clear_state(c);
+    return c;
+}
+
+void nmpc_controller_free(NmpcController *c) {
+    if (!c) return;
+    free_solvers(c);
+    if (c->reference) odin_reference_free(c->reference);
+    free(c->centers);
+    free(c->radii);
+    free(c->waypoints);
+    free(c);
+}
+
+int nmpc_controller_configure(NmpcController *c, const NmpcTunables *tunables, char *error, size_t error_size) {
+    if (tunables->speed != c->tunables.speed) {
+        odin_reference *ref = make_reference(c, tunables->speed, error, error_size);
+        if (!ref) return -1;
+        odin_reference_free(c->reference);
+        c->reference = ref;
+    }
+    c->tunables = *tunables;
+    set_apf(c);
+    return 0;
+}
+
+int nmpc_controller_reset(NmpcController *c) {
+    free_solvers(c);
+    clear_state(c);
+    return create_solvers(c) ? 0 : -1;
+}
+
+/* ---------------------------------------------------------------------------
+ * The parameter vector (NMPCController._parameters and its helpers)
+ * ------------------------------------------------------------------------- */
+
+/* numpy.nan_to_num */
+static double nan_to_num(double v) {
+    if (isnan(v)) return 0.0;
+    if (isinf(v)) return v > 0 ? 1.7976931348623157e308 : -1.7976931348623157e308;
+    return v;
+}
+
+static double norm3(const double a[3], const double b[3]) {
+    const double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
+    return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+}
+
+/* _nearest_obstacles: the slots hold the obstacles of smallest centre-distance-minus-radius, in a stable order */
+static void nearest_obstacles(const NmpcController *c, const double pos[3], double *centers, double *radii) {
+    int order[NMPC_SLOTS], taken = 0, i, j;
+    double key[NMPC_SLOTS];
+    for (i = 0; i < NMPC_SLOTS; i++) {
+        centers[3 * i] = centers[3 * i + 1] = centers[3 * i + 2] = NMPC_FAR_AWAY;
+        radii[i] = 0.0;
+    }
+    /* a stable partial insertion sort: ties keep the file's order; NaN sorts last, as numpy's argsort puts it */
+    for (i = 0; i < c->n_obstacles; i++) {
+        const double k = norm3(c->centers + 3 * i, pos) - c->radii[i];
+        int at = taken;
+        while (at > 0 && (isnan(key[at - 1]) ? !isnan(k) : k < key[at - 1])) at--;
+        if (at >= NMPC_SLOTS) continue;
+        for (j = (taken < NMPC_SLOTS ? taken : NMPC_SLOTS - 1); j > at; j--) {
+            key[j] = key[j - 1];
+            order[j] = order[j - 1];
+        }
+        key[at] = k;
+        order[at] = i;
+        if (taken < NMPC_SLOTS) taken++;
+    }
+    for (i = 0; i < taken; i++) {
+        memcpy(centers + 3 * i, c->centers + 3 * order[i], 3 * sizeof(double));
+        radii[i] = c->radii[order[i]];
+    }
+}
+
+/* _terminal_target: the last reference pose, and its velocity in the body frame of the reference yaw */
+static void terminal_target(const double *ref, const double current[3], double target[NX]) {
+    const double *last = ref + 6 * NMPC_N, *before = ref + 6 * (NMPC_N - 1);
+    double velocity[3], rot[9];
+    int j;
+    for (j = 0; j < 3; j++) velocity[j] = (last[j] - before[j]) / NMPC_SAMPLE_TIME - current[j];
+    nmpc_rotation(0.0, 0.0, last[5], rot);
+    memset(target, 0, sizeof(double) * NX);
+    memcpy(target, last, 6 * sizeof(double));
+    for (j = 0; j < 3; j++) target[6 + j] = rot[j] * velocity[0] + rot[3 + j] * velocity[1] + rot[6 + j] * velocity[2];
+}
+
+/* _parameters: NLPProblem.pack of the update at t from x */
+static void parameters(NmpcController *c, double t, const double x[NX], const double current[3]) {
+    double pos[3];
+    int k;
+    for (k = 0; k <= NMPC_N; k++) odin_reference_pose(c->reference, t + NMPC_SAMPLE_TIME * (double)k, c->ref + 6 * k);
+    for (k = 0; k < 3; k++) pos[k] = nan_to_num(x[k]);
+    memcpy(c->p + NMPC_P_X0, x, NX * sizeof(double));
+    memcpy(c->p + NMPC_P_REF, c->ref, sizeof(c->ref));
+    terminal_target(c->ref, current, c->p + NMPC_P_X_TERMINAL);
+    memcpy(c->p + NMPC_P_U_REF, nmpc_u_hover, NU * sizeof(double));
+    memcpy(c->p + NMPC_P_U_PREV, c->u_prev, NU * sizeof(double));
+    nearest_obstacles(c, pos, c->p + NMPC_P_CENTERS, c->p + NMPC_P_RADII);
+    memcpy(c->p + NMPC_P_V_C, current, 3 * sizeof(double));
+    memcpy(c->p + NMPC_P_PARAMS, nmpc_model, sizeof(nmpc_model));
+}
+
+/* _initial_guess: every state x, every move the hover thrust, no slack */
+static void initial_guess(const double x[NX], double *w0) {
+    int k;
+    memset(w0, 0, sizeof(double) * NMPC_NW);
+    for (k = 0; k <= NMPC_N; k++) memcpy(w0 + NMPC_W_X + NX * k, x, NX * sizeof(double));
+    for (k = 0; k < NMPC_NC; k++) memcpy(w0 + NMPC_W_U + NU * k, nmpc_u_hover, NU * sizeof(double));
+}
+
+/* NLPProblem.shifted: one interval on, the last states, move and slack repeated */
+static void shifted(const double *w, double *out) {
+    memcpy(out, w, sizeof(double) * NMPC_NW);
+    memmove(out + NMPC_W_X, w + NMPC_W_X + NX, sizeof(double) * NX * NMPC_N);
+    memmove(out + NMPC_W_U, w + NMPC_W_U + NU, sizeof(double) * NU * (NMPC_NC - 1));
+    memmove(out + NMPC_W_S, w + NMPC_W_S + 1, sizeof(double) * (NMPC_N - 1));
+}
+
+/* _rows_in_reach: the slots whose clearance rows HPIPM gets (-1: every row) */
+static int rows_in_reach(const NmpcController *c, const double x[NX], const double *w0) {
+    const double *centers = c->p + NMPC_P_CENTERS, *radii = c->p + NMPC_P_RADII;
+    double pos[3], travel = -INFINITY, reach;
+    int k, rows = 0, nan_seen = 0;
+    if (!NMPC_CONSTRAINTS) return -1;
+    for (k = 0; k < 3; k++) pos[k] = nan_to_num(x[k]);
+    for (k = 0; k <= NMPC_N; k++) {
+        const double d = norm3(w0 + NMPC_W_X + NX * k, pos);
+        if (isnan(d)) nan_seen = 1;
+        else if (d > travel) travel = d;
+    }
+    reach = NMPC_D_SAFE + NMPC_CLEARANCE_MARGIN + travel + NMPC_OBSTACLE_REACH;
+    if (nan_seen || !isfinite(reach)) return -1;
+    for (k = 0; k < NMPC_SLOTS; k++) {
+        const double clearance = norm3(centers + 3 * k, pos) - radii[k] - NMPC_VEHICLE_RADIUS;
+        if (radii[k] > 0 && clearance <= reach) rows++;
+    }
+    return rows;
+}
+
+/* ---------------------------------------------------------------------------
+ * Solving (FastSolver.solve and NMPCController._call, with no IPOPT rescue)
+ * ------------------------------------------------------------------------- */
+
+static int within_magnitude(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) {
+        if (!(fabs(v[i]) <= NMPC_MAX_MAGNITUDE)) return 0;
+    }
+    return 1;
+}
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) {
+        if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
+/* one FastSolver.solve on `solver` into c->w; warm: multipliers are passed (the warm iteration budget) */
+static Solve solve_with(NmpcController *c, void *solver, int warm, int rows) {
+    Solve s = {0, NMPC_FAILURE_NONE, 0, 0, 0, 0};
+    int status;
+    if (!within_magnitude(c->w0, NMPC_NW) || !within_magnitude(c->p, NMPC_NP)) {
+        memcpy(c->w, c->w0, sizeof(c->w));
+        s.failure = NMPC_FAILURE_BAD_INPUT;
+        s.hpipm_status = -1;
+        return s;
+    }
+    memcpy(c->run, nmpc_run, sizeof(c->run));
+    c->run[0] = warm ? NMPC_MAX_ITER : NMPC_COLD_MAX_ITER;
+    c->run[8] = rows;
+    if (odin_sqp_solve(solver, c->w0, c->p, c->run, c->w, c->lam_x, c->lam_g, c->info) != 0) {
+        memcpy(c->w, c->w0, sizeof(c->w));
+        s.failure = NMPC_FAILURE_OUT_OF_MEMORY;
+        return s;
+    }
+    status = (int)c->info[0];
+    s.iterations = (int)c->info[1];
+    s.hpipm_status = (int)c->info[3];
+    s.converged = status == 0;
+    s.success = (status == 0 || status == 1) && all_finite(c->w, NMPC_NW);
+    if (!s.success) s.failure = status == 2 ? NMPC_FAILURE_QP : NMPC_FAILURE_NON_FINITE;
+    return s;
+}
+
+/* the configured solver, then (a QP failed) its robust retry, cold and with every row */
+static Solve solve(NmpcController *c, int warm, int rows) {
+    Solve s = solve_with(c, c->solver, warm, rows);
+    if (s.failure == NMPC_FAILURE_QP && c->retry) {
+        Solve again = solve_with(c, c->retry, 0, -1);
+        again.iterations += s.iterations;
+        again.retried = 1;
+        return again;
+    }
+    return s;
+}
+
+/* _warm_up: the first update's problem solved once from the state it starts in (its solution is the first guess) */
+static double warm_up(NmpcController *c, double t, const double x[NX], const double current[3]) {
+    const double start = now_s();
+    Solve s;
+    if (!all_finite(x, NX)) return 0.0;
+    parameters(c, t, x, current);
+    initial_guess(x, c->w0);
+    s = solve(c, 0, -1);
+    if (s.success) {
+        memcpy(c->warm_w, c->w, sizeof(c->warm_w));
+        c->have_warm = 1;
+    }
+    return now_s() - start;
+}
+
+/* ---------------------------------------------------------------------------
+ * The command (_apply, _fallback, update)
+ * ------------------------------------------------------------------------- */
+
+static double clip(double v) {
+    if (isnan(v)) return v;
+    return v < -NMPC_THRUST_LIMIT ? -NMPC_THRUST_LIMIT : (v > NMPC_THRUST_LIMIT ? NMPC_THRUST_LIMIT : v);
+}
+
+/* _apply: (thrust, clipped move) from the NMPC's move: saturation, then the APF's body force through the allocation */
+static void apply(const NmpcController *c, const double x[NX], const double u_nmpc[NU], double thrust[NU],
+                  double u_applied[NU]) {
+    double tau[6], tau_apf[3];
+    int j;
+    for (j = 0; j < NU; j++) u_applied[j] = clip(u_nmpc[j]);
+    if (!c->apf_on) {
+        memcpy(thrust, u_applied, NU * sizeof(double));
+        return;
+    }
+    nmpc_apf_body_force(&c->apf, x, c->centers, c->radii, c->n_obstacles, tau_apf);
+    nmpc_allocation_tau(nmpc_allocation, u_applied, tau);
+    for (j = 0; j < 3; j++) tau[j] += tau_apf[j];
+    for (j = 3; j < 6; j++) tau[j] += 0.0;
+    nmpc_allocation_bounded(nmpc_allocation, nmpc_allocation_pinv, tau, NMPC_THRUST_LIMIT, thrust);
+}
+
+/* _fallback: the last plan's next move, else LQR station keeping at the pose where the plan ran out */
+static int fallback(NmpcController *c, const double x[NX], double u[NU]) {
+    int i, j;
+    if (c->have_plan && c->plan_age + 1 < NMPC_NC) {
+        c->plan_age++;
+        shifted(c->w_last, c->w0);
+        memcpy(c->w_last, c->w0, sizeof(c->w_last));
+        memcpy(u, c->plan + NU * c->plan_age, NU * sizeof(double));
+        return NMPC_STATUS_SHIFTED;
+    }
+    c->have_w = c->have_plan = c->have_lam = 0;
+    if (!c->have_hold) {
+        for (i = 0; i < NX; i++) c->hold_state[i] = i < 6 ? x[i] : 0.0;
+        c->have_hold = 1;
+    }
+    for (j = 0; j < NU; j++) {
+        double s = 0.0;
+        for (i = 0; i < NX; i++) s += nmpc_lqr_gain[NX * j + i] * (x[i] - c->hold_state[i]);
+        u[j] = nmpc_u_hover[j] - s;
+    }
+    return NMPC_STATUS_HOLD;
+}
+
+static int accept(NmpcController *c, const double x[NX], double thrust[NU], double u_applied[NU]) {
+    const double *move = c->w + NMPC_W_U;
+    apply(c, x, move, thrust, u_applied);
+    if (!all_finite(move, NU) || !all_finite(thrust, NU)) return 0;
+    memcpy(c->w_last, c->w, sizeof(c->w_last));
+    memcpy(c->plan, move, sizeof(c->plan));
+    c->have_w = c->have_lam = c->have_plan = 1;
+    c->plan_age = 0;
+    c->have_hold = 0;
+    return 1;
+}
+
+void nmpc_controller_update(NmpcController *c, double t, const double x[NX], const double current[3],
+                            NmpcDecision *d) {
+    double start, u_applied[NU], u_nmpc[NU];
+    Solve s;
+    int warm = c->have_lam;
+    memset(d, 0, sizeof(*d));
+    if (c->updates++ == 0) d->warm_up_time = warm_up(c, t, x, current);
+    start = now_s();
+    parameters(c, t, x, current);
+    if (c->have_warm) { /* the first update: the warm-up's solution (same time, no shift) and its multipliers */
+        memcpy(c->w0, c->warm_w, sizeof(c->w0));
+        c->have_warm = 0;
+        warm = 1;
+    } else if (!c->have_w) {
+        initial_guess(x, c->w0);
+    } else {
+        shifted(c->w_last, c->w0);
+    }
+    memcpy(c->w0 + NMPC_W_X, x, NX * sizeof(double));
+    s = solve(c, warm, rows_in_reach(c, x, c->w0));
+    d->sqp_iterations = s.iterations;
+    d->hpipm_status = s.hpipm_status;
+    d->failure = s.failure;
+    if (s.success) {
+        if (accept(c, x, d->thrust, u_applied)) {
+            d->status = s.retried ? NMPC_STATUS_RETRIED
+                                  : (s.converged ? NMPC_STATUS_CONVERGED : NMPC_STATUS_ITERATION_LIMIT);
+        } else {
+            d->status = NMPC_STATUS_NONE;
+            d->failure = NMPC_FAILURE_NON_FINITE_CONTROL;
+        }
+    }
+    if (!s.success || d->status == NMPC_STATUS_NONE) {
+        d->status = fallback(c, x, u_nmpc);
+        apply(c, x, u_nmpc, d->thrust, u_applied);
+        if (!all_finite(d->thrust, NU)) { /* the state itself is not finite: hover thrust */
+            d->status = NMPC_STATUS_HOVER;
+            memcpy(d->thrust, nmpc_u_hover, sizeof(nmpc_u_hover));
+            memcpy(u_applied, nmpc_u_hover, sizeof(nmpc_u_hover));
+        }
+    }
+    memcpy(c->u_prev, u_applied, sizeof(c->u_prev));
+    d->solve_time = now_s() - start;
+}
