@@ -104,7 +104,7 @@ def _open(fmu_path, unzip_dir):
     extract(str(fmu_path), unzipdir=unzip_dir)
     common = dict(unzipDirectory=unzip_dir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="nmpc")
     if md.fmiVersion.startswith("3"):
-        slave = FMU3Slave(instantiationToken=md.guid, **common)
+        slave = FMU3Slave(guid=md.guid, **common)
         slave.instantiate(loggingOn=False)
         slave.enterInitializationMode(startTime=0.0)
         slave.exitInitializationMode()
