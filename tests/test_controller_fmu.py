@@ -322,3 +322,12 @@ def test_the_cli_writes_the_fmu_and_says_so(tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"wrote {tmp_path / 'ODIN_NMPC.fmu'}" in out
     assert [p.name for p in tmp_path.iterdir()] == ["ODIN_NMPC.fmu"]
+
+
+def test_the_interface_table_of_the_docs_lists_every_variable_in_order():
+    from odin_cosim.fmu._controller_design import VARIABLES
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "controller-fmu.md").read_text()
+    rows = [line.split("|")[1].strip().strip("`") for line in text.splitlines() if line.startswith("| `")]
+    table = [r for r in rows if r in {v.name for v in VARIABLES}]
+    assert table == [v.name for v in VARIABLES]

@@ -52,6 +52,10 @@ def test_wheel_carries_the_c_sources_and_license_metadata(wheel):
     expected = {f"odin_cosim/fmu/csrc/{p.relative_to(sources).as_posix()}" for p in sources.rglob("*") if p.is_file()}
     assert expected and expected <= names, sorted(expected - names)
     assert {"odin_cosim/fmu/csrc/fmi2.c", "odin_cosim/fmu/csrc/include/fmi2Functions.h"} <= names
+    nmpc = REPO / "fmus" / "odin_nmpc"
+    expected_nmpc = {f"odin_cosim/fmu/csrc_nmpc/{p.name}" for p in nmpc.iterdir() if p.is_file()}
+    assert "odin_cosim/fmu/csrc_nmpc/controller.c" in expected_nmpc and expected_nmpc <= names
+    assert "odin_cosim/control/odin_sqp.c" in names
     assert not any(n.endswith("/config.h") for n in names)  # generated at build time
     assert "odin_cosim/scenario/builtin/paper-xy.toml" in names
     assert "odin_cosim/report/templates/run_report.html" in names
@@ -101,4 +105,11 @@ def test_installed_wheel_builds_the_fmu_and_runs_a_scenario_from_any_folder(whee
     assert run.returncode == 0, run.stdout + run.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["goal_reached"] is True
+    controller = tmp_path / "controller"
+    export = subprocess.run([str(cli), "controller", "export", "paper-xy", "--out", str(controller)],
+                            capture_output=True, text=True, cwd=elsewhere, env=env, timeout=900)
+    assert export.returncode == 0, export.stdout + export.stderr
+    validate = subprocess.run([str(cli), "fmu", "validate", str(controller / "ODIN_NMPC.fmu")], capture_output=True,
+                              text=True, env=env)
+    assert validate.returncode == 0, validate.stdout + validate.stderr
     assert not (elsewhere / "build").exists()  # nothing built into the working folder

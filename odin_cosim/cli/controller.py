@@ -1,8 +1,12 @@
-"""``odin-cosim controller export SCENARIO [--fmi 2|3] --out DIR``: our controller as an FMU.
+"""``odin-cosim controller export | bench``: our controller as an FMU, and the FMU against the Python controller.
 
-:func:`write_controller_outputs` is where the command's files are made; what
-the closed loop needs beside the FMU (an SSP, an OSP system structure) goes
-there too, so that one command writes the whole folder.
+``controller export SCENARIO [--fmi 2|3] --out DIR`` writes ``DIR/ODIN_NMPC.fmu``;
+:func:`write_controller_outputs` is where the command's files are made (what
+the closed loop needs beside the FMU goes there too, so that one command
+writes the whole folder).  ``controller bench SCENARIO`` exports the FMU
+(FMI 2.0 and 3.0, compiled afresh), runs the scenario closed loop with the
+Python controller and replays its updates in the FMU: it prints the FMUs'
+sizes, the export times, the agreement and the time per update of both.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import argparse
 import time
 from pathlib import Path
 
-__all__ = ["add_controller_parser", "controller_command", "write_controller_outputs"]
+__all__ = ["add_controller_parser", "controller_command", "write_controller_outputs", "format_bench"]
 
 
 def add_controller_parser(sub) -> None:
@@ -26,6 +30,12 @@ def add_controller_parser(sub) -> None:
     export.add_argument("--obstacle-slots", type=_slots, default=None, metavar="N",
                         help="obstacles the OCP constrains at once, compiled in (default: the scenario's; give "
                              "more to add obstacles to resources/obstacles.csv later)")
+    bench = controller_sub.add_parser(
+        "bench", help="the exported FMU against the Python controller on a scenario's updates: sizes, export "
+                      "times, agreement, time per update")
+    bench.add_argument("scenario", help="a built-in scenario name or a .toml file (mode nmpc, solver fast)")
+    bench.add_argument("--cached", action="store_true",
+                       help="take the compiled library from the cache when it is there (default: compile, to time it)")
 
 
 def _slots(text: str) -> int:
@@ -45,11 +55,47 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
     return [export_controller(scenario, out_dir, fmi_version=fmi_version, obstacle_slots=obstacle_slots)]
 
 
+def format_bench(name: str, exports: list, bench: dict) -> str:
+    """The bench's lines: sizes and export times, the agreement, the time per update (median, p99, max)."""
+    lines = [f"{name}: {bench['updates']} control updates"]
+    for r in exports:
+        how = "compiled" if r.compiled else "library from the cache"
+        lines.append(f"  ODIN_NMPC.fmu FMI {r.fmi_version}.0: {r.size} bytes, exported in {r.seconds:.1f} s ({how})")
+    lines.append(f"  FMU against the Python controller: {bench['compared']} updates compared, largest thrust "
+                 f"difference {bench['max_thrust_difference_N']:.2g} N, {len(bench['status_mismatches'])} status "
+                 f"mismatches, {len(bench['rescues'])} IPOPT rescues in Python")
+    lines.append(f"  {'time per update (ms)':<36}{'median':>8}{'p99':>8}{'max':>8}")
+    for key, label in (("fmu_solve", "FMU solve_time"), ("fmu_do_step", "FMU fmi2DoStep through fmpy"),
+                       ("python_solve", "Python fast solver (solve_ms)"), ("python_update", "Python update()")):
+        t = bench[key]
+        lines.append(f"  {label:<36}{t['median_ms']:>8.3f}{t['p99_ms']:>8.3f}{t['max_ms']:>8.3f}")
+    return "\n".join(lines)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from odin_cosim.fmu.controller_bench import bench_controller
+    from odin_cosim.fmu.controller_export import check_exportable, export_controller_result
+    from odin_cosim.scenario.definition import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    check_exportable(scenario)
+    with tempfile.TemporaryDirectory(prefix="odin-nmpc-bench-") as tmp:
+        exports = [export_controller_result(scenario, Path(tmp) / f"fmi{v}", fmi_version=v, use_cache=args.cached)
+                   for v in (2, 3)]
+        bench = bench_controller(scenario, exports[0].path)
+    print(format_bench(scenario.name, exports, bench))
+    return 0
+
+
 def controller_command(args: argparse.Namespace) -> int:
-    """Export; prints each written file with its size and the time taken."""
+    """Export (prints each written file with its size and the time taken) or bench (prints its table)."""
     from odin_cosim.cli.common import check_output_dir
     from odin_cosim.scenario.definition import load_scenario
 
+    if args.controller_command == "bench":
+        return _bench(args)
     out_dir = check_output_dir(args.out)
     scenario = load_scenario(args.scenario)
     tick = time.perf_counter()

@@ -55,8 +55,8 @@ from odin_cosim.fmu import _controller_design as design_mod
 from odin_cosim.fmu import _description
 from odin_cosim.fmu.build import FMI_VERSIONS, _check_platform
 
-__all__ = ["FMU_NAME", "MODEL_IDENTIFIER", "ExportResult", "export_controller", "controller_sources_dir",
-           "check_exportable"]
+__all__ = ["FMU_NAME", "MODEL_IDENTIFIER", "LICENSE_ATTRIBUTE", "ExportResult", "export_controller",
+           "export_controller_result", "controller_sources_dir", "check_exportable"]
 
 MODEL_IDENTIFIER = design_mod.MODEL_IDENTIFIER
 """Model identifier of the controller FMU."""
@@ -205,13 +205,13 @@ def _build_key(sources: Path, compiler: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
-def _compile(sources: Path, binaries: Path, fmi_version: int) -> bool:
+def _compile(sources: Path, binaries: Path, fmi_version: int, use_cache: bool) -> bool:
     """Compile ``ODIN_NMPC.so`` into ``binaries`` (or take it from the cache); True when compiled."""
     compiler = compiler_command()
     key = _build_key(sources, compiler)
     cached = cache_home() / "controller-fmu" / key[:32] / f"{MODEL_IDENTIFIER}.so"
     library = binaries / f"{MODEL_IDENTIFIER}.so"
-    if cached.is_file():
+    if use_cache and cached.is_file():
         shutil.copyfile(cached, library)
         return False
     c_files = [str(sources / name) for name in (f"fmi{fmi_version}.c", *_C_SOURCES)]
@@ -332,7 +332,7 @@ def _zip(root: Path, archive: Path) -> None:
             zf.writestr(info, path.read_bytes())
 
 
-def _assemble(work: Path, design, fmi_version: int) -> bool:
+def _assemble(work: Path, design, fmi_version: int, use_cache: bool) -> bool:
     """The FMU's folder in ``work``; True when the library was compiled."""
     sources = work / "sources"
     _write_sources(sources, design, fmi_version)
@@ -343,7 +343,7 @@ def _assemble(work: Path, design, fmi_version: int) -> bool:
     binaries.mkdir(parents=True)
     for name in _SHIPPED_LIBRARIES:
         shutil.copyfile(_casadi_root() / name, binaries / name)
-    compiled = _compile(sources, binaries, fmi_version)
+    compiled = _compile(sources, binaries, fmi_version, use_cache)
     (sources / "buildDescription.xml").write_text(_build_description(fmi_version), encoding="utf-8")
     (work / "modelDescription.xml").write_text(_model_description(design, fmi_version, token), encoding="utf-8")
     resources = work / "resources"
@@ -387,9 +387,12 @@ def export_controller(scenario, out_dir, *, fmi_version: int = 2, obstacle_slots
     return export_controller_result(scenario, out_dir, fmi_version=fmi_version, obstacle_slots=obstacle_slots).path
 
 
-def export_controller_result(scenario, out_dir, *, fmi_version: int = 2,
-                             obstacle_slots: int | None = None) -> ExportResult:
-    """:func:`export_controller`, with the export's timing, size and whether it compiled."""
+def export_controller_result(scenario, out_dir, *, fmi_version: int = 2, obstacle_slots: int | None = None,
+                             use_cache: bool = True) -> ExportResult:
+    """:func:`export_controller`, with the export's timing, size and whether it compiled.
+
+    ``use_cache=False`` compiles even when the cache holds the library (to time a first export).
+    """
     start = time.perf_counter()
     if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
         raise InputError(f"fmi_version={fmi_version!r} must be 2 or 3")
@@ -408,7 +411,7 @@ def export_controller_result(scenario, out_dir, *, fmi_version: int = 2,
     work = Path(tempfile.mkdtemp(prefix=".odin-nmpc-export-", dir=out))
     archive = temporary_name(target)
     try:
-        compiled = _assemble(work, design, int(fmi_version))
+        compiled = _assemble(work, design, int(fmi_version), use_cache)
         _zip(work, archive)
         os.replace(archive, target)
     finally:
