@@ -225,8 +225,9 @@ def test_editing_the_obstacles_changes_the_command_where_it_should(fmu2, scenari
     as_exported = _first_command(fmu2, start)
     # an obstacle 0.8 m ahead on the path: the reference detours, the OCP and the APF avoid it
     assert np.max(np.abs(_first_command(ahead, start) - as_exported)) > 0.1
-    # one 35 m away, beyond the horizon's reach and the sensor range: the same command
-    assert np.allclose(_first_command(far, start), as_exported, rtol=0, atol=1e-12)
+    # one 35 m away, beyond the horizon's reach and the sensor range: the same command, but for the
+    # interior point's barrier on its rows in the first (warm-up) solve, which gets every row
+    assert np.max(np.abs(_first_command(far, start) - as_exported)) <= THRUST_TOLERANCE_N
 
 
 @pytest.mark.parametrize(("text", "message"), [
