@@ -46,7 +46,7 @@ _COMMANDS = {
 DESCRIPTION = (
     "FMI co-simulation and verification of the ODIN underwater vehicle: run a scenario closed loop "
     "(NMPC-APF controller driving the plant FMU), search for counterexamples, run campaigns, "
-    "linearize, benchmark, build the FMU."
+    "linearize, benchmark, build the FMU, export the controller as an FMU."
 )
 """What ``odin-cosim --help`` says of the tool (plain text, no markup)."""
 

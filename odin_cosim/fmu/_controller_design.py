@@ -33,8 +33,8 @@ from odin_cosim.model.allocation import Allocator
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.model.linearization import hover_point
 
-__all__ = ["CVariable", "VARIABLES", "ControllerDesign", "controller_design", "design_header",
-           "obstacles_csv", "path_csv"]
+__all__ = ["MODEL_IDENTIFIER", "CVariable", "VARIABLES", "ControllerDesign", "controller_design", "design_header",
+           "c_double", "obstacles_csv", "path_csv"]
 
 MODEL_IDENTIFIER = "ODIN_NMPC"
 """Model identifier of the controller FMU: its binary is ``binaries/<platform>/ODIN_NMPC.so``."""
