@@ -10,10 +10,7 @@ is kept; the FMU, driven through fmpy, gets the same states at the same times.
 from __future__ import annotations
 
 import ctypes
-import os
-import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 

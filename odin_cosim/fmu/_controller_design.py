@@ -127,11 +127,17 @@ class ControllerDesign:
     run: np.ndarray
     """The driver's run vector (entries 0 and 8 replaced per solve)."""
     max_iter: int
+    """SQP iterations of a warm-started solve."""
     cold_max_iter: int
+    """SQP iterations of a cold solve (no multipliers: the warm-up, after a hold, the retry)."""
     u_hover: np.ndarray
+    """The hover thrust (8, N): the OCP's input reference, the first guess, the output before the first update."""
     lqr_gain: np.ndarray
+    """The station-keeping fallback's gain (8 x 12)."""
     allocation: np.ndarray
+    """The allocation matrix E (6 x 8)."""
     allocation_pinv: np.ndarray
+    """Its pseudo-inverse (8 x 6), numpy's."""
     model: np.ndarray
     """The prediction model's parameter vector."""
     samples_per_segment: int

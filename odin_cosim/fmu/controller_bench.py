@@ -36,11 +36,17 @@ class PythonUpdate:
     """One update of the Python controller in a closed loop."""
 
     t: float
+    """The update's time (s)."""
     x: np.ndarray
+    """The 12 states the controller was given."""
     thrust: np.ndarray
+    """Its command (8, N)."""
     status: str
+    """``ControlDecision.status``."""
     solver_status: str
+    """``ControlDecision.solver_status``."""
     solve_ms: float
+    """``ControlDecision.solve_ms``: the fast solver's wall time (ms)."""
     wall_s: float
     """Wall time of the whole ``update`` call (s)."""
 
@@ -50,8 +56,11 @@ class FMUUpdate:
     """The FMU's answer to one update."""
 
     thrust: np.ndarray
+    """The FMU's command (8, N)."""
     status: int
+    """Its ``solver_status``."""
     failure: int
+    """Its ``failure_reason``."""
     solve_time: float
     """The FMU's ``solve_time`` output (s)."""
     step_s: float
@@ -158,6 +167,7 @@ class UpdateComparison:
     """The FMU's commands against the Python controller's."""
 
     updates: int
+    """Updates of the Python run."""
     max_thrust_difference: float
     """Largest |thrust difference| (N) over the updates before the first IPOPT rescue."""
     status_mismatches: list = field(default_factory=list)

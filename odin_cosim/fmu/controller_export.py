@@ -97,6 +97,7 @@ class ExportResult:
     path: Path
     """The FMU."""
     fmi_version: int
+    """2 or 3."""
     compiled: bool
     """True when the library was compiled (False: from the cache)."""
     seconds: float
