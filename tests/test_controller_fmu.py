@@ -313,13 +313,15 @@ def test_the_cli_refuses_bad_input_with_exit_2(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_the_cli_writes_the_fmu_and_says_so(tmp_path, capsys):
+def test_the_cli_writes_the_fmu_and_the_closed_loop_and_says_so(tmp_path, capsys):
     from odin_cosim.cli import main
 
     assert main(["controller", "export", "paper-3d", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert f"wrote {tmp_path / 'ODIN_NMPC.fmu'}" in out
-    assert [p.name for p in tmp_path.iterdir()] == ["ODIN_NMPC.fmu"]
+    written = ["ODIN_NMPC.fmu", "closed_loop.ssp", "OspSystemStructure.xml", "ODIN.fmu"]
+    for name in written:
+        assert f"wrote {tmp_path / name}" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(written)
 
 
 def test_the_interface_table_of_the_docs_lists_every_variable_in_order():

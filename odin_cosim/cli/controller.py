@@ -1,6 +1,7 @@
 """``odin-cosim controller export | bench``: our controller as an FMU, and the FMU against the Python controller.
 
-``controller export SCENARIO [--fmi 2|3] --out DIR`` writes ``DIR/ODIN_NMPC.fmu``;
+``controller export SCENARIO [--fmi 2|3] --out DIR`` writes ``DIR/ODIN_NMPC.fmu`` and the
+closed loop with the ODIN plant (``closed_loop.ssp``, ``OspSystemStructure.xml``, ``ODIN.fmu``);
 :func:`write_controller_outputs` is where the command's files are made (what
 the closed loop needs beside the FMU goes there too, so that one command
 writes the whole folder).  ``controller bench SCENARIO`` exports the FMU
@@ -12,6 +13,7 @@ sizes, the export times, the agreement and the time per update of both.
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 
@@ -49,10 +51,24 @@ def _slots(text: str) -> int:
 
 
 def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obstacle_slots: int | None) -> list[Path]:
-    """Write the command's files into ``out_dir`` (created); returns them in the order written."""
-    from odin_cosim.fmu.controller_export import export_controller
+    """Write the command's files into ``out_dir`` (created); returns them in the order written.
 
-    return [export_controller(scenario, out_dir, fmi_version=fmi_version, obstacle_slots=obstacle_slots)]
+    ``ODIN_NMPC.fmu``, then the closed loop with the ODIN plant FMU of the
+    same FMI version (:func:`odin_cosim.fmu.ssp.write_closed_loop`):
+    ``closed_loop.ssp``, ``OspSystemStructure.xml`` and the copy of
+    ``ODIN.fmu`` the OSP file names.  What a user should know about the
+    system (a start state libcosim cannot apply) goes to stderr.
+    """
+    from odin_cosim.fmu.build import ensure_fmu
+    from odin_cosim.fmu.controller_export import export_controller
+    from odin_cosim.fmu.ssp import write_closed_loop
+
+    controller_fmu = export_controller(scenario, out_dir, fmi_version=fmi_version, obstacle_slots=obstacle_slots)
+    loop = write_closed_loop(out_dir, scenario, plant_fmu=ensure_fmu(fmi_version), controller_fmu=controller_fmu)
+    for note in loop.notes:
+        logging.getLogger("odin_cosim.notice").warning("note: %s", note)
+    plant_copy = [p for p in loop.fmus if p != controller_fmu]
+    return [controller_fmu, loop.ssp, loop.osp, *plant_copy]
 
 
 def format_bench(name: str, exports: list, bench: dict) -> str:
