@@ -43,15 +43,28 @@ def _fmt(value) -> str:
 
 
 def format_summary(metrics: dict) -> str:
-    """A short two-column table of the headline metrics, then the notes."""
+    """A short two-column table of the headline metrics, the STL formulas' verdicts (if any), then the notes."""
     from odin_cosim.cosim.metrics import summary_notes
 
     lines = []
     for key, label, unit in _SUMMARY_ROWS:
         text = _fmt(metrics.get(key))
         lines.append(f"  {label:<22} {text:>10} {unit}")
+    lines += _stl_lines(metrics.get("stl") or {})
     lines += [f"  note: {n}" for n in summary_notes(metrics)]
     return "\n".join(lines)
+
+
+def _stl_lines(stl: dict) -> list[str]:
+    """One line per STL formula: held or violated, its robustness and when it is decided."""
+    lines = []
+    for name, entry in stl.items():
+        robustness, decided = entry.get("robustness"), entry.get("decided_at_s")
+        verdict = "holds" if entry.get("holds") else "VIOLATED"
+        value = "-" if robustness is None else f"{robustness:.4g}"
+        at = f" at t = {decided:.2f} s" if decided is not None else ""
+        lines.append(f"  stl.{name:<18} {verdict:>10} robustness {value}{at}")
+    return lines
 
 
 def run_command(args: argparse.Namespace) -> int:

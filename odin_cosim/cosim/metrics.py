@@ -142,7 +142,10 @@ def compute_metrics(
     (``min_clearance_required_m``, ``d_safe_m``).  ``max_thrust_n`` is the
     largest force the plant applied; ``max_thrust_cmd_n`` the largest
     commanded, and ``saturated_steps`` counts the steps where a command was
-    beyond what the plant can apply.
+    beyond what the plant can apply.  With ``[requirements.stl]`` formulas,
+    ``stl`` holds each one's robustness at t = 0, whether it holds and the
+    time it is decided (:func:`odin_cosim.cosim.stl.stl_metrics`); without
+    formulas there is no ``stl`` key.
     """
     req = scenario.requirements
     if plant_thrust_max is None:
@@ -197,6 +200,10 @@ def compute_metrics(
             "solver": scenario.controller.solver if scenario.controller.mode == "nmpc" else "ipopt",
         }
     )
+    if req.stl:  # no key without formulas: metrics.json stays as it was
+        from odin_cosim.cosim.stl import evaluate_stl, stl_metrics
+
+        out["stl"] = stl_metrics(evaluate_stl(frame, scenario, req))
     return out
 
 

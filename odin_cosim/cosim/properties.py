@@ -10,6 +10,12 @@ the run is from failing (>= 0: held; the more negative, the worse), or None
 when the property does not apply (safety in a field without obstacles).  The
 search (:mod:`odin_cosim.verify.search`) drives hypothesis toward small
 margins.  See ``docs/verification.md``.
+
+The STL formulas of ``requirements.stl`` are properties too, one per formula,
+named ``stl.NAME`` (:data:`STL_PREFIX`): the margin is the formula's
+robustness at t = 0 (:mod:`odin_cosim.cosim.stl`, ``docs/stl.md``).
+:func:`property_names` lists the properties of a set of requirements and
+:func:`check_property` judges any of them by name.
 """
 
 from __future__ import annotations
@@ -31,6 +37,10 @@ __all__ = [
     "check_actuators",
     "check_solver_health",
     "PROPERTIES",
+    "STL_PREFIX",
+    "check_stl",
+    "property_names",
+    "check_property",
     "evaluate_all",
 ]
 
@@ -87,6 +97,12 @@ class Verdict:
                 return "solver_health: NaN in the trajectory or an FMU error"
             return (f"solver_health: {d.get('failed_solves')} of {d.get('control_updates')} solves failed, more than "
                     f"requirements.max_failed_solve_fraction = {d.get('allowed_fraction'):g}")
+        if self.name.startswith(STL_PREFIX):
+            robustness, decided = d.get("robustness"), d.get("decided_at_s")
+            at = f" (decided at t = {decided:.2f} s)" if decided is not None else ""
+            why = f"; {self.note}" if self.note else ""
+            return (f"{self.name}: robustness {robustness:.4g}{at} < 0 for requirements.{self.name} = "
+                    f"{d.get('formula')!r}{why}")
         return f"{self.name}: margin {self.margin} {self.unit}"
 
 
@@ -247,7 +263,54 @@ PROPERTIES = {
 """The properties by name, in report order."""
 
 
-def evaluate_all(result, requirements: Requirements | None = None) -> dict[str, Verdict]:
-    """Every property's verdict on one run, against ``requirements`` (default: the run's own)."""
+STL_PREFIX = "stl."
+"""The prefix of an STL formula's property name: formula ``reach`` of ``[requirements.stl]`` is ``stl.reach``."""
+
+
+def check_stl(result, requirements: Requirements | None, formula: str) -> Verdict:
+    """The verdict of STL formula ``formula`` (its name in ``requirements.stl``) on a run.
+
+    The margin is the robustness at t = 0 (None when +inf: nothing to
+    measure, held); the unit the signals' common unit.  The details give the
+    formula, its robustness, the time it is decided and the signals it reads.
+    """
+    from odin_cosim.cosim.stl import evaluate_formula, formula_unit
+
     req = requirements_of(result.scenario, requirements)
-    return {name: check(result, req) for name, check in PROPERTIES.items()}
+    formulas = req.formulas()
+    if formula not in formulas:
+        raise ValueError(f"formula={formula!r} is not in requirements.stl ({', '.join(formulas) or 'none'})")
+    outcome = evaluate_formula(result.trajectory, result.scenario, req, formula, formulas[formula])
+    details = {
+        "formula": outcome.formula,
+        "robustness": outcome.robustness,
+        "decided_at_s": outcome.decided_at_s,
+        "signals": ", ".join(outcome.signals),
+        "sampling_period_s": outcome.period_s,
+    }
+    return Verdict(STL_PREFIX + formula, outcome.holds, outcome.margin, formula_unit(outcome.signals), details,
+                   note=outcome.note)
+
+
+def property_names(requirements: Requirements | None = None) -> tuple[str, ...]:
+    """The properties a run is judged by: the built-in ones, then ``stl.NAME`` per formula of ``requirements``."""
+    formulas = requirements.stl if requirements is not None else ()
+    return tuple(PROPERTIES) + tuple(STL_PREFIX + name for name, _ in formulas)
+
+
+def check_property(name: str, result, requirements: Requirements | None = None) -> Verdict:
+    """The verdict of property ``name`` (a built-in one or ``stl.NAME``) on a run."""
+    if name in PROPERTIES:
+        return PROPERTIES[name](result, requirements)
+    if name.startswith(STL_PREFIX):
+        return check_stl(result, requirements, name.removeprefix(STL_PREFIX))
+    raise ValueError(f"property {name!r} is unknown; the properties are {', '.join(PROPERTIES)} and stl.NAME")
+
+
+def evaluate_all(result, requirements: Requirements | None = None) -> dict[str, Verdict]:
+    """Every property's verdict on one run, against ``requirements`` (default: the run's own), STL formulas last."""
+    req = requirements_of(result.scenario, requirements)
+    out = {name: check(result, req) for name, check in PROPERTIES.items()}
+    for name, _ in req.stl:
+        out[STL_PREFIX + name] = check_stl(result, req, name)
+    return out

@@ -188,6 +188,11 @@ class Scenario:
         schema.check_scenario(self)
         for name, value in _floats(self, ("duration", "communication_step", "goal_tolerance"), ("current",)).items():
             object.__setattr__(self, name, value)
+        if self.requirements.stl:  # the formulas' time bounds against this scenario's sampling
+            try:
+                self.requirements.check_period(self.communication_step)
+            except RequirementsError as exc:
+                raise requirements_error(self.source, exc) from None
         for name in ("vehicle_parameters", "model_parameters"):
             object.__setattr__(self, name, schema.as_pairs(getattr(self, name)))
         path = self.path

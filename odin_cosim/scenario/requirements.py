@@ -5,7 +5,10 @@ design parameter (how much margin the NMPC plans with); ``min_clearance_m`` is
 what the user needs (how close the hull may come to an obstacle surface).
 Scenario files, campaign files and ``odin-cosim verify --requirements FILE``
 carry them in a ``[requirements]`` table; every key is optional and the
-defaults below are the one place they are set.
+defaults below are the one place they are set.  Its ``[requirements.stl]``
+table adds requirements of the user's own, formulas in signal temporal logic
+(:mod:`odin_cosim.scenario.stl`, ``docs/stl.md``), each checked when the
+requirements are made.
 
 Example
 -------
@@ -18,9 +21,15 @@ Example
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 
-__all__ = ["Requirements", "RequirementsError", "REQUIREMENT_KEYS"]
+__all__ = ["Requirements", "RequirementsError", "REQUIREMENT_KEYS", "STL_KEY"]
+
+STL_KEY = "stl"
+"""The key of the table of STL formulas in ``[requirements]``."""
+_STL_NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
 class RequirementsError(ValueError):
@@ -62,9 +71,15 @@ class Requirements:
     """Numerical slack on the thruster limit (N); 0 allowed."""
     tau_tolerance: float = 1e-6
     """Allowed mismatch between the recorded tau and E u (N, N m); 0 allowed."""
+    stl: tuple[tuple[str, str], ...] = ()
+    """STL formulas by name (``[requirements.stl]``), as ``(name, formula)`` pairs in the table's order
+    (a dict is accepted), each formula on one line; each is a property of its own, robustness >= 0 to hold."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, STL_KEY, _checked_formulas(self.stl))
         for f in fields(self):
+            if f.name == STL_KEY:
+                continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise RequirementsError(f.name, f"= {value!r} must be a number")
@@ -96,12 +111,63 @@ class Requirements:
         return cls(**data)
 
     def to_dict(self) -> dict:
-        """The table as written back to a scenario or campaign file."""
-        return asdict(self)
+        """The table as written back to a scenario or campaign file (``stl`` only when there are formulas)."""
+        out = {k: v for k, v in asdict(self).items() if k != STL_KEY}
+        if self.stl:
+            out[STL_KEY] = dict(self.stl)
+        return out
+
+    def formulas(self) -> dict[str, str]:
+        """The STL formulas by name, in the table's order."""
+        return dict(self.stl)
+
+    def check_period(self, period: float) -> None:
+        """Check that every STL formula can be evaluated every ``period`` seconds (its time bounds are multiples).
+
+        Raises
+        ------
+        RequirementsError
+            Naming the formula (``stl.NAME``) and the problem.
+        """
+        from odin_cosim.scenario.stl import StlFormulaError, check_period
+
+        for name, text in self.stl:
+            try:
+                check_period(text, float(period))
+            except StlFormulaError as exc:
+                raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} {exc.problem}") from None
 
     def replace(self, **changes) -> "Requirements":
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
+
+
+def _checked_formulas(value) -> tuple[tuple[str, str], ...]:
+    """The ``stl`` table as ``(name, formula)`` pairs, each name and formula checked."""
+    from odin_cosim.scenario.stl import StlFormulaError, signals_of
+
+    if isinstance(value, Mapping):
+        pairs = tuple(value.items())
+    elif isinstance(value, (tuple, list)) and all(isinstance(p, (tuple, list)) and len(p) == 2 for p in value):
+        pairs = tuple((p[0], p[1]) for p in value)
+    else:
+        raise RequirementsError(STL_KEY, f"= {value!r} must be a table of name = \"formula\"")
+    seen = set()
+    for name, text in pairs:
+        if not isinstance(name, str) or not _STL_NAME.fullmatch(name):
+            raise RequirementsError(f"{STL_KEY}.{name}", "is not a name: use ASCII letters, digits, '-' and '_'")
+        if name in seen:
+            raise RequirementsError(f"{STL_KEY}.{name}", "is given twice")
+        seen.add(name)
+        if not isinstance(text, str):
+            raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} must be a formula in a string")
+        try:
+            signals_of(text)
+        except StlFormulaError as exc:
+            raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} {exc.problem}") from None
+    from odin_cosim.scenario.stl import normalized
+
+    return tuple((str(n), normalized(t)) for n, t in pairs)
 
 
 _MAY_BE_ZERO = frozenset({"max_failed_solve_fraction", "thrust_tolerance_n", "tau_tolerance"})

@@ -50,18 +50,18 @@ def replay_in_fresh_process(
     path : str or Path
         A counterexample scenario file.
     prop : str
-        A key of :data:`odin_cosim.cosim.properties.PROPERTIES`.
+        A key of :data:`odin_cosim.cosim.properties.PROPERTIES`, or ``stl.NAME`` for a formula of ``requirements``.
     requirements : Requirements
         What the replay is judged against (the search's requirements).
     timeout_s : float
         Seconds before the child is stopped (then: not reproduced, saying so).
     """
-    from odin_cosim.cosim.properties import PROPERTIES
+    from odin_cosim.cosim.properties import property_names
 
-    if prop not in PROPERTIES:
-        raise ValueError(f"prop={prop!r} is unknown; choose one of {sorted(PROPERTIES)}")
     if not isinstance(requirements, Requirements):
         raise TypeError(f"requirements={requirements!r} must be a Requirements")
+    if prop not in property_names(requirements):
+        raise ValueError(f"prop={prop!r} is unknown; choose one of {list(property_names(requirements))}")
     if not (math.isfinite(timeout_s) and timeout_s > 0):
         raise ValueError(f"timeout_s={timeout_s!r} must be a finite number > 0")
     command = [sys.executable, "-m", "odin_cosim.verify.replay", str(path), prop, json.dumps(requirements.to_dict())]
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     """Child process: run FILE, evaluate PROPERTY against the REQUIREMENTS JSON, print the verdict."""
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.scenario.definition import load_scenario
-    from odin_cosim.cosim.properties import PROPERTIES
+    from odin_cosim.cosim.properties import check_property
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 3:
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     path, prop, req_json = args
     requirements = Requirements.from_dict(json.loads(req_json))
     result = run_scenario(load_scenario(str(Path(path))))
-    verdict = PROPERTIES[prop](result, requirements)
+    verdict = check_property(prop, result, requirements)
     margin = verdict.margin if verdict.margin is None or math.isfinite(verdict.margin) else None
     print(json.dumps({"held": bool(verdict.held), "margin": margin, "unit": verdict.unit}))
     return 0

@@ -20,7 +20,8 @@ from hypothesis import HealthCheck, Phase, given, seed, settings, target
 
 from odin_cosim.files import atomic_write_text
 from odin_cosim.scenario.requirements import Requirements
-from odin_cosim.cosim.properties import PROPERTIES, evaluate_all
+from odin_cosim.scenario.stl import DEFAULT_PERIOD_S
+from odin_cosim.cosim.properties import check_property, evaluate_all, property_names
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
 __all__ = [
@@ -188,7 +189,7 @@ class _SearchState:
     requirements: Requirements
     max_shrink_runs: int
     progress: object = None
-    outcomes: dict = field(default_factory=lambda: {name: PropertyOutcome(name) for name in PROPERTIES})
+    outcomes: dict = field(default_factory=dict)
     runs: dict = field(default_factory=dict)
     """Scenario TOML to its RunResult."""
     verdicts: dict = field(default_factory=dict)
@@ -198,7 +199,12 @@ class _SearchState:
     first_failure: dict = field(default_factory=dict)
     """Property to ``(RunResult, Verdict)`` of the first falsifying run."""
     examples_seen: set = field(default_factory=set)
-    not_applicable: dict = field(default_factory=lambda: {name: set() for name in PROPERTIES})
+    not_applicable: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = property_names(self.requirements)  # the built-in properties, then one per STL formula
+        self.outcomes = self.outcomes or {name: PropertyOutcome(name) for name in names}
+        self.not_applicable = self.not_applicable or {name: set() for name in names}
 
     def evaluate(self, scenario, budget: _Budget):
         """Run ``scenario`` (once: cached) and fold its verdicts in; None when the shrink budget is spent."""
@@ -326,6 +332,7 @@ def search(
     if requirements is not None and not isinstance(requirements, Requirements):
         raise TypeError(f"requirements={requirements!r} must be a Requirements")
     requirements = requirements or Requirements()
+    requirements.check_period(DEFAULT_PERIOD_S)  # the generated fields' communication step
     field_settings = field_settings or FieldSettings()
     prof = PROFILES[profile]
     n_examples = prof.max_examples if max_examples is None else int(max_examples)
@@ -339,7 +346,7 @@ def search(
     interrupted = False
     with _no_local_constants():
         try:
-            for name in PROPERTIES:
+            for name in state.outcomes:
                 _search_property(state, name, strategy, n_examples, phases, seed_value)
         except KeyboardInterrupt:  # Ctrl-C: report what ran, marked as cut short
             interrupted = True
@@ -389,9 +396,10 @@ def write_counterexample(
         n += 1
     path = folder / f"{name}-{n}.toml"
     scenario = result.scenario.replace(name=f"{name}-{n}")
-    verdict = PROPERTIES[name](result, requirements)
+    verdict = check_property(name, result, requirements)
     command = f"odin-cosim run {path} --out {out_dir / 'replays' / path.stem}"
-    judged = ", ".join(f"{k} = {v:g}" for k, v in requirements.to_dict().items())
+    judged = ", ".join(f"{k} = {v:g}" for k, v in requirements.to_dict().items() if not isinstance(v, dict))
+    judged += "".join(f", stl.{k} = {v!r}" for k, v in requirements.stl)
     margin = "n/a" if verdict.margin is None else f"{verdict.margin:.6g} {verdict.unit}"
     header = (
         f"# Counterexample to the '{name}' property found by odin-cosim verify (seed {seed_value}).\n"

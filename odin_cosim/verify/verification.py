@@ -18,6 +18,7 @@ from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
+from odin_cosim.scenario.stl import DEFAULT_PERIOD_S
 
 __all__ = [
     "VerificationResult",
@@ -91,9 +92,11 @@ def load_requirements(path: Path | None) -> Requirements:
     if "requirements" not in data:
         raise ScenarioError(source, "requirements", "table is missing: write [requirements] and its keys")
     try:
-        return Requirements.from_dict(data["requirements"])
+        requirements = Requirements.from_dict(data["requirements"])
+        requirements.check_period(DEFAULT_PERIOD_S)  # STL time bounds: the search's communication step
     except RequirementsError as exc:
         raise requirements_error(source, exc) from None
+    return requirements
 
 
 def margin_value(outcome) -> float | None:
