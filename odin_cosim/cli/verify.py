@@ -63,10 +63,13 @@ def _print_verdicts(report) -> None:
         f"tracking RMSE <= {report.requirements.tracking_rmse_m:g} m, "
         f"goal within {report.requirements.goal_tolerance_m:g} m; controller d_safe = {d_safe} (design parameter)"
     )
-    print(f"  {'property':<14} {'verdict':<10} {'worst margin':>14}")
+    for name, formula in report.requirements.stl:
+        print(f"  requirement: stl.{name} = {formula!r} (robustness >= 0)")
+    width = max([14, *map(len, report.outcomes)])
+    print(f"  {'property':<{width}} {'verdict':<10} {'worst margin':>14}")
     for name, o in report.outcomes.items():
         verdict = "held" if o.held else "FALSIFIED"
-        print(f"  {name:<14} {verdict:<10} {margin_text(o):>14}")
+        print(f"  {name:<{width}} {verdict:<10} {margin_text(o):>14}")
         if o.replay_command:
             print(f"      replay: {o.replay_command}")
         if o.replay is not None:

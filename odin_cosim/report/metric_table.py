@@ -115,7 +115,7 @@ def _metric_tone(key: str, value, d_safe: float | None) -> str:
 
 
 def metric_rows(metrics: Mapping, *, d_safe: float | None = None) -> list[MetricRow]:
-    """Every metric as a formatted table row, the contract keys first.
+    """Every metric as a formatted table row, the contract keys first (the STL formulas have a section of their own).
 
     Parameters
     ----------
@@ -128,7 +128,7 @@ def metric_rows(metrics: Mapping, *, d_safe: float | None = None) -> list[Metric
     -------
     list of MetricRow
     """
-    order = [k for k in CONTRACT_KEYS if k in metrics] + [k for k in metrics if k not in CONTRACT_KEYS]
+    order = [k for k in CONTRACT_KEYS if k in metrics] + [k for k in metrics if k not in CONTRACT_KEYS and k != "stl"]
     rows = []
     for key in order:
         label, value, unit = format_metric(key, metrics[key])

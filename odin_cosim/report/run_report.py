@@ -47,6 +47,7 @@ __all__ = [
     "render_run_report",
     "write_run_report",
     "write_run_outputs",
+    "stl_rows",
 ]
 
 MAX_EVENTS_SHOWN = 200
@@ -108,6 +109,11 @@ def _pills(result) -> list[dict]:
             pills.append({"text": f"{int(collisions):,} collision steps", "tone": "bad"})
         else:
             pills.append({"text": "no collision", "tone": "ok"})
+    stl = m.get("stl") or {}
+    if stl:
+        violated = sum(not entry.get("holds") for entry in stl.values())
+        text = f"{violated} of {len(stl)} STL formulas violated" if violated else f"all {len(stl)} STL formulas hold"
+        pills.append({"text": text, "tone": "bad" if violated else "ok"})
     violations = m.get("safety_violations")
     if isinstance(violations, numbers.Real) and not is_missing(violations) and violations > 0:
         pills.append({"text": f"{int(violations):,} steps below the required clearance", "tone": "warn"})
@@ -137,6 +143,26 @@ def _status_counts(df: pd.DataFrame) -> list[tuple[str, int]]:
         status = status[np.isfinite(s)]
     counts = status.astype(str).value_counts()
     return [(str(k), int(v)) for k, v in counts.items()]
+
+
+def stl_rows(metrics: Mapping, scenario) -> list[dict]:
+    """The rows of the report's STL section: each formula with its verdict, robustness and deciding time."""
+    stl = metrics.get("stl") or {}
+    requirements = getattr(scenario, "requirements", None)
+    formulas = requirements.formulas() if hasattr(requirements, "formulas") else {}
+    rows = []
+    for name, entry in stl.items():
+        robustness, decided = entry.get("robustness"), entry.get("decided_at_s")
+        holds = bool(entry.get("holds"))
+        if robustness is None:
+            shown = "\u221e" if holds else "\u2212\u221e"
+        else:
+            shown = f"{robustness:.4g}".replace("-", "\u2212")
+        rows.append({
+            "name": str(name), "formula": formulas.get(name, ""), "holds": holds, "tone": "ok" if holds else "bad",
+            "robustness": shown, "decided": "\u2014" if decided is None else f"{decided:.2f}",
+        })
+    return rows
 
 
 def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_points: int = MAX_POINTS) -> str:
@@ -190,8 +216,11 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
     events = _events(getattr(result, "events", None))
     toml_text = scenario.to_toml() if hasattr(scenario, "to_toml") else ""
 
+    stl = stl_rows(metrics, scenario)
     nav = [("metrics", "Metrics"), ("view-3d", "3D view"), ("positions", "Positions"), ("clearance", "Clearance"),
            ("thrust", "Thrusters"), ("solve-times", "Solve times"), ("events", "Events"), ("scenario", "Scenario")]
+    if stl:
+        nav.insert(0, ("stl", "STL"))
     return render_page(
         "run_report.html",
         meta=_metadata(result, name, format_timestamp(when)),
@@ -214,6 +243,8 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
         fmu_error=getattr(result, "fmu_error", None),
         failures=failures,
         notes=notes,
+        stl_rows=stl,
+        stl_period=getattr(scenario, "communication_step", None),
         toml=toml_text,
         max_points=max_points,
         pack_plotly=True,

@@ -178,6 +178,35 @@ def _solver_figure(df: pd.DataFrame, max_points: int, height: int) -> go.Figure 
     return fig
 
 
+def _stl_figure(result, details: Mapping, requirements, max_points: int, height: int) -> go.Figure | None:
+    """The signals an STL formula reads over time, the sample where its robustness is decided marked."""
+    from odin_cosim.cosim.stl import signal_values
+    from odin_cosim.scenario.stl import STL_SIGNALS, signals_of
+
+    df, scenario = result.trajectory, result.scenario
+    formula = details.get("formula")
+    if not isinstance(formula, str) or df.empty:
+        return None
+    names = [n for n in signals_of(formula) if n != "t"]
+    if not names:
+        return None
+    values = signal_values(df, scenario, requirements, names)
+    t = _column(df, "time")
+    fig = new_figure(height=height)
+    for k, name in enumerate(names):
+        unit = STL_SIGNALS[name].unit
+        te, ye = downsample(t, np.where(np.isfinite(values[name]), values[name], np.nan), max_points)
+        fig.add_trace(go.Scatter(x=te, y=ye, mode="lines", name=f"{name} ({unit})" if unit else name,
+                                 line={"color": PALETTE[k % len(PALETTE)], "width": 1.8},
+                                 hovertemplate=f"{name} %{{y:.4g}}<extra></extra>"))
+    decided = details.get("decided_at_s")
+    if _is_number(decided) and math.isfinite(float(decided)):
+        fig.add_vline(x=float(decided), line_dash="dash", line_color=COLORS["danger"],
+                      annotation_text=f"decided at t = {float(decided):.2f} s", annotation_position="top left")
+    fig.update_xaxes(title_text="time (s)")
+    return fig
+
+
 def _judged_against(scenario, requirements) -> Requirements:
     """The requirements given, else the scenario's own, else the defaults."""
     own = getattr(scenario, "requirements", None)
@@ -258,8 +287,9 @@ def property_figures(
     name : str
         Property name: ``"safety"`` (clearance against the requirement),
         ``"tracking"`` (position error), ``"actuators"`` (largest |thrust|
-        against the limit), ``"solver_health"`` (solve times by status);
-        any other name gets the 3D view only.
+        against the limit), ``"solver_health"`` (solve times by status),
+        ``"stl.NAME"`` (the signals its formula reads, the deciding sample
+        marked); any other name gets the 3D view only.
     result : odin_cosim.cosim.results.RunResult
     details : mapping, optional
         The verdict's details (bounds drawn in the tracking plot).
@@ -313,6 +343,8 @@ def property_figures(
         out["detail"] = _actuator_figure(df, thrust_limit(getattr(result, "metrics", None), getattr(result, "scenario", None)), max_points, height)
     elif name == "solver_health":
         out["detail"] = _solver_figure(df, max_points, height)
+    elif name.startswith("stl."):
+        out["detail"] = _stl_figure(result, details, req, max_points, height)
     return out
 
 

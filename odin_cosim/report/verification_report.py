@@ -107,6 +107,23 @@ PROPERTY_INFO: dict[str, tuple[str, str]] = {
 }
 """Display name and one-line description of each known property."""
 
+_STL_CAPTION = ("The signals the formula reads over the run; the dashed line is the sample where its robustness is "
+                "decided (the earliest sample whose comparison attains it).")
+
+
+def _info(name: str, requirements=None) -> tuple[str, str]:
+    """Display name and description of a property: a built-in one, or an STL formula ``stl.NAME``."""
+    if name.startswith("stl."):
+        formulas = requirements.formulas() if hasattr(requirements, "formulas") else {}
+        formula = formulas.get(name.removeprefix("stl."), "")
+        return name, (f"STL requirement {formula}: its robustness at t = 0 over every communication step is "
+                      "at least 0. Margin: the robustness, in the unit of the signals it reads.")
+    return PROPERTY_INFO.get(name, (_label(name), ""))
+
+
+def _caption(name: str) -> str | None:
+    return _STL_CAPTION if name.startswith("stl.") else _DETAIL_CAPTIONS.get(name)
+
 
 # ---------------------------------------------------------------------------
 # verdicts
@@ -231,8 +248,12 @@ def _requirement_rows(requirements) -> list[tuple[str, str, str, str]]:
         return []
     rows = []
     for key, value in requirements.to_dict().items():
+        if key == "stl":
+            continue
         label, unit = _REQUIREMENT_LABELS.get(key, _Shown(_label(key), ""))
         rows.append((label, key, _fmt_number(value), unit))
+    for name, formula in getattr(requirements, "stl", ()):
+        rows.append(("STL formula, robustness at least 0", f"stl.{name}", formula, ""))
     return rows
 
 
@@ -266,7 +287,7 @@ def _outcome_note(outcome) -> str | None:
 
 
 def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
-    label, _ = PROPERTY_INFO.get(name, (_label(name), ""))
+    label, _ = _info(name)
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
     cx_path = getattr(outcome, "counterexample_path", None)
     cx_result = getattr(outcome, "counterexample", None)
@@ -288,15 +309,16 @@ def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
 
 def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, requirements=None) -> dict:
     """The worst-case card of one property: its verdict on the worst run the search saw, and that run's figures."""
-    label, description = PROPERTY_INFO.get(name, (_label(name), ""))
+    label, description = _info(name, requirements)
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
     worst = getattr(outcome, "worst", None)
     case = {
         "index": i, "name": name, "label": label, "description": description, "held": bool(outcome.held),
         "margin": margin, "margin_tone": tone, "unit": str(outcome.unit or ""),
         "scenario": _scenario_name(worst) if worst is not None else None,
-        "scene": None, "detail": None, "detail_caption": _DETAIL_CAPTIONS.get(name),
-        "detail_empty": _DETAIL_EMPTY.get(name), "facts": [], "error": None, "known": name in PROPERTY_INFO,
+        "scene": None, "detail": None, "detail_caption": _caption(name),
+        "detail_empty": _DETAIL_EMPTY.get(name, "The run recorded no signal the formula reads."), "facts": [],
+        "error": None, "known": name in PROPERTY_INFO or name.startswith("stl."),
     }
     if worst is None:
         return case
@@ -318,7 +340,7 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
     result = getattr(outcome, "counterexample", None)
     if path is None and result is None:
         return None
-    label, _ = PROPERTY_INFO.get(name, (_label(name), ""))
+    label, _ = _info(name)
     replay = getattr(outcome, "replay_command", None)
     cx = {
         "index": i, "name": name, "label": label,
@@ -327,7 +349,7 @@ def _counterexample(i: int, name: str, outcome, blocks: _Blocks, max_points: int
         "replay": str(replay) if replay else None,
         "facts": [], "scenario": [], "error": None, "margin": None, "margin_tone": "", "unit": "",
         "figure": None, "same_as_worst": result is not None and result is getattr(outcome, "worst", None),
-        "toml": None, "detail_caption": _DETAIL_CAPTIONS.get(name), "replay_check": None,
+        "toml": None, "detail_caption": _caption(name), "replay_check": None,
     }
     checked = getattr(outcome, "replay", None)
     if checked is not None:

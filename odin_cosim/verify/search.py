@@ -386,16 +386,19 @@ def write_counterexample(
 ) -> tuple[Path, str]:
     """Write ``result``'s scenario as ``out_dir/counterexamples/<name>-<n>.toml``; return it and its replay command.
 
+    An STL property ``stl.NAME`` is written as ``stl-NAME-<n>.toml``.
+
     The header gives the seed, the requirements, the margin, ``note`` (if
     any) and the replay command; the file is written atomically.
     """
     folder = out_dir / "counterexamples"
     folder.mkdir(parents=True, exist_ok=True)
+    stem = name.replace(".", "-")  # stl.NAME: a scenario name has no dot
     n = 1
-    while (folder / f"{name}-{n}.toml").exists():
+    while (folder / f"{stem}-{n}.toml").exists():
         n += 1
-    path = folder / f"{name}-{n}.toml"
-    scenario = result.scenario.replace(name=f"{name}-{n}")
+    path = folder / f"{stem}-{n}.toml"
+    scenario = result.scenario.replace(name=f"{stem}-{n}")
     verdict = check_property(name, result, requirements)
     command = f"odin-cosim run {path} --out {out_dir / 'replays' / path.stem}"
     judged = ", ".join(f"{k} = {v:g}" for k, v in requirements.to_dict().items() if not isinstance(v, dict))
