@@ -134,6 +134,14 @@ def replay_counterexamples(report, out_dir: Path) -> None:
             )
 
 
+def _stl_entry(outcome) -> dict:
+    """An STL property's formula and when its worst run was decided (nothing for a built-in property)."""
+    verdict = outcome.worst_verdict
+    if not outcome.name.startswith("stl.") or verdict is None:
+        return {}
+    return {"formula": verdict.details.get("formula"), "decided_at_s": verdict.details.get("decided_at_s")}
+
+
 @dataclass
 class VerificationResult:
     """What ``odin-cosim verify`` found: the search (verdicts, counterexamples, replays) and the linear analysis."""
@@ -174,6 +182,7 @@ class VerificationResult:
                     "replay": o.replay_command,
                     "replay_reproduced": None if o.replay is None else o.replay.reproduced,
                     "replay_margin": None if o.replay is None else o.replay.margin,
+                    **_stl_entry(o),
                 }
                 for name, o in report.outcomes.items()
             },

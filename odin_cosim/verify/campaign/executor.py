@@ -237,6 +237,8 @@ def _outcome(result) -> dict:
         "n_obstacles": len(scenario.obstacles),
         "loop_s": loop_s,
     }
+    if metrics.get("stl"):  # the [requirements.stl] formulas: the store's stl table
+        row["stl"] = {name: dict(entry) for name, entry in metrics["stl"].items()}
     problems = []
     if result.fmu_error:
         problems.append(f"FMU error: {result.fmu_error}")

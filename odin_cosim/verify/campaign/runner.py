@@ -99,6 +99,9 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> set[tuple[str,
             f"{db}: holds another campaign (its name, seed, scenario source, configurations or requirements "
             f"differ from {spec.source}); choose another --out/--db"
         )
+    if done and spec.requirements.stl and "stl" not in tables:
+        raise InputError(f"{db}: holds {len(done)} runs of this campaign but no table of STL results "
+                         "(stl); run the campaign into a new --out or --db")
     if done and not resume:
         raise InputError(f"{db}: holds {len(done)} runs of this campaign already; pass --resume to continue it, "
                          "or choose another --out/--db")
@@ -203,6 +206,8 @@ def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler,
             holder.append(RunStore(db))
             holder[0].set_meta("fingerprint", spec.fingerprint())
             holder[0].set_meta("campaign", spec.summary())
+            if spec.requirements.stl:
+                holder[0].ensure_stl_table()
         return holder[0]
 
     def on_row(row: dict) -> None:
@@ -240,7 +245,8 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
     """The ``campaign.json`` document: the verdicts and what this session ran."""
     names = [c.name for c in spec.configs]
     tasks, skip, run_wall = session.tasks, session.skip, session.wall_s
-    verdicts = campaign_verdicts(session.rows, names, spec.runs, spec.acceptance.limits())
+    formulas = [name for name, _ in spec.requirements.stl]
+    verdicts = campaign_verdicts(session.rows, names, spec.runs, spec.acceptance.limits(), formulas)
     ran = [r for r in session.rows if (r["config"], r["idx"]) not in skip]
     overheads = sorted(r["overhead_ms"] for r in ran if r.get("overhead_ms") is not None)
     return {

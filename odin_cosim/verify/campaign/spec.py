@@ -8,7 +8,7 @@ The layout (docs/file-formats.md, "Campaigns")::
     [fields]                       # seeded random fields (keys of RandomFieldSettings), or
     # [grid]                       #   base = "paper-3d" (or a .toml path) and "dotted.key" = [values...], or
     # scenarios = "folder/"        #   a folder of scenario files (sorted by name)
-    [requirements]                 # odin_cosim.scenario.requirements.Requirements
+    [requirements]                 # odin_cosim.scenario.requirements.Requirements (and [requirements.stl])
     [acceptance]                   # optional: max_collision_rate, max_violation_rate, ...
     [[configs]]                    # one or more: name plus keys of a scenario's [controller] table
     name = "ours"
@@ -58,7 +58,8 @@ __all__ = [
 
 CAMPAIGN_KEYS = ("name", "seed", "runs", "fields", "grid", "scenarios", "requirements", "acceptance", "configs")
 """Keys allowed at the top level of a campaign file."""
-ACCEPTANCE_KEYS = ("max_collision_rate", "max_violation_rate", "max_goal_missed_rate", "max_failed_rate")
+ACCEPTANCE_KEYS = ("max_collision_rate", "max_violation_rate", "max_goal_missed_rate", "max_failed_rate",
+                   "max_stl_violation_rate")
 """Keys of the ``[acceptance]`` table: bounds on the 95 % upper confidence limit of each rate."""
 
 
@@ -74,6 +75,8 @@ class Acceptance:
     """Runs that end farther than ``requirements.goal_tolerance_m`` from the goal."""
     max_failed_rate: float | None = None
     """Runs that raised or lost their worker (any failed run also makes the exit code 1)."""
+    max_stl_violation_rate: float | None = None
+    """Runs that violate an STL formula of ``[requirements.stl]`` (robustness < 0), for each formula."""
 
     def limits(self) -> dict[str, float]:
         """The limits that are set, by key."""
@@ -448,6 +451,10 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
         requirements = Requirements.from_dict(data.get("requirements"))
     except RequirementsError as exc:
         raise requirements_error(source, exc) from None
+    acceptance = _acceptance(source, data.get("acceptance"))
+    if acceptance.max_stl_violation_rate is not None and not requirements.stl:
+        raise ScenarioError(source, "acceptance.max_stl_violation_rate",
+                            "bounds the STL formulas, but [requirements.stl] holds none")
     spec = CampaignSpec(
         name=name,
         seed=seed,
@@ -455,7 +462,7 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
         kind=kind,
         configs=_configs(source, data["configs"]),
         requirements=requirements,
-        acceptance=_acceptance(source, data.get("acceptance")),
+        acceptance=acceptance,
         fields=settings,
         grid=grid,
         folder=folder,
@@ -464,7 +471,12 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
     # every configuration on the first scenario; a grid or a folder: every scenario
     for index in range(runs if kind != "fields" else 1):
         for config in spec.configs:
-            spec.scenario(config, index)
+            scenario = spec.scenario(config, index)
+            if requirements.stl:  # the formulas' time bounds against the scenario's communication step
+                try:
+                    requirements.check_period(scenario.communication_step)
+                except RequirementsError as exc:
+                    raise requirements_error(source, exc) from None
     return spec
 
 

@@ -5,7 +5,11 @@ mode with ``synchronous = FULL``: a campaign killed at any moment (SIGKILL
 included) keeps every committed row, and ``--resume`` skips them.  The
 ``runs`` table holds the columns of docs/file-formats.md ("Campaigns") and a few more;
 ``meta`` holds the campaign's fingerprint so a resume of a different campaign
-into the same file is refused.
+into the same file is refused.  A campaign with ``[requirements.stl]`` formulas
+also has the table ``stl`` (:data:`STL_COLUMNS`): one row per (run, formula)
+with its robustness, committed in the same transaction as its run.  The table
+is made when a campaign with formulas opens the file, so a campaign without
+formulas writes the file it always did.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
 from odin_cosim.errors import InputError
 
-__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "RunStore"]
+__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStore"]
 
 _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
@@ -71,6 +75,19 @@ WALL_CLOCK_COLUMNS = ("solve_ms_median", "solve_ms_max", "wall_s", "worker", "lo
 
 _NAMES = tuple(n for n, _ in COLUMNS)
 
+STL_TABLE = "stl"
+"""The table of the STL formulas' results."""
+STL_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("config", "TEXT NOT NULL"),
+    ("idx", "INTEGER NOT NULL"),
+    ("name", "TEXT NOT NULL"),
+    ("robustness", "REAL"),
+    ("holds", "INTEGER NOT NULL"),
+    ("decided_at_s", "REAL"),
+)
+"""Columns of the ``stl`` table: the run, the formula's name, its robustness at t = 0 (NULL when
+infinite), whether it holds and when it is decided (s)."""
+
 
 class RunStore:
     """The SQLite file of a campaign.
@@ -122,21 +139,59 @@ class RunStore:
         return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
     def add(self, row: dict) -> bool:
-        """Insert one run and commit; returns False when ``(config, idx)`` was stored already."""
-        unknown = set(row) - set(_NAMES)
+        """Insert one run (and its ``stl`` results, if any) and commit; False when ``(config, idx)`` was stored already."""
+        stl = row.get("stl") or {}
+        unknown = set(row) - set(_NAMES) - {"stl"}
         if unknown:
             raise ValueError(f"row has unknown columns {sorted(unknown)}")
         names = [n for n in _NAMES if n in row]
         values = [_sql(row[n]) for n in names]
-        cur = self._db.execute(
-            f"INSERT INTO runs ({', '.join(names)}) VALUES ({', '.join('?' * len(names))}) "
-            "ON CONFLICT (config, idx) DO NOTHING",
-            values,
-        )
-        return cur.rowcount == 1
+        insert = (f"INSERT INTO runs ({', '.join(names)}) VALUES ({', '.join('?' * len(names))}) "
+                  "ON CONFLICT (config, idx) DO NOTHING")
+        if not stl:
+            return self._db.execute(insert, values).rowcount == 1
+        self.ensure_stl_table()
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            added = self._db.execute(insert, values).rowcount == 1
+            if added:
+                self._db.executemany(
+                    f"INSERT INTO {STL_TABLE} VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (config, idx, name) DO NOTHING",
+                    [(row["config"], row["idx"], name, _sql(e.get("robustness")), int(bool(e.get("holds"))),
+                      _sql(e.get("decided_at_s"))) for name, e in stl.items()],
+                )
+            self._db.execute("COMMIT")
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        return added
+
+    def ensure_stl_table(self) -> None:
+        """Make the ``stl`` table (a campaign with STL formulas makes it when it opens the file)."""
+        columns = ", ".join(f"{n} {t}" for n, t in STL_COLUMNS)
+        self._db.execute(f"CREATE TABLE IF NOT EXISTS {STL_TABLE} ({columns}, UNIQUE (config, idx, name))")
+
+    def has_stl(self) -> bool:
+        """Whether the file has the ``stl`` table."""
+        found = self._db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name=?", (STL_TABLE,))
+        return found.fetchone() is not None
+
+    def _stl_results(self) -> dict[tuple[str, int], dict]:
+        if not self.has_stl():
+            return {}
+        out: dict[tuple[str, int], dict] = {}
+        query = f"SELECT config, idx, name, robustness, holds, decided_at_s FROM {STL_TABLE} ORDER BY rowid"
+        for config, idx, name, robustness, holds, decided in self._db.execute(query):
+            out.setdefault((config, int(idx)), {})[name] = {
+                "robustness": robustness, "holds": bool(holds), "decided_at_s": decided,
+            }
+        return out
 
     def rows(self, *, runs: int | None = None, configs=None) -> list[dict]:
-        """Stored rows ordered by (config, idx), optionally limited to ``idx < runs`` and some configs."""
+        """Stored rows ordered by (config, idx), optionally limited to ``idx < runs`` and some configs.
+
+        A run with STL results has ``stl``: ``{name: {robustness, holds, decided_at_s}}``.
+        """
         query = f"SELECT {', '.join(_NAMES)} FROM runs"
         args: list = []
         where = []
@@ -150,7 +205,13 @@ class RunStore:
         if where:
             query += " WHERE " + " AND ".join(where)
         query += " ORDER BY config, idx"
-        return [dict(zip(_NAMES, r)) for r in self._db.execute(query, args)]
+        rows = [dict(zip(_NAMES, r)) for r in self._db.execute(query, args)]
+        stl = self._stl_results()
+        for row in rows if stl else ():
+            found = stl.get((row["config"], row["idx"]))
+            if found:
+                row["stl"] = found
+        return rows
 
     def close(self) -> None:
         """Close the connection (idempotent)."""

@@ -7,6 +7,13 @@ ends farther than ``requirements.goal_tolerance_m`` from the last waypoint.
 Rates are over the completed runs of a configuration; the failed-run rate is
 over all its runs.  Every interval is the exact (Clopper-Pearson) 95 %
 interval of :func:`scipy.stats.binomtest`.
+
+A campaign with ``[requirements.stl]`` formulas counts, per configuration and
+formula, the completed runs that violate it (robustness < 0), with the same
+exact interval; a run violating a formula is a failing run (kind
+``stl.NAME``) and the paired tables compare the formulas too.  The
+``[acceptance]`` key ``max_stl_violation_rate`` bounds every formula's upper
+limit.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ __all__ = [
     "outcome_flags",
     "config_verdict",
     "paired_table",
-    "campaign_verdicts", "ACCEPTED", "REJECTED", "NO_GATE"]
+    "campaign_verdicts", "stl_verdict", "STL_LIMIT", "ACCEPTED", "REJECTED", "NO_GATE"]
 
 CONFIDENCE = 0.95
 """Confidence level of every interval."""
@@ -49,11 +56,31 @@ def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> list[floa
 
 
 def outcome_flags(row: dict) -> dict[str, bool]:
-    """The failure kinds of one completed row."""
-    return {
+    """The failure kinds of one completed row (``stl.NAME`` for each STL formula it was judged by)."""
+    flags = {
         "collision": (row.get("collisions") or 0) > 0,
         "violation": (row.get("safety_violations") or 0) > 0,
         "goal_missed": not bool(row.get("goal_reached")),
+    }
+    for name, entry in (row.get("stl") or {}).items():
+        flags[f"stl.{name}"] = not entry.get("holds")
+    return flags
+
+
+def stl_verdict(done: list[dict], name: str) -> dict:
+    """How the completed rows ``done`` did on STL formula ``name``: violations with their exact interval, the worst robustness."""
+    judged = [r["stl"][name] for r in done if name in (r.get("stl") or {})]
+    idx = [r["idx"] for r in done if name in (r.get("stl") or {})]
+    k = sum(not e.get("holds") for e in judged)
+    finite = [(e["robustness"], i) for e, i in zip(judged, idx) if e.get("robustness") is not None]
+    worst = min(finite) if finite else None
+    return {
+        "evaluated": len(judged),
+        "violations": k,
+        "violation_rate": _rate(k, len(judged)),
+        "violation_rate_ci": clopper_pearson(k, len(judged)),
+        "min_robustness": worst[0] if worst else None,
+        "worst_idx": worst[1] if worst else None,
     }
 
 
@@ -61,7 +88,7 @@ def _rate(k: int, n: int):
     return k / n if n else None
 
 
-def config_verdict(rows: list[dict], planned: int) -> dict:
+def config_verdict(rows: list[dict], planned: int, formulas=()) -> dict:
     """The verdict of one configuration from its rows (the keys of campaign.json in docs/file-formats.md, and more).
 
     Parameters
@@ -70,6 +97,9 @@ def config_verdict(rows: list[dict], planned: int) -> dict:
         The configuration's stored rows.
     planned : int
         Runs the campaign asks for per configuration.
+    formulas : sequence of str
+        Names of the campaign's STL formulas: the verdict then has ``stl``
+        (:func:`stl_verdict` by name); without formulas it has no such key.
     """
     done = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] != "ok"]
@@ -78,6 +108,7 @@ def config_verdict(rows: list[dict], planned: int) -> dict:
     counts = {k: sum(f[k] for f in flags) for k in OUTCOMES}
     clearances = np.array([r["min_clearance_m"] for r in done if r.get("min_clearance_m") is not None], dtype=float)
     quantiles = {f"p{round(q * 100):g}": float(np.quantile(clearances, q)) for q in QUANTILES} if clearances.size else {}
+    stl = {"stl": {name: stl_verdict(done, name) for name in formulas}} if formulas else {}
     return {
         "runs": planned,
         "stored": len(rows),
@@ -97,21 +128,24 @@ def config_verdict(rows: list[dict], planned: int) -> dict:
         "min_clearance_m": float(clearances.min()) if clearances.size else None,
         "clearance_quantiles": quantiles,
         "runs_with_obstacles": int(clearances.size),
+        **stl,
     }
 
 
-def paired_table(rows_a: list[dict], rows_b: list[dict]) -> dict:
+def paired_table(rows_a: list[dict], rows_b: list[dict], formulas=()) -> dict:
     """Outcomes of two configurations on the fields both completed.
 
-    Returns, per outcome kind, the counts ``only_a``, ``only_b``, ``both``,
+    Returns, per outcome kind (:data:`OUTCOMES`, then ``stl.NAME`` for each
+    name of ``formulas``), the counts ``only_a``, ``only_b``, ``both``,
     ``neither``, the exact two-sided McNemar p-value on the discordant pairs,
     and the indices where only one of them fails.
     """
+    kinds = OUTCOMES + tuple(f"stl.{name}" for name in formulas)
     a = {r["idx"]: outcome_flags(r) for r in rows_a if r["status"] == "ok"}
     b = {r["idx"]: outcome_flags(r) for r in rows_b if r["status"] == "ok"}
-    common = sorted(set(a) & set(b))
+    common = sorted(i for i in set(a) & set(b) if all(k in a[i] and k in b[i] for k in kinds))
     out = {"fields": len(common), "outcomes": {}}
-    for kind in OUTCOMES:
+    for kind in kinds:
         only_a = [i for i in common if a[i][kind] and not b[i][kind]]
         only_b = [i for i in common if b[i][kind] and not a[i][kind]]
         both = sum(1 for i in common if a[i][kind] and b[i][kind])
@@ -129,6 +163,9 @@ def paired_table(rows_a: list[dict], rows_b: list[dict]) -> dict:
     return out
 
 
+STL_LIMIT = "max_stl_violation_rate"
+"""The ``[acceptance]`` key that bounds the violation rate of every STL formula."""
+
 _LIMIT_OF = {
     "max_collision_rate": "collision_rate_ci",
     "max_violation_rate": "violation_rate_ci",
@@ -145,10 +182,25 @@ NO_GATE = "no acceptance gate set"
 """The verdict of a campaign with no failed or missing run and no ``[acceptance]`` bound to judge."""
 
 
-def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits: dict[str, float]) -> dict:
+def _stl_gate(c: str, v: dict, limit: float, reasons: list) -> bool:
+    """Whether every STL formula's upper bound of configuration ``c`` is within ``limit`` (reasons added when not)."""
+    within = True
+    for name, s in v.get("stl", {}).items():
+        ci = s["violation_rate_ci"]
+        s["gate"] = ci is not None and ci[1] <= limit
+        if ci is None:
+            reasons.append(f"{c}: no completed run to bound the violation rate of stl.{name}")
+        elif ci[1] > limit:
+            reasons.append(f"{c}: stl.{name} violation rate upper bound {ci[1]:.4g} > max_stl_violation_rate = {limit:g}")
+        within = within and s["gate"]
+    return within
+
+
+def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits: dict[str, float], formulas=()) -> dict:
     """Verdicts of every configuration, the paired tables and the acceptance decision.
 
-    ``verdict`` is ``"rejected"`` (``accepted`` False) when a run failed, a
+    ``formulas`` names the campaign's STL formulas (their counts, gate and
+    paired rows).  ``verdict`` is ``"rejected"`` (``accepted`` False) when a run failed, a
     configuration lacks planned runs, or a 95 % upper bound named in ``limits``
     exceeds its limit; otherwise ``"accepted"`` (``accepted`` True) when
     ``limits`` names at least one bound, and ``"no acceptance gate set"``
@@ -156,23 +208,26 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
     nothing, whatever its rates.
     """
     by_config = {c: [r for r in rows if r["config"] == c] for c in configs}
-    verdicts = {c: config_verdict(by_config[c], planned) for c in configs}
+    verdicts = {c: config_verdict(by_config[c], planned, formulas) for c in configs}
     reasons = []
     for c, v in verdicts.items():
         if v["failed"]:
             reasons.append(f"{c}: {v['failed']} run(s) failed")
         if v["stored"] < planned:
             reasons.append(f"{c}: {planned - v['stored']} of {planned} runs missing")
-        for key, limit in limits.items():
+        rate_limits = {key: limit for key, limit in limits.items() if key in _LIMIT_OF}
+        for key, limit in rate_limits.items():
             ci = v[_LIMIT_OF[key]]
             if ci is None:
                 reasons.append(f"{c}: no completed run to bound {key.removeprefix('max_')}")
             elif ci[1] > limit:
                 reasons.append(f"{c}: {key.removeprefix('max_')} upper bound {ci[1]:.4g} > {key} = {limit:g}")
-        v["gate"] = {key: (v[_LIMIT_OF[key]] is not None and v[_LIMIT_OF[key]][1] <= limit) for key, limit in limits.items()}
+        v["gate"] = {key: (v[_LIMIT_OF[key]] is not None and v[_LIMIT_OF[key]][1] <= limit) for key, limit in rate_limits.items()}
+        if STL_LIMIT in limits:
+            v["gate"][STL_LIMIT] = _stl_gate(c, v, limits[STL_LIMIT], reasons)
     paired = []
     for ca, cb in itertools.combinations(configs, 2):
-        table = paired_table(by_config[ca], by_config[cb])
+        table = paired_table(by_config[ca], by_config[cb], formulas)
         if table["fields"]:
             paired.append({"a": ca, "b": cb, **table})
     if reasons:
