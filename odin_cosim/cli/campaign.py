@@ -4,7 +4,7 @@ Validates the campaign file and the options (exit 2 with one message,
 nothing written), runs it (:func:`odin_cosim.verify.campaign.runner.run_campaign`,
 rows committed to DIR/campaign.db as they arrive), then writes
 ``campaign.json``, ``campaign.html`` and each failing run's scenario file into
-DIR.  Exit code 0 when accepted, or when no ``[acceptance]`` gate is set and no
+DIR (and with ``--junit FILE`` the verdicts as JUnit XML).  Exit code 0 when accepted, or when no ``[acceptance]`` gate is set and no
 run failed (it then says "no acceptance gate set", never "accepted"), 1 when an
 ``[acceptance]`` bound is exceeded or runs failed (or are missing), 2 on bad input.
 """
@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from odin_cosim.cli.common import check_output_dir, check_output_file, show_progress, write_json_file
+from odin_cosim.cli.common import check_output_dir, check_output_file, show_progress, write_json_file, write_junit
 from odin_cosim.files import atomic_write_text
 
 __all__ = ["add_campaign_parser", "campaign_command", "run_and_write_campaign", "write_campaign", "fmt_rate"]
@@ -37,6 +37,8 @@ def add_campaign_parser(sub) -> None:
     camp.add_argument("--db", type=Path, default=None, help="the SQLite file (default DIR/campaign.db)")
     camp.add_argument("--resume", action="store_true", help="continue the campaign stored in the database")
     camp.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    camp.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                      help="also write the verdicts as JUnit XML (a test case per gate, run set and STL formula) for CI")
 
 
 def write_campaign(result) -> dict[str, Path]:
@@ -57,8 +59,11 @@ def write_campaign(result) -> dict[str, Path]:
     return files
 
 
-def run_and_write_campaign(spec, *, out: Path, **options) -> dict:
+def run_and_write_campaign(spec, *, out: Path, junit: Path | None = None, **options) -> dict:
     """Run a campaign (:func:`~odin_cosim.verify.campaign.runner.run_campaign`, same options) and write its files.
+
+    ``junit`` (``--junit FILE``): also write the verdicts there as JUnit XML
+    (:func:`odin_cosim.report.junit.campaign_junit`).
 
     Returns
     -------
@@ -69,6 +74,10 @@ def run_and_write_campaign(spec, *, out: Path, **options) -> dict:
 
     result = run_campaign(spec, out=out, **options)
     write_campaign(result)
+    if junit is not None:
+        from odin_cosim.report.junit import campaign_junit
+
+        write_junit(junit, campaign_junit(result.json_document(), result.failing))
     return result.doc
 
 
@@ -93,6 +102,17 @@ def _summary_lines(doc: dict) -> list[str]:
             f"{name:<12} {v['completed']:>6} {v['failed']:>6}  {fmt_rate(v['collision_rate'], v['collision_rate_ci']):<28} "
             f"{fmt_rate(v['violation_rate'], v['violation_rate_ci']):<28} {fmt_rate(v['goal_missed_rate'], v['goal_missed_ci']):<28} {mc:>9}"
         )
+    return lines
+
+
+def _stl_lines(doc: dict) -> list[str]:
+    """One line per configuration and STL formula: runs violating it, the rate's exact interval, the worst robustness."""
+    lines = []
+    for name, v in doc["configs"].items():
+        for formula, s in (v.get("stl") or {}).items():
+            worst = "-" if s["min_robustness"] is None else f"{s['min_robustness']:.4g} (run {s['worst_idx']})"
+            lines.append(f"stl.{formula} on {name}: {s['violations']} of {s['evaluated']} runs violate it, rate "
+                         f"{fmt_rate(s['violation_rate'], s['violation_rate_ci'])}, least robustness {worst}")
     return lines
 
 
@@ -126,22 +146,25 @@ def campaign_command(args: argparse.Namespace) -> int:
     check_output_dir(out)
     if args.db is not None:
         check_output_file(args.db, "--db")
+    junit = getattr(args, "junit", None)
+    if junit is not None:
+        check_output_file(junit, "--junit")
     security = _security(args)
     doc = run_and_write_campaign(
         spec, out=out, db=args.db, workers=args.workers, scheduler=args.scheduler, security=security,
-        resume=args.resume, progress=show_progress(args),
+        resume=args.resume, progress=show_progress(args), junit=junit,
     )
     print(f"campaign {spec.name}: {spec.runs} scenarios x {len(spec.configs)} configurations, "
           f"{doc['executed_runs']} run now ({doc['resumed_runs']} resumed), {doc['wall_s']:.1f} s"
           + (f", {doc['runs_per_min']:.1f} runs/min" if doc["runs_per_min"] else "")
           + (f", median {doc['overhead_ms_median']:.0f} ms per run outside the closed loop" if doc["overhead_ms_median"] is not None else ""))
-    print("\n".join(_summary_lines(doc)))
+    print("\n".join(_summary_lines(doc) + _stl_lines(doc)))
     for p in doc["paired"]:
         o = p["outcomes"]
         print(f"paired {p['a']} vs {p['b']} on {p['fields']} fields: collision only {p['a']} {o['collision']['only_a']}, "
               f"only {p['b']} {o['collision']['only_b']}; violation only {p['a']} {o['violation']['only_a']}, "
               f"only {p['b']} {o['violation']['only_b']}")
-    print(f"wrote {out / 'campaign.json'}, {out / 'campaign.html'}, {doc['db']}")
+    print(f"wrote {out / 'campaign.json'}, {out / 'campaign.html'}, {doc['db']}" + (f", {junit}" if junit is not None else ""))
     if doc["accepted"] is None and not doc["reasons"]:
         print("no acceptance gate set: add an [acceptance] table (e.g. max_collision_rate = 1e-3) for a verdict")
         return 0

@@ -12,7 +12,7 @@ from pathlib import Path
 from odin_cosim.errors import InputError
 from odin_cosim.files import atomic_write_text
 
-__all__ = ["positive_int", "check_output_dir", "check_output_file", "show_progress", "write_json_file"]
+__all__ = ["positive_int", "check_output_dir", "check_output_file", "show_progress", "write_json_file", "write_junit"]
 
 
 def positive_int(text: str) -> int:
@@ -87,3 +87,10 @@ def write_json_file(path: Path, document, *, allow_nan: bool = True, make_parent
     if make_parent:
         path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write_text(path, json.dumps(document, indent=2, allow_nan=allow_nan) + "\n")
+
+
+def write_junit(path: Path, text: str) -> Path:
+    """Write the JUnit XML ``text`` (``--junit FILE``) to ``path`` atomically, its folder made; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write_text(path, text)

@@ -1,6 +1,7 @@
 """``odin-cosim verify``: search for scenarios that falsify the properties; write and print the verdicts.
 
-Writes ``OUT/verification.html`` and ``OUT/verification.json`` (the
+Writes ``OUT/verification.html`` and ``OUT/verification.json`` (and, with
+``--junit FILE``, the verdicts as JUnit XML for CI) (the
 counterexample files beside them come from the search, see
 :mod:`odin_cosim.verify.verification`); exit 0 when every property held, 1
 when one was falsified.
@@ -12,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from odin_cosim.cli.common import check_output_dir, show_progress, write_json_file
+from odin_cosim.cli.common import check_output_dir, check_output_file, show_progress, write_json_file, write_junit
 from odin_cosim.errors import InputError
 
 __all__ = ["add_verify_parser", "verify_command", "margin_text", "write_verification"]
@@ -31,6 +32,8 @@ def add_verify_parser(sub) -> None:
     )
     verify.add_argument("--profile", choices=("quick", "thorough"), default="quick", help="settings profile")
     verify.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    verify.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                        help="also write the verdicts as JUnit XML (a test case per property) for CI")
 
 
 def margin_text(outcome) -> str:
@@ -78,11 +81,15 @@ def _print_verdicts(report) -> None:
 
 def verify_command(args: argparse.Namespace) -> int:
     """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
+    from odin_cosim.report.junit import verification_junit
     from odin_cosim.verify.verification import load_config, load_requirements, run_verification
 
     if args.max_examples is not None and args.max_examples < 1:
         raise InputError(f"--max-examples={args.max_examples} must be >= 1")
     check_output_dir(args.out)
+    junit = getattr(args, "junit", None)
+    if junit is not None:
+        check_output_file(junit, "--junit")
     controller, vehicle = load_config(args.config)
     requirements = load_requirements(getattr(args, "requirements", None))
     result = run_verification(
@@ -96,8 +103,10 @@ def verify_command(args: argparse.Namespace) -> int:
         progress=show_progress(args),
     )
     write_verification(result, args.out)
+    if junit is not None:
+        write_junit(junit, verification_junit(result))
     _print_verdicts(result.search)
-    print(f"wrote {Path(args.out) / 'verification.html'}")
+    print(f"wrote {Path(args.out) / 'verification.html'}" + (f", {junit}" if junit is not None else ""))
     if result.search.interrupted:
         print(f"odin-cosim: interrupted: the report holds the {result.search.runs} runs made until then",
               file=sys.stderr)

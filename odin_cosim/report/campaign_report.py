@@ -1,7 +1,8 @@
 """``campaign.html``: the verdicts of a campaign as one self-contained page.
 
 Sections: the verdict table (rates with exact 95 % intervals per
-configuration, the acceptance gate), figures of the rates with their
+configuration, the acceptance gate), the STL formulas' violation rates (when
+the requirements have ``[requirements.stl]``), figures of the rates with their
 intervals, the distribution of each run's minimum vehicle clearance and the
 obstacle count against it, the paired table of configurations run on the same
 fields, the failing runs with their replay commands, and the run metadata
@@ -107,6 +108,21 @@ def _verdict_rows(doc: dict) -> list[dict]:
     return out
 
 
+def _stl_rows(doc: dict) -> list[dict]:
+    """One row per configuration and STL formula of the campaign."""
+    formulas = doc["campaign"]["requirements"].get("stl", {})
+    out = []
+    for name, v in doc["configs"].items():
+        for formula, s in (v.get("stl") or {}).items():
+            out.append({
+                "config": name, "name": f"stl.{formula}", "formula": formulas.get(formula, ""),
+                "cell": {**_rate_cell(s["violation_rate"], s["violation_rate_ci"]), "count": s["violations"]},
+                "evaluated": s["evaluated"], "worst": _g(s["min_robustness"]),
+                "worst_idx": "-" if s["worst_idx"] is None else str(s["worst_idx"]), "gate": s.get("gate"),
+            })
+    return out
+
+
 def _paired_rows(doc: dict) -> list[dict]:
     out = []
     for p in doc["paired"]:
@@ -176,9 +192,11 @@ def render_campaign_report(doc: dict, rows: list[dict], failing: list[dict]) -> 
         "campaign_report.html",
         meta=meta,
         figures=figures,
-        nav=[("verdicts", "Verdicts"), ("figures", "Figures"), ("paired", "Paired"), ("failing", "Failing runs"), ("metadata", "Metadata")],
+        nav=[("verdicts", "Verdicts")] + ([("stl", "STL")] if _stl_rows(doc) else [])
+        + [("figures", "Figures"), ("paired", "Paired"), ("failing", "Failing runs"), ("metadata", "Metadata")],
         doc=doc,
         verdicts=_verdict_rows(doc),
+        stl=_stl_rows(doc),
         paired=_paired_rows(doc),
         failing=failing_rows,
         failing_hidden=hidden,

@@ -127,6 +127,9 @@ class PropertyOutcome:
     """:class:`~odin_cosim.verify.replay.ReplayOutcome` of the counterexample's fresh-process replay, if done."""
     not_applicable: int = 0
     """Runs on which the property had nothing to measure (e.g. safety without obstacles)."""
+    wall_s: float = 0.0
+    """Wall time of this property's own search (s); the runs it shares with earlier properties' searches are
+    cached, so the first property's search takes the longest."""
     note: str | None = None
     """Why the property has no margin on those runs (e.g. ``"no obstacles"``)."""
 
@@ -262,6 +265,7 @@ class _SearchState:
 def _search_property(state: _SearchState, name: str, strategy, n_examples: int, phases: list, seed_value: int) -> None:
     """One hypothesis search for property ``name``: it shrinks its own failure; runs are shared via the state."""
     budget = _Budget()
+    start = time.perf_counter()
 
     @settings(max_examples=n_examples, phases=phases, **_HYPOTHESIS_SETTINGS)
     @seed(seed_value)
@@ -284,6 +288,7 @@ def _search_property(state: _SearchState, name: str, strategy, n_examples: int, 
     except (PropertyFalsified, BaseExceptionGroup):
         pass
     state.outcomes[name].examples_run = budget.examples
+    state.outcomes[name].wall_s = time.perf_counter() - start
 
 
 def search(
