@@ -179,8 +179,23 @@ def _decided_at(spec, robustness: float, times: list) -> float | None:
     return None if best is None else float(times[best])
 
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-"""Per trajectory table: the outcomes already computed on it, by (formula, period, influence, goal)."""
+_CACHE: dict[int, tuple] = {}
+"""Per live trajectory table (by id, with a weak reference to it): the outcomes computed on it, by
+(formula, period, influence, goal).  A DataFrame is not hashable, so it cannot key a WeakKeyDictionary."""
+
+
+def _cache_of(frame) -> dict:
+    key = id(frame)
+    entry = _CACHE.get(key)
+    if entry is not None and entry[0]() is frame:
+        return entry[1]
+    try:
+        ref = weakref.ref(frame, lambda _ref, key=key: _CACHE.pop(key, None))
+    except TypeError:  # an object that takes no weak reference: not cached
+        return {}
+    cached: dict = {}
+    _CACHE[key] = (ref, cached)
+    return cached
 
 
 def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> StlOutcome:
@@ -191,10 +206,7 @@ def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> Stl
     """
     period = float(scenario.communication_step)
     key = (text, period, float(requirements.influence_m), tuple(scenario.goal))
-    try:
-        cached = _CACHE.setdefault(frame, {})
-    except TypeError:  # an object that takes no weak reference: not cached
-        cached = {}
+    cached = _cache_of(frame)
     if key in cached:
         found = cached[key]
         return found if found.name == name else StlOutcome(name, *_fields_after_name(found))
@@ -216,7 +228,7 @@ def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> Stl
         robustness = float(result[0][1])
         note = None
         if robustness == math.inf:
-            note = "robustness +inf: nothing to measure (no obstacle in the field)"
+            note = "robustness +inf: nothing to measure (no obstacle in the field, or an always window beyond the end of the run)"
         elif robustness == -math.inf:
             note = "robustness -inf: a time window of the formula lies beyond the end of the run"
         elif math.isnan(robustness):

@@ -27,6 +27,7 @@ import contextlib
 import functools
 import logging
 import re
+import warnings
 from dataclasses import dataclass
 
 __all__ = [
@@ -128,7 +129,9 @@ def _quiet_rtamt():
 
 def _import_rtamt():
     try:
-        import rtamt
+        with warnings.catch_warnings():  # its ANTLR parsers import typing.io (deprecated)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import rtamt
     except ImportError as exc:  # rtamt supports Python < 3.13
         raise StlFormulaError(f"needs the rtamt package (pip install 'rtamt>=0.4.10', Python < 3.13): {exc}") from None
     return rtamt
