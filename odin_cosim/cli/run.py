@@ -58,12 +58,13 @@ def format_summary(metrics: dict) -> str:
 def _stl_lines(stl: dict) -> list[str]:
     """One line per STL formula: held or violated, its robustness and when it is decided."""
     lines = []
+    width = max([18, *(len(name) for name in stl)])
     for name, entry in stl.items():
         robustness, decided = entry.get("robustness"), entry.get("decided_at_s")
         verdict = "holds" if entry.get("holds") else "VIOLATED"
         value = "-" if robustness is None else f"{robustness:.4g}"
         at = f" at t = {decided:.2f} s" if decided is not None else ""
-        lines.append(f"  stl.{name:<18} {verdict:>10} robustness {value}{at}")
+        lines.append(f"  stl.{name:<{width}} {verdict:>8}  robustness {value}{at}")
     return lines
 
 
