@@ -24,6 +24,7 @@ row of a diverged run) makes the formula not hold, robustness -inf.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from dataclasses import dataclass
@@ -209,7 +210,7 @@ def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> Stl
     cached = _cache_of(frame)
     if key in cached:
         found = cached[key]
-        return found if found.name == name else StlOutcome(name, *_fields_after_name(found))
+        return found if found.name == name else dataclasses.replace(found, name=name)
     used = signals_of(text)
     if len(frame) == 0:
         outcome = StlOutcome(name, text, -math.inf, None, used, period, note="the run recorded no step")
@@ -236,10 +237,6 @@ def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> Stl
         outcome = StlOutcome(name, text, robustness, _decided_at(spec, robustness, times), used, period, note)
     cached[key] = outcome
     return outcome
-
-
-def _fields_after_name(outcome: StlOutcome) -> tuple:
-    return (outcome.formula, outcome.robustness, outcome.decided_at_s, outcome.signals, outcome.period_s, outcome.note)
 
 
 def evaluate_stl(frame, scenario, requirements) -> dict[str, StlOutcome]:
