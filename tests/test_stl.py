@@ -327,3 +327,30 @@ def test_an_infinite_robustness_has_no_margin():
     assert clear.held and clear.margin is None and "nothing to measure" in clear.note
     late = check_stl(result, None, "late")  # a window wholly beyond the end of a 0.1 s run
     assert not late.held and late.margin == -math.inf and late.details["decided_at_s"] is None
+
+
+def test_verify_junit_marks_a_counterexample_that_faulted_as_an_error():
+    """A falsified property whose counterexample's run ended in a fault is an <error>, the others <failure> or passed."""
+    from types import SimpleNamespace
+
+    from odin_cosim.cosim.properties import Verdict
+    from odin_cosim.report.junit import verification_junit
+    from odin_cosim.verify.search import PropertyOutcome, SearchReport
+
+    faulted = SimpleNamespace(error={"kind": "fmu_error", "message": "non-finite state x"})
+    health = Verdict("solver_health", False, -1.0, "fraction", {"nan_or_fmu_error": True})
+    outcomes = {
+        "safety": PropertyOutcome("safety", True, 0.12, "m", worst=object(), examples_run=3),
+        "solver_health": PropertyOutcome("solver_health", False, -1.0, "fraction", worst=faulted, counterexample=faulted,
+                                         counterexample_verdict=health, replay_command="odin-cosim run cx.toml",
+                                         examples_run=3),
+    }
+    report = SearchReport(outcomes=outcomes, examples_run=3, runs=4, seed=0, profile="quick", wall_s=1.0, interrupted=True)
+    suite = ET.fromstring(verification_junit(SimpleNamespace(search=report))).find("testsuite")
+    cases = {c.get("name"): c for c in suite.findall("testcase")}
+    assert cases["safety"].find("failure") is None and "worst margin 0.12 m" in cases["safety"].find("system-out").text
+    error = cases["solver_health"].find("error")
+    assert error.get("type") == "fmu_error" and "non-finite state x" in error.get("message")
+    assert "margin -1 fraction; replay: odin-cosim run cx.toml" in error.get("message")
+    assert cases["search"].find("error").get("type") == "interrupted"
+    assert suite.get("errors") == "2" and suite.get("failures") == "0" and suite.get("tests") == "3"
