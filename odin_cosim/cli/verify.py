@@ -1,10 +1,10 @@
 """``odin-cosim verify``: search for scenarios that falsify the properties; write and print the verdicts.
 
-Writes ``OUT/verification.html`` and ``OUT/verification.json`` (and, with
-``--junit FILE``, the verdicts as JUnit XML for CI) (the
+Writes ``OUT/verification.html`` and ``OUT/verification.json`` (the
 counterexample files beside them come from the search, see
-:mod:`odin_cosim.verify.verification`); exit 0 when every property held, 1
-when one was falsified.
+:mod:`odin_cosim.verify.verification`), and with ``--junit FILE`` the verdicts
+as JUnit XML for CI (:mod:`odin_cosim.report.junit`); exit 0 when every
+property held, 1 when one was falsified.
 """
 
 from __future__ import annotations

@@ -144,7 +144,7 @@ class Requirements:
 
 def _checked_formulas(value) -> tuple[tuple[str, str], ...]:
     """The ``stl`` table as ``(name, formula)`` pairs, each name and formula checked."""
-    from odin_cosim.scenario.stl import StlFormulaError, signals_of
+    from odin_cosim.scenario.stl import StlFormulaError, normalized, signals_of
 
     if isinstance(value, Mapping):
         pairs = tuple(value.items())
@@ -165,8 +165,6 @@ def _checked_formulas(value) -> tuple[tuple[str, str], ...]:
             signals_of(text)
         except StlFormulaError as exc:
             raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} {exc.problem}") from None
-    from odin_cosim.scenario.stl import normalized
-
     return tuple((str(n), normalized(t)) for n, t in pairs)
 
 

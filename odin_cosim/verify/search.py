@@ -127,11 +127,11 @@ class PropertyOutcome:
     """:class:`~odin_cosim.verify.replay.ReplayOutcome` of the counterexample's fresh-process replay, if done."""
     not_applicable: int = 0
     """Runs on which the property had nothing to measure (e.g. safety without obstacles)."""
+    note: str | None = None
+    """Why the property has no margin on those runs (e.g. ``"no obstacles"``)."""
     wall_s: float = 0.0
     """Wall time of this property's own search (s); the runs it shares with earlier properties' searches are
     cached, so the first property's search takes the longest."""
-    note: str | None = None
-    """Why the property has no margin on those runs (e.g. ``"no obstacles"``)."""
 
     @property
     def measured(self) -> bool:
