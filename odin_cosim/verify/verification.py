@@ -18,6 +18,7 @@ from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
+from odin_cosim.scenario.stl import DEFAULT_PERIOD_S
 
 __all__ = [
     "VerificationResult",
@@ -91,9 +92,11 @@ def load_requirements(path: Path | None) -> Requirements:
     if "requirements" not in data:
         raise ScenarioError(source, "requirements", "table is missing: write [requirements] and its keys")
     try:
-        return Requirements.from_dict(data["requirements"])
+        requirements = Requirements.from_dict(data["requirements"])
+        requirements.check_period(DEFAULT_PERIOD_S)  # STL time bounds: the search's communication step
     except RequirementsError as exc:
         raise requirements_error(source, exc) from None
+    return requirements
 
 
 def margin_value(outcome) -> float | None:
@@ -129,6 +132,14 @@ def replay_counterexamples(report, out_dir: Path) -> None:
                 True, check.margin,
                 f"{check.message}; the shrunk example was not, so this is the search's first falsifying run, unshrunk",
             )
+
+
+def _stl_entry(outcome) -> dict:
+    """An STL property's formula and when its worst run was decided (nothing for a built-in property)."""
+    verdict = outcome.worst_verdict
+    if not outcome.name.startswith("stl.") or verdict is None:
+        return {}
+    return {"formula": verdict.details.get("formula"), "decided_at_s": verdict.details.get("decided_at_s")}
 
 
 @dataclass
@@ -171,6 +182,7 @@ class VerificationResult:
                     "replay": o.replay_command,
                     "replay_reproduced": None if o.replay is None else o.replay.reproduced,
                     "replay_margin": None if o.replay is None else o.replay.margin,
+                    **_stl_entry(o),
                 }
                 for name, o in report.outcomes.items()
             },
