@@ -1,7 +1,13 @@
 """Running a campaign's tasks: serially in this process, or on Dask distributed.
 
-A task (:class:`RunTask`) carries the resolved scenario as TOML text, so a
-worker needs neither the campaign file nor its folder.  The plant FMU reaches
+A task (:class:`RunTask`) carries its configuration's name, its scenario's
+index and the campaign (a :class:`~odin_cosim.verify.campaign.spec.CampaignParcel`,
+unpacked once per process), so the worker makes the scenario itself
+(:func:`task_scenario`), where and when it runs, and needs neither the campaign
+file nor its folder; a scenario that fails validation there is a failed row
+whose error starts with ``ScenarioError:``.  The client keeps a bounded window
+of tasks in flight (:data:`TASKS_IN_FLIGHT_PER_WORKER`), so it holds neither a
+future nor a scenario per run of the campaign.  The plant FMU reaches
 Dask workers as bytes through :class:`FMUPlugin` (no shared file system); each
 worker process writes it once into its local directory and keeps one open
 :class:`~odin_cosim.fmu.plant.Plant` across tasks (reset per run, reopened
@@ -18,6 +24,7 @@ campaign goes on.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import logging
 import math
@@ -26,6 +33,7 @@ import socket
 import tempfile
 import time
 import tomllib
+from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,12 +45,15 @@ from odin_cosim.files import atomic_write_bytes
 __all__ = [
     "RunTask",
     "FMUPlugin",
+    "task_scenario",
     "execute_task",
     "failed_row",
     "run_serial",
     "run_dask",
     "DASK_CONFIG",
     "SLOW_WORKER_ENVIRON",
+    "TASKS_IN_FLIGHT_PER_WORKER",
+    "INVALID_SCENARIO",
 ]
 
 LOG = logging.getLogger(__name__)
@@ -86,17 +97,35 @@ omits ``MALLOC_TRIM_THRESHOLD_``) for the same speed per run.
 """
 
 
+TASKS_IN_FLIGHT_PER_WORKER = 4
+"""Tasks submitted ahead per worker: enough that no worker waits for the client, few enough that the
+client holds a handful of futures whatever the campaign's size."""
+INVALID_SCENARIO = "ScenarioError"
+"""How the ``error`` of a run whose scenario failed validation on the worker begins."""
+_WORKER_RECOUNT_EVERY = 50
+"""Rows between two counts of a ``--scheduler`` cluster's workers (workers may join while it runs)."""
+_BASE_TABLES_KEPT = 8
+"""Scenario tables a process keeps (the configurations of one index share one draw)."""
+
+
 @dataclass(frozen=True)
 class RunTask:
-    """One run of a campaign."""
+    """One run of a campaign: what it takes to make its scenario, not the scenario."""
 
     config: str
     """Configuration name."""
     idx: int
     """Scenario index."""
-    scenario_toml: str
-    """The resolved scenario (what ``odin-cosim run`` replays), with the campaign's ``[requirements]``:
-    its run's metrics are judged against them."""
+    campaign: object = None
+    """The campaign (:class:`~odin_cosim.verify.campaign.spec.CampaignParcel`), unpacked once per process."""
+    base_toml: str | None = None
+    """A folder campaign's scenario file as text (the worker may not see the client's files); None otherwise."""
+
+    @property
+    def scenario_toml(self) -> str:
+        """The resolved scenario (what ``odin-cosim run`` replays), with the campaign's ``[requirements]``,
+        made now (:func:`task_scenario`); for a scenario that fails validation, what was drawn."""
+        return task_scenario(self)[0]
 
 
 # ---------------------------------------------------------------- the worker process
@@ -123,6 +152,20 @@ class _WorkerState:
                 cls.fmu_path = ensure_fmu()
             cls.plant = Plant(cls.fmu_path)
         return cls.plant
+
+    base_tables: OrderedDict = OrderedDict()
+
+    @classmethod
+    def base_table(cls, task: RunTask, spec) -> dict:
+        """Scenario ``task.idx``'s table before a configuration (drawn once for the configurations of an index)."""
+        key = (task.campaign.key, task.idx)
+        table = cls.base_tables.get(key)
+        if table is None:
+            table = tomllib.loads(task.base_toml) if task.base_toml is not None else spec.base_table(task.idx)
+            cls.base_tables[key] = table
+            while len(cls.base_tables) > _BASE_TABLES_KEPT:
+                cls.base_tables.popitem(last=False)
+        return copy.deepcopy(table)
 
     @classmethod
     def drop_plant(cls) -> None:
@@ -174,10 +217,45 @@ def _worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def failed_row(task: RunTask, message: str, *, worker: str | None = None, wall_s: float | None = None) -> dict:
-    """The row of a run that did not complete (its vehicle and obstacle count read from its scenario)."""
+def task_scenario(task: RunTask) -> tuple[str, str | None]:
+    """Make the task's scenario here: ``(its TOML text, None)``, or ``(what was drawn, the message)``
+    when it fails validation.
+
+    Scenario ``task.idx`` of the campaign is a pure function of the campaign and the index (for random
+    fields, of ``(seed, idx)``): the same text on every worker, in any order.
+    """
+    from odin_cosim.errors import ScenarioError
+
+    spec = task.campaign.spec()
     try:
-        table = tomllib.loads(task.scenario_toml)
+        base = _WorkerState.base_table(task, spec)
+    except ScenarioError as exc:
+        return spec.invalid_text(task.config, task.idx, None, str(exc)), str(exc)
+    try:
+        return spec.scenario_text(task.config, task.idx, base=base), None
+    except ScenarioError as exc:
+        return spec.invalid_text(task.config, task.idx, base, str(exc)), str(exc)
+
+
+def _scenario_or_note(task: RunTask) -> str:
+    """The task's scenario text, or a comment saying why it could not be made (never raises)."""
+    try:
+        return task_scenario(task)[0]
+    except Exception as exc:  # noqa: BLE001 - a fault boundary: the row of a failed run is stored whatever happened
+        return f"# Campaign run {task.config}/{task.idx}: its scenario could not be made: {type(exc).__name__}: {exc}\n"
+
+
+def failed_row(
+    task: RunTask, message: str, *, worker: str | None = None, wall_s: float | None = None, scenario_toml: str | None = None,
+) -> dict:
+    """The row of a run that did not complete (its vehicle and obstacle count read from its scenario).
+
+    ``scenario_toml`` is the scenario's text when the caller has it; otherwise it is made here.
+    """
+    if scenario_toml is None:
+        scenario_toml = _scenario_or_note(task)
+    try:
+        table = tomllib.loads(scenario_toml)
         vehicle, n_obstacles = table.get("vehicle"), len(table.get("obstacles", []))
     except (tomllib.TOMLDecodeError, TypeError, AttributeError):
         vehicle = n_obstacles = None
@@ -185,7 +263,7 @@ def failed_row(task: RunTask, message: str, *, worker: str | None = None, wall_s
         "config": task.config,
         "idx": task.idx,
         "status": "failed",
-        "scenario_toml": task.scenario_toml,
+        "scenario_toml": scenario_toml,
         "error": message,
         "worker": worker,
         "wall_s": wall_s,
@@ -256,16 +334,24 @@ def execute_task(task: RunTask) -> dict:
 
     start = time.perf_counter()
     worker = _worker_id()
+    text = None
     try:
-        scenario = scenario_from_dict(tomllib.loads(task.scenario_toml), source=f"<campaign run {task.config}/{task.idx}>")
+        text, problem = task_scenario(task)
+        if problem is not None:
+            LOG.warning("campaign run %s/%s: invalid scenario: %s", task.config, task.idx, problem)
+            return failed_row(task, f"{INVALID_SCENARIO}: {problem}", worker=worker,
+                              wall_s=time.perf_counter() - start, scenario_toml=text)
+        # the run reads its scenario back from the text the store keeps, as a replay of it does
+        scenario = scenario_from_dict(tomllib.loads(text), source=f"<campaign run {task.config}/{task.idx}>")
         result = run_scenario(scenario, plant=_WorkerState.get_plant())
-        row = {"config": task.config, "idx": task.idx, "scenario_toml": task.scenario_toml, **_outcome(result)}
+        row = {"config": task.config, "idx": task.idx, "scenario_toml": text, **_outcome(result)}
         if row["status"] != "ok":
             _WorkerState.drop_plant()  # an FMU in its error state is not reused
     except Exception as exc:  # noqa: BLE001 - a fault boundary: any run error is recorded, the campaign goes on
         _WorkerState.drop_plant()
         LOG.warning("campaign run %s/%s failed: %s", task.config, task.idx, exc)
-        return failed_row(task, f"{type(exc).__name__}: {exc}", worker=worker, wall_s=time.perf_counter() - start)
+        return failed_row(task, f"{type(exc).__name__}: {exc}", worker=worker, wall_s=time.perf_counter() - start,
+                          scenario_toml=text)
     wall = time.perf_counter() - start
     row["worker"] = worker
     row["wall_s"] = wall
@@ -288,13 +374,20 @@ def run_serial(
     progress: bool = False,
     desc: str = "campaign",
     task_function: Callable[[RunTask], dict] = execute_task,
+    total: int | None = None,
 ) -> None:
-    """Run every task in this process, in order, handing each row to ``on_row`` as it completes."""
-    tasks = list(tasks)
+    """Run every task in this process, in order, handing each row to ``on_row`` as it completes.
+
+    ``tasks`` is consumed one at a time (a generator makes none ahead); ``total`` sizes the progress
+    bar (default ``len(tasks)``).
+    """
+    if total is None:
+        tasks = list(tasks)
+        total = len(tasks)
     if fmu_path is not None:
         _WorkerState.use_fmu(Path(fmu_path))
     failed = 0
-    with _bar(len(tasks), desc, progress) as bar:
+    with _bar(total, desc, progress) as bar:
         for task in tasks:
             row = task_function(task)
             failed += row.get("status") != "ok"
@@ -315,8 +408,13 @@ def run_dask(
     desc: str = "campaign",
     task_function: Callable[[RunTask], dict] = execute_task,
     connect_timeout_s: float = 30.0,
+    total: int | None = None,
 ) -> int:
     """Run the tasks on Dask distributed; returns the number of workers seen.
+
+    At most :data:`TASKS_IN_FLIGHT_PER_WORKER` tasks per worker are submitted ahead (counting the
+    workers as they join): ``tasks`` is consumed as runs complete, so a generator makes each task
+    just before it is submitted and the client holds a few futures, not one per run.
 
     Parameters
     ----------
@@ -337,6 +435,8 @@ def run_dask(
         What a worker runs per task (default :func:`execute_task`).
     connect_timeout_s : float
         How long to wait for the scheduler.
+    total : int, optional
+        Tasks ``tasks`` yields, for the progress bar (default ``len(tasks)``).
     """
     import dask
     from distributed import Client, LocalCluster, as_completed
@@ -348,7 +448,9 @@ def run_dask(
         raise ValueError("give exactly one of workers= and scheduler=")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers={workers!r} must be an integer >= 1")
-    tasks = list(tasks)
+    if total is None:
+        tasks = list(tasks)
+        total = len(tasks)
     cluster = None
     with dask.config.set({**DASK_CONFIG, "distributed.nanny.pre-spawn-environ": _worker_environ()}):
         if scheduler is not None:
@@ -374,15 +476,24 @@ def run_dask(
                     raise InputError(f"--scheduler {scheduler}: no worker joined within {connect_timeout_s:g} s") from None
             seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             token = hashlib.sha256(f"{time.time_ns()}-{os.getpid()}".encode()).hexdigest()[:10]
+            pending = iter(tasks)
             by_key: dict[str, RunTask] = {}
-            futures = []
-            for task in tasks:
-                key = f"odin-run-{token}-{task.config}-{task.idx}"
-                by_key[key] = task
-                futures.append(client.submit(task_function, task, key=key, pure=False, retries=0))
+            running = as_completed()
+
+            def submit_up_to(window: int) -> None:
+                while len(by_key) < window:
+                    task = next(pending, None)
+                    if task is None:
+                        return
+                    key = f"odin-run-{token}-{task.config}-{task.idx}"
+                    by_key[key] = task
+                    running.add(client.submit(task_function, task, key=key, pure=False, retries=0))
+
+            slots = max(seen, workers or 1)
+            submit_up_to(TASKS_IN_FLIGHT_PER_WORKER * slots)
             failed = 0
-            with _bar(len(tasks), desc, progress) as bar:
-                for fut in as_completed(futures):
+            with _bar(total, desc, progress) as bar:
+                for fut in running:
                     task = by_key.pop(fut.key)
                     if fut.status == "finished":
                         row = fut.result()
@@ -398,6 +509,10 @@ def run_dask(
                     on_row(row)
                     bar.update(1)
                     bar.set_postfix(done=bar.n, failed=failed, refresh=False)
+                    if scheduler is not None and bar.n % _WORKER_RECOUNT_EVERY == 0:
+                        seen = max(seen, len(client.scheduler_info(n_workers=-1).get("workers", {})))
+                        slots = max(seen, 1)
+                    submit_up_to(TASKS_IN_FLIGHT_PER_WORKER * slots)
             return seen
         finally:
             client.close()

@@ -1,10 +1,13 @@
 """Running a whole campaign: :func:`run_campaign` returns a :class:`CampaignResult`.
 
-Order of work: validate the options and every scenario (an
+Order of work: validate the options (an
 :class:`~odin_cosim.errors.InputError`, nothing written), open the store
 (refusing a file of another campaign, or a filled one without ``resume``), run
 what is not stored yet (rows committed to the SQLite store as they arrive),
-then compute the verdicts.  The result carries the ``campaign.json`` document,
+then compute the verdicts.  The tasks are made one at a time as the executor
+takes them (:func:`iter_tasks`), and each scenario is made by the task itself
+where it runs, so the first row is stored seconds after the start whatever the
+campaign's size.  The result carries the ``campaign.json`` document,
 the rows and the failing runs with why they fail; ``odin-cosim campaign``
 (:mod:`odin_cosim.cli.campaign`) writes ``campaign.json``, ``campaign.html`` and
 each failing run's scenario file.
@@ -17,47 +20,45 @@ import json
 import os
 import platform
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from odin_cosim.errors import InputError
 from odin_cosim.provenance import git_revision, package_versions
-from odin_cosim.verify.campaign.executor import RunTask, run_dask, run_serial
+from odin_cosim.verify.campaign.executor import INVALID_SCENARIO, RunTask, run_dask, run_serial
 from odin_cosim.verify.campaign.spec import CampaignSpec
-from odin_cosim.verify.campaign.store import COLUMNS as STORE_COLUMNS, RunStore
+from odin_cosim.verify.campaign.store import COLUMNS as STORE_COLUMNS, DoneRuns, RunStore, read_done
 from odin_cosim.verify.campaign.verdicts import campaign_verdicts, outcome_flags
 
-__all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
+__all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "iter_tasks", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
 
 VERSION_PACKAGES = ("casadi", "fmpy", "numpy", "scipy", "dask", "distributed")
 """Distributions whose versions campaign.json and the report list."""
 FAILING_DIR = "failing"
 """The folder (in the output folder) of the failing runs' scenario files."""
 
-def _scenario_text(scenario, spec: CampaignSpec, config: str, idx: int) -> str:
-    if hasattr(scenario, "requirements"):  # scenario files carry [requirements] (master branch)
-        scenario = scenario.replace(requirements=spec.requirements)
-    header = (
-        f"# Campaign {spec.name!r} (seed {spec.seed}), configuration {config!r}, scenario {idx}.\n"
-        f"# Judged against [requirements] {json.dumps(spec.requirements.to_dict())}\n"
-    )
-    return header + scenario.to_toml()
+def iter_tasks(spec: CampaignSpec, skip=frozenset()) -> Iterator[RunTask]:
+    """The tasks of ``spec`` not in ``skip``, scenario-major (every configuration of scenario 0 first), one at a time.
 
-
-def build_tasks(spec: CampaignSpec, skip: set[tuple[str, int]] = frozenset()) -> list[RunTask]:
-    """The tasks of ``spec`` not in ``skip``, scenario-major (every configuration of scenario 0 first).
-
-    Every scenario is built and validated here, in the client, before anything runs.
+    A task names its run and carries the campaign (:meth:`CampaignSpec.parcel`, packed once); its scenario is
+    made where it runs (:func:`~odin_cosim.verify.campaign.executor.task_scenario`), not here.  ``skip`` is any
+    container of ``(config, idx)`` pairs (a set, or the store's :class:`~odin_cosim.verify.campaign.store.DoneRuns`).
     """
-    tasks = []
+    parcel = spec.parcel()
+    names = [c.name for c in spec.configs]
     for idx in range(spec.runs):
-        if all((c.name, idx) in skip for c in spec.configs):
+        todo = [name for name in names if (name, idx) not in skip]
+        if not todo:
             continue
-        for name, scenario in spec.scenarios_at(idx).items():
-            if (name, idx) in skip:
-                continue
-            tasks.append(RunTask(name, idx, _scenario_text(scenario, spec, name, idx)))
-    return tasks
+        base_toml = spec.folder.files[idx].read_text(encoding="utf-8") if spec.kind == "folder" else None
+        for name in todo:
+            yield RunTask(name, idx, parcel, base_toml)
+
+
+def build_tasks(spec: CampaignSpec, skip=frozenset()) -> list[RunTask]:
+    """:func:`iter_tasks` as a list (each task is small: no scenario is made here)."""
+    return list(iter_tasks(spec, skip))
 
 
 def _check_outputs(out: Path, db: Path) -> None:
@@ -71,17 +72,17 @@ def _check_outputs(out: Path, db: Path) -> None:
         raise InputError(f"--db {str(db)!r} is a folder; give a file name")
 
 
-def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> set[tuple[str, int]]:
+def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> DoneRuns:
     """The stored ``(config, idx)`` pairs, read-only; refuses another campaign's file or a filled one without --resume."""
     if not db.exists():
-        return set()
+        return DoneRuns()
     import sqlite3
 
     try:
         probe = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
         try:
             tables = {r[0] for r in probe.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-            done = {(c, int(i)) for c, i in probe.execute("SELECT config, idx FROM runs")} if "runs" in tables else set()
+            done = read_done(probe) if "runs" in tables else DoneRuns()
             fp = probe.execute("SELECT value FROM meta WHERE key='fingerprint'").fetchone() if "meta" in tables else None
             have = {r[1] for r in probe.execute("PRAGMA table_info(runs)")} if "runs" in tables else None
         finally:
@@ -121,13 +122,14 @@ def _cores() -> int:
 def failing_runs(rows: list[dict], folder: Path) -> list[dict]:
     """The rows of runs that failed or fail a requirement.
 
-    Each gets ``why`` (the failure kinds, or ``["failed"]``) and ``file``: its
+    Each gets ``why`` (the failure kinds, ``["failed"]``, or ``["invalid scenario"]`` for a scenario that
+    failed validation where it ran) and ``file``: its
     scenario file in ``folder``, ``CONFIG-IDX.toml``.
     """
     out = []
     for r in rows:
         if r["status"] != "ok":
-            why = ["failed"]
+            why = ["invalid scenario"] if (r.get("error") or "").startswith(f"{INVALID_SCENARIO}:") else ["failed"]
         else:
             why = [k for k, v in outcome_flags(r).items() if v]
             if not why:
@@ -177,9 +179,9 @@ def _check_executor(workers, scheduler) -> None:
 class _Session:
     """The run of this call: what it executed, on how many workers, when and for how long."""
 
-    tasks: list
-    """The tasks this session ran."""
-    skip: set
+    executed: int
+    """Runs this session executed."""
+    skip: DoneRuns
     """``(config, idx)`` pairs stored before it (resumed)."""
     rows: list
     """Every stored row afterwards."""
@@ -191,8 +193,8 @@ class _Session:
     """Workers seen (1: serial)."""
 
 
-def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler, security, progress, task_function) -> tuple:
-    """Run ``tasks`` into the store at ``db``; returns ``(rows, started, wall_s, workers seen)``."""
+def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, scheduler, security, progress, task_function) -> tuple:
+    """Run the campaign's runs not in ``skip`` into the store at ``db``; returns ``(executed, rows, started, wall_s, workers seen)``."""
     from odin_cosim.fmu.build import ensure_fmu
 
     fmu_path = ensure_fmu()
@@ -208,12 +210,15 @@ def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler,
     def on_row(row: dict) -> None:
         store().add(row)
 
+    names = [c.name for c in spec.configs]
+    total = spec.runs * len(names) - skip.count(names, spec.runs)
     try:
-        extra = {} if task_function is None else {"task_function": task_function}
+        extra = {"total": total} if task_function is None else {"total": total, "task_function": task_function}
         started = _dt.datetime.now().astimezone()
         t0 = time.perf_counter()
         seen_workers = 1
-        if tasks:
+        tasks = iter_tasks(spec, skip)
+        if total:
             if scheduler is None and n_workers == 1:
                 run_serial(tasks, on_row, fmu_path=fmu_path, progress=progress, desc=spec.name, **extra)
             else:
@@ -229,17 +234,17 @@ def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler,
                     **extra,
                 )
         run_wall = time.perf_counter() - t0
-        rows = store().rows(runs=spec.runs, configs=[c.name for c in spec.configs])
+        rows = store().rows(runs=spec.runs, configs=names)
     finally:
         if holder:
             holder[0].close()
-    return rows, started, run_wall, seen_workers
+    return total, rows, started, run_wall, seen_workers
 
 
 def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> dict:
     """The ``campaign.json`` document: the verdicts and what this session ran."""
     names = [c.name for c in spec.configs]
-    tasks, skip, run_wall = session.tasks, session.skip, session.wall_s
+    executed, skip, run_wall = session.executed, session.skip, session.wall_s
     verdicts = campaign_verdicts(session.rows, names, spec.runs, spec.acceptance.limits())
     ran = [r for r in session.rows if (r["config"], r["idx"]) not in skip]
     overheads = sorted(r["overhead_ms"] for r in ran if r.get("overhead_ms") is not None)
@@ -252,13 +257,13 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
         "accepted": verdicts["accepted"],
         "verdict": verdicts["verdict"],
         "reasons": verdicts["reasons"],
-        "workers": session.workers if tasks else None,
+        "workers": session.workers if executed else None,
         "scheduler": scheduler,
         "workers_seen": len({r["worker"] for r in ran if r.get("worker")}),
-        "executed_runs": len(tasks),
-        "resumed_runs": sum(1 for c, i in skip if c in names and i < spec.runs),
+        "executed_runs": executed,
+        "resumed_runs": skip.count(names, spec.runs),
         "wall_s": run_wall,
-        "runs_per_min": (len(tasks) / run_wall * 60.0) if tasks and run_wall > 0 else None,
+        "runs_per_min": (executed / run_wall * 60.0) if executed and run_wall > 0 else None,
         "overhead_ms_median": overheads[len(overheads) // 2] if overheads else None,
         "started": session.started.isoformat(timespec="seconds"),
         "campaign": spec.summary(),
@@ -309,12 +314,11 @@ def run_campaign(
 
     # everything that can be refused is checked before the first file is written
     skip = _inspect_store(db, spec, resume)
-    tasks = build_tasks(spec, skip)
-    rows, started, wall_s, seen = _execute(
-        spec, tasks, db, n_workers=n_workers, scheduler=scheduler, security=security, progress=progress,
+    executed, rows, started, wall_s, seen = _execute(
+        spec, skip, db, n_workers=n_workers, scheduler=scheduler, security=security, progress=progress,
         task_function=task_function,
     )
-    session = _Session(tasks, skip, rows, started, wall_s, seen)
+    session = _Session(executed, skip, rows, started, wall_s, seen)
     doc = _document(spec, session, scheduler=scheduler, db=db)
     return CampaignResult(doc, rows, failing_runs(rows, out / FAILING_DIR), out)
 

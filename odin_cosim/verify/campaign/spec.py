@@ -13,19 +13,24 @@ The layout (docs/file-formats.md, "Campaigns")::
     [[configs]]                    # one or more: name plus keys of a scenario's [controller] table
     name = "ours"
 
-:func:`load_campaign` validates the whole file, and every scenario it
-describes, before anything runs; a problem raises
+:func:`load_campaign` validates the whole file before anything runs: the
+first scenario of random fields under every configuration, and every scenario
+of a grid or a folder; a problem raises
 :class:`~odin_cosim.errors.ScenarioError` naming the file, the field and the
-problem (the CLI exits with code 2 and writes nothing).
+problem (the CLI exits with code 2 and writes nothing).  The other random
+fields are made where and when they run (:meth:`CampaignSpec.scenario_text`,
+from :class:`CampaignParcel`, on the worker): field ``i`` is a pure function of
+``(seed, i)``, and one that fails validation is a failed run of its own.
 """
 
 from __future__ import annotations
 
 import copy
 import hashlib
-import itertools
 import json
 import math
+import pickle
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,6 +57,7 @@ __all__ = [
     "GridSource",
     "FolderSource",
     "CampaignSpec",
+    "CampaignParcel",
     "load_campaign",
     "campaign_from_dict",
 ]
@@ -111,9 +117,14 @@ class GridSource:
         return math.prod(len(v) for _, v in self.parameters)
 
     def point(self, index: int) -> dict:
-        """The ``index``-th grid point as ``{dotted key: value}``."""
-        combo = next(itertools.islice(itertools.product(*(v for _, v in self.parameters)), index, None))
-        return {k: v for (k, _), v in zip(self.parameters, combo)}
+        """The ``index``-th grid point as ``{dotted key: value}`` (the order of ``itertools.product``)."""
+        if not 0 <= index < self.size:
+            raise IndexError(f"grid point {index} is outside the grid's {self.size} points")
+        picks = []
+        for _, values in reversed(self.parameters):  # the last key varies fastest
+            index, j = divmod(index, len(values))
+            picks.append(values[j])
+        return {k: v for (k, _), v in zip(self.parameters, reversed(picks))}
 
     def table(self, index: int) -> dict:
         """The base table with grid point ``index`` set."""
@@ -183,24 +194,70 @@ class CampaignSpec:
         path = self.folder.files[index]
         return read_toml(path)
 
-    def scenario(self, config: ConfigSpec, index: int) -> Scenario:
-        """Scenario ``index`` with configuration ``config`` applied (validated)."""
-        data = self.base_table(index)
+    def config_named(self, name: str) -> ConfigSpec:
+        """The configuration called ``name``."""
+        for config in self.configs:
+            if config.name == name:
+                return config
+        raise KeyError(f"campaign {self.name!r} has no configuration {name!r}")
+
+    def scenario(self, config: ConfigSpec, index: int, base: dict | None = None) -> Scenario:
+        """Scenario ``index`` with configuration ``config`` applied (validated).
+
+        ``base`` is :meth:`base_table` of ``index`` when the caller has it (it is not changed).
+        """
+        data = copy.deepcopy(base) if base is not None else self.base_table(index)
         data["name"] = f"{self.name}-{config.name}-{index:05d}"
         where = self._where(index)
-        base = scenario_from_dict(data, source=where)
-        return _apply_config(base, config, self.source, self.configs.index(config))
+        base_scenario = scenario_from_dict(data, source=where)
+        return _apply_config(base_scenario, config, self.source, self.configs.index(config))
 
     def scenarios_at(self, index: int) -> dict[str, Scenario]:
         """Scenario ``index`` under every configuration, by configuration name (the base drawn once)."""
         data = self.base_table(index)
-        where = self._where(index)
-        out = {}
-        for j, config in enumerate(self.configs):
-            table = copy.deepcopy(data)
-            table["name"] = f"{self.name}-{config.name}-{index:05d}"
-            out[config.name] = _apply_config(scenario_from_dict(table, source=where), config, self.source, j)
-        return out
+        return {config.name: self.scenario(config, index, base=data) for config in self.configs}
+
+    def scenario_text(self, config: str, index: int, base: dict | None = None) -> str:
+        """The run ``(config, index)`` as a task runs it and the store keeps it: the resolved scenario, with
+        the campaign's ``[requirements]`` (its metrics are judged against them), as TOML text.
+
+        Raises
+        ------
+        ScenarioError
+            When the scenario fails validation.
+        """
+        scenario = self.scenario(self.config_named(config), index, base=base).replace(requirements=self.requirements)
+        return self._text_header(config, index) + scenario.to_toml()
+
+    def invalid_text(self, config: str, index: int, base: dict | None, problem: str) -> str:
+        """What the store keeps of a run whose scenario failed validation: the table drawn (when there is
+        one) with the configuration's ``[controller]`` and the campaign's ``[requirements]``, as TOML text
+        (``odin-cosim run`` on it repeats the message)."""
+        header = self._text_header(config, index) + "".join(f"# Invalid: {line}\n" for line in problem.splitlines())
+        if base is None:
+            return header
+        import tomli_w
+
+        data = copy.deepcopy(base)
+        data["name"] = f"{self.name}-{config}-{index:05d}"
+        overrides = self.config_named(config).table()
+        if overrides:
+            data["controller"] = {**data.get("controller", {}), **overrides}
+        data["requirements"] = self.requirements.to_dict()
+        try:
+            return header + tomli_w.dumps(data)
+        except (TypeError, ValueError) as exc:  # a value TOML cannot hold: the header alone says why
+            return header + f"# (the table drawn cannot be written as TOML: {exc})\n"
+
+    def _text_header(self, config: str, index: int) -> str:
+        return (
+            f"# Campaign {self.name!r} (seed {self.seed}), configuration {config!r}, scenario {index}.\n"
+            f"# Judged against [requirements] {json.dumps(self.requirements.to_dict())}\n"
+        )
+
+    def parcel(self) -> "CampaignParcel":
+        """This campaign as its tasks carry it (:class:`CampaignParcel`)."""
+        return CampaignParcel.of(self)
 
     def _where(self, index: int) -> str:
         if self.kind == "folder":
@@ -244,6 +301,46 @@ class CampaignSpec:
             "acceptance": self.acceptance.limits(),
             "file": self.source,
         }
+
+
+_PARCEL_CACHE_SIZE = 4
+"""Campaigns a process keeps unpacked (:meth:`CampaignParcel.spec`)."""
+_UNPACKED: OrderedDict[str, CampaignSpec] = OrderedDict()
+"""This process's unpacked campaigns, by :attr:`CampaignParcel.key`, the most recent last."""
+
+
+@dataclass(frozen=True)
+class CampaignParcel:
+    """A validated campaign as its tasks carry it: pickled once by the client, unpacked once per process.
+
+    Every task of a campaign carries the same parcel (a few kB), so a worker makes
+    scenario ``i`` itself (:meth:`CampaignSpec.scenario_text`) and needs neither
+    the campaign file nor its folder.  A folder campaign's tasks also carry their
+    scenario file's text: the files stay on the client's machine.
+    """
+
+    key: str
+    """SHA-256 of ``data``: a process unpacks each campaign once."""
+    data: bytes = field(repr=False)
+    """The pickled :class:`CampaignSpec`."""
+
+    @classmethod
+    def of(cls, spec: CampaignSpec) -> "CampaignParcel":
+        """The parcel of ``spec``."""
+        data = pickle.dumps(spec, protocol=pickle.HIGHEST_PROTOCOL)
+        return cls(hashlib.sha256(data).hexdigest(), data)
+
+    def spec(self) -> CampaignSpec:
+        """The campaign, unpacked in this process once (the last few kept)."""
+        spec = _UNPACKED.get(self.key)
+        if spec is None:
+            spec = pickle.loads(self.data)  # noqa: S301 - our own client's pickle, as every Dask task argument is
+            _UNPACKED[self.key] = spec
+            while len(_UNPACKED) > _PARCEL_CACHE_SIZE:
+                _UNPACKED.popitem(last=False)
+        else:
+            _UNPACKED.move_to_end(self.key)
+        return spec
 
 
 # ---------------------------------------------------------------- helpers

@@ -17,7 +17,7 @@ from pathlib import Path
 from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
 from odin_cosim.errors import InputError
 
-__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "RunStore"]
+__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "RunStore", "DoneRuns", "read_done"]
 
 _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
@@ -72,6 +72,62 @@ WALL_CLOCK_COLUMNS = ("solve_ms_median", "solve_ms_max", "wall_s", "worker", "lo
 _NAMES = tuple(n for n, _ in COLUMNS)
 
 
+class DoneRuns:
+    """The stored ``(config, idx)`` pairs of a campaign, one bit per index and configuration.
+
+    A million-field campaign's pairs take 125 kB per configuration here, not a set
+    of tuples; ``(config, idx) in done`` is what the task generator asks.
+    """
+
+    def __init__(self) -> None:
+        self._bits: dict[str, bytearray] = {}
+        self._count = 0
+
+    def add(self, config: str, idx: int) -> None:
+        """Mark ``(config, idx)`` stored."""
+        bits = self._bits.setdefault(config, bytearray())
+        byte, bit = divmod(int(idx), 8)
+        if byte >= len(bits):
+            bits.extend(bytes(max(byte + 1 - len(bits), len(bits))))  # grow geometrically
+        if not bits[byte] >> bit & 1:
+            bits[byte] |= 1 << bit
+            self._count += 1
+
+    def __contains__(self, pair) -> bool:
+        config, idx = pair
+        bits = self._bits.get(config)
+        if bits is None or idx < 0:
+            return False
+        byte, bit = divmod(int(idx), 8)
+        return byte < len(bits) and bool(bits[byte] >> bit & 1)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __bool__(self) -> bool:
+        return self._count > 0
+
+    def count(self, configs, runs: int) -> int:
+        """Stored pairs of ``configs`` with ``idx < runs``."""
+        full, rest = divmod(int(runs), 8)
+        total = 0
+        for config in configs:
+            bits = self._bits.get(config, b"")
+            total += int.from_bytes(bits[:full], "little").bit_count()
+            if rest and full < len(bits):
+                total += (bits[full] & ((1 << rest) - 1)).bit_count()
+        return total
+
+
+def read_done(db: sqlite3.Connection) -> DoneRuns:
+    """The stored ``(config, idx)`` pairs of the ``runs`` table of ``db`` (SQLite reads them from the
+    (config, idx) index, not the rows)."""
+    done = DoneRuns()
+    for config, idx in db.execute("SELECT config, idx FROM runs"):
+        done.add(config, idx)
+    return done
+
+
 class RunStore:
     """The SQLite file of a campaign.
 
@@ -114,7 +170,7 @@ class RunStore:
 
     # ------------------------------------------------------------ rows
     def done(self) -> set[tuple[str, int]]:
-        """The stored ``(config, idx)`` pairs."""
+        """The stored ``(config, idx)`` pairs (:func:`read_done` keeps a campaign's million of them in bits)."""
         return {(c, int(i)) for c, i in self._db.execute("SELECT config, idx FROM runs")}
 
     def count(self) -> int:
