@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench fmu verify campaign screenshots clean
+.PHONY: demo test test-quick bench fmu verify campaign campaign-start-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,10 @@ verify: fmu
 # 200 random fields, ours vs paper mode, one worker per core; --resume: a re-run only re-renders
 campaign: fmu
 	$(BIN)/odin-cosim campaign campaigns/fields-200.toml --out reports/campaign --resume
+
+# a 1,000,000-field campaign on 2 workers, interrupted at its first stored row, then --resume'd: seconds and client RSS
+campaign-start-bench: fmu
+	$(BIN)/python tests/bench_campaign_start.py
 
 # docs/run-report.png and docs/verification-report.png, drawn from the current code by headless Chromium
 CHROMIUM ?= chromium
