@@ -13,6 +13,8 @@ from the command's start to its first stored row and the client process's peak r
 
 ``--code`` runs another checkout's odin_cosim (PYTHONPATH), e.g. to compare with an older one;
 a start that stores no row within ``--timeout`` seconds is reported with the memory it held by then.
+``--prefill N`` marks fields 1 to N-1 of both configurations stored (rows of no run, written into
+the benchmark's own temporary database) before ``--resume``, so the resume reads and skips them.
 """
 
 from __future__ import annotations
@@ -66,6 +68,16 @@ def _stored(db: Path) -> int:
         return 0
 
 
+def prefill(db: Path, fields: int) -> int:
+    """Store placeholder rows of fields 1 .. fields-1 under both configurations (what --resume skips)."""
+    with sqlite3.connect(db) as con:
+        con.executemany(
+            "INSERT OR IGNORE INTO runs (config, idx, status, scenario_toml, error) VALUES (?, ?, 'failed', '', 'bench')",
+            ((config, i) for i in range(1, fields) for config in ("ours", "paper")),
+        )
+        return int(con.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+
 def start_once(code: Path, campaign: Path, out: Path, *, workers: int, resume: bool, timeout_s: float) -> dict:
     """Start the campaign, wait for a new stored row, interrupt it; the numbers of that start."""
     db = out / "campaign.db"
@@ -117,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="local workers (default 2)")
     parser.add_argument("--code", type=Path, default=REPO, help="the checkout whose odin_cosim runs (default this one)")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds to wait for a first row (default 300)")
+    parser.add_argument("--prefill", type=int, default=0, help="fields marked stored before --resume (default 0)")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="odin-start-bench-") as tmp:
@@ -125,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(tmp) / "out"
         results = []
         for resume in (False, True):
+            if resume and args.prefill > 1:
+                t0 = time.perf_counter()
+                stored = prefill(out / "campaign.db", args.prefill)
+                print(f"prefilled: {stored:,} rows stored before --resume ({time.perf_counter() - t0:.0f} s)", flush=True)
             r = start_once(args.code.resolve(), campaign, out, workers=args.workers, resume=resume, timeout_s=args.timeout)
             results.append(r)
             when = "no row" if r["first_row_s"] is None else f"first row after {r['first_row_s']:.1f} s"
@@ -133,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"rows stored {r['stored_before']} -> {r['stored_after']}, exit {r['exit_code']}", flush=True)
             if r["first_row_s"] is None:
                 break
-    doc = {"runs": args.runs, "workers": args.workers, "code": str(args.code), "cores": os.cpu_count(),
+    doc = {"runs": args.runs, "workers": args.workers, "prefill": args.prefill, "code": str(args.code), "cores": os.cpu_count(),
            "load_average": os.getloadavg(), "starts": results}
     print(json.dumps(doc, indent=2))
     if args.json is not None:

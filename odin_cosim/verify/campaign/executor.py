@@ -24,7 +24,6 @@ campaign goes on.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import logging
 import math
@@ -37,10 +36,14 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from odin_cosim.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from odin_cosim.verify.campaign.spec import CampaignParcel
 
 __all__ = [
     "RunTask",
@@ -116,7 +119,7 @@ class RunTask:
     """Configuration name."""
     idx: int
     """Scenario index."""
-    campaign: object = None
+    campaign: CampaignParcel
     """The campaign (:class:`~odin_cosim.verify.campaign.spec.CampaignParcel`), unpacked once per process."""
     base_toml: str | None = None
     """A folder campaign's scenario file as text (the worker may not see the client's files); None otherwise."""
@@ -130,10 +133,11 @@ class RunTask:
 
 # ---------------------------------------------------------------- the worker process
 class _WorkerState:
-    """What one process keeps across tasks: the FMU file and an open plant."""
+    """What one process keeps across tasks: the FMU file, an open plant and the last scenario tables drawn."""
 
     fmu_path: Path | None = None
     plant = None
+    base_tables: OrderedDict = OrderedDict()
 
     @classmethod
     def use_fmu(cls, path: Path) -> None:
@@ -153,11 +157,10 @@ class _WorkerState:
             cls.plant = Plant(cls.fmu_path)
         return cls.plant
 
-    base_tables: OrderedDict = OrderedDict()
-
     @classmethod
     def base_table(cls, task: RunTask, spec) -> dict:
-        """Scenario ``task.idx``'s table before a configuration (drawn once for the configurations of an index)."""
+        """Scenario ``task.idx``'s table before a configuration, drawn once for the configurations of an
+        index that reach this process (the caller copies it before changing it)."""
         key = (task.campaign.key, task.idx)
         table = cls.base_tables.get(key)
         if table is None:
@@ -165,7 +168,7 @@ class _WorkerState:
             cls.base_tables[key] = table
             while len(cls.base_tables) > _BASE_TABLES_KEPT:
                 cls.base_tables.popitem(last=False)
-        return copy.deepcopy(table)
+        return table
 
     @classmethod
     def drop_plant(cls) -> None:
@@ -396,6 +399,23 @@ def run_serial(
             bar.set_postfix(done=bar.n, failed=failed, refresh=False)
 
 
+def _row_of(fut, task: RunTask) -> dict:
+    """The row of a completed future (released here): the task's own, or a failed one the client makes."""
+    from distributed.scheduler import KilledWorker
+
+    if fut.status == "finished":
+        row = fut.result()
+    else:
+        exc = fut.exception()
+        if isinstance(exc, KilledWorker):
+            message = f"KilledWorker: the worker process died while running this task ({exc})"
+        else:
+            message = f"{type(exc).__name__}: {exc}"
+        row = failed_row(task, message)  # the client makes this run's scenario, for its row and failing/ file
+    fut.release()
+    return row
+
+
 def run_dask(
     tasks: Iterable[RunTask],
     on_row: Callable[[dict], None],
@@ -440,8 +460,6 @@ def run_dask(
     """
     import dask
     from distributed import Client, LocalCluster, as_completed
-    from distributed.scheduler import KilledWorker
-
     from odin_cosim.errors import InputError
 
     if (workers is None) == (scheduler is None):
@@ -494,17 +512,7 @@ def run_dask(
             failed = 0
             with _bar(total, desc, progress) as bar:
                 for fut in running:
-                    task = by_key.pop(fut.key)
-                    if fut.status == "finished":
-                        row = fut.result()
-                    else:
-                        exc = fut.exception()
-                        if isinstance(exc, KilledWorker):
-                            message = f"KilledWorker: the worker process died while running this task ({exc})"
-                        else:
-                            message = f"{type(exc).__name__}: {exc}"
-                        row = failed_row(task, message)
-                    fut.release()
+                    row = _row_of(fut, by_key.pop(fut.key))
                     failed += row.get("status") != "ok"
                     on_row(row)
                     bar.update(1)
