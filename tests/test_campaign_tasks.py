@@ -18,7 +18,9 @@ import pytest
 from odin_cosim.cli import main
 from odin_cosim.verify.campaign import spec as spec_module
 from odin_cosim.verify.campaign import store as store_module
-from odin_cosim.verify.campaign.executor import INVALID_SCENARIO, RunTask, _WorkerState, failed_row, run_dask, run_serial
+from odin_cosim.verify.campaign.executor import (
+    INVALID_SCENARIO, RunTask, _WorkerState, failed_row, run_dask, run_serial, task_scenario,
+)
 from odin_cosim.verify.campaign.runner import iter_tasks, run_campaign
 from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS, DoneRuns, RunStore, read_done
@@ -251,3 +253,28 @@ def test_dask_keeps_a_few_tasks_per_worker_in_flight(small, fmu_path):
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     assert len(ahead) == 200 and len(pulled) == 200
     assert max(ahead) <= 4 * 2  # TASKS_IN_FLIGHT_PER_WORKER x workers submitted ahead, never the whole campaign
+
+
+def test_grid_and_folder_tasks_make_the_scenarios_the_client_would(tmp_path):
+    """A grid task carries the grid; a folder task its file's text and name, and its parcel no file list."""
+    grid = tmp_path / "grid.toml"
+    grid.write_text('name = "grid"\n[grid]\nbase = "paper-xy"\n"controller.d_safe" = [0.1, 0.2, 0.3]\n'
+                    '"current.velocity" = [[0.0, 0.0, 0.0], [-0.1, 0.0, 0.0]]\n[[configs]]\nname = "ours"\n', encoding="utf-8")
+    spec = load_campaign(grid)
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    for k in range(3):
+        (folder / f"s{k}.toml").write_text(spec.scenario(spec.configs[0], 5 - k).to_toml(), encoding="utf-8")
+    (tmp_path / "folder.toml").write_text('name = "folder"\nscenarios = "scenarios/"\n[[configs]]\nname = "paper"\nmode = "paper"\n')
+    for path in (grid, tmp_path / "folder.toml"):
+        spec = load_campaign(path)
+        tasks = list(iter_tasks(spec))
+        assert [t.idx for t in tasks] == list(range(spec.runs))
+        for task in tasks:
+            text, problem = task_scenario(task)
+            assert problem is None
+            expected = spec.scenario(spec.configs[0], task.idx).replace(requirements=spec.requirements).to_toml()
+            assert text.endswith(expected)
+    unpacked = tasks[0].campaign.spec()
+    assert unpacked.folder.files == () and tasks[1].base_source == str(folder / "s1.toml")
+    assert tasks[1].base_toml == (folder / "s1.toml").read_text()

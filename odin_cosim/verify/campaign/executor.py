@@ -123,6 +123,8 @@ class RunTask:
     """The campaign (:class:`~odin_cosim.verify.campaign.spec.CampaignParcel`), unpacked once per process."""
     base_toml: str | None = None
     """A folder campaign's scenario file as text (the worker may not see the client's files); None otherwise."""
+    base_source: str | None = None
+    """That file's name, for messages; None otherwise."""
 
     @property
     def scenario_toml(self) -> str:
@@ -235,7 +237,7 @@ def task_scenario(task: RunTask) -> tuple[str, str | None]:
     except ScenarioError as exc:
         return spec.invalid_text(task.config, task.idx, None, str(exc)), str(exc)
     try:
-        return spec.scenario_text(task.config, task.idx, base=base), None
+        return spec.scenario_text(task.config, task.idx, base=base, where=task.base_source), None
     except ScenarioError as exc:
         return spec.invalid_text(task.config, task.idx, base, str(exc)), str(exc)
 

@@ -51,9 +51,13 @@ def iter_tasks(spec: CampaignSpec, skip=frozenset()) -> Iterator[RunTask]:
         todo = [name for name in names if (name, idx) not in skip]
         if not todo:
             continue
-        base_toml = spec.folder.files[idx].read_text(encoding="utf-8") if spec.kind == "folder" else None
+        if spec.kind == "folder":
+            path = spec.folder.files[idx]
+            base_toml, base_source = path.read_text(encoding="utf-8"), str(path)
+        else:
+            base_toml = base_source = None
         for name in todo:
-            yield RunTask(name, idx, parcel, base_toml)
+            yield RunTask(name, idx, parcel, base_toml, base_source)
 
 
 def build_tasks(spec: CampaignSpec, skip=frozenset()) -> list[RunTask]:

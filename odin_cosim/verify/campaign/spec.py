@@ -201,15 +201,15 @@ class CampaignSpec:
                 return config
         raise KeyError(f"campaign {self.name!r} has no configuration {name!r}")
 
-    def scenario(self, config: ConfigSpec, index: int, base: dict | None = None) -> Scenario:
+    def scenario(self, config: ConfigSpec, index: int, base: dict | None = None, where: str | None = None) -> Scenario:
         """Scenario ``index`` with configuration ``config`` applied (validated).
 
-        ``base`` is :meth:`base_table` of ``index`` when the caller has it (it is not changed).
+        ``base`` is :meth:`base_table` of ``index`` when the caller has it (it is not changed), and
+        ``where`` what messages call it (default: the campaign file and the index, or the folder's file).
         """
         data = copy.deepcopy(base) if base is not None else self.base_table(index)
         data["name"] = f"{self.name}-{config.name}-{index:05d}"
-        where = self._where(index)
-        base_scenario = scenario_from_dict(data, source=where)
+        base_scenario = scenario_from_dict(data, source=where if where is not None else self._where(index))
         return _apply_config(base_scenario, config, self.source, self.configs.index(config))
 
     def scenarios_at(self, index: int) -> dict[str, Scenario]:
@@ -217,7 +217,7 @@ class CampaignSpec:
         data = self.base_table(index)
         return {config.name: self.scenario(config, index, base=data) for config in self.configs}
 
-    def scenario_text(self, config: str, index: int, base: dict | None = None) -> str:
+    def scenario_text(self, config: str, index: int, base: dict | None = None, where: str | None = None) -> str:
         """The run ``(config, index)`` as a task runs it and the store keeps it: the resolved scenario, with
         the campaign's ``[requirements]`` (its metrics are judged against them), as TOML text.
 
@@ -226,7 +226,8 @@ class CampaignSpec:
         ScenarioError
             When the scenario fails validation.
         """
-        scenario = self.scenario(self.config_named(config), index, base=base).replace(requirements=self.requirements)
+        scenario = self.scenario(self.config_named(config), index, base=base, where=where)
+        scenario = scenario.replace(requirements=self.requirements)
         return self._text_header(config, index) + scenario.to_toml()
 
     def invalid_text(self, config: str, index: int, base: dict | None, problem: str) -> str:
@@ -256,7 +257,12 @@ class CampaignSpec:
         )
 
     def parcel(self) -> "CampaignParcel":
-        """This campaign as its tasks carry it (:class:`CampaignParcel`)."""
+        """This campaign as its tasks carry it (:class:`CampaignParcel`); a folder's file list stays here
+        (each task carries its own file's text and name)."""
+        from dataclasses import replace
+
+        if self.kind == "folder":
+            return CampaignParcel.of(replace(self, folder=replace(self.folder, files=())))
         return CampaignParcel.of(self)
 
     def _where(self, index: int) -> str:
@@ -315,8 +321,9 @@ class CampaignParcel:
 
     Every task of a campaign carries the same parcel (a few kB), so a worker makes
     scenario ``i`` itself (:meth:`CampaignSpec.scenario_text`) and needs neither
-    the campaign file nor its folder.  A folder campaign's tasks also carry their
-    scenario file's text: the files stay on the client's machine.
+    the campaign file nor its folder.  A folder campaign's parcel holds no file
+    list and its tasks carry their scenario file's text and name: the files stay
+    on the client's machine.
     """
 
     key: str
