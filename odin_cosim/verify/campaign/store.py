@@ -18,10 +18,12 @@ import json
 import sqlite3
 from pathlib import Path
 
+import numpy as np
+
 from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
 from odin_cosim.errors import InputError
 
-__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStore"]
+__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStore", "DoneRuns", "read_done"]
 
 _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
@@ -89,6 +91,77 @@ STL_COLUMNS: tuple[tuple[str, str], ...] = (
 infinite), whether it holds and when it is decided (s)."""
 
 
+class DoneRuns:
+    """The stored ``(config, idx)`` pairs of a campaign, one bit per index and configuration.
+
+    A million-field campaign's pairs take 125 kB per configuration here, not a set
+    of tuples; ``(config, idx) in done`` is what the task generator asks.
+    """
+
+    def __init__(self) -> None:
+        self._bits: dict[str, bytearray] = {}
+        self._count = 0
+
+    def add_many(self, config: str, indices) -> None:
+        """Mark ``(config, i)`` stored for every ``i`` of ``indices`` (integers >= 0)."""
+        idx = np.asarray(indices, dtype=np.int64).ravel()
+        if not idx.size:
+            return
+        old = np.unpackbits(np.frombuffer(self._bits.get(config, b""), dtype=np.uint8), bitorder="little")
+        flags = np.zeros(max(int(idx.max()) + 1, old.size), dtype=np.uint8)
+        flags[: old.size] = old
+        flags[idx] = 1
+        self._count += int(flags.sum()) - int(old.sum())
+        self._bits[config] = bytearray(np.packbits(flags, bitorder="little").tobytes())
+
+    def add(self, config: str, idx: int) -> None:
+        """Mark ``(config, idx)`` stored."""
+        bits = self._bits.setdefault(config, bytearray())
+        byte, bit = divmod(int(idx), 8)
+        if byte >= len(bits):
+            bits.extend(bytes(max(byte + 1 - len(bits), len(bits))))  # grow geometrically
+        if not bits[byte] >> bit & 1:
+            bits[byte] |= 1 << bit
+            self._count += 1
+
+    def __contains__(self, pair) -> bool:
+        config, idx = pair
+        bits = self._bits.get(config)
+        if bits is None or idx < 0:
+            return False
+        byte, bit = divmod(int(idx), 8)
+        return byte < len(bits) and bool(bits[byte] >> bit & 1)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __bool__(self) -> bool:
+        return self._count > 0
+
+    def count(self, configs, runs: int) -> int:
+        """Stored pairs of ``configs`` with ``idx < runs``."""
+        full, rest = divmod(int(runs), 8)
+        total = 0
+        for config in configs:
+            bits = self._bits.get(config, b"")
+            total += int.from_bytes(bits[:full], "little").bit_count()
+            if rest and full < len(bits):
+                total += (bits[full] & ((1 << rest) - 1)).bit_count()
+        return total
+
+
+def read_done(db: sqlite3.Connection) -> DoneRuns:
+    """The stored ``(config, idx)`` pairs of the ``runs`` table of ``db`` (SQLite reads them from the
+    (config, idx) index, not the rows)."""
+    done = DoneRuns()
+    for (config,) in db.execute("SELECT DISTINCT config FROM runs").fetchall():
+        # one text of the indices per configuration, parsed by numpy: 2M pairs in about a second,
+        # where a Python tuple per row takes 6 s
+        text = db.execute("SELECT group_concat(idx) FROM runs WHERE config = ?", (config,)).fetchone()[0]
+        done.add_many(config, np.fromstring(text, sep=",", dtype=np.int64) if text else [])
+    return done
+
+
 class RunStore:
     """The SQLite file of a campaign.
 
@@ -131,7 +204,7 @@ class RunStore:
 
     # ------------------------------------------------------------ rows
     def done(self) -> set[tuple[str, int]]:
-        """The stored ``(config, idx)`` pairs."""
+        """The stored ``(config, idx)`` pairs (:func:`read_done` keeps a campaign's million of them in bits)."""
         return {(c, int(i)) for c, i in self._db.execute("SELECT config, idx FROM runs")}
 
     def count(self) -> int:
