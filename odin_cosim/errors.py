@@ -3,12 +3,13 @@
 :class:`InputError` and its subclasses are the user's mistakes (a bad scenario
 file, a bad option): the CLI prints their message and exits with code 2.
 :class:`FMUError` is a fault reported by the FMU; :class:`SolverError` a
-failed optimal-control solve.
+failed optimal-control solve; :class:`ControllerError` a fault of a user's
+controller (the master records it and ends the run).
 """
 
 from __future__ import annotations
 
-__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError"]
+__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError"]
 
 
 class OdinCosimError(Exception):
@@ -72,3 +73,11 @@ class FMUError(OdinCosimError, RuntimeError):
 
 class SolverError(OdinCosimError, RuntimeError):
     """An optimal-control solve failed."""
+
+
+class ControllerError(OdinCosimError, RuntimeError):
+    """A user's controller failed: it raised, returned a wrong or non-finite command, or its FMU reported an error.
+
+    The message names the controller, the time and what happened; the master
+    records it as the run's ``controller_error`` fault.
+    """

@@ -31,7 +31,7 @@ from odin_cosim.errors import InputError, ScenarioError
 
 __all__ = [
     "read_toml", "parse_toml", "atomic_write_bytes", "atomic_write_text", "temporary_name", "cache_home",
-    "FolderInUse", "folder_lock", "LOCK_NAME",
+    "FolderInUse", "folder_lock", "LOCK_NAME", "file_sha256", "register_shipped_file", "local_copy",
 ]
 
 _TOML_POSITION = re.compile(r"\(at (line \d+, column \d+|end of document)\)\s*$")
@@ -214,3 +214,31 @@ def folder_lock(folder: str | os.PathLike, *, wait: bool, option: str = "--out")
         finally:
             held.discard(key)
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, in hex (read in 1 MiB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+_SHIPPED: dict[str, Path] = {}
+"""The user's files this process was sent (a Dask worker of a remote scheduler): the client's path to the local copy."""
+
+
+def register_shipped_file(original: str | os.PathLike, local: str | os.PathLike) -> None:
+    """Note that the file the client knows as ``original`` (absolute) is at ``local`` in this process.
+
+    A Dask worker that shares no file system with the client gets the user's
+    controller files as bytes (:class:`odin_cosim.verify.campaign.executor.UserFilesPlugin`);
+    :func:`local_copy` then answers with the copy.
+    """
+    _SHIPPED[str(Path(original))] = Path(local)
+
+
+def local_copy(path: str | os.PathLike) -> Path:
+    """Where the file ``path`` (as a scenario names it) is in this process: a shipped copy, else ``path`` itself."""
+    return _SHIPPED.get(str(Path(path)), Path(path))

@@ -507,7 +507,11 @@ class PaperController:
 
 
 def make_controller(scenario):
-    """The controller the scenario's ``[controller] mode`` asks for, given the parts of the scenario it needs.
+    """The controller the scenario's ``[controller]`` asks for, given the parts of the scenario it needs.
+
+    ``mode = "nmpc"`` or ``"paper"``: ours; ``python = ...`` / ``fmu = ...``: the user's
+    (:class:`~odin_cosim.control.external.PythonController`, :class:`~odin_cosim.control.external.FMUController`,
+    given the whole scenario).
 
     Parameters
     ----------
@@ -516,6 +520,10 @@ def make_controller(scenario):
         the path, the obstacles, the current and (nmpc) the start state.
     """
     settings = scenario.controller
+    if settings.mode in ("python", "fmu"):  # a user's controller (odin_cosim.control.external)
+        from odin_cosim.control.external import FMUController, PythonController
+
+        return PythonController(scenario) if settings.mode == "python" else FMUController(scenario)
     parts = (scenario.model_parameters_resolved(), settings, scenario.path, scenario.obstacles, scenario.current)
     if settings.mode == "nmpc":
         return NMPCController(*parts, start_state=scenario.start_state)

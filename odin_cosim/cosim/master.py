@@ -47,7 +47,7 @@ from odin_cosim.cosim.results import (
     TRAJECTORY_COLUMNS,
     RunResult,
 )
-from odin_cosim.errors import FMUError
+from odin_cosim.errors import ControllerError, FMUError
 from odin_cosim.fmu.plant import Plant
 from odin_cosim.fmu.user_plant import open_plant
 from odin_cosim.model.allocation import allocation_matrix
@@ -226,6 +226,10 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 tick = time.perf_counter()
                 try:
                     decision = controller.update(t, x)
+                except ControllerError as exc:  # a user's controller: its message says what, when and where
+                    controller_s += time.perf_counter() - tick
+                    fault("controller_error", k, str(exc))
+                    break
                 except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
                     controller_s += time.perf_counter() - tick
                     fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
@@ -291,6 +295,9 @@ def _set_up_controller(scenario, make_controller, log: _EventLog):
     try:
         controller = make_controller(scenario)
         return controller, float(controller.reference.end_time), controller.reference.points(800)
+    except ControllerError as exc:  # a user's controller: the message names it
+        log.fault("controller_error", 0, f"controller set-up failed: {exc}")
+        return None, None, np.asarray(scenario.path.waypoints, dtype=float)
     except Exception as exc:  # noqa: BLE001 - any controller fault is recorded, never lost
         log.fault("controller_error", 0, f"controller set-up failed: {type(exc).__name__}: {exc}")
         return None, None, np.asarray(scenario.path.waypoints, dtype=float)
@@ -382,6 +389,7 @@ def run_scenario(
     controller_s = loop_s = 0.0
     setup_start = time.perf_counter()
     given_plant, plant = plant, None
+    controller = None
     try:
         controller, reference_end, path_points = _set_up_controller(scenario, make_controller, log)
         if log.error is None:
@@ -402,6 +410,9 @@ def run_scenario(
     finally:
         if plant is not None and plant is not given_plant:
             plant.close()
+        close = getattr(controller, "close", None)  # a controller FMU frees its instance
+        if callable(close):
+            close()
     if bar is not None:
         bar.close(rec.recorded)
     # wall_s is the closed loop's (plant steps and controller updates): opening the plant is set-up
@@ -436,6 +447,10 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     metrics["controller_s"] = timings["controller_s"]
     steps_run = max(rec.recorded, 1)
     metrics["master_overhead_us_per_step"] = (timings["loop_s"] - timings["controller_s"]) / steps_run * 1e6
+    if scenario.controller.user is not None:  # which controller of the user's ran (ours: controller_mode, solver)
+        from odin_cosim.cosim.identity import controller_identity
+
+        metrics["controller"] = controller_identity(scenario)
     return RunResult(
         scenario=scenario,
         trajectory=frame,

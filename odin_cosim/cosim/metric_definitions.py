@@ -85,7 +85,7 @@ class Metric:
     description: str
     """What it measures, in one line."""
     kind: type = float
-    """Python type of a value (``float``, ``int``, ``bool`` or ``str``); None is allowed for floats (unknown)."""
+    """Python type of a value (``float``, ``int``, ``bool``, ``str`` or ``dict``); None is allowed for floats (unknown)."""
     label: str | None = None
     """Name in the run report; None: derived from the key (:func:`derived_unit_and_label`)."""
     unit: str | None = None
@@ -193,8 +193,11 @@ _DEFINITIONS = (
     Metric("rescued_solves", "updates the fast solver failed and IPOPT solved", kind=int),
     Metric("max_failed_solve_fraction", "the share of failed solves the requirements allow"),
     Metric("failed_solve_fraction_exceeded", "whether more solves failed than the requirements allow", kind=bool),
-    Metric("controller_mode", "the controller's mode (nmpc, paper, ...)", kind=str),
-    Metric("solver", "the solver of the run (fast or ipopt)", kind=str),
+    Metric("controller_mode", "the controller's mode (nmpc, paper; python or fmu for a user's controller)", kind=str),
+    Metric("solver", "the solver of the run (fast or ipopt; None for a user's controller)", kind=str),
+    Metric("controller", "which controller of the user's ran (python or fmu only): its identity record "
+           "(kind, name, file, SHA-256; the module, or the FMU's GUID / instantiation token), "
+           "odin_cosim.cosim.identity", kind=dict, label="Controller"),
     Metric("setup_s", "wall time of the set-up: controller, reference path and plant (s)", source="master"),
     Metric("warm_up_s", "the controller's first solve, made before t = 0 during the set-up (s)", source="master"),
     Metric("loop_s", "wall time of the closed loop (s)", source="master"),

@@ -194,10 +194,17 @@ def compute_metrics(
             "max_failed_solve_fraction": req.max_failed_solve_fraction,
             "failed_solve_fraction_exceeded": bool(fraction > req.max_failed_solve_fraction),
             "controller_mode": scenario.controller.mode,
-            "solver": scenario.controller.solver if scenario.controller.mode == "nmpc" else "ipopt",
+            "solver": _solver_name(scenario.controller),
         }
     )
     return out
+
+
+def _solver_name(cfg) -> str | None:
+    """The solver of our controller (paper mode: IPOPT); None for a user's controller (its own business)."""
+    if cfg.mode == "nmpc":
+        return cfg.solver
+    return "ipopt" if cfg.mode == "paper" else None
 
 
 def net_weight(params) -> float:

@@ -164,6 +164,14 @@ class RunResult:
         return out
 
     @property
+    def controller(self) -> dict:
+        """Which controller ran: its identity record (:func:`odin_cosim.cosim.identity.controller_identity`)."""
+        from odin_cosim.cosim.identity import controller_identity
+
+        recorded = self.metrics.get("controller") if isinstance(self.metrics, dict) else None
+        return dict(recorded) if isinstance(recorded, dict) else controller_identity(self.scenario)
+
+    @property
     def passed(self) -> bool:
         """True when the run had no fault and met every requirement of its scenario."""
         return not self.failures()
@@ -243,6 +251,10 @@ class RunResult:
 def _path_points(scenario) -> np.ndarray:
     """The reference path of ``scenario`` as drawn in reports (the waypoints when it cannot be built)."""
     try:
+        if scenario.controller.user is not None:  # a user's controller is not built to draw its path
+            from odin_cosim.control.external import user_reference
+
+            return user_reference(scenario).points(800)
         from odin_cosim.control.controller import make_controller
 
         return make_controller(scenario).reference.points(800)

@@ -88,6 +88,8 @@ def format_metric(key: str, value) -> tuple[str, str, str]:
         return label, text.replace("-", "\u2212"), unit
     if isinstance(value, (list, tuple)):
         return label, ", ".join(str(v) for v in value), unit
+    if isinstance(value, Mapping):
+        return label, ", ".join(f"{k} {v}" for k, v in value.items()), unit
     return label, str(value), unit
 
 

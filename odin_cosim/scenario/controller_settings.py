@@ -25,6 +25,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from odin_cosim.scenario.user_controller import FMUControllerSpec, PythonControllerSpec
+
 __all__ = [
     "ControllerSettings",
     "CONTROLLER_KEYS",
@@ -62,7 +64,8 @@ class ControllerSettings:
     """Settings of the controller (the ``[controller]`` table); every field has a default."""
 
     mode: str = "nmpc"
-    """``"nmpc"`` (ours) or ``"paper"`` (the published algorithm, flaws included)."""
+    """``"nmpc"`` (ours) or ``"paper"`` (the published algorithm, flaws included); ``"python"`` or ``"fmu"``
+    for a user's controller (set by the ``python`` / ``fmu`` key, never written as ``mode``)."""
     sample_time: float = 0.1
     """Controller period Ts (s); an integer multiple of the communication step."""
     horizon: int = 15
@@ -95,6 +98,9 @@ class ControllerSettings:
     """Tracking weight of phi, theta, psi."""
     input_weight: float = 1e-3
     """Weight of the inputs."""
+    user: PythonControllerSpec | FMUControllerSpec | None = None
+    """A user's controller (``python = ...`` or ``fmu = ...``, :mod:`odin_cosim.scenario.user_controller`);
+    None: ours (``mode``).  With one, only ``sample_time`` of the other fields takes effect."""
 
     def replace(self, **changes) -> "ControllerSettings":
         """A copy with some fields changed, validated again."""
@@ -137,5 +143,6 @@ class ControllerSettings:
         return HULL_RADIUS if self.mode == "paper" else VehicleShape.of(model).bounding_radius
 
 
-CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings))
-"""Keys of the ``[controller]`` table, in order."""
+CONTROLLER_KEYS = tuple(f.name for f in dataclasses.fields(ControllerSettings) if f.name != "user")
+"""Keys of the ``[controller]`` table that configure our controllers, in order (a user's controller has
+its own keys, :data:`odin_cosim.scenario.user_controller.USER_CONTROLLER_KEYS`)."""

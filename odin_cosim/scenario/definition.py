@@ -54,6 +54,15 @@ from odin_cosim.scenario import schema
 from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
 from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
+from odin_cosim.scenario.user_controller import (
+    USER_CONTROLLER_KEYS,
+    USER_MODES,
+    UserControllerSpec,
+    base_dir_of,
+    fmu_spec_from_table,
+    python_spec_from_table,
+    split_user_keys,
+)
 
 __all__ = [
     "Obstacle",
@@ -68,11 +77,14 @@ __all__ = [
     "builtin_names",
     "builtin_path",
     "CONTROLLER_KEYS",
+    "CONTROLLER_TABLE_KEYS",
     "SCENARIO_DIR",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "builtin"
 """Folder of the built-in scenario files (package data)."""
+CONTROLLER_TABLE_KEYS = CONTROLLER_KEYS + USER_CONTROLLER_KEYS
+"""Every key of a ``[controller]`` table: our controllers' settings and the keys of a user's controller."""
 
 _FLOAT_FIELDS_CONTROLLER = (
     "sample_time", "d_safe", "thrust_limit", "tau_limit", "k_rep", "apf_influence",
@@ -239,7 +251,12 @@ class Scenario:
         return PRESETS[self.model_name].replace(**dict(self.model_parameters))
 
     def controller_thrust_limit(self) -> float:
-        """Thruster limit (N) the controller respects (:meth:`ControllerSettings.thrust_limit_for` of the model)."""
+        """Thruster limit (N) the controller respects (:meth:`ControllerSettings.thrust_limit_for` of the model).
+
+        A user's controller has the plant's: its ``thrust_max``, where the plant saturates.
+        """
+        if self.controller.user is not None:
+            return float(self.plant_parameters().thrust_max)
         return self.controller.thrust_limit_for(self.model_parameters_resolved())
 
     @property
@@ -305,6 +322,8 @@ class Scenario:
             for k in CONTROLLER_KEYS
             if getattr(s.controller, k) is not None and schema.inapplicable_reason(s.controller, k) is None
         }
+        if s.controller.user is not None:
+            data["controller"].update(s.controller.user.to_table())
         data["requirements"] = s.requirements.to_dict()
         if s.vehicle_parameters:
             data["vehicle_parameters"] = dict(s.vehicle_parameters)
@@ -393,8 +412,12 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
     schema.check_keys(source, "current.", current, schema.CURRENT_KEYS)
 
     table = schema.require_table(source, "controller", data.get("controller", {}))
-    schema.check_keys(source, "controller.", table, CONTROLLER_KEYS)
-    table = dict(table)
+    schema.check_keys(source, "controller.", table, CONTROLLER_TABLE_KEYS)
+    table, user = split_user_keys(dict(table), source)
+    spec = user_controller_from_keys(user, source)
+    if spec is not None:
+        _refuse_model_key(table, spec, source)
+        table.update(mode=spec.kind, user=spec)
     table.setdefault("model", data.get("vehicle", "paper"))
 
     params = {}
@@ -421,8 +444,37 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
         **kwargs,
         **params,
     )
-    schema.check_applicable(scenario.controller, [k for k in table if k != "model"], source)
+    schema.check_applicable(scenario.controller, [k for k in table if k not in ("model", "mode", "user")], source)
     return scenario.resolved()
+
+
+def user_controller_from_keys(user: dict, source: str, prefix: str = "controller.") -> UserControllerSpec | None:
+    """The user's controller the keys name (None: none), found and checked; a bad one is refused at load (exit 2).
+
+    A module is found and imported by :func:`odin_cosim.control.user_module.resolve_python_controller`,
+    an FMU checked by :func:`odin_cosim.fmu.controller_fmu.check_controller_spec`: the calls above the
+    scenario layer, made only for a table that names a user's controller.
+    """
+    if not user:
+        return None
+    if "python" in user:
+        from odin_cosim.control.user_module import resolve_python_controller
+
+        module, factory, given = python_spec_from_table(user, source, prefix)
+        return resolve_python_controller(module, factory, given, base_dir_of(source), source, prefix)
+    from odin_cosim.fmu.controller_fmu import check_controller_spec
+
+    spec = fmu_spec_from_table(user, source, prefix)
+    check_controller_spec(spec, source, prefix)
+    return spec
+
+
+def _refuse_model_key(table: dict, spec: UserControllerSpec, source: str, prefix: str = "controller.") -> None:
+    """``model`` (our prediction model's preset) has no effect with a user's controller."""
+    if "model" in table:
+        raise ScenarioError(source, f"{prefix}model", f"= {schema.fmt(table['model'])} has no effect here: it is "
+                            f"the preset of our controller's prediction model, and {spec.kind} = ... names your "
+                            "own controller; remove the key")
 
 
 def _checked_plant(table, source: str, vehicle_parameters) -> PlantSpec:
@@ -468,8 +520,8 @@ def with_mode(scenario: Scenario, mode: str, **changes) -> Scenario:
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario={scenario!r} must be a Scenario")
     schema._choice(scenario.source, "controller.mode", mode, schema.MODES)
-    ctrl = _reset_inapplicable(dataclasses.replace(scenario.controller, mode=mode, **changes), keep=changes)
-    return scenario.replace(controller=ctrl)
+    ctrl = dataclasses.replace(scenario.controller, mode=mode, user=None, **changes)  # ours: no user controller
+    return scenario.replace(controller=_reset_inapplicable(ctrl, keep=changes))
 
 
 def _reset_inapplicable(ctrl: ControllerSettings, keep) -> ControllerSettings:
@@ -478,7 +530,7 @@ def _reset_inapplicable(ctrl: ControllerSettings, keep) -> ControllerSettings:
     reset = {
         k: getattr(defaults, k)
         for k in CONTROLLER_KEYS
-        if k not in keep and schema.inapplicable_reason(ctrl, k) is not None
+        if k not in keep and k != "mode" and schema.inapplicable_reason(ctrl, k) is not None
     }
     return dataclasses.replace(ctrl, **reset) if reset else ctrl
 
@@ -489,17 +541,31 @@ def apply_controller_overrides(scenario: Scenario, table, source: str) -> Scenar
     The table is validated like a scenario file's, with ``source`` in messages:
     a key of the table that has no effect is refused.  A table that sets
     ``mode`` resets the scenario's own settings that the mode cannot use (as
-    :func:`with_mode` does); otherwise an inherited one is refused too.
+    :func:`with_mode` does); otherwise an inherited one is refused too.  A
+    table that names a user's controller (``python`` or ``fmu``) replaces the
+    scenario's controller with it (a relative module or FMU is taken from
+    ``source``'s folder) and resets every setting of ours but ``sample_time``;
+    one that sets ``mode`` drops the scenario's user controller.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario={scenario!r} must be a Scenario")
     schema.require_table(source, "controller", table)
-    schema.check_keys(source, "controller.", table, CONTROLLER_KEYS)
-    ctrl = dataclasses.replace(scenario.controller, **table)
+    schema.check_keys(source, "controller.", table, CONTROLLER_TABLE_KEYS)
+    ours, user = split_user_keys(dict(table), source)
+    spec = user_controller_from_keys(user, source)
+    changes = dict(ours)
+    if spec is not None:
+        _refuse_model_key(ours, spec, source)
+        changes.update(mode=spec.kind, user=spec)
+    elif "mode" in ours:
+        changes["user"] = None
+    ctrl = dataclasses.replace(scenario.controller, **changes)
     schema.check_controller(ctrl, scenario.communication_step, source)
-    if "mode" in table:  # switching the mode drops the scenario's settings the new mode cannot use
-        ctrl = _reset_inapplicable(ctrl, keep=table)
-    schema.check_applicable(ctrl, [k for k in table if k != "model"], source)
+    if "mode" in changes:  # switching the controller drops the scenario's settings the new one cannot use
+        ctrl = _reset_inapplicable(ctrl, keep=ours)
+        if spec is not None:
+            ctrl = dataclasses.replace(ctrl, model=scenario.vehicle)  # resolved as a loaded scenario's: unused
+    schema.check_applicable(ctrl, [k for k in ours if k != "model"], source)
     try:
         return scenario.replace(controller=ctrl)
     except ScenarioError as exc:  # e.g. model_parameters invalid on the new model preset

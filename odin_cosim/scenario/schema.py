@@ -20,6 +20,7 @@ from odin_cosim.errors import ScenarioError
 from odin_cosim.files import parse_toml
 from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
 from odin_cosim.model.parameters import HULL_RADIUS, PARAMETER_NAMES, PRESETS
+from odin_cosim.scenario.user_controller import USER_MODES
 
 __all__ = [
     "TOP_KEYS",
@@ -74,7 +75,8 @@ CURRENT_KEYS = ("velocity",)
 START_KEYS = ("position", "attitude", "velocity")
 """Keys of the ``[start]`` table: inertial position (m), attitude (rad), body velocity (m/s, rad/s)."""
 MODES = ("nmpc", "paper")
-"""Controller modes: ours, and the published algorithm with its flaws."""
+"""Controller modes a scenario may give: ours, and the published algorithm with its flaws (a user's
+controller has the mode of its key, :data:`~odin_cosim.scenario.user_controller.USER_MODES`)."""
 SOLVERS = ("fast", "ipopt")
 """NMPC solvers: the fast real-time one and the fully converged IPOPT."""
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
@@ -215,6 +217,11 @@ def inapplicable_reason(ctrl, key: str) -> str | None:
     obstacle constraints only, the APF keys only with ``apf = true``.
     """
     mode = getattr(ctrl, "mode", "nmpc")
+    if mode in USER_MODES:
+        if key == "sample_time":
+            return None
+        return (f"{mode} = ... names your own controller, which the master calls every sample_time; "
+                "the other keys configure ours")
     if key == "tau_limit":
         return None if mode == "paper" else "only mode = 'paper' bounds tau; the nmpc controller bounds each thruster (thrust_limit)"
     if mode == "paper":
@@ -328,7 +335,12 @@ def check_mass_matrix(source: str, field: str, params, preset_name: str) -> None
 def check_controller(ctrl, communication_step: float, source: str, prefix: str = "controller.") -> None:
     """Check a ``ControllerSettings`` (by attribute) against a communication step."""
     f = lambda name: f"{prefix}{name}"  # noqa: E731
-    _choice(source, f("mode"), ctrl.mode, MODES)
+    user = getattr(ctrl, "user", None)
+    if user is None:
+        _choice(source, f("mode"), ctrl.mode, MODES)
+    elif ctrl.mode != user.kind:
+        raise ScenarioError(source, f("mode"), f"= {fmt(ctrl.mode)} with a {user.kind} controller "
+                            f"({user.name}): the {user.kind} key sets the mode; remove mode")
     st = _number(source, f("sample_time"), ctrl.sample_time, gt=0)
     n = round(st / communication_step)
     if n < 1 or abs(st - n * communication_step) > MULTIPLE_TOLERANCE * st:
@@ -396,6 +408,10 @@ def check_scenario(s) -> None:
     check_controller(s.controller, h, src)
     check_parameter_overrides(src, "vehicle_parameters", s.vehicle_parameters, s.vehicle)
     check_parameter_overrides(src, "model_parameters", s.model_parameters, s.controller.model or s.vehicle)
+    if s.controller.mode in USER_MODES and s.model_parameters:
+        raise ScenarioError(src, "model_parameters", f"= {fmt(dict(s.model_parameters))} has no effect here: they "
+                            f"change our controller's prediction model, and {s.controller.mode} = ... names your "
+                            "own controller; remove the table")
     check_start(src, s.start)
     ctrl = s.controller
     check_applicable(ctrl, (), src)  # the optional settings that are set must take effect
