@@ -73,8 +73,9 @@ class BlindTracker:
         target = self.path.pose_at(t)[0:3]
         target_velocity = (self.path.pose_at(t + self.dt)[0:3] - self.path.pose_at(max(t - self.dt, 0.0))[0:3]) / (
             t + self.dt - max(t - self.dt, 0.0))
-        relative = target_velocity - self.current
-        force = self.mass * (self.wn**2 * (target - position) + 2.0 * self.wn * (target_velocity - rotation @ velocity))
+        relative = target_velocity - self.current  # the body moves through the water, the water with the current
+        ground_velocity = rotation @ velocity + self.current
+        force = self.mass * (self.wn**2 * (target - position) + 2.0 * self.wn * (target_velocity - ground_velocity))
         force += self.drag * np.abs(relative) * relative  # the water's drag at the reference speed
         force[2] -= self.net_weight  # z down: a heavy vehicle needs lift
         attitude_error = angles - np.array([0.0, 0.0, self.heading])

@@ -63,6 +63,11 @@ def _print_verdicts(report) -> None:
         f"tracking RMSE <= {report.requirements.tracking_rmse_m:g} m, "
         f"goal within {report.requirements.goal_tolerance_m:g} m; controller d_safe = {d_safe} (design parameter)"
     )
+    identity = getattr(report, "controller_identity", None) or {}
+    if identity.get("kind") in ("python", "fmu"):  # ours are named by the config's mode
+        from odin_cosim.cosim.identity import describe_identity
+
+        print(f"  controller: {describe_identity(identity)}")
     print(f"  {'property':<14} {'verdict':<10} {'worst margin':>14}")
     for name, o in report.outcomes.items():
         verdict = "held" if o.held else "FALSIFIED"

@@ -63,11 +63,16 @@ def controller_identity(scenario) -> dict:
 def identity_of_table(table, source: str = "<controller table>") -> dict:
     """The identity record of the controller a ``[controller]`` table names (a verify config, a campaign configuration).
 
-    The table is validated on a trivial scenario (a bad one raises
-    :class:`~odin_cosim.errors.ScenarioError`).
+    A user's controller is found and checked on a trivial scenario (a bad one
+    raises :class:`~odin_cosim.errors.ScenarioError`).
     """
     from odin_cosim.scenario.definition import scenario_from_dict
+    from odin_cosim.scenario.user_controller import USER_CONTROLLER_KEYS
 
+    table = dict(table or {})
+    if not any(key in table for key in USER_CONTROLLER_KEYS):  # ours: named by the mode alone
+        mode = table.get("mode", "nmpc")
+        return {"kind": mode, "name": OUR_NAMES.get(mode, mode)}
     probe = scenario_from_dict({"name": "identity", "duration": 1.0, "path": {"waypoints": [[0, 0, 0], [1, 0, 0]]},
                                 "controller": dict(table or {})}, source=source)
     return controller_identity(probe)

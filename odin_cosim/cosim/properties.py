@@ -112,7 +112,10 @@ def requirements_of(scenario, requirements: Requirements | None = None) -> Requi
 
 
 def _controller_d_safe(scenario) -> float | None:
-    value = getattr(getattr(scenario, "controller", None), "d_safe", None)
+    controller = getattr(scenario, "controller", None)
+    if getattr(controller, "user", None) is not None:  # a user's controller has no d_safe of ours
+        return None
+    value = getattr(controller, "d_safe", None)
     return float(value) if value is not None else None
 
 

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import plotly.graph_objects as go
 
+from odin_cosim.cosim.identity import describe_identity
 from odin_cosim.report.html import Figure, MetaItem, render_page
+from odin_cosim.scenario.user_controller import USER_CONTROLLER_KEYS
 from odin_cosim.report.plots import PALETTE, new_figure
 
 __all__ = ["render_campaign_report", "MAX_FAILING_ROWS"]
@@ -86,13 +88,23 @@ def _obstacles_figure(rows: list[dict], configs: list[str], min_clearance: float
     return fig
 
 
+def _controller_cell(campaign: dict, name: str) -> str:
+    """A configuration's controller: a user's by its identity record, ours by its overrides."""
+    identity = campaign.get("controllers", {}).get(name) or {}
+    table = campaign["configs"].get(name, {})
+    if identity.get("kind") in ("python", "fmu"):
+        rest = ", ".join(f"{k} = {v!r}" for k, v in table.items() if k not in USER_CONTROLLER_KEYS)
+        return describe_identity(identity) + (f"; {rest}" if rest else "")
+    return ", ".join(f"{k} = {val!r}" for k, val in table.items()) or "defaults"
+
+
 def _verdict_rows(doc: dict) -> list[dict]:
     out = []
     for name, v in doc["configs"].items():
         gate = v.get("gate", {})
         out.append({
             "name": name,
-            "controller": ", ".join(f"{k} = {val!r}" for k, val in doc["campaign"]["configs"].get(name, {}).items()) or "defaults",
+            "controller": _controller_cell(doc["campaign"], name),
             "completed": v["completed"],
             "failed": v["failed"],
             "runs": v["runs"],

@@ -53,8 +53,11 @@ def tracking_error(df: pd.DataFrame) -> np.ndarray | None:
 
 
 def d_safe_of(scenario) -> float | None:
-    """The controller's ``d_safe`` of a scenario (m), None when it has none."""
-    value = getattr(getattr(scenario, "controller", None), "d_safe", None)
+    """The controller's ``d_safe`` of a scenario (m), None when it has none (a user's controller has none)."""
+    controller = getattr(scenario, "controller", None)
+    if getattr(controller, "user", None) is not None:
+        return None
+    value = getattr(controller, "d_safe", None)
     return None if value is None else float(value)
 
 

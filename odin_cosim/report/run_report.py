@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from odin_cosim.cosim.identity import describe_identity
 from odin_cosim.files import atomic_write_text
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.report.figures import column as _column
@@ -78,7 +79,9 @@ def _metadata(result, name: str, generated: str) -> list[MetaItem]:
     if vehicle is not None:
         items.append(MetaItem("Plant / model", f"{vehicle} / {model}"))
     mode, solver = getattr(controller, "mode", None), getattr(controller, "solver", None)
-    if mode is not None or solver is not None:
+    if getattr(controller, "user", None) is not None:  # a user's controller: which one, by its file's hash
+        items.append(MetaItem("Controller", describe_identity(result.controller)))
+    elif mode is not None or solver is not None:
         items.append(MetaItem("Controller", " / ".join(str(v) for v in (mode, solver) if v is not None)))
     items.append(MetaItem("Obstacles", str(len(obstacles_of(scenario)))))
     required = required_clearance(result.metrics)

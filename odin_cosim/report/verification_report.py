@@ -65,6 +65,7 @@ from odin_cosim.report.run_report import format_metric
 from odin_cosim.report.verification_figures import DETAIL_CAPTIONS as _DETAIL_CAPTIONS
 from odin_cosim.report.verification_figures import DETAIL_EMPTY as _DETAIL_EMPTY
 from odin_cosim.report.verification_figures import property_figures
+from odin_cosim.cosim.identity import describe_identity
 from odin_cosim.report.verification_linear import Cell, LinearView, Table, linear_view
 from odin_cosim.report.verification_linear import Fact as _Fact
 from odin_cosim.report.verification_linear import check_linear as _check_linear
@@ -243,6 +244,21 @@ def _controller_summary(controller: Mapping) -> str:
     if controller:
         return f"{len(controller)} override{'s' if len(controller) != 1 else ''}"
     return "defaults"
+
+
+def _controller_text(controller: Mapping, identity: dict | None) -> str:
+    """The controller in the page's header: a user's by its identity, ours by its mode and overrides."""
+    if identity and identity.get("kind") in ("python", "fmu"):
+        return describe_identity(identity)
+    return _controller_summary(controller)
+
+
+def _linear_note(identity: dict | None) -> str:
+    """Why the linear analysis is missing (shown when it is)."""
+    if identity and identity.get("kind") in ("python", "fmu"):
+        return ("The linear analysis is of our NMPC (its terminal LQR, its unconstrained gain, its loop margins); "
+                f"the controller verified here is yours ({describe_identity(identity)}), so it was not run.")
+    return "The linear analysis was not run."
 
 
 class _Blocks:
@@ -425,6 +441,7 @@ def render_verification_report(
     when = generated_at if generated_at is not None else _dt.datetime.now().astimezone()
     generated = format_timestamp(when)
     controller = dict(getattr(report, "controller", None) or {})
+    identity = getattr(report, "controller_identity", None) or None
     requirements = getattr(report, "requirements", None)
     d_safe = getattr(report, "controller_d_safe_m", None)
     outcomes = list(report.outcomes.items())
@@ -454,6 +471,7 @@ def render_verification_report(
         ("Examples run", f"{int(report.examples_run):,}"),
         ("Closed-loop runs (with shrinking)", f"{int(report.runs):,}"),
         ("Search wall time", _fmt_duration(report.wall_s)),
+        ("Controller verified", describe_identity(identity) if identity else _controller_summary(controller)),
         ("Git revision", revision),
         ("Platform", f"{platform.system()} {platform.release()} ({platform.machine()})"),
         ("Generated", generated),
@@ -464,7 +482,7 @@ def render_verification_report(
         MetaItem("Seed", str(report.seed)),
         MetaItem("Examples / runs", f"{int(report.examples_run):,} / {int(report.runs):,}"),
         MetaItem("Wall time", _fmt_duration(report.wall_s)),
-        MetaItem("Controller", _controller_summary(controller)),
+        MetaItem("Controller", _controller_text(controller, identity)),
         MetaItem("odin-cosim", versions[0][1]),
         MetaItem("Git revision", revision),
     ]
@@ -482,6 +500,7 @@ def render_verification_report(
         worst_cases=worst_cases,
         counterexamples=counterexamples,
         linear_present=linear is not None,
+        linear_note=_linear_note(identity),
         lin=lin,
         linear_figures=linear_figures,
         versions=versions,

@@ -73,6 +73,7 @@ __all__ = [
     "load_scenario",
     "scenario_from_dict",
     "apply_controller_overrides",
+    "resolve_controller_table",
     "with_mode",
     "builtin_names",
     "builtin_path",
@@ -467,6 +468,27 @@ def user_controller_from_keys(user: dict, source: str, prefix: str = "controller
     spec = fmu_spec_from_table(user, source, prefix)
     check_controller_spec(spec, source, prefix)
     return spec
+
+
+def resolve_controller_table(table, source: str, prefix: str = "controller.") -> dict:
+    """A ``[controller]`` table with its user's controller found and named absolutely (ours unchanged).
+
+    ``python = "m:f"`` gains ``python_file`` (the module's file, found next to
+    ``source`` or on ``sys.path``), ``fmu`` becomes absolute (from ``source``'s
+    folder): the table then means the same from any folder, as the search's
+    examples and a campaign's tasks need.  Only the keys are checked here (the
+    settings of ours are checked where the table is applied).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``source`` and the key (a module that cannot be found or
+        imported, an FMU that does not fit its names, ...).
+    """
+    schema.require_table(source, prefix.rstrip("."), table)
+    ours, user = split_user_keys(dict(table), source, prefix)
+    spec = user_controller_from_keys(user, source, prefix)
+    return ours if spec is None else {**ours, **spec.to_table()}
 
 
 def _refuse_model_key(table: dict, spec: UserControllerSpec, source: str, prefix: str = "controller.") -> None:

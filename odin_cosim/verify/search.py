@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, Phase, given, seed, settings, target
 
 from odin_cosim.files import atomic_write_text
 from odin_cosim.scenario.requirements import Requirements
+from odin_cosim.cosim.identity import identity_of_table
 from odin_cosim.cosim.properties import PROPERTIES, evaluate_all
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
@@ -150,6 +151,8 @@ class SearchReport:
     """What every run was judged against."""
     controller_d_safe_m: float | None = None
     """The controller's d_safe (a design parameter, shown beside ``requirements.min_clearance_m``)."""
+    controller_identity: dict = field(default_factory=dict)
+    """Which controller the search verified (:func:`odin_cosim.cosim.identity.controller_identity`)."""
     vehicles: tuple[str, ...] = ()
     interrupted: bool = False
     """Ctrl-C ended the search early: the verdicts are those of the runs made until then."""
@@ -361,15 +364,19 @@ def search(
         controller=dict(controller or {}),
         requirements=requirements,
         controller_d_safe_m=controller_d_safe(controller),
+        controller_identity=identity_of_table(controller or {}),
         vehicles=(vehicle,) if vehicle is not None else tuple(field_settings.vehicles),
         interrupted=interrupted,
     )
 
 
 def controller_d_safe(controller: dict | None) -> float | None:
-    """The d_safe a ``[controller]`` table gives (its own value or the default)."""
+    """The d_safe a ``[controller]`` table gives (its own value or the default); None for a user's controller."""
     from odin_cosim.scenario.definition import ControllerSettings
+    from odin_cosim.scenario.user_controller import USER_CONTROLLER_KEYS
 
+    if any(key in (controller or {}) for key in USER_CONTROLLER_KEYS):
+        return None
     value = (controller or {}).get("d_safe", ControllerSettings.d_safe)
     return float(value) if value is not None else None
 

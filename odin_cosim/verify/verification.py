@@ -18,6 +18,7 @@ from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
+from odin_cosim.scenario.user_controller import USER_MODES
 
 __all__ = [
     "VerificationResult",
@@ -35,7 +36,10 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
 
     The table is validated exactly as a scenario's ``[controller]`` section;
     errors name the file and the field (exit code 2 from the CLI).  Without
-    ``vehicle`` (None) the examples are drawn on both plant presets.
+    ``vehicle`` (None) the examples are drawn on both plant presets.  A user's
+    controller (``python = "module:factory"``, ``fmu = "file.fmu"``) is found
+    from the config file's folder and returned resolved (``python_file``, the
+    FMU's absolute path), so that every example and counterexample names it.
     """
     if path is None:
         return {}, None
@@ -47,6 +51,9 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
     controller = data.get("controller", {})
     if not isinstance(controller, dict):
         raise ScenarioError(source, "controller", f"= {controller!r} must be a table")
+    from odin_cosim.scenario.definition import resolve_controller_table
+
+    controller = resolve_controller_table(controller, source)  # a module or FMU taken from the file's folder
     vehicle = data.get("vehicle")
     # validate through the scenario schema, on a trivial scenario of each preset the search may draw
     from odin_cosim.verify.strategies import FieldSettings
@@ -157,6 +164,7 @@ class VerificationResult:
             "profile": report.profile,
             "wall_s": report.wall_s,
             "controller": report.controller,
+            "controller_identity": report.controller_identity,
             "controller_d_safe_m": report.controller_d_safe_m,
             "requirements": report.requirements.to_dict(),
             "vehicles": list(report.vehicles),
@@ -218,6 +226,8 @@ def run_verification(
     if report.interrupted:  # Ctrl-C: the report of what ran, without the replays and the linear analysis
         return VerificationResult(report, None)
     replay_counterexamples(report, out_dir)
+    if report.controller_identity.get("kind") in USER_MODES:  # the linear analysis is of our NMPC: not this one
+        return VerificationResult(report, None)
     from odin_cosim.verify.linear import analyze
 
     # one preset's linear analysis: the pinned one, else hydro (the preset with damping and saturation)
@@ -237,7 +247,9 @@ def _controller(value) -> tuple[dict, str | None]:
     if value is None:
         return {}, None
     if isinstance(value, Mapping):
-        return dict(value), None
+        from odin_cosim.scenario.definition import resolve_controller_table
+
+        return resolve_controller_table(dict(value), "<controller>"), None  # a module next to the working folder
     return load_config(Path(value))
 
 
@@ -258,7 +270,10 @@ def verify(
     ----------
     controller : Mapping or path, optional
         A ``[controller]`` table (dict), or a ``--config`` TOML file (which may
-        also pin ``vehicle``); default: our controller's defaults.
+        also pin ``vehicle``); default: our controller's defaults.  Either may
+        name a user's controller (``{"python": "blind:factory"}``,
+        ``{"fmu": "my.fmu"}``): a dict's module and FMU are taken from the
+        working folder, a file's from its folder.
     requirements : Requirements, Mapping or path, optional
         What runs are judged against: an object, a ``[requirements]`` table or
         a ``--requirements`` file; default: the defaults.

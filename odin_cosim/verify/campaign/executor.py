@@ -1,7 +1,10 @@
 """Running a campaign's tasks: serially in this process, or on Dask distributed.
 
 A task (:class:`RunTask`) carries the resolved scenario as TOML text, so a
-worker needs neither the campaign file nor its folder.  The plant FMU reaches
+worker needs neither the campaign file nor its folder.  A user's controller is
+named in it by its file's absolute path: workers on this machine (serial, a
+LocalCluster) read the file there; workers of a remote scheduler get the
+files as bytes (:class:`UserFilesPlugin`).  The plant FMU reaches
 Dask workers as bytes through :class:`FMUPlugin` (no shared file system); each
 worker process writes it once into its local directory and keeps one open
 :class:`~odin_cosim.fmu.plant.Plant` across tasks (reset per run, reopened
@@ -37,6 +40,7 @@ from odin_cosim.files import atomic_write_bytes
 __all__ = [
     "RunTask",
     "FMUPlugin",
+    "UserFilesPlugin",
     "execute_task",
     "failed_row",
     "run_serial",
@@ -170,6 +174,46 @@ class FMUPlugin(_WorkerPluginBase):
         _WorkerState.drop_plant()
 
 
+class UserFilesPlugin(_WorkerPluginBase):
+    """Ships the files of the users' controllers (Python modules, controller FMUs) to workers of a remote scheduler.
+
+    Each worker writes every file into its local directory (once per content)
+    and notes it with :func:`odin_cosim.files.register_shipped_file`: a task's
+    scenario names the file by the client's absolute path, and the worker
+    imports or opens its own copy.  A module that imports its neighbours or its
+    package needs them installed on the workers; a LocalCluster (the same
+    machine) reads the files from their paths and needs no plugin.
+
+    Parameters
+    ----------
+    files : dict of str to bytes
+        The client's absolute path of each file, and its bytes.
+    """
+
+    def __init__(self, files: dict[str, bytes]) -> None:
+        if not isinstance(files, dict) or not all(isinstance(v, bytes) for v in files.values()):
+            raise TypeError("files must map absolute paths to the bytes of each file")
+        self.files = dict(files)
+        digest = hashlib.sha256()
+        for path in sorted(self.files):
+            digest.update(path.encode() + b"\0" + hashlib.sha256(self.files[path]).digest())
+        self.digest = digest.hexdigest()
+        self.name = f"odin-cosim-user-files-{self.digest[:16]}"
+
+    def setup(self, worker=None) -> None:
+        """Write each file into the worker's local directory (under a folder of its content) and register the copy."""
+        from odin_cosim.files import register_shipped_file
+
+        root = Path(getattr(worker, "local_directory", None) or tempfile.gettempdir())
+        for original, data in self.files.items():
+            folder = root / f"odin-user-{hashlib.sha256(data).hexdigest()[:16]}"
+            folder.mkdir(parents=True, exist_ok=True)
+            target = folder / Path(original).name
+            if not target.is_file() or target.read_bytes() != data:
+                atomic_write_bytes(target, data)
+            register_shipped_file(original, target)
+
+
 def _worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -240,6 +284,8 @@ def _outcome(result) -> dict:
     problems = []
     if result.fmu_error:
         problems.append(f"FMU error: {result.fmu_error}")
+    if result.error is not None and result.error.get("kind") == "controller_error":
+        problems.append(f"controller error: {result.error.get('message')}")
     bad = ~np.all(np.isfinite(states), axis=1)
     if bad.any():
         k = int(np.argmax(bad))
@@ -315,6 +361,7 @@ def run_dask(
     desc: str = "campaign",
     task_function: Callable[[RunTask], dict] = execute_task,
     connect_timeout_s: float = 30.0,
+    user_files: dict[str, bytes] | None = None,
 ) -> int:
     """Run the tasks on Dask distributed; returns the number of workers seen.
 
@@ -337,6 +384,9 @@ def run_dask(
         What a worker runs per task (default :func:`execute_task`).
     connect_timeout_s : float
         How long to wait for the scheduler.
+    user_files : dict of str to bytes, optional
+        The files of the users' controllers, shipped to the workers of a remote
+        ``scheduler`` by :class:`UserFilesPlugin` (a LocalCluster reads them from their paths).
     """
     import dask
     from distributed import Client, LocalCluster, as_completed
@@ -367,6 +417,8 @@ def run_dask(
             client = Client(cluster)
         try:
             client.register_plugin(FMUPlugin(fmu_bytes))
+            if scheduler is not None and user_files:
+                client.register_plugin(UserFilesPlugin(user_files))
             if scheduler is not None:
                 try:
                     client.wait_for_workers(1, timeout=connect_timeout_s)

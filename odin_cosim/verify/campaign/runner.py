@@ -226,6 +226,7 @@ def _execute(spec: CampaignSpec, tasks: list, db: Path, *, n_workers, scheduler,
                     security=security,
                     progress=progress,
                     desc=spec.name,
+                    user_files=spec.user_files() if scheduler is not None else None,
                     **extra,
                 )
         run_wall = time.perf_counter() - t0

@@ -12,6 +12,9 @@ The layout (docs/file-formats.md, "Campaigns")::
     [acceptance]                   # optional: max_collision_rate, max_violation_rate, ...
     [[configs]]                    # one or more: name plus keys of a scenario's [controller] table
     name = "ours"
+    [[configs]]                    # a user's controller: python = "module:factory" (the module next to
+    name = "blind"                 #   this file or on sys.path) or fmu = "file.fmu" (relative to this file)
+    python = "blind:factory"
 
 :func:`load_campaign` validates the whole file, and every scenario it
 describes, before anything runs; a problem raises
@@ -33,7 +36,8 @@ from odin_cosim.scenario import schema
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.definition import (
     requirements_error,
-    CONTROLLER_KEYS,
+    CONTROLLER_TABLE_KEYS,
+    resolve_controller_table,
     Scenario,
     apply_controller_overrides,
     builtin_names,
@@ -87,11 +91,23 @@ class ConfigSpec:
     name: str
     """Name (letters, digits, ``-``, ``_``), unique in the campaign."""
     controller: tuple[tuple[str, object], ...] = ()
-    """The overrides as sorted ``(key, value)`` pairs."""
+    """The overrides as sorted ``(key, value)`` pairs (a user's controller resolved: ``python_file``, an absolute ``fmu``)."""
 
     def table(self) -> dict:
         """The overrides as a ``[controller]`` table."""
         return dict(self.controller)
+
+    def identity(self) -> dict:
+        """Which controller this configuration runs (:func:`odin_cosim.cosim.identity.identity_of_table`)."""
+        from odin_cosim.cosim.identity import identity_of_table
+
+        return identity_of_table(self.table(), f"configuration {self.name!r}")
+
+    def user_file(self) -> Path | None:
+        """The file of the user's controller of this configuration (module or FMU), None for ours."""
+        table = self.table()
+        value = table.get("python_file", table.get("fmu"))
+        return None if value is None else Path(value)
 
 
 @dataclass(frozen=True)
@@ -224,7 +240,14 @@ class CampaignSpec:
             "configs": [[c.name, [list(p) for p in c.controller]] for c in self.configs],
             "requirements": self.requirements.to_dict(),
         }
+        users = {c.name: c.identity().get("sha256") for c in self.configs if c.user_file() is not None}
+        if users:  # a user's changed module or FMU is another campaign (ours: the fingerprint as before)
+            doc["controller_files"] = users
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+    def user_files(self) -> dict[str, bytes]:
+        """The files of the users' controllers (modules, FMUs) by absolute path, for workers without them."""
+        return {str(p): p.read_bytes() for p in (c.user_file() for c in self.configs) if p is not None and p.is_file()}
 
     def summary(self) -> dict:
         """What the campaign is, for campaign.json and the report."""
@@ -240,6 +263,7 @@ class CampaignSpec:
             "runs": self.runs,
             "source": src,
             "configs": {c.name: c.table() for c in self.configs},
+            "controllers": {c.name: c.identity() for c in self.configs},
             "requirements": self.requirements.to_dict(),
             "acceptance": self.acceptance.limits(),
             "file": self.source,
@@ -381,7 +405,9 @@ def _configs(source: str, value) -> tuple[ConfigSpec, ...]:
             raise ScenarioError(source, f"configs[{j}].name", f"= {name!r} is used by an earlier configuration")
         seen.add(name)
         overrides = {k: v for k, v in table.items() if k != "name"}
-        schema.check_keys(source, f"configs[{j}].", overrides, CONTROLLER_KEYS)
+        schema.check_keys(source, f"configs[{j}].", overrides, CONTROLLER_TABLE_KEYS)
+        # a user's controller is found from the campaign file's folder and named absolutely (the tasks carry it)
+        overrides = resolve_controller_table(overrides, source, prefix=f"configs[{j}].")
         out.append(ConfigSpec(name=name, controller=tuple(sorted(overrides.items()))))
     return tuple(out)
 
