@@ -81,7 +81,9 @@ def run_command(args: argparse.Namespace) -> int:
         files = write_run_outputs(result, out_dir)
         write_s = time.perf_counter() - tick
     m = result.metrics
-    print(f"{scenario.name}: {scenario.controller.mode} controller, {m['simulated_s']:g} s simulated")
+    user = scenario.controller.user
+    named = "" if user is None else f" {user.name}"  # a user's controller: which one
+    print(f"{scenario.name}: {scenario.controller.mode} controller{named}, {m['simulated_s']:g} s simulated")
     print(format_summary(m))
     print(
         f"  timing: imports {import_s:.2f} s, set-up {m['setup_s']:.2f} s, "

@@ -41,19 +41,12 @@ from odin_cosim.control.user_module import load_factory, user_frame
 from odin_cosim.errors import ControllerError, FMUError, InputError
 from odin_cosim.model.dynamics import N_THRUSTERS
 
-__all__ = ["PythonController", "FMUController", "user_reference", "checked_thrust", "FMU_STATUS_OK", "fmu_status_name"]
+__all__ = ["PythonController", "FMUController", "user_reference", "checked_thrust", "FMU_STATUS_OK"]
 
 FMU_STATUS_OK = "ok"
-"""The update status of an FMU whose ``solver_status`` is 0 (or which has none)."""
-
-
-def fmu_status_name(code) -> str:
-    """The update status of an FMU's ``solver_status`` output: ``"ok"`` for 0 (or none), else ``"solver_status_<code>"``.
-
-    Every status but ``"ok"`` counts as a failed solve (``solver_failures``,
-    the ``solver_health`` property, persistent failure ends the run).
-    """
-    return FMU_STATUS_OK if code is None or code == 0 else f"solver_status_{code:g}"
+"""The update status of a Python controller's update, and of an FMU's solved one (or of one without
+``solver_status``); an FMU's other statuses (:func:`odin_cosim.fmu.controller_fmu.status_namer`) count as
+failed solves."""
 
 
 def user_reference(scenario) -> ReferencePath:
@@ -77,7 +70,7 @@ def checked_thrust(value, who: str, t: float) -> np.ndarray:
     if bad.size:
         i = int(bad[0])
         raise ControllerError(f"{who}: update(t={t:.2f} s) returned a non-finite thrust: thrust_{i + 1} = "
-                              f"{thrust[i]} ({np.array2string(thrust, precision=4)}); not applied")
+                              f"{thrust[i]} ({np.array2string(thrust, precision=4, max_line_width=10_000)}); not applied")
     return thrust
 
 
@@ -180,8 +173,10 @@ class FMUController:
         wall_ms = (time.perf_counter() - tick) * 1e3
         thrust = checked_thrust(thrust, self.who, t)
         solve_ms = wall_ms if solve_s is None else solve_s * 1e3
-        solver_status = "fmu" if status is None else f"solver_status={status:g}"
-        return ControlDecision(thrust, self.reference.pose_at(t), fmu_status_name(status), solver_status, solve_ms)
+        if status is None:
+            return ControlDecision(thrust, self.reference.pose_at(t), FMU_STATUS_OK, "fmu", solve_ms)
+        return ControlDecision(thrust, self.reference.pose_at(t), self.fmu.status_name(status),
+                               f"solver_status={status:g}", solve_ms)
 
     def close(self) -> None:
         """Free the FMU instance (idempotent)."""

@@ -34,6 +34,7 @@ from odin_cosim.model.dynamics import CURRENT_NAMES, N_STATES, N_THRUSTERS, STAT
 from odin_cosim.scenario.user_controller import FMUControllerSpec
 
 __all__ = [
+    "ODIN_NMPC_STATUSES",
     "ControllerFMUMismatch",
     "check_controller_fmu",
     "check_controller_spec",
@@ -44,6 +45,28 @@ __all__ = [
 _LOG = logging.getLogger(__name__)
 _REAL = {"2.0": ("Real",), "3.0": ("Float64",)}
 _STATUS_TYPES = {"2.0": ("Integer", "Real"), "3.0": ("Int32", "Float64")}
+
+
+ODIN_NMPC_STATUSES = {0: "ok", 1: "ok", 2: "ok", 3: "fallback_shifted", 4: "fallback_hold", 5: "fallback_hold"}
+"""The ``solver_status`` of odin-cosim's exported controller FMU (``fmus/odin_nmpc/controller.h``: 0 converged,
+1 iteration limit, 2 robust retry, 3 shifted plan, 4 LQR hold, 5 hover) as our controller's update statuses."""
+
+
+def _is_odin_nmpc(md) -> bool:
+    return (md.generationTool or "").startswith("odin-cosim") and md.modelName == "ODIN_NMPC"
+
+
+def status_namer(md, solved: tuple[int, ...] | None):
+    """``code -> update status`` of an FMU's ``solver_status``: ``"ok"`` when solved, else a failure's name.
+
+    ``solved`` (the ``solved_status`` key) lists the codes of a solved update;
+    without it, 0 is (odin-cosim's own FMU: :data:`ODIN_NMPC_STATUSES`).
+    Every other code is ``"solver_status_<code>"``, a failed solve.
+    """
+    if solved is None and _is_odin_nmpc(md):
+        return lambda code: ODIN_NMPC_STATUSES.get(code, f"solver_status_{code:g}")
+    ok = set(solved if solved is not None else (0,))
+    return lambda code: "ok" if code in ok else f"solver_status_{code:g}"
 
 
 class ControllerFMUMismatch(InputError):
@@ -158,11 +181,14 @@ class ControllerFMU:
         except ControllerFMUMismatch as exc:
             raise FMUError(str(exc)) from None
         self.spec = spec
+        self.status_name = lambda code: "ok"
+        """``solver_status`` code to the update status (:func:`status_namer`)."""
         self.time = 0.0
         """The FMU's time (s): the end of its last step."""
         inst = self._instance = FMUInstance(path, CO_SIMULATION, instance_name="odin_controller",
                                             logger=logger if logger is not None else _LOG)
         try:
+            self.status_name = status_namer(inst.model_description, spec.solved_status)
             self._bind(inst, optional)
             self._initialize(np.asarray(start_state, dtype=float), np.asarray(current, dtype=float))
         except BaseException:

@@ -18,6 +18,7 @@ or::
     thrust = ["T1", "T2", "T3", "T4", "T5", "T6", "T7", "T8"]
     solver_status = "status"                # optional outputs: used when present
     solve_time = "cpu_s"
+    solved_status = [0]                     # the solver_status values of a solved update (default [0])
 
 The two are exclusive, with each other and with ``mode``; with either, the
 keys of our controller have no effect but ``sample_time``, and are refused
@@ -55,7 +56,7 @@ __all__ = [
 
 PYTHON_KEYS = ("python", "python_file")
 """Keys of a Python controller: ``module:factory`` and (optional, written resolved) the module's file."""
-FMU_KEYS = ("fmu", "state", "current", "thrust", "solver_status", "solve_time")
+FMU_KEYS = ("fmu", "state", "current", "thrust", "solver_status", "solve_time", "solved_status")
 """Keys of an FMU controller: the file and the names of its variables where they differ from ours."""
 USER_CONTROLLER_KEYS = PYTHON_KEYS + FMU_KEYS
 """The ``[controller]`` keys that name a user's controller (beside the fields of ControllerSettings)."""
@@ -107,6 +108,8 @@ class FMUControllerSpec:
     """Its solver-status output (0 = solved); None: ``solver_status`` when the FMU has one."""
     solve_time: str | None = None
     """Its solve-time output (s); None: ``solve_time`` when the FMU has one."""
+    solved_status: tuple[int, ...] | None = None
+    """The ``solver_status`` values of a solved update; None: 0 (odin-cosim's exported FMU: its own codes)."""
 
     @property
     def name(self) -> str:
@@ -127,6 +130,8 @@ class FMUControllerSpec:
         for key in _OPTIONAL_OUTPUTS:
             if getattr(self, key) is not None:
                 table[key] = getattr(self, key)
+        if self.solved_status is not None:
+            table["solved_status"] = list(self.solved_status)
         return table
 
 
@@ -222,4 +227,10 @@ def fmu_spec_from_table(user: dict, source: str, prefix: str = "controller.") ->
     for key in _OPTIONAL_OUTPUTS:
         if key in user:
             names[key] = _string(source, f"{prefix}{key}", user[key])
+    if "solved_status" in user:
+        value = user["solved_status"]
+        if not (isinstance(value, list) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+            raise ScenarioError(source, f"{prefix}solved_status", f"= {value!r} must be a non-empty array of integers "
+                                "(the solver_status values of a solved update)")
+        names["solved_status"] = tuple(sorted(set(value)))
     return FMUControllerSpec(path.resolve(), **names)
