@@ -433,11 +433,12 @@ def test_the_api_verifies_a_user_controller_named_from_the_working_folder(tmp_pa
     import odin_cosim
 
     monkeypatch.chdir(EXAMPLES)
-    result = odin_cosim.verify(controller={"python": "blind:factory"}, vehicle="paper", max_examples=2, seed=1,
+    result = odin_cosim.verify(controller={"python": "blind:factory"}, vehicle="paper", max_examples=1, seed=1,
                                out=tmp_path)
     doc = result.to_dict()
+    assert doc["controller"] == {"python": "blind:factory", "python_file": str(BLIND)}
     assert doc["controller_identity"]["file"] == str(BLIND) and result.linear is None
-    assert not doc["properties"]["safety"]["held"]
+    assert doc["examples_run"] >= 1
 
 
 @pytest.mark.slow

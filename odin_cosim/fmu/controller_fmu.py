@@ -22,8 +22,10 @@ the FMU (its FMI version, GUID or instantiation token, model name).
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import logging
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -87,8 +89,10 @@ def _read(path: Path):
                                     f"{exc}") from None
 
 
-def check_controller_fmu(path, spec: FMUControllerSpec) -> dict[str, str | None]:
+def check_controller_fmu(path, spec: FMUControllerSpec, md=None) -> dict[str, str | None]:
     """Check that the FMU at ``path`` fits the names of ``spec``; the optional outputs it has (role to name or None).
+
+    ``md`` is its model description when it is read already (fmpy's).
 
     Raises
     ------
@@ -99,7 +103,7 @@ def check_controller_fmu(path, spec: FMUControllerSpec) -> dict[str, str | None]
     p = Path(path)
     if not p.is_file():
         raise ControllerFMUMismatch("fmu", f"controller FMU {str(p)!r} does not exist")
-    md = _read(p)
+    md = _read(p) if md is None else md
     if md.fmiVersion not in _REAL:
         raise ControllerFMUMismatch("fmu", f"controller FMU {str(p)!r} is FMI {md.fmiVersion}; it must be FMI 2.0 or 3.0")
     if md.coSimulation is None:
@@ -152,6 +156,27 @@ def controller_fmu_identity(path) -> dict:
     return {"fmi_version": md.fmiVersion, "model_name": md.modelName, token: md.guid}
 
 
+_UNZIPPED: dict[tuple[str, int, int], Path] = {}
+"""(file, size, mtime) of a controller FMU to the folder this process extracted it into (removed at exit)."""
+
+
+def _unzipped(path) -> Path:
+    """The folder ``path`` is extracted into, once per process and file version (a campaign opens it every run)."""
+    from fmpy import extract
+
+    p = Path(path).resolve()
+    stat = p.stat()
+    key = (str(p), stat.st_size, stat.st_mtime_ns)
+    folder = _UNZIPPED.get(key)
+    if folder is None or not folder.is_dir():
+        try:
+            folder = _UNZIPPED[key] = Path(extract(str(p)))
+        except Exception as exc:  # zipfile and fmpy raise several kinds for a bad archive
+            raise FMUError(f"{p}: cannot extract the FMU: {exc}") from exc
+        atexit.register(shutil.rmtree, folder, True)
+    return folder
+
+
 class ControllerFMU:
     """An instance of a controller FMU, initialized, for :meth:`step` at every controller update.
 
@@ -177,7 +202,8 @@ class ControllerFMU:
 
         path = local_copy(spec.fmu)
         try:
-            optional = check_controller_fmu(path, spec)
+            md = _read(path) if Path(path).is_file() else None
+            optional = check_controller_fmu(path, spec, md)
         except ControllerFMUMismatch as exc:
             raise FMUError(str(exc)) from None
         self.spec = spec
@@ -186,7 +212,7 @@ class ControllerFMU:
         self.time = 0.0
         """The FMU's time (s): the end of its last step."""
         inst = self._instance = FMUInstance(path, CO_SIMULATION, instance_name="odin_controller",
-                                            logger=logger if logger is not None else _LOG)
+                                            logger=logger if logger is not None else _LOG, unzipped=_unzipped(path))
         try:
             self.status_name = status_namer(inst.model_description, spec.solved_status)
             self._bind(inst, optional)

@@ -183,12 +183,13 @@ class Calls:
 class _Resources:
     """What an instance must release: the component, the loaded library, the unpacked FMU."""
 
-    __slots__ = ("fmu", "component", "unzipdir", "callbacks", "log_callback", "free_instance")
+    __slots__ = ("fmu", "component", "unzipdir", "owns_unzipdir", "callbacks", "log_callback", "free_instance")
 
     def __init__(self) -> None:
         self.fmu = None
         self.component = None
         self.unzipdir = None
+        self.owns_unzipdir = True
         self.callbacks = None
         self.log_callback = None
         self.free_instance = None
@@ -203,7 +204,8 @@ class _Resources:
             self.component = None
             self.fmu = None
             if self.unzipdir is not None:
-                shutil.rmtree(self.unzipdir, ignore_errors=True)
+                if self.owns_unzipdir:
+                    shutil.rmtree(self.unzipdir, ignore_errors=True)
                 self.unzipdir = None
 
 
@@ -222,6 +224,10 @@ class FMUInstance(Closable):
         Receives the FMU's log messages; default this module's logger.
     fmi_version : {None, 2, 3}
         The FMI version the caller needs; None takes the version of the file.
+    unzipped : path, optional
+        A folder the FMU is already extracted into, loaded from instead of a
+        fresh extraction and left in place on :meth:`close` (its owner removes
+        it): a controller FMU opened for every run of a campaign is unpacked once.
 
     Raises
     ------
@@ -238,7 +244,7 @@ class FMUInstance(Closable):
     """
 
     def __init__(self, fmu_path, interface: str, *, instance_name: str = "odin",
-                 logger: logging.Logger | None = None, fmi_version: int | None = None) -> None:
+                 logger: logging.Logger | None = None, fmi_version: int | None = None, unzipped=None) -> None:
         if fmi_version is not None and (isinstance(fmi_version, bool) or fmi_version not in (2, 3)):
             raise InputError(f"fmi_version={fmi_version!r} must be None, 2 or 3")
         if interface not in (CO_SIMULATION, MODEL_EXCHANGE):
@@ -263,6 +269,7 @@ class FMUInstance(Closable):
         """The FMI version of the FMU: 2 or 3 (read from the file when not given)."""
         self.calls: Calls | None = None
         """The FMI functions by role (:class:`Calls`)."""
+        self._unzipped = None if unzipped is None else Path(unzipped)
         try:
             self._open(instance_name)
         except BaseException:
@@ -296,7 +303,10 @@ class FMUInstance(Closable):
         cosim = self.interface == CO_SIMULATION
         cls = (FMU2Slave if cosim else FMU2Model) if version == 2 else (FMU3Slave if cosim else FMU3Model)
         try:
-            res.unzipdir = extract(str(self.path))
+            if self._unzipped is not None:
+                res.unzipdir, res.owns_unzipdir = str(self._unzipped), False
+            else:
+                res.unzipdir = extract(str(self.path))
             res.fmu = cls(guid=md.guid, unzipDirectory=res.unzipdir, modelIdentifier=kind.modelIdentifier,
                           instanceName=instance_name)
         except Exception as exc:  # fmpy: bare Exception / OSError when the binary cannot be loaded

@@ -1,0 +1,79 @@
+"""Our controller exported as an FMU, driven by the master: the same trajectory and the same verdicts as in Python.
+
+Issue 20, item 3: with the exported FMU (:func:`odin_cosim.fmu.controller_export.export_controller`
+for paper-3d, FMI 2.0 and 3.0) as ``[controller] fmu``, paper-3d's trajectory
+equals the Python controller's within 1e-4 m; item 5: a campaign over a few
+fields with the FMU controller gives the same verdicts as the Python
+controller.  The fields vary what the exported FMU takes as inputs or does not
+see (the start, the current, the plant's mass), since its path and obstacles
+are its own (``resources/``).
+
+The export is imported inside the tests (it comes with the controller-export
+work); where it is missing they are skipped.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import tomli_w
+
+from odin_cosim.cli import main
+from odin_cosim.cosim.master import run_scenario
+from odin_cosim.files import file_sha256
+from odin_cosim.scenario.definition import apply_controller_overrides, load_scenario
+
+pytestmark = pytest.mark.slow
+
+POSITION_TOLERANCE_M = 1e-4
+"""Issue 20's criterion: the FMU-driven and the Python-driven positions agree within it."""
+
+
+def _export(tmp_path, fmi_version: int):
+    export = pytest.importorskip("odin_cosim.fmu.controller_export")
+    return export.export_controller(load_scenario("paper-3d"), tmp_path / f"fmi{fmi_version}", fmi_version=fmi_version)
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_paper_3d_driven_by_the_exported_fmu_follows_the_python_controller(tmp_path, fmi_version):
+    fmu = _export(tmp_path, fmi_version)
+    ours = load_scenario("paper-3d")
+    theirs = apply_controller_overrides(ours, {"fmu": str(fmu)}, "<test>")
+    python = run_scenario(ours)
+    driven = run_scenario(theirs)
+    assert driven.error is None and python.error is None
+    assert len(driven.trajectory) == len(python.trajectory)
+    gap = np.abs(driven.trajectory[["x", "y", "z"]].to_numpy() - python.trajectory[["x", "y", "z"]].to_numpy())
+    assert gap.max() <= POSITION_TOLERANCE_M, f"largest position difference {gap.max():.3g} m"
+    assert driven.metrics["collisions"] == python.metrics["collisions"] == 0
+    assert driven.metrics["goal_reached"] and python.metrics["goal_reached"]
+    identity = driven.metrics["controller"]
+    assert identity["kind"] == "fmu" and identity["name"] == "ODIN_NMPC" and identity["sha256"] == file_sha256(fmu)
+    assert identity["fmi_version"] == f"{fmi_version}.0"
+    assert identity["guid" if fmi_version == 2 else "instantiation_token"]
+
+
+def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tmp_path):
+    fmu = _export(tmp_path, 2)
+    campaign = {
+        "name": "fmu-vs-python",
+        "grid": {"base": "paper-3d", "duration": [45.0], "start.position": [[0.0, 0.0, 0.0], [0.4, -0.3, 0.2]],
+                 "current.velocity": [[-0.1, 0.0, 0.0], [0.1, 0.1, 0.0]]},
+        "requirements": {"min_clearance_m": 0.2},
+        "configs": [{"name": "python"}, {"name": "fmu", "fmu": str(fmu)}],
+    }
+    file = tmp_path / "campaign.toml"
+    file.write_text(tomli_w.dumps(campaign))
+    out = tmp_path / "out"
+    assert main(["campaign", str(file), "--workers", "2", "--out", str(out), "--no-progress"]) in (0, 1)
+    doc = json.loads((out / "campaign.json").read_text())
+    python, driven = doc["configs"]["python"], doc["configs"]["fmu"]
+    assert driven["completed"] == python["completed"] == 4 and driven["failed"] == 0
+    for key in ("collisions", "violations", "goal_missed"):
+        assert driven[key] == python[key], key
+    for outcome in doc["paired"][0]["outcomes"].values():  # not one field where only one of them fails
+        assert outcome["only_a"] == outcome["only_b"] == 0
+    assert driven["min_clearance_m"] == pytest.approx(python["min_clearance_m"], abs=1e-3)
+    assert doc["campaign"]["controllers"]["fmu"]["sha256"] == file_sha256(fmu)
