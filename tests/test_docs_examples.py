@@ -142,7 +142,7 @@ def _make_targets() -> set[str]:
     return set(re.findall(r"^([A-Za-z][\w-]*):", text, flags=re.M))
 
 
-_REPO_FILE = re.compile(r"^(campaigns|docs|odin_cosim|fmus|tests|verification)/")
+_REPO_FILE = re.compile(r"^(campaigns|docs|examples|odin_cosim|fmus|tests|verification)/")
 
 
 @pytest.mark.parametrize("block", _of("sh"), ids=_ids(_of("sh")))
