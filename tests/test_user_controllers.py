@@ -478,3 +478,24 @@ def test_a_campaign_shows_the_blind_controller_colliding_where_ours_does_not(tmp
     (folder / "blind.py").write_text(BLIND.read_text() + "\n# changed\n")
     assert _cli("campaign", folder / "c.toml", "--workers", "1", "--out", again, "--resume") == 2
     assert "holds another campaign" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_remote_scheduler_ships_the_module_to_its_workers(tmp_path, fmu_path):
+    """Through a scheduler's address (as for a remote one) the workers import the shipped bytes, not the path."""
+    from distributed import LocalCluster
+
+    from odin_cosim.verify.campaign.executor import RunTask, run_dask
+
+    client_folder = tmp_path / "client"
+    client_folder.mkdir()
+    module = write_mirror_module(client_folder, name="remote_mirror")
+    scenario = load_scenario(_scenario(client_folder, {"python": "remote_mirror:factory"}, duration=0.5))
+    tasks = [RunTask("user", i, scenario.to_toml()) for i in range(2)]
+    files = {str(module): module.read_bytes()}
+    module.unlink()  # not on this machine any more: only the shipped bytes can serve
+    rows = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        seen = run_dask(tasks, rows.append, fmu_bytes=fmu_path.read_bytes(), scheduler=cluster.scheduler_address,
+                        user_files=files)
+    assert seen == 1 and [r["status"] for r in rows] == ["ok", "ok"], [r.get("error") for r in rows]

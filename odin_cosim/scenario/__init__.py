@@ -10,6 +10,7 @@ Modules: :mod:`~odin_cosim.scenario.definition` (the dataclasses and loading),
 :mod:`~odin_cosim.scenario.controller_settings` (the ``[controller]`` table,
 the one home of the controller's defaults and of the thrust-limit rule),
 :mod:`~odin_cosim.scenario.plant` (the ``[plant]`` table),
+:mod:`~odin_cosim.scenario.user_controller` (a user's controller in the ``[controller]`` table),
 :mod:`~odin_cosim.scenario.schema` (validation helpers, messages naming file,
 field and problem), :mod:`~odin_cosim.scenario.requirements` (the requirements
 table), ``builtin/`` (the built-in scenario files).
@@ -29,6 +30,7 @@ from odin_cosim.scenario.definition import (
     with_mode,
 )
 from odin_cosim.scenario.plant import PlantSpec
+from odin_cosim.scenario.user_controller import FMUControllerSpec, PythonControllerSpec
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
 __all__ = [
@@ -36,6 +38,8 @@ __all__ = [
     "Obstacle",
     "PathSpec",
     "PlantSpec",
+    "PythonControllerSpec",
+    "FMUControllerSpec",
     "Scenario",
     "StartState",
     "Requirements",
