@@ -75,5 +75,12 @@ def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tm
         assert driven[key] == python[key], key
     for outcome in doc["paired"][0]["outcomes"].values():  # not one field where only one of them fails
         assert outcome["only_a"] == outcome["only_b"] == 0
-    assert driven["min_clearance_m"] == pytest.approx(python["min_clearance_m"], abs=1e-3)
     assert doc["campaign"]["controllers"]["fmu"]["sha256"] == file_sha256(fmu)
+    # field by field, the runs' numbers agree too (within the trajectories' 1e-4 m)
+    import sqlite3
+
+    with sqlite3.connect(out / "campaign.db") as db:
+        rows = {(c, i): (m, f) for c, i, m, f in db.execute("SELECT config, idx, min_clearance_m, final_error_m FROM runs")}
+    for idx in range(4):
+        np.testing.assert_allclose(rows[("fmu", idx)], rows[("python", idx)], atol=POSITION_TOLERANCE_M)
+    assert len({rows[("python", idx)][0] for idx in range(4)}) > 1  # the fields differ
