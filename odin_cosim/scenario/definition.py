@@ -56,7 +56,6 @@ from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.user_controller import (
     USER_CONTROLLER_KEYS,
-    USER_MODES,
     UserControllerSpec,
     base_dir_of,
     fmu_spec_from_table,
