@@ -48,6 +48,9 @@ def test_paper_3d_driven_by_the_exported_fmu_follows_the_python_controller(tmp_p
     gap = np.abs(driven.trajectory[["x", "y", "z"]].to_numpy() - python.trajectory[["x", "y", "z"]].to_numpy())
     assert gap.max() <= POSITION_TOLERANCE_M, f"largest position difference {gap.max():.3g} m"
     assert driven.metrics["collisions"] == python.metrics["collisions"] == 0
+    # judged against the same reference: the same tracking figures and verdicts
+    assert driven.metrics["tracking_rmse_m"] == pytest.approx(python.metrics["tracking_rmse_m"], abs=POSITION_TOLERANCE_M)
+    assert {k: v.held for k, v in driven.verdicts().items()} == {k: v.held for k, v in python.verdicts().items()}
     assert driven.metrics["goal_reached"] and python.metrics["goal_reached"]
     identity = driven.metrics["controller"]
     assert identity["kind"] == "fmu" and identity["name"] == "ODIN_NMPC" and identity["sha256"] == file_sha256(fmu)

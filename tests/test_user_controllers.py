@@ -121,12 +121,17 @@ def test_the_blind_controller_runs_collides_and_names_itself(tmp_path, capsys):
     assert "python blind:factory" in (out / "report.html").read_text()
 
 
-def test_the_reference_of_a_user_controller_is_the_path_without_detour(tmp_path):
+def test_a_user_controller_is_judged_against_the_scenarios_reference(tmp_path):
+    from odin_cosim.control.reference import ReferencePath
+
     scenario = load_scenario(EXAMPLES / "blind-on-path.toml")
     result = run_scenario(scenario.replace(duration=5.0))
-    ref = result.trajectory[["ref_x", "ref_y", "ref_z"]].to_numpy()
-    assert np.allclose(ref[:, 1:], 0.0) and ref[-1, 0] == pytest.approx(0.4 * 4.9)  # straight, at its speed (the last update at 4.9 s)
-    assert set(result.trajectory["solver_status"]) == {"ok"} and result.metrics["solver_failures"] == 0
+    frame = result.trajectory
+    updates = frame["time"].to_numpy()[:-1:10]  # the controller's updates, every sample_time
+    expected = ReferencePath.from_scenario(scenario).pose_at(updates)
+    np.testing.assert_allclose(frame[["ref_x", "ref_y", "ref_z", "ref_phi", "ref_theta", "ref_psi"]].to_numpy()[:-1:10],
+                               expected, atol=1e-12)
+    assert set(frame["solver_status"]) == {"ok"} and result.metrics["solver_failures"] == 0
     assert result.metrics["thrust_limit_n"] == scenario.plant_parameters().thrust_max
     assert result.controller["kind"] == "python"
 

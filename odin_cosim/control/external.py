@@ -24,9 +24,12 @@ finite numbers, an FMU call returning Error.  Each is a
 what happened and (Python) where in the user's file.
 
 The reference the run records for a user's controller (the trajectory's
-``ref_*`` columns, tracking RMSE, the reference's end time) is the path itself
-at its speed (:func:`user_reference`): no detour, since the user's controller
-avoids obstacles its own way or not at all.
+``ref_*`` columns, tracking RMSE and the tracking property, the reference's end
+time) is the scenario's reference as our controller would track it with its
+default settings (:func:`user_reference`): a property of the scenario, so that
+every controller of a scenario is judged against the same reference (the
+tracking property excuses the steps near obstacles, where controllers avoid
+them each their own way).
 """
 
 from __future__ import annotations
@@ -50,8 +53,14 @@ failed solves."""
 
 
 def user_reference(scenario) -> ReferencePath:
-    """The reference recorded for a user's controller: the path through the waypoints at its speed, no detour."""
-    return ReferencePath(scenario.path.waypoints, scenario.path.speed)
+    """The reference a user's controller is judged against: the scenario's, as our controller would track it.
+
+    :meth:`~odin_cosim.control.reference.ReferencePath.from_scenario`: the path at its speed,
+    detoured around the obstacles by our default ``d_safe`` beyond the vehicle's bounding
+    sphere (the reference the fields' durations are timed by).  The same run of our
+    controller, in Python or exported as an FMU, is then judged alike.
+    """
+    return ReferencePath.from_scenario(scenario)
 
 
 def checked_thrust(value, who: str, t: float) -> np.ndarray:
