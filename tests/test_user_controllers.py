@@ -121,19 +121,25 @@ def test_the_blind_controller_runs_collides_and_names_itself(tmp_path, capsys):
     assert "python blind:factory" in (out / "report.html").read_text()
 
 
-def test_a_user_controller_is_judged_against_the_scenarios_reference(tmp_path):
+def test_the_reference_of_a_user_controller_is_the_path_without_detour(tmp_path, test_fmus):
     from odin_cosim.control.reference import ReferencePath
 
     scenario = load_scenario(EXAMPLES / "blind-on-path.toml")
     result = run_scenario(scenario.replace(duration=5.0))
     frame = result.trajectory
     updates = frame["time"].to_numpy()[:-1:10]  # the controller's updates, every sample_time
-    expected = ReferencePath.from_scenario(scenario).pose_at(updates)
-    np.testing.assert_allclose(frame[["ref_x", "ref_y", "ref_z", "ref_phi", "ref_theta", "ref_psi"]].to_numpy()[:-1:10],
-                               expected, atol=1e-12)
+    plain = ReferencePath(scenario.path.waypoints, scenario.path.speed).pose_at(updates)
+    recorded = frame[["ref_x", "ref_y", "ref_z", "ref_phi", "ref_theta", "ref_psi"]].to_numpy()[:-1:10]
+    np.testing.assert_allclose(recorded, plain, atol=1e-12)
+    assert np.allclose(recorded[:, 1:], 0.0)  # straight through the obstacle at [4, 0, 0]: no detour
     assert set(frame["solver_status"]) == {"ok"} and result.metrics["solver_failures"] == 0
     assert result.metrics["thrust_limit_n"] == scenario.plant_parameters().thrust_max
     assert result.controller["kind"] == "python"
+    # an FMU not of odin-cosim's making is judged against the bare path too
+    from odin_cosim.fmu.controller_fmu import exported_by_odin_cosim
+
+    theirs = apply_controller_overrides(scenario, {"fmu": str(test_fmus[2])}, "<test>")
+    assert not exported_by_odin_cosim(theirs.controller.user)
 
 
 # ---------------------------------------------------------------- module lookup and import

@@ -25,11 +25,9 @@ what happened and (Python) where in the user's file.
 
 The reference the run records for a user's controller (the trajectory's
 ``ref_*`` columns, tracking RMSE and the tracking property, the reference's end
-time) is the scenario's reference as our controller would track it with its
-default settings (:func:`user_reference`): a property of the scenario, so that
-every controller of a scenario is judged against the same reference (the
-tracking property excuses the steps near obstacles, where controllers avoid
-them each their own way).
+time) is the path itself at its speed (:func:`user_reference`), since the
+user's controller avoids obstacles its own way or not at all; odin-cosim's own
+exported FMU is judged against the reference our controller tracks.
 """
 
 from __future__ import annotations
@@ -53,14 +51,23 @@ failed solves."""
 
 
 def user_reference(scenario) -> ReferencePath:
-    """The reference a user's controller is judged against: the scenario's, as our controller would track it.
+    """The reference a user's controller is judged against (the run's ``ref_*`` columns).
 
-    :meth:`~odin_cosim.control.reference.ReferencePath.from_scenario`: the path at its speed,
-    detoured around the obstacles by our default ``d_safe`` beyond the vehicle's bounding
-    sphere (the reference the fields' durations are timed by).  The same run of our
-    controller, in Python or exported as an FMU, is then judged alike.
+    The path through the waypoints at its speed, without our detour around the
+    obstacles: the task the scenario sets, whatever way the controller avoids
+    them (our detour's time law would count a controller that avoids an
+    obstacle its own, shorter, way as lagging behind).  odin-cosim's own
+    exported controller FMU tracks our reference, so it is judged against it
+    (:meth:`~odin_cosim.control.reference.ReferencePath.from_scenario`), as
+    the same controller is in Python.
     """
-    return ReferencePath.from_scenario(scenario)
+    spec = scenario.controller.user
+    if spec is not None and spec.kind == "fmu":
+        from odin_cosim.fmu.controller_fmu import exported_by_odin_cosim
+
+        if exported_by_odin_cosim(spec):
+            return ReferencePath.from_scenario(scenario)
+    return ReferencePath(scenario.path.waypoints, scenario.path.speed)
 
 
 def checked_thrust(value, who: str, t: float) -> np.ndarray:

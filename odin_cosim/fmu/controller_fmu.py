@@ -37,6 +37,8 @@ from odin_cosim.scenario.user_controller import FMUControllerSpec
 
 __all__ = [
     "ODIN_NMPC_STATUSES",
+    "exported_by_odin_cosim",
+    "status_namer",
     "ControllerFMUMismatch",
     "check_controller_fmu",
     "check_controller_spec",
@@ -56,6 +58,14 @@ ODIN_NMPC_STATUSES = {0: "ok", 1: "ok", 2: "ok", 3: "fallback_shifted", 4: "fall
 
 def _is_odin_nmpc(md) -> bool:
     return (md.generationTool or "").startswith("odin-cosim") and md.modelName == "ODIN_NMPC"
+
+
+def exported_by_odin_cosim(spec: FMUControllerSpec) -> bool:
+    """Whether the FMU of ``spec`` is odin-cosim's own exported controller (``ODIN_NMPC`` by odin-cosim)."""
+    try:
+        return _is_odin_nmpc(_read(local_copy(spec.fmu)))
+    except ControllerFMUMismatch:
+        return False
 
 
 def status_namer(md, solved: tuple[int, ...] | None):
