@@ -240,6 +240,7 @@ def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, schedul
                     security=security,
                     progress=progress,
                     desc=spec.name,
+                    user_files=spec.user_files() if scheduler is not None else None,
                     **extra,
                 )
         run_wall = time.perf_counter() - t0
