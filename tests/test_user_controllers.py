@@ -256,11 +256,31 @@ def test_a_fault_of_a_user_controller_ends_the_run_and_keeps_the_outputs(hover, 
     assert "run failed: controller error" in err and "Traceback" not in err
 
 
+def _campaign_tasks(scenario, folder: Path, copies: int = 1) -> list:
+    """The tasks of a folder campaign over ``copies`` of ``scenario`` (resolved: it names the user's file by its path)."""
+    from odin_cosim.verify.campaign.runner import iter_tasks
+    from odin_cosim.verify.campaign.spec import load_campaign
+
+    scenarios = folder / "campaign-scenarios"
+    scenarios.mkdir()
+    for k in range(copies):
+        (scenarios / f"s{k}.toml").write_text(scenario.to_toml())
+    campaign = folder / "campaign.toml"
+    campaign.write_text('name = "users"\nscenarios = "campaign-scenarios/"\n[[configs]]\nname = "user"\n')
+    return list(iter_tasks(load_campaign(campaign)))
+
+
+def _campaign_task(scenario, folder: Path):
+    """The one task of a folder campaign over ``scenario``."""
+    (task,) = _campaign_tasks(scenario, folder)
+    return task
+
+
 def test_a_campaign_row_of_a_faulty_user_controller_is_failed(hover):
-    from odin_cosim.verify.campaign.executor import RunTask, execute_task
+    from odin_cosim.verify.campaign.executor import execute_task
 
     scenario = load_scenario(_scenario(hover, {"python": "hover:raising"}))
-    row = execute_task(RunTask("user", 0, scenario.to_toml()))
+    row = execute_task(_campaign_task(scenario, hover))
     assert row["status"] == "failed" and "controller error" in row["error"] and "ZeroDivisionError" in row["error"]
 
 
@@ -282,13 +302,13 @@ def test_overrides_switch_between_ours_and_a_users(hover):
 
 # ---------------------------------------------------------------- a remote worker gets the module as bytes
 def test_shipped_module_files_are_used_where_the_client_path_does_not_exist(tmp_path):
-    from odin_cosim.verify.campaign.executor import RunTask, UserFilesPlugin, execute_task
+    from odin_cosim.verify.campaign.executor import UserFilesPlugin, execute_task
 
     client = tmp_path / "client"
     client.mkdir()
     write_mirror_module(client, name="shipped")
     scenario = load_scenario(_scenario(client, {"python": "shipped:factory"}, duration=0.3))
-    task = RunTask("user", 0, scenario.to_toml())
+    task = _campaign_task(scenario, client)
     plugin = UserFilesPlugin({str(client / "shipped.py"): (client / "shipped.py").read_bytes()})
     (client / "shipped.py").unlink()  # the worker has no such file: only the shipped bytes
     worker = type("Worker", (), {"local_directory": str(tmp_path / "worker")})()
@@ -496,13 +516,13 @@ def test_a_remote_scheduler_ships_the_module_to_its_workers(tmp_path, fmu_path):
     """Through a scheduler's address (as for a remote one) the workers import the shipped bytes, not the path."""
     from distributed import LocalCluster
 
-    from odin_cosim.verify.campaign.executor import RunTask, run_dask
+    from odin_cosim.verify.campaign.executor import run_dask
 
     client_folder = tmp_path / "client"
     client_folder.mkdir()
     module = write_mirror_module(client_folder, name="remote_mirror")
     scenario = load_scenario(_scenario(client_folder, {"python": "remote_mirror:factory"}, duration=0.5))
-    tasks = [RunTask("user", i, scenario.to_toml()) for i in range(2)]
+    tasks = _campaign_tasks(scenario, client_folder, copies=2)
     files = {str(module): module.read_bytes()}
     module.unlink()  # not on this machine any more: only the shipped bytes can serve
     rows = []
