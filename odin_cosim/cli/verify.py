@@ -30,6 +30,10 @@ def add_verify_parser(sub) -> None:
         help="TOML file with a [requirements] table: what runs are judged against (default: the defaults)",
     )
     verify.add_argument("--profile", choices=("quick", "thorough"), default="quick", help="settings profile")
+    verify.add_argument(
+        "--method", default=None, metavar="NAME",
+        help="the search: hypothesis (default), cross-entropy, dual-annealing or random (see docs/falsification.md)",
+    )
     verify.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
 
 
@@ -71,14 +75,20 @@ def _print_verdicts(report) -> None:
             print(f"      replay: {o.replay_command}")
         if o.replay is not None:
             print(f"      {o.replay.message}")
+        if o.simulations_to_falsify is not None:
+            print(f"      first falsified by simulation {o.simulations_to_falsify} of {report.runs} ({report.method})")
 
 
 def verify_command(args: argparse.Namespace) -> int:
     """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
+    from odin_cosim.verify.search import DEFAULT_METHOD, METHODS
     from odin_cosim.verify.verification import load_config, load_requirements, run_verification
 
     if args.max_examples is not None and args.max_examples < 1:
         raise InputError(f"--max-examples={args.max_examples} must be >= 1")
+    method = DEFAULT_METHOD if getattr(args, "method", None) is None else args.method
+    if method not in METHODS:
+        raise InputError(f"--method={method!r} is unknown; choose one of {', '.join(METHODS)}")
     check_output_dir(args.out)
     controller, vehicle = load_config(args.config)
     requirements = load_requirements(getattr(args, "requirements", None))
@@ -91,6 +101,7 @@ def verify_command(args: argparse.Namespace) -> int:
         seed=args.seed,
         out_dir=args.out,
         progress=show_progress(args),
+        method=method,
     )
     write_verification(result, args.out)
     _print_verdicts(result.search)

@@ -265,6 +265,11 @@ def _outcome_note(outcome) -> str | None:
     return getattr(outcome, "note", None) if getattr(outcome, "worst", None) is None else None
 
 
+def _simulations_text(index) -> str:
+    """The 1-based index of the first falsifying run, or a dash (held)."""
+    return "\u2014" if index is None else f"{int(index):,}"
+
+
 def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
     label, _ = PROPERTY_INFO.get(name, (_label(name), ""))
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
@@ -277,6 +282,7 @@ def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
         "held": bool(outcome.held),
         "anchor": f"worst-{i}",
         "examples": f"{int(examples_run):,}",
+        "simulations": _simulations_text(getattr(outcome, "simulations_to_falsify", None)),
         "margin": margin,
         "margin_tone": tone,
         "unit": str(outcome.unit or ""),
@@ -450,6 +456,7 @@ def render_verification_report(
     versions = package_versions()
     search_rows = [
         ("Profile", str(report.profile)),
+        ("Method", str(getattr(report, "method", "hypothesis"))),
         ("Seed", str(report.seed)),
         ("Examples run", f"{int(report.examples_run):,}"),
         ("Closed-loop runs (with shrinking)", f"{int(report.runs):,}"),

@@ -32,6 +32,13 @@ The bench draws a narrower space of its own through the same sources and the
 same admissibility test: three waypoints a random walk of 3.5 m legs apart,
 spheres around points of the legs (see :func:`odin_cosim.cosim.bench.suite_scenarios`).
 
+The verification's optimizers draw through a third source,
+:class:`odin_cosim.verify.parameterization.VectorDraws`: each value is a
+coordinate of a vector in [0, 1]^D.  The builders call ``draws.begin(block,
+item)`` where a part of the scenario starts (the path, the k-th obstacle, the
+current, ...): a no-op for the two sources here, the place of that part's
+coordinates for the vector.
+
 Every value written into a scenario table is rounded (positions to 1 mm), so
 a table read back from its TOML file is the table drawn.
 """
@@ -98,6 +105,9 @@ class NumpyDraws:
         """``size`` standard normal floats."""
         return self.rng.normal(size=size)
 
+    def begin(self, block: str, item: int = 0) -> None:
+        """Mark where the draws of a part of the scenario begin (no effect on a generator's stream)."""
+
 
 class HypothesisDraws:
     """Random numbers drawn from hypothesis inside a ``@st.composite`` strategy (they shrink).
@@ -134,6 +144,9 @@ class HypothesisDraws:
     def boolean(self) -> bool:
         """True or False (shrinks toward False)."""
         return self._draw(self._st.booleans())
+
+    def begin(self, block: str, item: int = 0) -> None:
+        """Mark where the draws of a part of the scenario begin (draws nothing: hypothesis' choices are unchanged)."""
 
 
 def polyline(waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,11 +1,16 @@
-"""Property search: hypothesis drives closed-loop runs toward counterexamples.
+"""Property search: hypothesis (or an optimizer) drives closed-loop runs toward counterexamples.
 
 One hypothesis search per property, all drawing from the same strategy with the
 same seed, and sharing one cache of closed-loop runs (a scenario is run once,
 every property is evaluated on it).  ``hypothesis.target`` is fed the
 property's margin, negated, so the search climbs toward the worst case; a
 falsified property is shrunk to a minimal example within a budget of new runs,
-and written as a replayable scenario file.
+and written as a replayable scenario file.  ``method`` chooses the search:
+``hypothesis`` (this module) or an optimizer over a fixed parameterization of
+the same space (:mod:`odin_cosim.verify.optimize`), with the same cache,
+budgets, outcomes and counterexample files.  Every property records the
+1-based index, among all closed-loop runs of the search, of the first run
+that falsified it (``simulations_to_falsify``).
 """
 
 from __future__ import annotations
@@ -21,9 +26,12 @@ from hypothesis import HealthCheck, Phase, given, seed, settings, target
 from odin_cosim.files import atomic_write_text
 from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.cosim.properties import PROPERTIES, evaluate_all
+from odin_cosim.verify.optimize import OPTIMIZERS
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
 __all__ = [
+    "METHODS",
+    "DEFAULT_METHOD",
     "PROFILES",
     "SearchProfile",
     "PropertyOutcome",
@@ -89,6 +97,11 @@ PROFILES = {
 }
 """Named profiles: ``quick`` (CI) and ``thorough``."""
 
+METHODS = ("hypothesis",) + OPTIMIZERS
+"""The searches ``verify --method`` takes: hypothesis, or an optimizer of :mod:`odin_cosim.verify.optimize`."""
+DEFAULT_METHOD = "hypothesis"
+"""The search of ``verify`` without ``--method``."""
+
 
 class PropertyFalsified(AssertionError):
     """Base of the per-property failure exceptions raised inside the search."""
@@ -128,6 +141,8 @@ class PropertyOutcome:
     """Runs on which the property had nothing to measure (e.g. safety without obstacles)."""
     note: str | None = None
     """Why the property has no margin on those runs (e.g. ``"no obstacles"``)."""
+    simulations_to_falsify: int | None = None
+    """1-based index, among all closed-loop runs of the search, of the first run that falsified the property (None: held)."""
 
     @property
     def measured(self) -> bool:
@@ -153,7 +168,8 @@ class SearchReport:
     vehicles: tuple[str, ...] = ()
     interrupted: bool = False
     """Ctrl-C ended the search early: the verdicts are those of the runs made until then."""
-    """Plant presets the examples were drawn from."""
+    method: str = DEFAULT_METHOD
+    """The search that ran (one of :data:`METHODS`)."""
 
     @property
     def all_held(self) -> bool:
@@ -199,6 +215,8 @@ class _SearchState:
     """Property to ``(RunResult, Verdict)`` of the first falsifying run."""
     examples_seen: set = field(default_factory=set)
     not_applicable: dict = field(default_factory=lambda: {name: set() for name in PROPERTIES})
+    first_falsifying_run: dict = field(default_factory=dict)
+    """Property to the 1-based index of the first run (of all runs) on which it did not hold."""
 
     def evaluate(self, scenario, budget: _Budget):
         """Run ``scenario`` (once: cached) and fold its verdicts in; None when the shrink budget is spent."""
@@ -210,6 +228,9 @@ class _SearchState:
                 budget.shrink_runs += 1
             self.runs[key] = self.runner(scenario)
             self.verdicts[key] = evaluate_all(self.runs[key], self.requirements)
+            for name, v in self.verdicts[key].items():
+                if not v.held:
+                    self.first_falsifying_run.setdefault(name, len(self.runs))
             if self.progress is not None:
                 self.progress(len(self.runs), "shrink" if budget.failed else "generate")
         if not budget.failed:
@@ -240,6 +261,8 @@ class _SearchState:
         """Counts of runs without a margin; failures met by another property's search; the counterexamples."""
         for name, keys in self.not_applicable.items():
             self.outcomes[name].not_applicable = len(keys)
+        for name, index in self.first_falsifying_run.items():
+            self.outcomes[name].simulations_to_falsify = index
         for name, outcome in self.outcomes.items():
             # every run is a scenario of the search space: one that falsified a property while another
             # property's search ran it is a counterexample too (not shrunk for this property)
@@ -292,6 +315,9 @@ def search(
     field_settings: FieldSettings | None = None,
     vehicle: str | None = None,
     progress=None,
+    method: str = DEFAULT_METHOD,
+    properties=None,
+    shrink: bool | None = None,
 ) -> SearchReport:
     """Search for scenarios that falsify the properties.
 
@@ -320,27 +346,51 @@ def search(
         exist as files to be replayed in a fresh process).
     progress : callable, optional
         Called with ``(runs_so_far, phase)`` after every run.
+    method : str
+        One of :data:`METHODS`: hypothesis, or an optimizer over the fixed
+        parameterization (:mod:`odin_cosim.verify.optimize`).
+    properties : sequence of str, optional
+        Search these properties only, in this order (default: all, in
+        report order); every run is still judged on every property.
+    shrink : bool, optional
+        Overrides the profile's shrinking (minimizing, for an optimizer).
     """
     if profile not in PROFILES:
         raise ValueError(f"profile={profile!r} is unknown; choose one of {sorted(PROFILES)}")
+    if method not in METHODS:
+        raise ValueError(f"method={method!r} is unknown; choose one of {list(METHODS)}")
+    names = list(PROPERTIES) if properties is None else list(properties)
+    unknown = [n for n in names if n not in PROPERTIES]
+    if unknown or not names:
+        raise ValueError(f"properties={properties!r}: choose from {list(PROPERTIES)}")
     if requirements is not None and not isinstance(requirements, Requirements):
         raise TypeError(f"requirements={requirements!r} must be a Requirements")
     requirements = requirements or Requirements()
     field_settings = field_settings or FieldSettings()
     prof = PROFILES[profile]
+    shrink = prof.shrink if shrink is None else bool(shrink)
     n_examples = prof.max_examples if max_examples is None else int(max_examples)
     if n_examples < 1:
         raise ValueError(f"max_examples={n_examples!r} must be >= 1")
     state = _SearchState(runner, requirements, prof.max_shrink_runs, progress)
     strategy = scenarios(controller, vehicle=vehicle, settings=field_settings, requirements=requirements)
-    phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if prof.shrink else [])
+    phases = [Phase.explicit, Phase.generate, Phase.target] + ([Phase.shrink] if shrink else [])
 
     start = time.perf_counter()
     interrupted = False
     with _no_local_constants():
         try:
-            for name in PROPERTIES:
-                _search_property(state, name, strategy, n_examples, phases, seed_value)
+            if method == "hypothesis":
+                for name in names:
+                    _search_property(state, name, strategy, n_examples, phases, seed_value)
+            else:
+                from odin_cosim.verify.optimize import optimize_properties
+                from odin_cosim.verify.parameterization import ScenarioSpace
+
+                space = ScenarioSpace(controller, vehicle, field_settings, requirements)
+                optimize_properties(
+                    state, names, method=method, space=space, n_examples=n_examples, seed_value=seed_value, shrink=shrink
+                )
         except KeyboardInterrupt:  # Ctrl-C: report what ran, marked as cut short
             interrupted = True
     wall = time.perf_counter() - start
@@ -349,7 +399,7 @@ def search(
         for name in state.last_failure:
             outcome = state.outcomes[name]
             outcome.counterexample_path, outcome.replay_command = write_counterexample(
-                Path(out_dir), name, outcome.counterexample, seed_value, requirements
+                Path(out_dir), name, outcome.counterexample, seed_value, requirements, method=method
             )
     return SearchReport(
         outcomes=state.outcomes,
@@ -363,6 +413,7 @@ def search(
         controller_d_safe_m=controller_d_safe(controller),
         vehicles=(vehicle,) if vehicle is not None else tuple(field_settings.vehicles),
         interrupted=interrupted,
+        method=method,
     )
 
 
@@ -375,12 +426,14 @@ def controller_d_safe(controller: dict | None) -> float | None:
 
 
 def write_counterexample(
-    out_dir: Path, name: str, result, seed_value: int, requirements: Requirements, *, note: str | None = None
+    out_dir: Path, name: str, result, seed_value: int, requirements: Requirements, *, note: str | None = None,
+    method: str = DEFAULT_METHOD,
 ) -> tuple[Path, str]:
     """Write ``result``'s scenario as ``out_dir/counterexamples/<name>-<n>.toml``; return it and its replay command.
 
-    The header gives the seed, the requirements, the margin, ``note`` (if
-    any) and the replay command; the file is written atomically.
+    The header gives the seed (and the method, when not hypothesis), the
+    requirements, the margin, ``note`` (if any) and the replay command; the
+    file is written atomically.
     """
     folder = out_dir / "counterexamples"
     folder.mkdir(parents=True, exist_ok=True)
@@ -394,7 +447,9 @@ def write_counterexample(
     judged = ", ".join(f"{k} = {v:g}" for k, v in requirements.to_dict().items())
     margin = "n/a" if verdict.margin is None else f"{verdict.margin:.6g} {verdict.unit}"
     header = (
-        f"# Counterexample to the '{name}' property found by odin-cosim verify (seed {seed_value}).\n"
+        f"# Counterexample to the '{name}' property found by odin-cosim verify"
+        + ("" if method == DEFAULT_METHOD else f" --method {method}")
+        + f" (seed {seed_value}).\n"
         f"# judged against the requirements: {judged}\n"
         f"# margin {margin}: {verdict.details}\n"
         + (f"# {note}\n" if note else "")

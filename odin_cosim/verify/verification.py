@@ -119,6 +119,7 @@ def replay_counterexamples(report, out_dir: Path) -> None:
         path, command = write_counterexample(
             out_dir, name, first, report.seed, report.requirements,
             note="the search's first falsifying run, unshrunk: the shrunk one did not fail in a fresh process",
+            method=getattr(report, "method", "hypothesis"),
         )
         check = replay_in_fresh_process(path, name, report.requirements)
         if check.reproduced:
@@ -155,6 +156,7 @@ class VerificationResult:
             "runs": report.runs,
             "seed": report.seed,
             "profile": report.profile,
+            "method": report.method,
             "wall_s": report.wall_s,
             "controller": report.controller,
             "controller_d_safe_m": report.controller_d_safe_m,
@@ -167,6 +169,7 @@ class VerificationResult:
                     "unit": o.unit,
                     "note": None if o.measured else o.note,
                     "not_applicable_runs": o.not_applicable,
+                    "simulations_to_falsify": o.simulations_to_falsify,
                     "counterexample": str(o.counterexample_path) if o.counterexample_path else None,
                     "replay": o.replay_command,
                     "replay_reproduced": None if o.replay is None else o.replay.reproduced,
@@ -187,12 +190,14 @@ def run_verification(
     out_dir: Path,
     progress: bool,
     requirements: Requirements | None = None,
+    method: str = "hypothesis",
 ) -> VerificationResult:
     """Run the property search, replay its counterexamples, and run the linear analysis.
 
     ``vehicle`` None draws examples from both plant presets (the linear
     analysis then covers hydro, the preset with damping and saturation).
-    The counterexample files go to ``out_dir/counterexamples/``.
+    The counterexample files go to ``out_dir/counterexamples/``.  ``method``
+    is the search (:data:`odin_cosim.verify.search.METHODS`).
     """
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.verify.search import search
@@ -211,7 +216,7 @@ def run_verification(
     out_dir = Path(out_dir)
     report = search(
         run_scenario, controller=controller, profile=profile, max_examples=max_examples, seed_value=seed,
-        out_dir=out_dir, vehicle=vehicle, progress=tick, requirements=requirements,
+        out_dir=out_dir, vehicle=vehicle, progress=tick, requirements=requirements, method=method,
     )
     if bar is not None:
         bar.close()
@@ -251,6 +256,7 @@ def verify(
     seed: int = 0,
     out=None,
     progress: bool = False,
+    method: str = "hypothesis",
 ):
     """Search for scenarios that falsify the properties, as ``odin-cosim verify`` does.
 
@@ -274,6 +280,9 @@ def verify(
         a new temporary folder.
     progress : bool
         Show a progress bar.
+    method : str
+        The search: ``"hypothesis"`` or an optimizer (``"cross-entropy"``,
+        ``"dual-annealing"``, ``"random"``; see :mod:`odin_cosim.verify.optimize`).
 
     Returns
     -------
@@ -285,5 +294,5 @@ def verify(
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
     return run_verification(
         controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
-        out_dir=out_dir, progress=progress, requirements=_requirements(requirements),
+        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method,
     )
