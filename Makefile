@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench long-run-bench fmu verify campaign screenshots clean
+.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ bench: fmu
 # a 3,000 s run: its closed loop against writing trajectory.csv, metrics, scenario and the report
 long-run-bench: fmu
 	$(BIN)/odin-cosim bench --long-run 3000 --out reports/long-run.json
+
+# every seeded fault x 10 seeds x every verify --method: simulations to falsify (ARCH-COMP table), not in make test
+falsification-bench: fmu
+	$(BIN)/odin-cosim bench --falsification --out reports/falsification-bench.json
 
 verify: fmu
 	$(BIN)/odin-cosim verify --out reports/verification

@@ -21,21 +21,12 @@ from odin_cosim.cli import main
 from odin_cosim.cosim.master import run_scenario
 from odin_cosim.scenario.definition import load_scenario
 from odin_cosim.cosim.properties import PROPERTIES
+from odin_cosim.verify.seeded_faults import SEEDED_FAULTS
 
 pytestmark = pytest.mark.slow
 
-WEAKENED = [
-    # label, [controller] table, property, seed, examples.  Seed and budget are the fewest examples that
-    # still falsify: the properties that hold run every example they are given (closed loops of up to
-    # ~100 s), and the falsified one adds the quick profile's shrink runs.  Found by running the search
-    # seed by seed with 2 examples: without APF and constraints (and so without the reference's detour)
-    # seed 0's field collides (safety margin -0.84 m); with d_safe = 0 the controller lets the vehicle's
-    # bounding sphere touch, and seed 1's field brings a thruster pod 0.028 m inside the 0.2 m requirement;
-    # with a 0.05 N thrust limit the first (simplest) field misses the goal.
-    ("no-avoidance", "apf = false\nobstacle_constraints = false\n", "safety", 0, 2),
-    ("zero-margin", "d_safe = 0.0\n", "safety", 1, 2),
-    ("thrust-too-small", "thrust_limit = 0.05\n", "tracking", 0, 1),
-]
+WEAKENED = [(f.label, f.config_text, f.prop, f.seed, f.examples) for f in SEEDED_FAULTS]
+# label, [controller] table, property, seed, examples: one table with the falsification bench (see there)
 
 
 def _verify(tmp_path, config_text: str | None, seed: int = 0, max_examples: int | None = None):

@@ -1,4 +1,9 @@
-"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--out FILE]``: the benchmark JSON, printed and written."""
+"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--out FILE]``: the benchmark JSON, printed and written.
+
+``--falsification`` runs the falsification benchmark instead
+(:mod:`odin_cosim.verify.falsification_bench`): it prints the Markdown table
+and writes the JSON to ``--out`` and the table beside it (``.md``).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,10 @@ import argparse
 import json
 from pathlib import Path
 
+import sys
+
 from odin_cosim.cli.common import check_output_file, positive_float, positive_int, write_json_file
+from odin_cosim.errors import InputError
 
 __all__ = ["add_bench_parser", "bench_command"]
 
@@ -30,6 +38,44 @@ def add_bench_parser(sub) -> None:
         metavar="SECONDS",
         help="instead: one run of paper-xy this long, its closed loop against writing its files and report",
     )
+    bench.add_argument(
+        "--falsification", action="store_true",
+        help="instead: simulations each verify --method needs to falsify each seeded fault (x --trials seeds)",
+    )
+    bench.add_argument("--trials", type=positive_int, default=None, help="with --falsification: seeds per fault and method (10)")
+    bench.add_argument("--budget", type=positive_int, default=None, help="with --falsification: closed-loop runs per trial (60)")
+    bench.add_argument(
+        "--methods", default=None,
+        help="with --falsification: comma-separated methods (default: every verify --method)",
+    )
+    bench.add_argument("--workers", type=positive_int, default=1, help="with --falsification: processes (default 1)")
+
+
+def _falsification(args: argparse.Namespace) -> int:
+    from odin_cosim.files import atomic_write_text
+    from odin_cosim.verify.falsification_bench import BENCH_BUDGET, BENCH_TRIALS, falsification_bench, markdown_table
+    from odin_cosim.verify.search import METHODS
+
+    methods = METHODS if args.methods is None else tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise InputError(f"--methods={args.methods!r}: choose from {', '.join(METHODS)}")
+
+    def tell(trial):
+        shown = "held" if trial.simulations_to_falsify is None else f"falsified by simulation {trial.simulations_to_falsify}"
+        print(f"odin-cosim: {trial.fault} {trial.method} seed {trial.seed}: {shown} ({trial.runs} runs, {trial.wall_s:.0f} s)",
+              file=sys.stderr, flush=True)
+
+    document = falsification_bench(
+        methods=methods, trials=args.trials or BENCH_TRIALS, budget=args.budget or BENCH_BUDGET,
+        workers=args.workers, progress=tell,
+    )
+    table = markdown_table(document)
+    print(table, end="")
+    if args.out is not None:
+        write_json_file(args.out, document)
+        atomic_write_text(Path(args.out).with_suffix(".md"), table)
+    return 0
 
 
 def bench_command(args: argparse.Namespace) -> int:
@@ -38,6 +84,11 @@ def bench_command(args: argparse.Namespace) -> int:
 
     if args.out is not None:
         check_output_file(args.out)
+    falsification_only = [name for name in ("trials", "budget", "methods") if getattr(args, name, None) is not None]
+    if getattr(args, "falsification", False):
+        return _falsification(args)
+    if falsification_only:
+        raise InputError(f"--{falsification_only[0]} needs --falsification")
     if args.long_run is not None:
         from odin_cosim.report.run_report import render_run_report
 
