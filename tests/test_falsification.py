@@ -243,3 +243,22 @@ def test_cross_entropy_catches_the_no_avoidance_fault_and_its_counterexample_rep
     assert "first falsified by simulation" in proc.stdout
     page = (out / "verification.html").read_text()
     assert "Simulations to falsify" in page and "cross-entropy" in page
+
+
+def test_report_shows_simulations_to_falsify_and_the_method():
+    import dataclasses
+    import re
+
+    from odin_cosim.report.verification_report import render_verification_report
+    from test_verification_report import make_search_report  # tests/ is on sys.path (rootdir conftest)
+
+    report = dataclasses.replace(make_search_report(), method="cross-entropy")
+    report.outcomes["safety"].simulations_to_falsify = 4
+    page = render_verification_report(report)
+    table = page[page.index('<table class="verdicts">'):]
+    table = table[: table.index("</table>")]
+    assert "<th class=\"num\">Simulations to falsify</th>" in table
+    rows = dict((kind, row) for kind, row in re.findall(r"<tr class=\"verdict--(\w+)\">(.*?)</tr>", table, flags=re.S)[:2])
+    assert '<td class="num">4</td>' in rows["falsified"]
+    assert '<td class="num">\u2014</td>' in rows["held"]
+    assert "<td>cross-entropy</td>" in page

@@ -50,6 +50,7 @@ def test_default_controller_holds_every_property(tmp_path, fmu_path):
     assert summary["examples_run"] >= 1
     failed = {k: v for k, v in summary["properties"].items() if not v["held"]}
     assert code == 0, f"default controller falsified: {failed}"
+    assert all(v["simulations_to_falsify"] is None for v in summary["properties"].values())
     assert (out / "verification.html").exists()
     assert not (out / "counterexamples").exists()
 
@@ -61,6 +62,9 @@ def test_weakened_controller_is_caught_and_replays(tmp_path, fmu_path, label, co
     verdict = summary["properties"][prop]
     assert verdict["held"] is False
     assert verdict["worst_margin"] < 0
+    # counted like every method: the index of the first falsifying run among the search's runs
+    assert summary["method"] == "hypothesis"
+    assert 1 <= verdict["simulations_to_falsify"] <= summary["runs"]
     # the requirement and the controller's d_safe are reported apart
     assert summary["requirements"]["min_clearance_m"] == 0.2
     if label == "zero-margin":
