@@ -168,6 +168,7 @@ class SearchReport:
     vehicles: tuple[str, ...] = ()
     interrupted: bool = False
     """Ctrl-C ended the search early: the verdicts are those of the runs made until then."""
+    """Plant presets the examples were drawn from."""
     method: str = DEFAULT_METHOD
     """The search that ran (one of :data:`METHODS`)."""
 
