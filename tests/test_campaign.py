@@ -25,6 +25,7 @@ from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS
 from odin_cosim.verify.campaign.verdicts import campaign_verdicts, clopper_pearson
 from odin_cosim.verify.currents import current_bound
+from campaign_helpers import TINY_FIELDS
 
 REPO = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
@@ -35,17 +36,7 @@ TINY = """
 name = "tiny"
 seed = 11
 runs = 3
-[fields]
-vehicles = ["hydro"]
-min_obstacles = 2
-max_obstacles = 3
-box_m = 3.0
-start_box_m = 0.0
-endpoint_clearance_m = 0.3
-passage_m = 0.5
-speeds = [0.3, 0.4]
-duration_s = 3.0
-[requirements]
+""" + TINY_FIELDS + """[requirements]
 min_clearance_m = 0.2
 {acceptance}
 [[configs]]

@@ -24,6 +24,7 @@ from odin_cosim.verify.campaign.executor import (
 from odin_cosim.verify.campaign.runner import iter_tasks, run_campaign
 from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS, DoneRuns, RunStore, read_done
+from campaign_helpers import TINY_FIELDS
 
 COMPARED = [c for c, _ in COLUMNS if c not in WALL_CLOCK_COLUMNS]
 
@@ -33,17 +34,7 @@ SMALL = """
 name = "small"
 seed = 13
 runs = 2
-[fields]
-vehicles = ["hydro"]
-min_obstacles = 2
-max_obstacles = 3
-box_m = 3.0
-start_box_m = 0.0
-endpoint_clearance_m = 0.3
-passage_m = 0.5
-speeds = [0.3, 0.4]
-duration_s = 3.0
-[requirements]
+""" + TINY_FIELDS + """[requirements]
 min_clearance_m = 0.2
 [[configs]]
 name = "ours"

@@ -25,6 +25,7 @@ from odin_cosim.report.junit import campaign_junit
 from odin_cosim.scenario.definition import load_scenario, with_mode
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.verify.campaign.verdicts import clopper_pearson
+from campaign_helpers import TINY_FIELDS
 
 HELD, VIOLATED = "always (max_thrust <= 1000)", "eventually[0:1] (goal_distance <= 0.01)"
 
@@ -222,17 +223,7 @@ CAMPAIGN = """
 name = "stl-tiny"
 seed = 11
 runs = 3
-[fields]
-vehicles = ["hydro"]
-min_obstacles = 2
-max_obstacles = 3
-box_m = 3.0
-start_box_m = 0.0
-endpoint_clearance_m = 0.3
-passage_m = 0.5
-speeds = [0.3, 0.4]
-duration_s = 3.0
-[requirements.stl]
+""" + TINY_FIELDS + """[requirements.stl]
 bounded = "always (max_thrust <= 1000)"
 quick = "eventually[0:1] (goal_distance <= 0.01)"
 [acceptance]
