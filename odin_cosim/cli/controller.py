@@ -67,8 +67,7 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
     loop = write_closed_loop(out_dir, scenario, plant_fmu=ensure_fmu(fmi_version), controller_fmu=controller_fmu)
     for note in loop.notes:
         logging.getLogger("odin_cosim.notice").warning("note: %s", note)
-    plant_copy = [p for p in loop.fmus if p != controller_fmu]
-    return [controller_fmu, loop.ssp, loop.osp, *plant_copy]
+    return [controller_fmu, loop.ssp, loop.osp, *loop.fmus]
 
 
 def format_bench(name: str, exports: list, bench: dict) -> str:

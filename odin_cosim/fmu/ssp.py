@@ -106,7 +106,7 @@ class ClosedLoopFiles:
     osp: Path
     """The OSP system structure file."""
     fmus: tuple[Path, ...]
-    """The FMU copies next to the OSP file (plant, controller)."""
+    """The FMU copies written next to the OSP file (an FMU already there is not copied)."""
     notes: tuple[str, ...] = field(default=())
     """What a user should know about this system (e.g. a start state libcosim cannot apply)."""
 
@@ -319,7 +319,7 @@ def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> Closed
         target = out / name
         if source.resolve() != target.resolve():
             atomic_write_bytes(target, source.read_bytes())
-        copies.append(target)
+            copies.append(target)
     osp = out / OSP_NAME
     atomic_write_text(osp, _osp_structure(scenario, plant_values, controller_values, "ODIN.fmu", "ODIN_NMPC.fmu"))
     notes = []
