@@ -14,6 +14,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 CODE = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
 
+# runs of 15 s (about 0.7 s each): the interrupt, sent once the first row is stored, lands while the
+# campaign still runs, however late the poll below sees that row on a loaded machine (with 3 s runs the
+# campaign could end first, and a Ctrl-C during its shutdown is no interruption of a run)
 CAMPAIGN = """
 name = "interrupted"
 seed = 4
@@ -25,7 +28,7 @@ max_obstacles = 2
 box_m = 3.0
 start_box_m = 0.0
 speeds = [0.3]
-duration_s = 3.0
+duration_s = 15.0
 [requirements]
 min_clearance_m = 0.2
 [[configs]]
