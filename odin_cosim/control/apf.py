@@ -282,11 +282,31 @@ class RepulsiveField:
         eta : array_like
             The pose ``[x, y, z, phi, theta, psi]`` (a full 12-state vector is
             accepted; only its first 6 entries are used).
+
+        Notes
+        -----
+        The controller calls this at every update: it is :meth:`force` and
+        :meth:`_terms` inlined (the same operations, so the same numbers), and
+        without an obstacle in reach it returns ``force``'s ``-0.0`` at once.
         """
         eta = np.asarray(eta, dtype=float).ravel()
         if eta.size < 6:
             raise ValueError(f"eta of size {eta.size} must have at least 6 entries")
-        f = self.force(eta[:3])
+        diff = eta[:3] - self.centers
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        clearance = np.maximum(dist - self._offset, self.min_clearance)
+        rho = 0.5 * clearance**2
+        active = (rho <= self.d) & (dist <= self.sensor_range)
+        if not active.any():
+            return -np.zeros(3)  # what force() returns without an active obstacle
+        r = rho[active]
+        du_drho = -self.k_rep * self.d * (self.d - r) / r**3
+        dist_a = dist[active]
+        if (dist_a > 0).all():  # _unit_vectors without its masks (no centre at the vehicle's position)
+            unit = diff[active] / dist_a[:, None]
+        else:
+            unit = _unit_vectors(diff[active], dist_a)
+        f = -(du_drho @ (clearance[active, None] * unit))
         if not f.any():
             return f
         return rotation_body_to_inertial(eta[3], eta[4], eta[5]).T @ f

@@ -13,6 +13,7 @@ scenario.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -23,7 +24,7 @@ from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_bod
 from odin_cosim.control.lqr import terminal_weight
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
-from odin_cosim.control.reference import PaperProgress, ReferencePath
+from odin_cosim.control.reference import PaperProgress, ReferencePath, _clip
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.control.solvers import IpoptSolver, make_solver
 from odin_cosim.errors import SolverError
@@ -135,6 +136,14 @@ def _obstacle_arrays(obstacles) -> tuple[np.ndarray, np.ndarray]:
     return centers, radii
 
 
+def _finite_position(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x[0:3])``: the position with a non-finite entry as 0 (or +-1.8e308), a fresh array."""
+    position = x[0:3]
+    if math.isfinite(position[0]) and math.isfinite(position[1]) and math.isfinite(position[2]):
+        return position.copy()
+    return np.nan_to_num(position)
+
+
 @dataclass(frozen=True)
 class TrackingDesign:
     """What :class:`NMPCController` derives from its model and settings before any solve (see :func:`tracking_design`)."""
@@ -242,6 +251,19 @@ class NMPCController:
         self._u_prev = self.u_hover.copy()
         self._hold_state = None
         self._warm = None
+        self._slot_clearance = None
+        # facts of the problem the update reads every period
+        lay = self.problem.layout
+        self._n_p = self.problem.n_p
+        self._slots = self.problem.obstacle_slots
+        self._w_states = lay["w"]["X"]
+        self._x0_rows = slice(lay["w"]["X"].start, lay["w"]["X"].start + N_STATES)
+        self._p_centers = lay["p"].get("centers")
+        self._p_radii = lay["p"].get("radii")
+        order = ("x0", "ref", "x_terminal", "u_ref", "u_prev", "centers", "radii", "v_c", "params")
+        if tuple(lay["p"]) != order:
+            raise ValueError(f"the tracking OCP's parameter blocks {tuple(lay['p'])} are not {order}")
+        self._rows_pruned = getattr(self.solver, "name", None) == "fast" and bool(self.settings.obstacle_constraints)
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
     def _warm_up(self, start_state) -> None:
@@ -261,33 +283,34 @@ class NMPCController:
         if out.success:
             self._warm = (x0, out.w, out.lam_x, out.lam_g)
 
-    def _parameters(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(parameter vector, reference horizon) of the update at ``t`` from ``x``."""
+    def _parameters(self, t: float, x: np.ndarray, position: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(parameter vector, reference horizon) of the update at ``t`` from ``x``.
+
+        ``position`` is ``x[0:3]`` with non-finite entries as 0 (:func:`_finite_position`; made here when not given).
+        """
         pr = self.problem
         ref = self.reference.horizon(t, self.sample_time, pr.n_intervals + 1)
-        centers, radii = self._nearest_obstacles(np.nan_to_num(x[0:3]))
-        p = pr.pack(
-            x0=x,
-            ref=ref,
-            x_terminal=self._terminal_target(ref),
-            u_ref=self.u_hover,
-            u_prev=self._u_prev,
-            centers=centers,
-            radii=radii,
-            v_c=self.current,
-            params=self._param_vector,
-        )
+        centers, radii = self._nearest_obstacles(_finite_position(x) if position is None else position)
+        # pr.pack(x0=..., ref=..., ...) of these blocks, in the layout's order (checked at construction)
+        p = np.concatenate((x, ref.ravel(), self._terminal_target(ref), self.u_hover, self._u_prev,
+                            centers.ravel(), radii, self.current, self._param_vector))
+        if p.size != self._n_p:
+            raise ValueError(f"the parameter blocks have {p.size} entries, the problem has {self._n_p} parameters")
         return p, ref
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        slots = self.problem.obstacle_slots
+        slots = self._slots
         centers = np.full((slots, 3), FAR_AWAY)
         radii = np.zeros(slots)
-        if len(self.radii):
-            clearance = np.linalg.norm(self.centers - position, axis=1) - self.radii
+        self._slot_clearance = None
+        if self.radii.size:
+            d = self.centers - position
+            clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
             order = np.argsort(clearance, kind="stable")[:slots]
             centers[: len(order)] = self.centers[order]
             radii[: len(order)] = self.radii[order]
+            # |centre - position| - radius of the filled slots, as _rows_in_reach would compute it from p
+            self._slot_clearance = (clearance[order], position)
         return centers, radii
 
     def _terminal_target(self, ref: np.ndarray) -> np.ndarray:
@@ -305,26 +328,34 @@ class NMPCController:
         w0[pr.layout["w"]["U"]] = np.tile(self.u_hover, pr.n_controls)
         return w0
 
-    def _rows_in_reach(self, x: np.ndarray, w0: np.ndarray, p: np.ndarray) -> int | None:
+    def _rows_in_reach(self, x: np.ndarray, w0: np.ndarray, p: np.ndarray, position: np.ndarray | None = None) -> int | None:
         """Obstacle slots whose clearance rows the fast solver needs at this update (None: all).
 
         The slots hold the nearest obstacles first; one is in reach when its
         hull clearance from ``x`` is below the required clearance plus the
         warm start's largest predicted travel plus ``obstacle_reach``.
+        ``position`` is ``x[0:3]`` with non-finite entries as 0 (made here when not given).
         """
-        pr, st = self.problem, self.settings
-        if getattr(self.solver, "name", None) != "fast" or not st.obstacle_constraints:
+        if not self._rows_pruned:
             return None
-        lay = pr.layout["p"]
-        centers = p[lay["centers"]].reshape(-1, 3)
-        radii = p[lay["radii"]]
-        pos = np.nan_to_num(x[0:3])
-        travel = np.max(np.linalg.norm(pr.states(w0)[:, 0:3] - pos, axis=1))
+        pr, st = self.problem, self.settings
+        centers = p[self._p_centers].reshape(-1, 3)
+        radii = p[self._p_radii]
+        pos = _finite_position(x) if position is None else position
+        moves = w0[self._w_states].reshape(-1, N_STATES)[:, 0:3] - pos
+        travel = np.max(np.sqrt(np.add.reduce(moves * moves, axis=1)))  # np.linalg.norm(axis=1), its own ops
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
         if not np.isfinite(reach):
             return None
-        clearance = np.linalg.norm(centers - pos, axis=1) - radii - st.vehicle_radius
-        return int(np.sum((radii > 0) & (clearance <= reach)))
+        known = self._slot_clearance
+        if known is not None and known[1] is pos:
+            # the filled slots' clearances of _nearest_obstacles (the same operations on the same numbers); the
+            # empty slots have radius 0 and never count
+            filled = known[0].size
+            return int(np.count_nonzero((radii[:filled] > 0) & (known[0] - st.vehicle_radius <= reach)))
+        d = centers - pos
+        clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - radii - st.vehicle_radius
+        return int(np.count_nonzero((radii > 0) & (clearance <= reach)))
 
     def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> tuple[SolveOutput, str]:
         """The configured solver, then IPOPT on the same problem when it fails; never raises."""
@@ -373,7 +404,7 @@ class NMPCController:
 
     def _apply(self, x: np.ndarray, u_nmpc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(thrust to apply, clipped NMPC move): saturation and the APF's term."""
-        u = np.clip(u_nmpc, -self.limit, self.limit)
+        u = _clip(u_nmpc, -self.limit, self.limit)
         if self.apf is None:
             return u.copy(), u
         tau_apf = np.zeros(6)
@@ -390,7 +421,8 @@ class NMPCController:
         """
         pr = self.problem
         x = np.asarray(x, dtype=float)
-        p, ref = self._parameters(t, x)
+        position = _finite_position(x)
+        p, ref = self._parameters(t, x, position)
         if self._warm is not None:
             # the first update: the warm-up's solution (same time, no shift) and its multipliers
             _, w_warm, self._lam_x, self._lam_g = self._warm
@@ -400,8 +432,8 @@ class NMPCController:
             w0 = self._initial_guess(x)
         else:
             w0 = pr.shifted(self._w)
-        w0[pr.layout["w"]["X"].start : pr.layout["w"]["X"].start + N_STATES] = x
-        out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p))
+        w0[self._x0_rows] = x
+        out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p, position))
         solver_status = out.status
         thrust = None
         if out.success:

@@ -86,15 +86,22 @@ class NLPProblem:
             self._fingerprint = h.hexdigest()
         return self._fingerprint
 
+    _sizes: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def _size_of(self, which: int) -> int:
+        if self._sizes is None:  # asked at every control update: CasADi is asked once
+            self._sizes = (int(self.nlp["x"].numel()), int(self.nlp["p"].numel()))
+        return self._sizes[which]
+
     @property
     def n_w(self) -> int:
         """Number of decision variables."""
-        return int(self.nlp["x"].numel())
+        return self._size_of(0)
 
     @property
     def n_p(self) -> int:
         """Number of parameters."""
-        return int(self.nlp["p"].numel())
+        return self._size_of(1)
 
     @property
     def obstacle_slots(self) -> int:
@@ -123,13 +130,14 @@ class NLPProblem:
         """Warm start: the solution shifted one interval, last entries repeated."""
         w = np.asarray(w, dtype=float)
         out = w.copy()
-        x = self.states(w)
-        out[self.layout["w"]["X"]] = np.vstack([x[1:], x[-1:]]).ravel()
-        u = self.controls(w)
-        out[self.layout["w"]["U"]] = np.vstack([u[1:], u[-1:]]).ravel()
-        if "S" in self.layout["w"]:
-            s = w[self.layout["w"]["S"]]
-            out[self.layout["w"]["S"]] = np.concatenate([s[1:], s[-1:]])
+        lay = self.layout["w"]
+        for name, width in (("X", N_STATES), ("U", self.n_input), ("S", 1)):
+            block = lay.get(name)
+            if block is None:
+                continue
+            # rows 1.. moved up one row, the last row repeated (copies: the same numbers)
+            out[block.start : block.stop - width] = w[block.start + width : block.stop]
+            out[block.stop - width : block.stop] = w[block.stop - width : block.stop]
         return out
 
 

@@ -45,6 +45,11 @@ import math
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
+try:  # the routine PPoly.__call__ ends in, called without its per-call checks (the hot path of horizon)
+    from scipy.interpolate._ppoly import evaluate as _ppoly_evaluate
+except ImportError:  # pragma: no cover - a SciPy that moved it: the public call, same numbers
+    _ppoly_evaluate = None
+
 from odin_cosim.control.detour import Detour
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.scenario.controller_settings import ControllerSettings
@@ -161,6 +166,30 @@ def _obstacles(centers, radii) -> tuple[np.ndarray, np.ndarray]:
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r) & (r > 0))):
         raise ValueError(f"obstacles centers={c.tolist()!r} radii={r.tolist()!r} must be finite with radii > 0")
     return c, r
+
+
+_clip = np.clip if not hasattr(np, "_core") else getattr(np._core.umath, "clip", np.clip)
+"""The ufunc ``np.clip`` ends in, without its Python wrapper (same values)."""
+
+
+class _HermiteEvaluator:
+    """``spline(x)`` of a 1-D float array ``x`` for a :class:`~scipy.interpolate.CubicHermiteSpline`, as a 2-D
+    ``(len(x), k)`` array: the routine ``PPoly.__call__`` calls, without its per-call conversions."""
+
+    def __init__(self, spline: CubicHermiteSpline) -> None:
+        self.spline = spline
+        c = np.ascontiguousarray(spline.c, dtype=float)
+        self._c = c.reshape(c.shape[0], c.shape[1], -1)
+        self._x = np.ascontiguousarray(spline.x, dtype=float)
+        self._extrapolate = bool(spline.extrapolate)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if _ppoly_evaluate is None:  # pragma: no cover - see the import
+            return np.asarray(self.spline(x)).reshape(len(x), -1)
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty((x.size, self._c.shape[2]))
+        _ppoly_evaluate(self._c, self._x, x, 0, self._extrapolate, out)
+        return out
 
 
 class ReferencePath:
@@ -282,6 +311,8 @@ class ReferencePath:
         # C^1 in time: Hermite with the exact ds/dt at the nodes.
         stretch = np.maximum(np.linalg.norm(ref_tangents, axis=1), 1e-12)
         self._s_of_time = CubicHermiteSpline(self._time_grid, sg, self.speed / stretch)
+        self._s_of_time_fast = _HermiteEvaluator(self._s_of_time)
+        self._reference_of_s_fast = _HermiteEvaluator(self._reference_of_s)
 
     @classmethod
     def for_path(cls, path, obstacles=(), d_safe: float = ControllerSettings.d_safe, **kwargs) -> "ReferencePath":
@@ -469,12 +500,19 @@ class ReferencePath:
         """Reference poses at ``t0 + k dt`` for ``k = 0 .. n-1``: (n, 6).
 
         Pass ``t0 = t + Ts`` for the states ``x_1 .. x_N`` of a horizon that
-        starts at ``t``.
+        starts at ``t``.  The same numbers as :meth:`pose_at` of those times,
+        bit for bit, with fewer calls (the controller's hot path).
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"n={n!r} must be an integer >= 1")
         _check_number("dt", dt, low=0.0)
-        return self.pose_at(t0 + dt * np.arange(int(n)))
+        t = t0 + dt * np.arange(int(n))
+        # pose_at(t) step by step: s_at clips t and s, reference_point and reference_yaw clip s again (a no-op)
+        s = _clip(self._s_of_time_fast(_clip(t, 0.0, self.end_time)).reshape(-1), 0.0, self.length)
+        out = np.zeros((s.size, 6))
+        out[:, :3] = self._reference_of_s_fast(s)
+        out[:, 5] = np.interp(s, self._s_grid, self._ref_yaw_grid)
+        return out
 
     # ------------------------------------------------------------------ published sampler
     def _paper_curve(self, heights: str) -> _Cscvn:
