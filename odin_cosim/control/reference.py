@@ -41,6 +41,7 @@ code does.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
@@ -170,6 +171,12 @@ def _obstacles(centers, radii) -> tuple[np.ndarray, np.ndarray]:
 
 _clip = np.clip if not hasattr(np, "_core") else getattr(np._core.umath, "clip", np.clip)
 """The ufunc ``np.clip`` ends in, without its Python wrapper (same values)."""
+
+
+_MADE: OrderedDict = OrderedDict()
+"""The references :meth:`ReferencePath.for_path` made last, by their arguments."""
+_MADE_KEPT = 8
+"""How many it keeps."""
 
 
 class _HermiteEvaluator:
@@ -333,7 +340,20 @@ class ReferencePath:
         centers = [o.center for o in obstacles]
         radii = [o.radius for o in obstacles]
         kwargs.setdefault("keep_out", float(d_safe) + DETOUR_MARGIN)
-        return cls(path.waypoints, path.speed, centers=centers, radii=radii, **kwargs)
+        # the same reference is asked for more than once per run (a campaign's field sets its duration from
+        # it, then the controller tracks it): made once, it is immutable
+        key = (cls, np.asarray(path.waypoints, dtype=float).tobytes(), np.shape(path.waypoints), float(path.speed),
+               np.asarray(centers, dtype=float).tobytes(), np.asarray(radii, dtype=float).tobytes(),
+               tuple(sorted((name, float(value)) for name, value in kwargs.items())))
+        made = _MADE.get(key)
+        if made is None:
+            made = cls(path.waypoints, path.speed, centers=centers, radii=radii, **kwargs)
+            _MADE[key] = made
+            while len(_MADE) > _MADE_KEPT:
+                _MADE.popitem(last=False)
+        else:
+            _MADE.move_to_end(key)
+        return made
 
     @classmethod
     def for_controller(cls, path, obstacles, settings, model, **kwargs) -> "ReferencePath":

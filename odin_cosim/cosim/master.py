@@ -213,74 +213,80 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     code = 0
     failed_in_row = 0
     pending = True  # a measured state not yet recorded
+    after = np.zeros((ratio, 12))  # the states after each step of a controller period
     k = 0
     try:
-        for k in range(n_steps):
-            if k % ratio == 0:
-                t = k * h
-                if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
-                    break
-                if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
-                    fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
-                    break
-                tick = time.perf_counter()
-                try:
-                    decision = controller.update(t, x)
-                except ControllerError as exc:  # a user's controller: its message says what, when and where
-                    controller_s += time.perf_counter() - tick
-                    fault("controller_error", k, str(exc))
-                    break
-                except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
-                    controller_s += time.perf_counter() - tick
-                    fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
-                    break
-                controller_s += time.perf_counter() - tick
-                u_new = np.asarray(decision.thrust, dtype=float)
-                if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
-                    fault(
-                        "controller_error",
-                        k,
-                        f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
-                        f"(status {decision.status}, solver {decision.solver_status}); not applied",
-                    )
-                    break
-                u = u_new
-                ref = decision.reference
-                solve_ms[k] = decision.solve_ms
-                code = rec.status_code(decision.status)
-                if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
-                    failed_in_row += 1
-                    log.solver_failure(t, decision)
-                else:
-                    failed_in_row = 0
-                if bar is not None:
-                    bar.at(k)
-                try:
-                    plant.set_thrust(u)
-                except FMUError as exc:
-                    fault("fmu_error", k, str(exc))
-                    break
-                if failed_in_row >= divergence.consecutive_failed_updates:
-                    fault(
-                        "divergence",
-                        k,
-                        f"persistent solver failure: {failed_in_row} control updates in a row failed "
-                        f"(limit {divergence.consecutive_failed_updates})",
-                    )
-                    break
-            states[k] = x
-            commands[k] = u
-            refs[k] = ref
-            status_index[k] = code
-            recorded = k
-            pending = False
+        while k < n_steps:  # one controller period per pass: its update at step k, then its plant steps
+            t = k * h
+            if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
+                break
+            if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
+                fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
+                break
+            tick = time.perf_counter()
             try:
-                plant.step(h)
-                x = plant.state
-            except FMUError as exc:  # the ODIN FMU reports a non-finite state here
+                decision = controller.update(t, x)
+            except ControllerError as exc:  # a user's controller: its message says what, when and where
+                controller_s += time.perf_counter() - tick
+                fault("controller_error", k, str(exc))
+                break
+            except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
+                controller_s += time.perf_counter() - tick
+                fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
+                break
+            controller_s += time.perf_counter() - tick
+            u_new = np.asarray(decision.thrust, dtype=float)
+            if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
+                fault(
+                    "controller_error",
+                    k,
+                    f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
+                    f"(status {decision.status}, solver {decision.solver_status}); not applied",
+                )
+                break
+            u = u_new
+            ref = decision.reference
+            solve_ms[k] = decision.solve_ms
+            code = rec.status_code(decision.status)
+            if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
+                failed_in_row += 1
+                log.solver_failure(t, decision)
+            else:
+                failed_in_row = 0
+            if bar is not None:
+                bar.at(k)
+            try:
+                plant.set_thrust(u)
+            except FMUError as exc:
                 fault("fmu_error", k, str(exc))
                 break
+            if failed_in_row >= divergence.consecutive_failed_updates:
+                fault(
+                    "divergence",
+                    k,
+                    f"persistent solver failure: {failed_in_row} control updates in a row failed "
+                    f"(limit {divergence.consecutive_failed_updates})",
+                )
+                break
+            # the period's rows: the state before each step, the command and reference held over the period
+            m = min(ratio, n_steps - k)
+            states[k] = x
+            commands[k : k + m] = u
+            refs[k : k + m] = ref
+            status_index[k : k + m] = code
+            recorded = k
+            pending = False
+            made, error = plant.advance(h, after[:m])
+            if made:
+                states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]
+            if error is not None:  # the ODIN FMU reports a non-finite state here
+                recorded = k + made
+                fault("fmu_error", recorded, str(error))
+                break
+            recorded = k + m - 1
+            x = after[m - 1].copy()
             pending = True
+            k += m
     except KeyboardInterrupt:  # Ctrl-C ends the run like a fault: what ran is kept and written
         fault("interrupted", k, "interrupted by the user (Ctrl-C)")
     rec.recorded = recorded

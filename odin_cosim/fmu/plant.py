@@ -345,6 +345,47 @@ class Plant(Closable):
             self._check(self._calls.names["do_step"], status)
         self._time += h
 
+    def advance(self, h: float, states: np.ndarray) -> tuple[int, FMUError | None]:
+        """Take ``len(states)`` steps of ``h`` (s), writing the state after each into the rows of ``states``.
+
+        :meth:`step` then :attr:`state`, repeated, in one call (the master's
+        loop between two control updates).
+
+        Parameters
+        ----------
+        h : float
+            The communication step (s), > 0.
+        states : numpy.ndarray
+            (n, 12), written in place: row ``i`` is the state after step ``i``.
+
+        Returns
+        -------
+        (int, FMUError or None)
+            The steps made, and the error of the step that failed (None when all ``n`` were made); the
+            rows after the last step made are not written.
+        """
+        if not 0.0 < h < math.inf:
+            raise InputError(f"step size h={h!r} must be a finite number > 0")
+        do_step, get_real, component = self._doStep, self._getReal, self._component
+        vr, buf, view = self._vr_state, self._state_buf, self._state_view
+        names = self._calls.names
+        for i in range(len(states)):
+            status = do_step(component, self._time, h, 1)
+            if status:
+                try:
+                    self._check(names["do_step"], status)
+                except FMUError as exc:
+                    return i, exc
+            self._time += h
+            status = get_real(component, vr, N_STATES, buf)
+            if status:
+                try:
+                    self._check(f"{names['get_real']}(states)", status)
+                except FMUError as exc:
+                    return i, exc
+            states[i] = view
+        return len(states), None
+
     @property
     def state(self) -> np.ndarray:
         """The 12 states ``[x, y, z, phi, theta, psi, u, v, w, p, q, r]`` (a fresh array)."""
