@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench screenshots clean
+.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,10 @@ campaign: fmu
 # a 1,000,000-field campaign on 2 workers, interrupted at its first stored row, then --resume'd: seconds and client RSS
 campaign-start-bench: fmu
 	$(BIN)/python tests/bench_campaign_start.py
+
+# our controller on the first 60 default random fields, --workers 1 then 2, twice: runs/min, scaling, machine load
+campaign-throughput-bench: fmu
+	$(BIN)/python tests/bench_campaign_throughput.py --runs 60 --repeat 2 --out reports/campaign-throughput.json
 
 # docs/run-report.png and docs/verification-report.png, drawn from the current code by headless Chromium
 CHROMIUM ?= chromium

@@ -263,7 +263,7 @@ class NMPCController:
         order = ("x0", "ref", "x_terminal", "u_ref", "u_prev", "centers", "radii", "v_c", "params")
         if tuple(lay["p"]) != order:
             raise ValueError(f"the tracking OCP's parameter blocks {tuple(lay['p'])} are not {order}")
-        self._rows_pruned = getattr(self.solver, "name", None) == "fast" and bool(self.settings.obstacle_constraints)
+        self._obstacle_rows = bool(self.settings.obstacle_constraints)
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
     def _warm_up(self, start_state) -> None:
@@ -336,7 +336,7 @@ class NMPCController:
         warm start's largest predicted travel plus ``obstacle_reach``.
         ``position`` is ``x[0:3]`` with non-finite entries as 0 (made here when not given).
         """
-        if not self._rows_pruned:
+        if not (self._obstacle_rows and getattr(self.solver, "name", None) == "fast"):
             return None
         pr, st = self.problem, self.settings
         centers = p[self._p_centers].reshape(-1, 3)

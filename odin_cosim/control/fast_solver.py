@@ -531,9 +531,37 @@ class FastSolver:
             self._retry = FastSolver(problem, cache_dir=cache_dir, **vectors.retry_options)
         self.setup_s = time.perf_counter() - start
         """Wall time of the construction (s), compilation included."""
-        self.last_info: dict = {}
-        """Details of the last solve: QP iterations (total and largest), QP status, final step, backtracks."""
+        self._last_info: dict = {}
+        self._last_info_array: np.ndarray | None = None  # the driver's info of the last solve, read on demand
         LOG.debug("FastSolver ready in %.3f s (cache %s)", self.setup_s, self.cache.reason)
+
+    @property
+    def last_info(self) -> dict:
+        """Details of the last solve: QP iterations (total and largest), QP status, final step, backtracks."""
+        info = self._last_info_array
+        if info is not None:  # made from the driver's numbers when asked, not at every solve
+            retry = self._last_info.get("retry")
+            self._last_info = {
+                "qp_iterations": int(info[2]),
+                "qp_iterations_max": int(info[5]),
+                "qp_status": int(info[3]),
+                "step_inf": float(info[4]),
+                "data_ms": float(info[6]),
+                "qp_ms": float(info[7]),
+                "c_ms": float(info[8]),
+                "backtracks": int(info[9]),
+                "min_step_length": float(info[10]),
+                "workspace_reset": bool(info[11]),
+            }
+            if retry is not None:
+                self._last_info["retry"] = retry
+            self._last_info_array = None
+        return self._last_info
+
+    @last_info.setter
+    def last_info(self, value: dict) -> None:
+        self._last_info = value
+        self._last_info_array = None
 
     def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None) -> SolveOutput:
         """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
@@ -582,18 +610,8 @@ class FastSolver:
         success = status_code in (0, 1) and bool(np.all(np.isfinite(w)))
         if status_code in (0, 1) and not success:
             status = STATUS_NON_FINITE
-        self.last_info = {
-            "qp_iterations": int(info[2]),
-            "qp_iterations_max": int(info[5]),
-            "qp_status": int(info[3]),
-            "step_inf": float(info[4]),
-            "data_ms": float(info[6]),
-            "qp_ms": float(info[7]),
-            "c_ms": float(info[8]),
-            "backtracks": int(info[9]),
-            "min_step_length": float(info[10]),
-            "workspace_reset": bool(info[11]),
-        }
+        self._last_info = {}
+        self._last_info_array = info.copy()
         iterations = int(info[1])
         if status_code == 2 and self._retry is not None:
             # a QP the fast mode could not solve: one cold attempt in the robust mode
@@ -601,7 +619,7 @@ class FastSolver:
             again.status = f"retried_{self.retry_mode}:{again.status}"
             again.solve_ms += solve_ms
             again.iterations += iterations
-            self.last_info["retry"] = self._retry.last_info
+            self._last_info = {"retry": self._retry.last_info}
             return again
         return SolveOutput(
             w=w,
