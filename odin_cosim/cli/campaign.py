@@ -18,7 +18,7 @@ from pathlib import Path
 from odin_cosim.cli.common import check_output_dir, check_output_file, show_progress, write_json_file, write_junit
 from odin_cosim.files import atomic_write_text
 
-__all__ = ["add_campaign_parser", "campaign_command", "run_and_write_campaign", "write_campaign", "fmt_rate"]
+__all__ = ["add_campaign_parser", "campaign_command", "run_and_write_campaign", "write_campaign", "junit_failing", "fmt_rate"]
 
 
 def add_campaign_parser(sub) -> None:
@@ -42,7 +42,10 @@ def add_campaign_parser(sub) -> None:
 
 
 def write_campaign(result) -> dict[str, Path]:
-    """Write a CampaignResult's failing scenario files, ``campaign.json`` and ``campaign.html`` into its folder."""
+    """Write a CampaignResult's failing scenario files, ``campaign.json`` and ``campaign.html`` into its folder.
+
+    The failing runs are read from the store a batch at a time as their files are written.
+    """
     from odin_cosim.report.campaign_report import render_campaign_report
 
     out = result.out
@@ -55,8 +58,20 @@ def write_campaign(result) -> dict[str, Path]:
         header = f"# Failing run of campaign {name!r}: {why}\n# Replay: odin-cosim run {path}\n"
         atomic_write_text(path, header + r["scenario_toml"])
     files = {"json": write_json_file(out / "campaign.json", result.json_document(), make_parent=False)}
-    files["html"] = atomic_write_text(out / "campaign.html", render_campaign_report(result.doc, result.rows, result.failing))
+    runs = result.columns if result.columns is not None else result.rows
+    files["html"] = atomic_write_text(out / "campaign.html", render_campaign_report(result.doc, runs, result.failing))
     return files
+
+
+def junit_failing(result) -> list[dict]:
+    """The failing runs a campaign's JUnit XML names (the first of each kind per configuration, and each
+    formula's least robust run), not every failing run."""
+    failing = result.failing
+    if not hasattr(failing, "representatives"):
+        return list(failing)
+    worst = [(config, s["worst_idx"]) for config, v in result.doc["configs"].items()
+             for s in (v.get("stl") or {}).values() if s.get("worst_idx") is not None]
+    return failing.representatives(worst)
 
 
 def run_and_write_campaign(spec, *, out: Path, junit: Path | None = None, **options) -> dict:
@@ -77,7 +92,7 @@ def run_and_write_campaign(spec, *, out: Path, junit: Path | None = None, **opti
     if junit is not None:
         from odin_cosim.report.junit import campaign_junit
 
-        write_junit(junit, campaign_junit(result.json_document(), result.failing))
+        write_junit(junit, campaign_junit(result.json_document(), junit_failing(result)))
     return result.doc
 
 

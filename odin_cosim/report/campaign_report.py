@@ -6,13 +6,21 @@ the requirements have ``[requirements.stl]``), figures of the rates with their
 intervals, the distribution of each run's minimum vehicle clearance and the
 obstacle count against it, the paired table of configurations run on the same
 fields, the failing runs with their replay commands, and the run metadata
-(versions, seed, git revision, workers).  Built on
+(versions, seed, git revision, workers).  The figures are drawn from the
+store's outcome columns (:mod:`odin_cosim.verify.campaign.columns`); a
+configuration with more than :data:`MAX_FIGURE_RUNS` runs to draw is shown
+binned (the histogram, every run counted) and subsampled (the box plot, every
+k-th field), and the page says so.  At most :data:`MAX_FAILING_ROWS` failing
+runs per configuration are listed.  Built on
 :func:`odin_cosim.report.html.render_page` like the other reports (jinja2
 with autoescape, plotly.js inline once).
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import plotly.graph_objects as go
 
 from odin_cosim.cosim.identity import describe_identity
@@ -20,10 +28,14 @@ from odin_cosim.report.html import Figure, MetaItem, render_page
 from odin_cosim.scenario.user_controller import USER_CONTROLLER_KEYS
 from odin_cosim.report.plots import PALETTE, new_figure
 
-__all__ = ["render_campaign_report", "MAX_FAILING_ROWS"]
+__all__ = ["render_campaign_report", "MAX_FAILING_ROWS", "MAX_FIGURE_RUNS", "HISTOGRAM_BINS"]
 
 MAX_FAILING_ROWS = 200
 """Failing runs listed per configuration at most (all of them have a scenario file)."""
+MAX_FIGURE_RUNS = 20_000
+"""Runs of one configuration the clearance figures draw one by one at most (beyond: binned, subsampled)."""
+HISTOGRAM_BINS = 40
+"""Bins of the clearance histogram."""
 
 _RATES = (
     ("collision_rate", "collision_rate_ci", "collisions", "collision"),
@@ -66,27 +78,64 @@ def _rates_figure(configs: dict) -> go.Figure:
     return fig
 
 
-def _clearance_figure(rows: list[dict], configs: list[str], min_clearance: float) -> go.Figure:
+def _drawn(runs, configs: list[str]) -> dict:
+    """Per configuration, its completed runs with obstacles: ``idx``, minimum clearance, obstacle count."""
+    out = {}
+    for name in configs:
+        c = runs.configs.get(name)
+        if c is None:
+            out[name] = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int32))
+            continue
+        sel = c.ok & ~np.isnan(c.clearance)
+        out[name] = (c.idx[sel], c.clearance[sel], c.n_obstacles[sel])
+    return out
+
+
+def _clearance_figure(drawn: dict, min_clearance: float, binned: bool) -> go.Figure:
     fig = new_figure(title="Minimum vehicle clearance (hull and pods) of each run", height=380, barmode="overlay",
                      xaxis_title="min vehicle clearance (m)", yaxis_title="runs", hovermode="closest")
-    for j, name in enumerate(configs):
-        values = [r["min_clearance_m"] for r in rows if r["config"] == name and r["status"] == "ok" and r["min_clearance_m"] is not None]
-        fig.add_histogram(x=values, name=name, opacity=0.6, nbinsx=40, marker_color=PALETTE[j % len(PALETTE)])
+    values = [v for _, v, _ in drawn.values() if v.size]
+    edges = np.histogram_bin_edges(np.concatenate(values), bins=HISTOGRAM_BINS) if binned and values else None
+    for j, (name, (_, clearance, _)) in enumerate(drawn.items()):
+        color = PALETTE[j % len(PALETTE)]
+        if edges is None:
+            fig.add_histogram(x=clearance.tolist(), name=name, opacity=0.6, nbinsx=HISTOGRAM_BINS, marker_color=color)
+        else:
+            counts, _ = np.histogram(clearance, bins=edges)
+            fig.add_bar(x=((edges[:-1] + edges[1:]) / 2).tolist(), y=counts.tolist(), width=np.diff(edges).tolist(),
+                        name=name, opacity=0.6, marker_color=color)
     fig.add_vline(x=0.0, line_dash="dot", line_color="#b91c1c", annotation_text="contact")
     fig.add_vline(x=min_clearance, line_dash="dash", line_color="#b45309", annotation_text="requirement")
     return fig
 
 
-def _obstacles_figure(rows: list[dict], configs: list[str], min_clearance: float) -> go.Figure:
+def _obstacles_figure(drawn: dict, min_clearance: float, step: int) -> go.Figure:
     fig = new_figure(title="Obstacle count against minimum clearance", height=380, boxmode="group",
                      xaxis_title="obstacles in the field", yaxis_title="min vehicle clearance (m)", hovermode="closest")
-    for j, name in enumerate(configs):
-        sel = [r for r in rows if r["config"] == name and r["status"] == "ok" and r["min_clearance_m"] is not None]
-        fig.add_box(x=[r["n_obstacles"] for r in sel], y=[r["min_clearance_m"] for r in sel], name=name,
-                    boxpoints="outliers", marker_color=PALETTE[j % len(PALETTE)])
+    for j, (name, (idx, clearance, n_obstacles)) in enumerate(drawn.items()):
+        keep = idx % step == 0
+        x = [None if n < 0 else int(n) for n in n_obstacles[keep].tolist()]
+        fig.add_box(x=x, y=clearance[keep].tolist(), name=name, boxpoints="outliers", marker_color=PALETTE[j % len(PALETTE)])
     fig.add_hline(y=min_clearance, line_dash="dash", line_color="#b45309")
     fig.add_hline(y=0.0, line_dash="dot", line_color="#b91c1c")
     return fig
+
+
+def _figures(runs, configs: list[str], min_clearance: float) -> tuple[list, str]:
+    """The clearance figures and what the page says of a campaign too large to draw run by run ("" otherwise)."""
+    drawn = _drawn(runs, configs)
+    largest = max((v.size for _, v, _ in drawn.values()), default=0)
+    binned = largest > MAX_FIGURE_RUNS
+    step = math.ceil(largest / MAX_FIGURE_RUNS) if binned else 1
+    note = ""
+    if binned:
+        shown = sum(int(np.count_nonzero(idx % step == 0)) for idx, _, _ in drawn.values())
+        total = sum(v.size for _, v, _ in drawn.values())
+        note = (f"Drawn from {total:,} completed runs with obstacles, more than {MAX_FIGURE_RUNS:,} in a configuration: "
+                f"the clearance histogram counts every run in {HISTOGRAM_BINS} bins of equal width; the box plot "
+                f"draws the fields whose index is a multiple of {step} ({shown:,} runs). The verdict table's "
+                "quantiles are exact, over every run.")
+    return [_clearance_figure(drawn, min_clearance, binned), _obstacles_figure(drawn, min_clearance, step)], note
 
 
 def _controller_cell(campaign: dict, name: str) -> str:
@@ -149,11 +198,20 @@ def _paired_rows(doc: dict) -> list[dict]:
     return out
 
 
-def _failing_rows(failing: list[dict], configs: list[str]) -> tuple[list[dict], int]:
+def _failing_rows(failing, configs: list[str]) -> tuple[list[dict], int]:
+    """The listed failing runs (at most :data:`MAX_FAILING_ROWS` per configuration) and how many are not listed.
+
+    ``failing`` is a list, or a store's :class:`~odin_cosim.verify.campaign.rows.FailingRuns` (which reads
+    just the listed ones).
+    """
     out, hidden = [], 0
     for name in configs:
-        mine = [r for r in failing if r["config"] == name]
-        hidden += max(len(mine) - MAX_FAILING_ROWS, 0)
+        if hasattr(failing, "head"):
+            count, mine = failing.count(name), failing.head(name, MAX_FAILING_ROWS)
+        else:
+            mine = [r for r in failing if r["config"] == name]
+            count = len(mine)
+        hidden += max(count - MAX_FAILING_ROWS, 0)
         for r in mine[:MAX_FAILING_ROWS]:
             out.append({
                 "config": name, "idx": r["idx"], "why": ", ".join(r["why"]).replace("_", " "),
@@ -163,17 +221,19 @@ def _failing_rows(failing: list[dict], configs: list[str]) -> tuple[list[dict], 
     return out, hidden
 
 
-def render_campaign_report(doc: dict, rows: list[dict], failing: list[dict]) -> str:
+def render_campaign_report(doc: dict, runs, failing) -> str:
     """The campaign page.
 
     Parameters
     ----------
     doc : dict
         The campaign.json document.
-    rows : list of dict
-        The stored rows (the ``runs`` table).
-    failing : list of dict
-        The failing rows, each with ``why`` (list of kinds) and ``file`` (its scenario file).
+    runs : RunColumns or iterable of dict
+        The stored runs: their outcome columns (:func:`~odin_cosim.verify.campaign.columns.read_columns`,
+        what ``odin-cosim campaign`` passes), or the stored rows (the ``runs`` table).
+    failing : sequence of dict
+        The failing rows, each with ``why`` (list of kinds) and ``file`` (its scenario file): a list, or
+        the campaign's :class:`~odin_cosim.verify.campaign.rows.FailingRuns`.
 
     Returns
     -------
@@ -182,12 +242,17 @@ def render_campaign_report(doc: dict, rows: list[dict], failing: list[dict]) -> 
     """
     if not isinstance(doc, dict) or "configs" not in doc:
         raise TypeError("doc must be a campaign.json document (a dict with 'configs')")
+    from odin_cosim.verify.campaign.columns import RunColumns, columns_from_rows
+
     configs = list(doc["configs"])
     req = doc["campaign"]["requirements"]
+    if not isinstance(runs, RunColumns):
+        runs = columns_from_rows(runs, configs)
+    (clearance, obstacles), figure_note = _figures(runs, configs, req["min_clearance_m"])
     figures = [
         Figure.from_plotly("rates", _rates_figure(doc["configs"])),
-        Figure.from_plotly("clearance", _clearance_figure(rows, configs, req["min_clearance_m"])),
-        Figure.from_plotly("obstacles", _obstacles_figure(rows, configs, req["min_clearance_m"])),
+        Figure.from_plotly("clearance", clearance),
+        Figure.from_plotly("obstacles", obstacles),
     ]
     failing_rows, hidden = _failing_rows(failing, configs)
     versions = doc.get("versions", {})
@@ -213,6 +278,7 @@ def render_campaign_report(doc: dict, rows: list[dict], failing: list[dict]) -> 
         failing=failing_rows,
         failing_hidden=hidden,
         failing_total=len(failing),
+        figure_note=figure_note,
         requirements=req,
         acceptance=doc["campaign"]["acceptance"],
         versions=sorted(versions.items()),

@@ -7,8 +7,12 @@ what is not stored yet (rows committed to the SQLite store as they arrive),
 then compute the verdicts.  The tasks are made one at a time as the executor
 takes them (:func:`iter_tasks`), and each scenario is made by the task itself
 where it runs, so the first row is stored seconds after the start whatever the
-campaign's size.  The result carries the ``campaign.json`` document,
-the rows and the failing runs with why they fail; ``odin-cosim campaign``
+campaign's size.  The end is bounded in memory too: the verdicts are computed
+from a few numeric columns of the store (:mod:`~odin_cosim.verify.campaign.columns`,
+about 40 bytes per run), never from its rows.  The result carries the
+``campaign.json`` document, those columns, and the rows and the failing runs
+with why they fail as sequences read from the store on demand
+(:mod:`~odin_cosim.verify.campaign.rows`); ``odin-cosim campaign``
 (:mod:`odin_cosim.cli.campaign`) writes ``campaign.json``, ``campaign.html`` and
 each failing run's scenario file.
 """
@@ -20,16 +24,22 @@ import json
 import os
 import platform
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from odin_cosim.errors import InputError
 from odin_cosim.provenance import git_revision, package_versions
-from odin_cosim.verify.campaign.executor import INVALID_SCENARIO, RunTask, run_dask, run_serial
+from odin_cosim.verify.campaign.executor import RunTask, run_dask, run_serial
 from odin_cosim.verify.campaign.spec import CampaignSpec
-from odin_cosim.verify.campaign.store import COLUMNS as STORE_COLUMNS, DoneRuns, RunStore, read_done
-from odin_cosim.verify.campaign.verdicts import campaign_verdicts, outcome_flags
+from odin_cosim.verify.campaign.columns import RunColumns, read_columns
+from odin_cosim.verify.campaign.rows import FailingRuns, StoredRows, failing_entry
+from odin_cosim.verify.campaign.store import (
+    CAMPAIGN_COMMIT_ROWS, CAMPAIGN_COMMIT_S, COLUMNS as STORE_COLUMNS, DoneRuns, RunStore, read_done,
+)
+from odin_cosim.verify.campaign.verdicts import columns_campaign_verdicts
 
 __all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "iter_tasks", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
 
@@ -126,23 +136,15 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def failing_runs(rows: list[dict], folder: Path) -> list[dict]:
-    """The rows of runs that failed or fail a requirement.
+def failing_runs(rows, folder: Path) -> list[dict]:
+    """The rows (held in memory) of runs that failed or fail a requirement.
 
     Each gets ``why`` (the failure kinds, ``["failed"]``, or ``["invalid scenario"]`` for a scenario that
     failed validation where it ran) and ``file``: its
-    scenario file in ``folder``, ``CONFIG-IDX.toml``.
+    scenario file in ``folder``, ``CONFIG-IDX.toml``.  A campaign's own are :class:`FailingRuns`, read
+    from its store on demand.
     """
-    out = []
-    for r in rows:
-        if r["status"] != "ok":
-            why = ["invalid scenario"] if (r.get("error") or "").startswith(f"{INVALID_SCENARIO}:") else ["failed"]
-        else:
-            why = [k for k, v in outcome_flags(r).items() if v]
-            if not why:
-                continue
-        out.append({**r, "why": why, "file": str(folder / f"{r['config']}-{r['idx']:05d}.toml")})
-    return out
+    return [e for e in (failing_entry(r, folder) for r in rows) if e is not None]
 
 
 @dataclass(frozen=True)
@@ -151,12 +153,16 @@ class CampaignResult:
 
     doc: dict
     """The ``campaign.json`` document (non-finite numbers as they are; :meth:`json_document` makes them null)."""
-    rows: list
-    """Every stored row of the campaign's configurations and scenarios."""
-    failing: list
-    """The rows of the failing runs, each with ``why`` (:func:`failing_runs`)."""
+    rows: Sequence
+    """Every stored row of the campaign's configurations and scenarios, ordered by (config, idx): a
+    :class:`~odin_cosim.verify.campaign.rows.StoredRows` that reads them from the store when asked."""
+    failing: Sequence
+    """The rows of the failing runs, each with ``why`` and ``file`` (:func:`failing_runs`): a
+    :class:`~odin_cosim.verify.campaign.rows.FailingRuns` that reads them from the store when asked."""
     out: Path
     """The output folder."""
+    columns: RunColumns | None = None
+    """The stored runs' outcome columns the verdicts were computed from (the report's figures draw them)."""
 
     @property
     def accepted(self) -> bool | None:
@@ -190,8 +196,8 @@ class _Session:
     """Runs this session executed."""
     skip: DoneRuns
     """``(config, idx)`` pairs stored before it (resumed)."""
-    rows: list
-    """Every stored row afterwards."""
+    columns: RunColumns
+    """The stored runs' outcome columns afterwards."""
     started: _dt.datetime
     """When the runs started."""
     wall_s: float
@@ -201,7 +207,8 @@ class _Session:
 
 
 def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, scheduler, security, progress, task_function) -> tuple:
-    """Run the campaign's runs not in ``skip`` into the store at ``db``; returns ``(executed, rows, started, wall_s, workers seen)``."""
+    """Run the campaign's runs not in ``skip`` into the store at ``db``; returns ``(executed, columns, started, wall_s,
+    workers seen)``: the store's outcome columns afterwards."""
     from odin_cosim.fmu.build import ensure_fmu
 
     fmu_path = ensure_fmu()
@@ -209,7 +216,7 @@ def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, schedul
 
     def store() -> RunStore:  # opened with the first row: a scheduler that cannot be reached leaves no file
         if not holder:
-            holder.append(RunStore(db))
+            holder.append(RunStore(db, commit_rows=CAMPAIGN_COMMIT_ROWS, commit_s=CAMPAIGN_COMMIT_S))
             holder[0].set_meta("fingerprint", spec.fingerprint())
             holder[0].set_meta("campaign", spec.summary())
             if spec.requirements.stl:
@@ -244,11 +251,23 @@ def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, schedul
                     **extra,
                 )
         run_wall = time.perf_counter() - t0
-        rows = store().rows(runs=spec.runs, configs=names)
+        store().flush()
+        columns = read_columns(store().connection, names, spec.runs, [name for name, _ in spec.requirements.stl])
     finally:
         if holder:
-            holder[0].close()
-    return total, rows, started, run_wall, seen_workers
+            holder[0].close()  # commits what is pending, however the runs ended
+    return total, columns, started, run_wall, seen_workers
+
+
+def _this_session(columns: RunColumns, skip: DoneRuns) -> tuple:
+    """The sorted ``overhead_ms`` of the runs this session ran (not in ``skip``), and how many workers ran them."""
+    overheads, workers = [], set()
+    for config, c in columns.configs.items():
+        ran = ~skip.mask(config, c.idx)
+        overheads.append(c.overhead_ms[ran & ~np.isnan(c.overhead_ms)])
+        workers.update(int(w) for w in np.unique(c.worker[ran]) if w >= 0)
+    named = {columns.workers[w] for w in workers if columns.workers[w]}
+    return np.sort(np.concatenate(overheads)) if overheads else np.zeros(0), len(named)
 
 
 def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> dict:
@@ -256,9 +275,8 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
     names = [c.name for c in spec.configs]
     executed, skip, run_wall = session.executed, session.skip, session.wall_s
     formulas = [name for name, _ in spec.requirements.stl]
-    verdicts = campaign_verdicts(session.rows, names, spec.runs, spec.acceptance.limits(), formulas)
-    ran = [r for r in session.rows if (r["config"], r["idx"]) not in skip]
-    overheads = sorted(r["overhead_ms"] for r in ran if r.get("overhead_ms") is not None)
+    verdicts = columns_campaign_verdicts(session.columns, names, spec.runs, spec.acceptance.limits(), formulas)
+    overheads, workers_seen = _this_session(session.columns, skip)
     return {
         "name": spec.name,
         "seed": spec.seed,
@@ -270,12 +288,12 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
         "reasons": verdicts["reasons"],
         "workers": session.workers if executed else None,
         "scheduler": scheduler,
-        "workers_seen": len({r["worker"] for r in ran if r.get("worker")}),
+        "workers_seen": workers_seen,
         "executed_runs": executed,
         "resumed_runs": skip.count(names, spec.runs),
         "wall_s": run_wall,
         "runs_per_min": (executed / run_wall * 60.0) if executed and run_wall > 0 else None,
-        "overhead_ms_median": overheads[len(overheads) // 2] if overheads else None,
+        "overhead_ms_median": float(overheads[overheads.size // 2]) if overheads.size else None,
         "started": session.started.isoformat(timespec="seconds"),
         "campaign": spec.summary(),
         "git_revision": git_revision(),
@@ -325,13 +343,13 @@ def run_campaign(
 
     # everything that can be refused is checked before the first file is written
     skip = _inspect_store(db, spec, resume)
-    executed, rows, started, wall_s, seen = _execute(
+    executed, columns, started, wall_s, seen = _execute(
         spec, skip, db, n_workers=n_workers, scheduler=scheduler, security=security, progress=progress,
         task_function=task_function,
     )
-    session = _Session(executed, skip, rows, started, wall_s, seen)
+    session = _Session(executed, skip, columns, started, wall_s, seen)
     doc = _document(spec, session, scheduler=scheduler, db=db)
-    return CampaignResult(doc, rows, failing_runs(rows, out / FAILING_DIR), out)
+    return CampaignResult(doc, StoredRows.of(db, columns), FailingRuns.of(db, columns, out / FAILING_DIR), out, columns)
 
 
 def _json_safe(value):

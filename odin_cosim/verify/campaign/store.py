@@ -1,8 +1,13 @@
 """The campaign's results store: one SQLite row per (configuration, scenario index).
 
-Rows are written by the client as they arrive, one transaction each, in WAL
-mode with ``synchronous = FULL``: a campaign killed at any moment (SIGKILL
-included) keeps every committed row, and ``--resume`` skips them.  The
+Rows are written by the client as they arrive, in WAL mode with ``synchronous
+= FULL``.  By default each row is its own transaction; a campaign's store
+(:data:`CAMPAIGN_COMMIT_ROWS`, :data:`CAMPAIGN_COMMIT_S`) commits at least every
+so many rows or seconds, and always on :meth:`RunStore.flush` and
+:meth:`RunStore.close` (which the campaign calls however it ends: done, Ctrl-C,
+an exception).  A campaign killed at any moment (SIGKILL included) keeps every
+committed row, and ``--resume`` skips them; the rows since the last commit are
+run again (a run is a pure function of its campaign and index).  The
 ``runs`` table holds the columns of docs/file-formats.md ("Campaigns") and a few more;
 ``meta`` holds the campaign's fingerprint so a resume of a different campaign
 into the same file is refused.  A campaign with ``[requirements.stl]`` formulas
@@ -16,6 +21,8 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +30,15 @@ import numpy as np
 from odin_cosim.cosim.metric_definitions import METRICS, STORED_KEYS
 from odin_cosim.errors import InputError
 
-__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStore", "DoneRuns", "read_done"]
+__all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStore", "DoneRuns", "read_done",
+           "CAMPAIGN_COMMIT_ROWS", "CAMPAIGN_COMMIT_S", "READ_BATCH", "connect_existing", "stream_rows"]
+
+CAMPAIGN_COMMIT_ROWS = 500
+"""A campaign's store commits at least every this many rows (:class:`RunStore` ``commit_rows``)."""
+CAMPAIGN_COMMIT_S = 1.0
+"""... and at least every this many seconds (checked as rows arrive; a row after a longer pause commits at once)."""
+READ_BATCH = 500
+"""Rows a streaming read (:func:`stream_rows`) fetches at a time."""
 
 _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
@@ -138,6 +153,18 @@ class DoneRuns:
     def __bool__(self) -> bool:
         return self._count > 0
 
+    def mask(self, config: str, indices) -> np.ndarray:
+        """Whether each ``(config, i)`` of ``indices`` (integers >= 0) is stored, as a boolean array."""
+        idx = np.asarray(indices, dtype=np.int64).ravel()
+        bits = self._bits.get(config)
+        if bits is None or not idx.size:
+            return np.zeros(idx.size, dtype=bool)
+        flags = np.unpackbits(np.frombuffer(bytes(bits), dtype=np.uint8), bitorder="little").astype(bool)
+        inside = (idx >= 0) & (idx < flags.size)
+        out = np.zeros(idx.size, dtype=bool)
+        out[inside] = flags[idx[inside]]
+        return out
+
     def count(self, configs, runs: int) -> int:
         """Stored pairs of ``configs`` with ``idx < runs``."""
         full, rest = divmod(int(runs), 8)
@@ -169,9 +196,23 @@ class RunStore:
     ----------
     path : path-like
         The database file (created with its folder when missing).
+    commit_rows : int
+        Commit at least every this many added rows (1: each row is its own transaction).
+    commit_s : float
+        ... and when this many seconds have passed since the last commit (0: at once).
     """
 
-    def __init__(self, path) -> None:
+    def __init__(self, path, *, commit_rows: int = 1, commit_s: float = 0.0) -> None:
+        if isinstance(commit_rows, bool) or not isinstance(commit_rows, int) or commit_rows < 1:
+            raise ValueError(f"commit_rows={commit_rows!r} must be an integer >= 1")
+        if not commit_s >= 0:
+            raise ValueError(f"commit_s={commit_s!r} must be >= 0")
+        self.commit_rows = commit_rows
+        self.commit_s = float(commit_s)
+        self._pending = 0
+        self._last_commit = float("-inf")
+        self._open = False
+        self._stl_ready = False
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
@@ -212,7 +253,12 @@ class RunStore:
         return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
     def add(self, row: dict) -> bool:
-        """Insert one run (and its ``stl`` results, if any) and commit; False when ``(config, idx)`` was stored already."""
+        """Insert one run (and its ``stl`` results, if any); False when ``(config, idx)`` was stored already.
+
+        The run and its ``stl`` rows go in together or not at all (a savepoint); the transaction is
+        committed when ``commit_rows`` rows are pending or ``commit_s`` seconds have passed since the
+        last commit (with the defaults: at once).
+        """
         stl = row.get("stl") or {}
         unknown = set(row) - set(_NAMES) - {"stl"}
         if unknown:
@@ -221,28 +267,45 @@ class RunStore:
         values = [_sql(row[n]) for n in names]
         insert = (f"INSERT INTO runs ({', '.join(names)}) VALUES ({', '.join('?' * len(names))}) "
                   "ON CONFLICT (config, idx) DO NOTHING")
-        if not stl:
-            return self._db.execute(insert, values).rowcount == 1
-        self.ensure_stl_table()
-        self._db.execute("BEGIN IMMEDIATE")
+        if stl:
+            self.ensure_stl_table()
+        if not self._open:
+            self._db.execute("BEGIN IMMEDIATE")
+            self._open = True
+        self._db.execute("SAVEPOINT run")
         try:
             added = self._db.execute(insert, values).rowcount == 1
-            if added:
+            if added and stl:
                 self._db.executemany(
                     f"INSERT INTO {STL_TABLE} VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (config, idx, name) DO NOTHING",
                     [(row["config"], row["idx"], name, _sql(e.get("robustness")), int(bool(e.get("holds"))),
                       _sql(e.get("decided_at_s"))) for name, e in stl.items()],
                 )
-            self._db.execute("COMMIT")
+            self._db.execute("RELEASE run")
         except BaseException:
-            self._db.execute("ROLLBACK")
+            self._db.execute("ROLLBACK TO run")
+            self._db.execute("RELEASE run")
             raise
+        self._pending += added
+        if self._pending >= self.commit_rows or time.monotonic() - self._last_commit >= self.commit_s:
+            self.flush()
         return added
+
+    def flush(self) -> None:
+        """Commit the rows added since the last commit (nothing to do when there are none)."""
+        if self._open:
+            self._db.execute("COMMIT")
+            self._open = False
+            self._pending = 0
+            self._last_commit = time.monotonic()
 
     def ensure_stl_table(self) -> None:
         """Make the ``stl`` table (a campaign with STL formulas makes it when it opens the file)."""
+        if self._stl_ready:
+            return
         columns = ", ".join(f"{n} {t}" for n, t in STL_COLUMNS)
         self._db.execute(f"CREATE TABLE IF NOT EXISTS {STL_TABLE} ({columns}, UNIQUE (config, idx, name))")
+        self._stl_ready = True
 
     def has_stl(self) -> bool:
         """Whether the file has the ``stl`` table."""
@@ -286,17 +349,100 @@ class RunStore:
                 row["stl"] = found
         return rows
 
+    @property
+    def connection(self) -> sqlite3.Connection:
+        """The open connection (for the streaming reads of :mod:`odin_cosim.verify.campaign.columns`)."""
+        return self._db
+
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Commit what is pending and close the connection (idempotent)."""
         if self._db is not None:
-            self._db.close()
-            self._db = None
+            try:
+                self.flush()
+            finally:
+                self._db.close()
+                self._db = None
 
     def __enter__(self) -> "RunStore":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def connect_existing(path) -> sqlite3.Connection:
+    """A connection to the existing store at ``path`` for reading (never creates the file).
+
+    Raises
+    ------
+    InputError
+        When the file cannot be opened.
+    """
+    try:
+        return sqlite3.connect(f"{Path(path).resolve().as_uri()}?mode=rw", uri=True, timeout=30.0)
+    except sqlite3.Error as exc:
+        raise InputError(f"{path}: cannot open the campaign database: {exc}") from None
+
+
+def _has_table(db: sqlite3.Connection, name: str) -> bool:
+    return db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name=?", (name,)).fetchone() is not None
+
+
+def stream_rows(db: sqlite3.Connection, config: str, *, runs: int | None = None, indices=None,
+                batch: int = READ_BATCH) -> Iterator[dict]:
+    """The stored rows of ``config`` in ``idx`` order, read ``batch`` at a time, as :meth:`RunStore.rows` gives them.
+
+    Parameters
+    ----------
+    db : sqlite3.Connection
+    config : str
+    runs : int, optional
+        Only ``idx < runs``.
+    indices : sequence of int, optional
+        Only these indices (ascending; the missing ones are skipped).
+    batch : int
+        Rows held at a time (each with its ``stl`` results).
+    """
+    select = f"SELECT {', '.join(_NAMES)} FROM runs WHERE config = ?"
+    stl = _has_table(db, STL_TABLE)
+    if indices is None:
+        cursor = db.execute(select + (" AND idx < ?" if runs is not None else "") + " ORDER BY idx",
+                            (config, int(runs)) if runs is not None else (config,))
+        chunks = iter(lambda: cursor.fetchmany(batch), [])
+    else:
+        indices = [int(i) for i in indices if runs is None or i < runs]
+
+        def chunks_of_indices():
+            for start in range(0, len(indices), batch):
+                part = indices[start:start + batch]
+                yield db.execute(f"{select} AND idx IN ({', '.join('?' * len(part))}) ORDER BY idx",
+                                 (config, *part)).fetchall()
+
+        chunks = chunks_of_indices()
+    for chunk in chunks:
+        rows = [dict(zip(_NAMES, r)) for r in chunk]
+        if stl and rows:
+            _attach_stl(db, config, rows, listed=indices is not None)
+        yield from rows
+
+
+def _attach_stl(db: sqlite3.Connection, config: str, rows: list[dict], *, listed: bool) -> None:
+    """Give each of ``rows`` (one configuration's, ascending idx) its ``stl`` results, in the order they were stored.
+
+    ``listed``: the rows are scattered indices (asked for by name), not a run of consecutive stored ones.
+    """
+    by_idx = {r["idx"]: r for r in rows}
+    found: dict[int, dict] = {}
+    select = f"SELECT idx, name, robustness, holds, decided_at_s FROM {STL_TABLE} WHERE config = ? AND "
+    if listed:
+        query, args = select + f"idx IN ({', '.join('?' * len(rows))}) ORDER BY idx, rowid", (config, *by_idx)
+    else:
+        query, args = select + "idx BETWEEN ? AND ? ORDER BY idx, rowid", (config, rows[0]["idx"], rows[-1]["idx"])
+    for idx, name, robustness, holds, decided in db.execute(query, args):
+        if idx in by_idx:
+            found.setdefault(idx, {})[name] = {"robustness": robustness, "holds": bool(holds), "decided_at_s": decided}
+    for idx, results in found.items():
+        by_idx[idx]["stl"] = results
 
 
 def _sql(value):

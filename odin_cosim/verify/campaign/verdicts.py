@@ -23,6 +23,8 @@ import itertools
 import numpy as np
 from scipy.stats import binomtest
 
+from odin_cosim.verify.campaign.columns import ConfigColumns, RunColumns
+
 __all__ = [
     "CONFIDENCE",
     "QUANTILES",
@@ -31,7 +33,8 @@ __all__ = [
     "outcome_flags",
     "config_verdict",
     "paired_table",
-    "campaign_verdicts", "stl_verdict", "STL_LIMIT", "ACCEPTED", "REJECTED", "NO_GATE"]
+    "campaign_verdicts", "stl_verdict", "STL_LIMIT", "ACCEPTED", "REJECTED", "NO_GATE",
+    "columns_config_verdict", "columns_paired_table", "columns_campaign_verdicts"]
 
 CONFIDENCE = 0.95
 """Confidence level of every interval."""
@@ -73,12 +76,16 @@ def stl_verdict(done: list[dict], name: str) -> dict:
     idx = [r["idx"] for r in done if name in (r.get("stl") or {})]
     k = sum(not e.get("holds") for e in judged)
     finite = [(e["robustness"], i) for e, i in zip(judged, idx) if e.get("robustness") is not None]
-    worst = min(finite) if finite else None
+    return _stl_entry(len(judged), k, min(finite) if finite else None)
+
+
+def _stl_entry(evaluated: int, k: int, worst: tuple | None) -> dict:
+    """A formula's verdict from its counts and its least robust run ``(robustness, idx)`` (None: none finite)."""
     return {
-        "evaluated": len(judged),
+        "evaluated": evaluated,
         "violations": k,
-        "violation_rate": _rate(k, len(judged)),
-        "violation_rate_ci": clopper_pearson(k, len(judged)),
+        "violation_rate": _rate(k, evaluated),
+        "violation_rate_ci": clopper_pearson(k, evaluated),
         "min_robustness": worst[0] if worst else None,
         "worst_idx": worst[1] if worst else None,
     }
@@ -102,20 +109,25 @@ def config_verdict(rows: list[dict], planned: int, formulas=()) -> dict:
         (:func:`stl_verdict` by name); without formulas it has no such key.
     """
     done = [r for r in rows if r["status"] == "ok"]
-    failed = [r for r in rows if r["status"] != "ok"]
-    n = len(done)
     flags = [outcome_flags(r) for r in done]
     counts = {k: sum(f[k] for f in flags) for k in OUTCOMES}
     clearances = np.array([r["min_clearance_m"] for r in done if r.get("min_clearance_m") is not None], dtype=float)
+    stl = {name: stl_verdict(done, name) for name in formulas}
+    return _config_entry(planned, len(rows), len(done), counts, clearances, stl)
+
+
+def _config_entry(planned: int, stored: int, n: int, counts: dict, clearances: np.ndarray, stl: dict) -> dict:
+    """A configuration's verdict from its counts (:data:`OUTCOMES` over the ``n`` completed of ``stored`` runs),
+    the completed runs' minimum clearances and its formulas' entries (none: no ``stl`` key)."""
+    failed = stored - n
     quantiles = {f"p{round(q * 100):g}": float(np.quantile(clearances, q)) for q in QUANTILES} if clearances.size else {}
-    stl = {"stl": {name: stl_verdict(done, name) for name in formulas}} if formulas else {}
     return {
         "runs": planned,
-        "stored": len(rows),
+        "stored": stored,
         "completed": n,
-        "failed": len(failed),
-        "failed_rate": _rate(len(failed), len(rows)),
-        "failed_ci": clopper_pearson(len(failed), len(rows)),
+        "failed": failed,
+        "failed_rate": _rate(failed, stored),
+        "failed_ci": clopper_pearson(failed, stored),
         "collisions": counts["collision"],
         "collision_rate": _rate(counts["collision"], n),
         "collision_rate_ci": clopper_pearson(counts["collision"], n),
@@ -128,7 +140,7 @@ def config_verdict(rows: list[dict], planned: int, formulas=()) -> dict:
         "min_clearance_m": float(clearances.min()) if clearances.size else None,
         "clearance_quantiles": quantiles,
         "runs_with_obstacles": int(clearances.size),
-        **stl,
+        **({"stl": stl} if stl else {}),
     }
 
 
@@ -149,18 +161,23 @@ def paired_table(rows_a: list[dict], rows_b: list[dict], formulas=()) -> dict:
         only_a = [i for i in common if a[i][kind] and not b[i][kind]]
         only_b = [i for i in common if b[i][kind] and not a[i][kind]]
         both = sum(1 for i in common if a[i][kind] and b[i][kind])
-        discordant = len(only_a) + len(only_b)
-        p = float(binomtest(len(only_a), discordant, 0.5).pvalue) if discordant else None
-        out["outcomes"][kind] = {
-            "only_a": len(only_a),
-            "only_b": len(only_b),
-            "both": both,
-            "neither": len(common) - both - discordant,
-            "mcnemar_p": p,
-            "only_a_idx": only_a,
-            "only_b_idx": only_b,
-        }
+        out["outcomes"][kind] = _paired_entry(len(common), only_a, only_b, both)
     return out
+
+
+def _paired_entry(fields: int, only_a: list[int], only_b: list[int], both: int) -> dict:
+    """One outcome kind of a paired table: the counts, the exact McNemar p-value, the discordant fields."""
+    discordant = len(only_a) + len(only_b)
+    p = float(binomtest(len(only_a), discordant, 0.5).pvalue) if discordant else None
+    return {
+        "only_a": len(only_a),
+        "only_b": len(only_b),
+        "both": both,
+        "neither": fields - both - discordant,
+        "mcnemar_p": p,
+        "only_a_idx": only_a,
+        "only_b_idx": only_b,
+    }
 
 
 STL_LIMIT = "max_stl_violation_rate"
@@ -209,6 +226,12 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
     """
     by_config = {c: [r for r in rows if r["config"] == c] for c in configs}
     verdicts = {c: config_verdict(by_config[c], planned, formulas) for c in configs}
+    paired = [(ca, cb, paired_table(by_config[ca], by_config[cb], formulas)) for ca, cb in itertools.combinations(configs, 2)]
+    return _judged(verdicts, paired, planned, limits)
+
+
+def _judged(verdicts: dict, paired: list, planned: int, limits: dict[str, float]) -> dict:
+    """The campaign's verdict from its configurations' verdicts and ``(a, b, table)`` paired tables."""
     reasons = []
     for c, v in verdicts.items():
         if v["failed"]:
@@ -225,11 +248,7 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
         v["gate"] = {key: (v[_LIMIT_OF[key]] is not None and v[_LIMIT_OF[key]][1] <= limit) for key, limit in rate_limits.items()}
         if STL_LIMIT in limits:
             v["gate"][STL_LIMIT] = _stl_gate(c, v, limits[STL_LIMIT], reasons)
-    paired = []
-    for ca, cb in itertools.combinations(configs, 2):
-        table = paired_table(by_config[ca], by_config[cb], formulas)
-        if table["fields"]:
-            paired.append({"a": ca, "b": cb, **table})
+    paired = [{"a": ca, "b": cb, **table} for ca, cb, table in paired if table["fields"]]
     if reasons:
         verdict, accepted = REJECTED, False
     elif limits:
@@ -237,3 +256,58 @@ def campaign_verdicts(rows: list[dict], configs: list[str], planned: int, limits
     else:
         verdict, accepted = NO_GATE, None
     return {"configs": verdicts, "paired": paired, "accepted": accepted, "verdict": verdict, "reasons": reasons}
+
+
+# ---------------------------------------------------------------- from the store's columns
+def columns_config_verdict(c: ConfigColumns, planned: int, formulas=()) -> dict:
+    """:func:`config_verdict` of one configuration's :class:`~odin_cosim.verify.campaign.columns.ConfigColumns`
+    (the same numbers as from its rows)."""
+    ok = c.ok
+    counts = {"collision": int(np.count_nonzero(ok & c.collision)), "violation": int(np.count_nonzero(ok & c.violation)),
+              "goal_missed": int(np.count_nonzero(ok & c.goal_missed))}
+    clearances = c.clearance[ok & ~np.isnan(c.clearance)]
+    stl = {name: _columns_stl_verdict(c, name) for name in formulas}
+    return _config_entry(planned, c.stored, int(np.count_nonzero(ok)), counts, clearances, stl)
+
+
+def _columns_stl_verdict(c: ConfigColumns, name: str) -> dict:
+    s = c.stl[name]
+    judged = c.ok & s.judged
+    k = int(np.count_nonzero(judged & ~s.holds))
+    finite = judged & ~np.isnan(s.robustness)
+    worst = None
+    if finite.any():
+        robustness, idx = s.robustness[finite], c.idx[finite]
+        first = int(np.flatnonzero(robustness == robustness.min())[0])  # the least index of the least robustness
+        worst = (float(robustness[first]), int(idx[first]))
+    return _stl_entry(int(np.count_nonzero(judged)), k, worst)
+
+
+def columns_paired_table(a: ConfigColumns, b: ConfigColumns, formulas=()) -> dict:
+    """:func:`paired_table` of two configurations' columns (the same table as from their rows)."""
+    at, bt = np.flatnonzero(a.ok), np.flatnonzero(b.ok)
+    common, pa, pb = np.intersect1d(a.idx[at], b.idx[bt], assume_unique=True, return_indices=True)
+    pa, pb = at[pa], bt[pb]
+    keep = np.ones(common.size, dtype=bool)
+    for name in formulas:
+        keep &= a.stl[name].judged[pa] & b.stl[name].judged[pb]
+    common, pa, pb = common[keep], pa[keep], pb[keep]
+    flags = {"collision": (a.collision, b.collision), "violation": (a.violation, b.violation),
+             "goal_missed": (a.goal_missed, b.goal_missed)}
+    flags.update({f"stl.{name}": (~a.stl[name].holds, ~b.stl[name].holds) for name in formulas})
+    out = {"fields": int(common.size), "outcomes": {}}
+    for kind, (fa, fb) in flags.items():
+        fa, fb = fa[pa], fb[pb]
+        out["outcomes"][kind] = _paired_entry(int(common.size), common[fa & ~fb].tolist(), common[fb & ~fa].tolist(),
+                                              int(np.count_nonzero(fa & fb)))
+    return out
+
+
+def columns_campaign_verdicts(columns: RunColumns, configs: list[str], planned: int, limits: dict[str, float],
+                              formulas=()) -> dict:
+    """:func:`campaign_verdicts` from the store's columns (:func:`~odin_cosim.verify.campaign.columns.read_columns`):
+    the same document, without holding the rows."""
+    of = {c: columns.configs.get(c) or ConfigColumns.empty(formulas) for c in configs}
+    verdicts = {c: columns_config_verdict(of[c], planned, formulas) for c in configs}
+    paired = [(ca, cb, columns_paired_table(of[ca], of[cb], formulas)) for ca, cb in itertools.combinations(configs, 2)]
+    return _judged(verdicts, paired, planned, limits)
