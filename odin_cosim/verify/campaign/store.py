@@ -35,8 +35,10 @@ __all__ = ["COLUMNS", "WALL_CLOCK_COLUMNS", "STL_TABLE", "STL_COLUMNS", "RunStor
 
 CAMPAIGN_COMMIT_ROWS = 500
 """A campaign's store commits at least every this many rows (:class:`RunStore` ``commit_rows``)."""
-CAMPAIGN_COMMIT_S = 1.0
-"""... and at least every this many seconds (checked as rows arrive; a row after a longer pause commits at once)."""
+CAMPAIGN_COMMIT_S = 0.2
+"""... and at least every this many seconds (checked as rows arrive: a row that comes later than this after the
+last commit is committed at once, so rows slower than 5 per second are each their own transaction, as
+before; faster ones share one, up to :data:`CAMPAIGN_COMMIT_ROWS`)."""
 READ_BATCH = 500
 """Rows a streaming read (:func:`stream_rows`) fetches at a time."""
 
