@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench screenshots clean
+.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-end-bench campaign-rates-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,14 @@ campaign: fmu
 # a 1,000,000-field campaign on 2 workers, interrupted at its first stored row, then --resume'd: seconds and client RSS
 campaign-start-bench: fmu
 	$(BIN)/python tests/bench_campaign_start.py
+
+# a finished 1,000,000-field x 2-configuration store (synthetic rows, ~8 GB), then the end of its campaign: seconds and client RSS
+campaign-end-bench: fmu
+	$(BIN)/python tests/bench_campaign_end.py --dir reports/campaign-end-bench --json reports/campaign-end-bench.json
+
+# the rates that bound a campaign on any number of machines: the store's rows/s and the scheduler's tasks/s (a few seconds each)
+campaign-rates-bench: fmu
+	$(BIN)/odin-cosim bench --campaign-rates --out reports/campaign-rates.json
 
 # docs/run-report.png and docs/verification-report.png, drawn from the current code by headless Chromium
 CHROMIUM ?= chromium

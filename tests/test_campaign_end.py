@@ -435,3 +435,22 @@ def test_a_real_campaign_ends_as_from_its_rows(tmp_path, fmu_path, capsys):
     failing = _ref_failing_runs(rows, out / "failing")
     assert sorted(p.name for p in (out / "failing").iterdir()) == sorted(Path(r["file"]).name for r in failing)
     assert doc["overhead_ms_median"] == _ref_session(rows, set())[0] and doc["workers_seen"] == 1
+
+
+# ---------------------------------------------------------------- the rates that bound a campaign
+def test_the_store_write_rate_stores_every_row_it_counts(tmp_path):
+    from odin_cosim.verify.campaign.throughput import store_write_rate
+
+    per_row = store_write_rate(seconds=0.2, folder=tmp_path)
+    batched = store_write_rate(seconds=0.2, commit_rows=500, commit_s=0.2, folder=tmp_path)
+    for r in (per_row, batched):
+        assert r["rows"] > 0 and r["rows_per_s"] > 0 and 1000 < r["bytes_per_row"] < 10_000
+    assert list(tmp_path.iterdir()) == []  # the measurement's store is removed
+
+
+@pytest.mark.slow  # starts a LocalCluster of 2 workers
+def test_the_scheduler_task_rate_stores_every_task_it_completes(fmu_path):
+    from odin_cosim.verify.campaign.throughput import scheduler_task_rate
+
+    r = scheduler_task_rate(seconds=0.5)
+    assert r["tasks"] == r["stored"] > 20 and r["tasks_per_s"] > 0 and r["workers"] == 2

@@ -1,8 +1,11 @@
-"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--out FILE]``: the benchmark JSON, printed and written.
+"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--campaign-rates] [--out FILE]``: the benchmark JSON, printed and written.
 
 ``--falsification`` runs the falsification benchmark instead
 (:mod:`odin_cosim.verify.falsification_bench`): it prints the Markdown table
 and writes the JSON to ``--out`` and the table beside it (``.md``).
+``--campaign-rates`` measures instead the two rates that bound a campaign on
+any number of machines (:mod:`odin_cosim.verify.campaign.throughput`): the
+store's writes and the scheduler's tasks, a few seconds each.
 """
 
 from __future__ import annotations
@@ -41,6 +44,10 @@ def add_bench_parser(sub) -> None:
     bench.add_argument(
         "--falsification", action="store_true",
         help="instead: simulations each verify --method needs to falsify each seeded fault (x --trials seeds)",
+    )
+    bench.add_argument(
+        "--campaign-rates", action="store_true",
+        help="instead: rows/s the campaign store writes and tasks/s the Dask scheduler completes (2 local workers)",
     )
     bench.add_argument("--trials", type=positive_int, default=None, help="with --falsification: seeds per fault and method (10)")
     bench.add_argument("--budget", type=positive_int, default=None, help="with --falsification: closed-loop runs per trial (60)")
@@ -89,7 +96,11 @@ def bench_command(args: argparse.Namespace) -> int:
         return _falsification(args)
     if falsification_only:
         raise InputError(f"--{falsification_only[0]} needs --falsification")
-    if args.long_run is not None:
+    if getattr(args, "campaign_rates", False):
+        from odin_cosim.verify.campaign.throughput import campaign_rates
+
+        result = campaign_rates()
+    elif args.long_run is not None:
         from odin_cosim.report.run_report import render_run_report
 
         result = long_run(args.long_run, render=render_run_report)
