@@ -12,6 +12,7 @@ run failed (it then says "no acceptance gate set", never "accepted"), 1 when an
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -51,9 +52,13 @@ def write_campaign(result) -> dict[str, Path]:
     out = result.out
     out.mkdir(parents=True, exist_ok=True)
     name = result.doc["name"]
+    folders: set[str] = set()
     for r in result.failing:
-        path = Path(r["file"])
-        path.parent.mkdir(exist_ok=True)
+        path = r["file"]  # a str: no Path per file (a million-field campaign writes hundreds of thousands)
+        folder = os.path.dirname(path)
+        if folder not in folders:
+            Path(folder).mkdir(exist_ok=True)
+            folders.add(folder)
         why = ", ".join(r["why"]) + (f" ({r['error']})" if r.get("error") else "")
         header = f"# Failing run of campaign {name!r}: {why}\n# Replay: odin-cosim run {path}\n"
         atomic_write_text(path, header + r["scenario_toml"])

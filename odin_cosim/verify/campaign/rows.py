@@ -11,6 +11,7 @@ the sequences outlive the campaign's own connection.
 from __future__ import annotations
 
 import bisect
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -22,9 +23,9 @@ from odin_cosim.verify.campaign.store import connect_existing, stream_rows
 __all__ = ["StoredRows", "FailingRuns", "failing_entry", "failing_file"]
 
 
-def failing_file(folder: Path, row: dict) -> Path:
-    """The scenario file of a failing run in ``folder``: ``CONFIG-IDX.toml``."""
-    return folder / f"{row['config']}-{row['idx']:05d}.toml"
+def failing_file(folder: Path, row: dict) -> str:
+    """The scenario file of a failing run in ``folder``: ``CONFIG-IDX.toml`` (``str(folder / name)``)."""
+    return os.path.join(folder, f"{row['config']}-{row['idx']:05d}.toml")
 
 
 def failing_entry(row: dict, folder: Path) -> dict | None:
@@ -38,7 +39,7 @@ def failing_entry(row: dict, folder: Path) -> dict | None:
         why = [k for k, v in outcome_flags(row).items() if v]
         if not why:
             return None
-    return {**row, "why": why, "file": str(failing_file(folder, row))}
+    return {**row, "why": why, "file": failing_file(folder, row)}
 
 
 class _PairRows(Sequence):
