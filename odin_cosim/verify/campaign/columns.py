@@ -129,8 +129,20 @@ def read_columns(db: sqlite3.Connection, configs, runs: int | None, formulas=())
 
     One scan of ``runs`` (without its index: the file is read in order) and one of ``stl``; each
     configuration's arrays are allocated once, at their size (counted from the ``(config, idx)`` index).
+    The reads are one transaction: a snapshot of the store.
     """
-    configs, formulas = list(configs), list(formulas)
+    opened = not db.in_transaction
+    if opened:
+        db.execute("BEGIN")
+    try:
+        return _read_columns(db, list(configs), runs, list(formulas))
+    finally:
+        if opened:
+            db.execute("COMMIT")
+
+
+def _read_columns(db: sqlite3.Connection, configs: list, runs: int | None, formulas: list) -> RunColumns:
+    """:func:`read_columns` inside its transaction."""
     where = f"config IN ({', '.join('?' * len(configs))})" + (" AND idx < ?" if runs is not None else "")
     args = [*configs, *([int(runs)] if runs is not None else [])]
     sizes = dict(db.execute(f"SELECT config, COUNT(*) FROM runs WHERE {where} GROUP BY config", args).fetchall())
