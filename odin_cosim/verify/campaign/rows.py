@@ -46,7 +46,7 @@ class _PairRows(Sequence):
     """Rows of some ``(config, idx)`` pairs, in (config, idx) order, read on demand from the store at ``db``."""
 
     def __init__(self, db: Path, pairs: dict[str, np.ndarray]) -> None:
-        self.db = Path(db)
+        self.db = Path(db).resolve()  # read later, perhaps from another working folder
         self._configs = sorted(c for c, idx in pairs.items() if len(idx))  # SQLite's order of the names
         self._idx = {c: np.asarray(pairs[c], dtype=np.int64) for c in self._configs}
         self._starts = list(np.cumsum([0] + [self._idx[c].size for c in self._configs]))
