@@ -38,7 +38,7 @@ min_clearance_m = 0.2
 [[configs]]
 name = "ours"
 """
-TIMING_COLUMNS = {"worker", "wall_s", "loop_s", "overhead_ms"}
+TIMING_COLUMNS = {"worker", "wall_s", "loop_s", "overhead_ms", "solve_ms_median", "solve_ms_max"}
 """Columns of a stored row that differ between starts (who ran it and how long it took)."""
 
 

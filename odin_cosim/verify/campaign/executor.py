@@ -88,8 +88,21 @@ def _worker_environ() -> dict:
 DASK_CONFIG = {
     "distributed.scheduler.allowed-failures": 0,
     "distributed.scheduler.worker-saturation": 1.0,
+    # what every process of the cluster does beside the runs, each wake-up taking the GIL from a run
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
-"""Scheduler settings of the campaign's own LocalCluster.
+"""Scheduler and process settings of the campaign's own LocalCluster.
+
+The last four quiet what the worker, nanny and scheduler processes do between
+tasks: Dask's statistical profiler samples the running task every 10 ms, the
+event loop ticks every 20 ms, the system monitor runs every 0.5 s and the
+memory monitor every 0.1 s, each taking the GIL from the run.  Together they
+made a run 1.05-1.08x slower on two workers (the first 60 default fields of our
+controller, ``make campaign-throughput-bench``: 165 runs/min with Dask's
+defaults, 174-179 without them); the runs' numbers do not depend on them.
 
 No retry of a task whose worker died (it is stored as failed), and one task
 per single-threaded worker at a time, so a worker's death takes only its own
@@ -100,7 +113,11 @@ For ``--scheduler``, start ``dask scheduler`` with the same settings
 a task that kills its worker is retried three times first, and a task queued
 behind it on the same worker may be marked failed with it.  Start
 ``dask worker`` with ``--no-nanny`` (or a nanny whose ``pre-spawn-environ``
-omits ``MALLOC_TRIM_THRESHOLD_``) for the same speed per run.
+omits ``MALLOC_TRIM_THRESHOLD_``) and with the four process settings
+(``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``,
+``DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s``,
+``DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL=5s``,
+``DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL=1s``) for the same speed per run.
 """
 
 
