@@ -343,7 +343,7 @@ class NMPCController:
         radii = p[self._p_radii]
         pos = _finite_position(x) if position is None else position
         moves = w0[self._w_states].reshape(-1, N_STATES)[:, 0:3] - pos
-        travel = np.max(np.sqrt(np.add.reduce(moves * moves, axis=1)))  # np.linalg.norm(axis=1), its own ops
+        travel = np.sqrt(np.add.reduce(moves * moves, axis=1)).max()  # np.linalg.norm(axis=1), its own ops
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
         if not np.isfinite(reach):
             return None
@@ -439,7 +439,7 @@ class NMPCController:
         if out.success:
             plan = pr.controls(out.w)
             thrust, u_applied = self._apply(x, plan[0])
-            if np.all(np.isfinite(plan[0])) and np.all(np.isfinite(thrust)):  # (clipping would hide an inf)
+            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():  # (clipping would hide an inf)
                 self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
                 self._plan = plan
                 self._plan_age = 0
@@ -450,7 +450,7 @@ class NMPCController:
         if thrust is None:
             u_nmpc, status = self._fallback(x)
             thrust, u_applied = self._apply(x, u_nmpc)
-            if not np.all(np.isfinite(thrust)):
+            if not np.isfinite(thrust).all():
                 # the state itself is not finite: nothing sensible to compute, hover thrust
                 solver_status = f"non_finite_fallback ({solver_status})"
                 thrust, u_applied = self.u_hover.copy(), self.u_hover.copy()

@@ -607,7 +607,7 @@ class FastSolver:
         if status_code == 2:
             status = f"{STATUS_QP_FAILED}:{_HPIPM_STATUS.get(int(info[3]), int(info[3]))}"
         w = self._w.copy()
-        success = status_code in (0, 1) and bool(np.all(np.isfinite(w)))
+        success = status_code in (0, 1) and bool(np.isfinite(w).all())
         if status_code in (0, 1) and not success:
             status = STATUS_NON_FINITE
         self._last_info = {}

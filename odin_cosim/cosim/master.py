@@ -236,7 +236,7 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 break
             controller_s += time.perf_counter() - tick
             u_new = np.asarray(decision.thrust, dtype=float)
-            if u_new.shape != (8,) or not np.all(np.isfinite(u_new)):
+            if u_new.shape != (8,) or not np.isfinite(u_new).all():
                 fault(
                     "controller_error",
                     k,

@@ -95,7 +95,7 @@ class Allocator:
     def bounded(self, tau) -> np.ndarray:
         """Forces within the limit (see :func:`bounded_allocation`)."""
         u = self.e_pinv @ np.asarray(tau, dtype=float)
-        if np.all(np.abs(u) <= self.limit):
+        if (np.abs(u) <= self.limit).all():
             return u
         return bounded_allocation(self.e_matrix, tau, self.limit)
 
