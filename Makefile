@@ -48,9 +48,10 @@ campaign: fmu
 campaign-start-bench: fmu
 	$(BIN)/python tests/bench_campaign_start.py
 
-# our controller on the first 60 default random fields, --workers 1 then 2, twice: runs/min, scaling, machine load
+# our controller on the 200 default random fields (campaigns/fields-200.toml), then on the first 60 twice; --workers 1 then 2: runs/min, scaling, machine load
 campaign-throughput-bench: fmu
-	$(BIN)/python tests/bench_campaign_throughput.py --runs 60 --repeat 2 --out reports/campaign-throughput.json
+	$(BIN)/python tests/bench_campaign_throughput.py --runs 200 --out reports/campaign-throughput-200.json
+	$(BIN)/python tests/bench_campaign_throughput.py --runs 60 --repeat 2 --out reports/campaign-throughput-60.json
 
 # a finished 1,000,000-field x 2-configuration store (synthetic rows, ~8 GB), then the end of its campaign: seconds and client RSS
 campaign-end-bench: fmu
