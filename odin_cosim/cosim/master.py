@@ -214,6 +214,7 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     failed_in_row = 0
     pending = True  # a measured state not yet recorded
     after = np.zeros((ratio, 12))  # the states after each step of a controller period
+    stepping = False  # inside plant.advance
     k = 0
     try:
         while k < n_steps:  # one controller period per pass: its update at step k, then its plant steps
@@ -276,7 +277,9 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             status_index[k : k + m] = code
             recorded = k
             pending = False
+            stepping = True
             made, error = plant.advance(h, after[:m])
+            stepping = False
             if made:
                 states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]
             if error is not None:  # the ODIN FMU reports a non-finite state here
@@ -287,8 +290,13 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             x = after[m - 1].copy()
             pending = True
             k += m
-    except KeyboardInterrupt:  # Ctrl-C ends the run like a fault: what ran is kept and written
-        fault("interrupted", k, "interrupted by the user (Ctrl-C)")
+    except KeyboardInterrupt as exc:  # Ctrl-C ends the run like a fault: what ran is kept and written
+        made = getattr(exc, "steps_made", None) if stepping else None
+        if made is not None:  # during the period's plant steps: the states of the steps made are kept
+            if made:
+                states[k + 1 : k + made + 1] = after[:made]
+            recorded = k + made
+        fault("interrupted", recorded if made is not None else k, "interrupted by the user (Ctrl-C)")
     rec.recorded = recorded
     if pending:
         # the last measured state: after the final step, where stop_at_goal or a fault ended the run

@@ -362,10 +362,29 @@ class Plant(Closable):
         -------
         (int, FMUError or None)
             The steps made, and the error of the step that failed (None when all ``n`` were made); the
-            rows after the last step made are not written.
+            rows after the last step made are not written.  A KeyboardInterrupt (Ctrl-C) propagates with
+            ``steps_made``, the rows written before it.
         """
         if not 0.0 < h < math.inf:
             raise InputError(f"step size h={h!r} must be a finite number > 0")
+        try:
+            return self._advance(h, states)
+        except KeyboardInterrupt as exc:  # Ctrl-C: the caller keeps the rows of the steps made before it
+            exc.steps_made = getattr(self, "_steps_made", 0)
+            raise
+
+    def _advance(self, h: float, states: np.ndarray) -> tuple[int, FMUError | None]:
+        cls = type(self)
+        self._steps_made = 0
+        if cls.step is not _OWN_STEP or cls.state is not _OWN_STATE:  # a subclass's (or a test's) own step or state
+            for i in range(len(states)):
+                try:
+                    self.step(h)
+                    states[i] = self.state
+                except FMUError as exc:
+                    return i, exc
+                self._steps_made = i + 1
+            return len(states), None
         do_step, get_real, component = self._doStep, self._getReal, self._component
         vr, buf, view = self._vr_state, self._state_buf, self._state_view
         names = self._calls.names
@@ -384,6 +403,7 @@ class Plant(Closable):
                 except FMUError as exc:
                     return i, exc
             states[i] = view
+            self._steps_made = i + 1
         return len(states), None
 
     @property
@@ -485,3 +505,8 @@ class Plant(Closable):
         finally:
             calls.free_state(c, ctypes.byref(pointer))
         self._time = self._read_time()
+
+
+_OWN_STEP = Plant.step
+_OWN_STATE = Plant.__dict__["state"]
+"""Plant's own :meth:`~Plant.step` and :attr:`~Plant.state`: :meth:`Plant.advance` calls the FMU directly only with these."""
