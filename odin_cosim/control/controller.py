@@ -256,6 +256,9 @@ class NMPCController:
         lay = self.problem.layout
         self._n_p = self.problem.n_p
         self._slots = self.problem.obstacle_slots
+        self._no_obstacles = (np.full((self._slots, 3), FAR_AWAY), np.zeros(self._slots))
+        self._slot_order: bytes | None = None
+        self._slot_arrays = self._no_obstacles
         self._w_states = lay["w"]["X"]
         self._x0_rows = slice(lay["w"]["X"].start, lay["w"]["X"].start + N_STATES)
         self._p_centers = lay["p"].get("centers")
@@ -299,19 +302,23 @@ class NMPCController:
         return p, ref
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        slots = self._slots
-        centers = np.full((slots, 3), FAR_AWAY)
-        radii = np.zeros(slots)
+        """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
         self._slot_clearance = None
-        if self.radii.size:
-            d = self.centers - position
-            clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
-            order = np.argsort(clearance, kind="stable")[:slots]
+        if not self.radii.size:
+            return self._no_obstacles
+        d = self.centers - position
+        clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
+        order = np.argsort(clearance, kind="stable")[: self._slots]
+        # |centre - position| - radius of the filled slots, as _rows_in_reach would compute it from p
+        self._slot_clearance = (clearance[order], position)
+        key = order.tobytes()
+        if key != self._slot_order:  # the slots change only when the nearest obstacles change order
+            centers = np.full((self._slots, 3), FAR_AWAY)
+            radii = np.zeros(self._slots)
             centers[: len(order)] = self.centers[order]
             radii[: len(order)] = self.radii[order]
-            # |centre - position| - radius of the filled slots, as _rows_in_reach would compute it from p
-            self._slot_clearance = (clearance[order], position)
-        return centers, radii
+            self._slot_order, self._slot_arrays = key, (centers, radii)
+        return self._slot_arrays
 
     def _terminal_target(self, ref: np.ndarray) -> np.ndarray:
         velocity = (ref[-1, 0:3] - ref[-2, 0:3]) / self.sample_time - self.current

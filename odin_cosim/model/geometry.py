@@ -176,5 +176,13 @@ def pod_clearance(positions, attitudes, obstacles, shape: VehicleShape | None = 
         return np.full(len(positions), np.nan)
     centres, radii = _obstacle_arrays(obstacles)
     pods = positions[:, None, :] + np.einsum("nij,kj->nki", _rotations(attitudes), shape.pod_centres)
-    dist = np.linalg.norm(pods[:, :, None, :] - centres[None, None, :, :], axis=3)
-    return (dist - radii[None, None, :] - shape.pod_radius).min(axis=(1, 2))
+    out = np.empty(len(positions))
+    for start in range(0, len(positions), _ROWS_PER_BLOCK):  # blocks that stay in cache: the same numbers, faster
+        d = pods[start : start + _ROWS_PER_BLOCK, :, None, :] - centres[None, None, :, :]
+        dist = np.sqrt(np.add.reduce(d * d, axis=3))  # np.linalg.norm(d, axis=3), its own operations
+        out[start : start + _ROWS_PER_BLOCK] = (dist - radii[None, None, :] - shape.pod_radius).min(axis=(1, 2))
+    return out
+
+
+_ROWS_PER_BLOCK = 512
+"""Steps per block of :func:`pod_clearance` (8 pods x obstacles x 3 coordinates each)."""
