@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         probe_before = _speed_probe()
         for repeat in range(args.repeat):
             for workers in args.workers:
-                out = Path(tmp) / f"w{workers}-{repeat}"
+                out = Path(tmp) / f"w{workers}-{repeat}-{len(results)}"
                 result = _one_start(campaign, workers, out, env)
                 rows = _rows(out / "campaign.db")
                 if reference is None:

@@ -12,6 +12,7 @@ scenario.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -24,6 +25,7 @@ from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_bod
 from odin_cosim.control.lqr import terminal_weight
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
+from odin_cosim.control.problem_memo import tracking_problem
 from odin_cosim.control.reference import PaperProgress, ReferencePath, _clip
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.control.solvers import IpoptSolver, make_solver
@@ -99,8 +101,9 @@ def _tracking_problem(settings: OCPSettings, terminal_key: bytes):
     # parameters of the problem; the number of obstacle slots, 1-8, is a
     # setting), so they share it.  The problem is immutable:
     # it holds no iterate, and every controller makes its own solver for it.
-    del terminal_key  # part of the cache key only: settings.terminal_weight is not hashed
-    return build_tracking_ocp(settings)
+    # A process that meets a shape built before on this machine gets its facts from the solver cache and
+    # builds the CasADi expressions only if something asks for them (odin_cosim.control.problem_memo).
+    return tracking_problem(settings, terminal_key, functools.partial(build_tracking_ocp, settings))
 
 
 @lru_cache(maxsize=16)
