@@ -254,7 +254,6 @@ class NMPCController:
         self._u_prev = self.u_hover.copy()
         self._hold_state = None
         self._warm = None
-        self._slot_clearance = None
         # facts of the problem the update reads every period
         lay = self.problem.layout
         self._n_p = self.problem.n_p
@@ -306,14 +305,11 @@ class NMPCController:
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
-        self._slot_clearance = None
         if not self.radii.size:
             return self._no_obstacles
         d = self.centers - position
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
         order = np.argsort(clearance, kind="stable")[: self._slots]
-        # |centre - position| - radius of the filled slots, as _rows_in_reach would compute it from p
-        self._slot_clearance = (clearance[order], position)
         key = order.tobytes()
         if key != self._slot_order:  # the slots change only when the nearest obstacles change order
             centers = np.full((self._slots, 3), FAR_AWAY)
@@ -357,12 +353,6 @@ class NMPCController:
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
         if not np.isfinite(reach):
             return None
-        known = self._slot_clearance
-        if known is not None and known[1] is pos:
-            # the filled slots' clearances of _nearest_obstacles (the same operations on the same numbers); the
-            # empty slots have radius 0 and never count
-            filled = known[0].size
-            return int(np.count_nonzero((radii[:filled] > 0) & (known[0] - st.vehicle_radius <= reach)))
         d = centers - pos
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - radii - st.vehicle_radius
         return int(np.count_nonzero((radii > 0) & (clearance <= reach)))

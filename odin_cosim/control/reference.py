@@ -40,8 +40,8 @@ code does.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections import OrderedDict
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
@@ -173,10 +173,14 @@ _clip = np.clip if not hasattr(np, "_core") else getattr(np._core.umath, "clip",
 """The ufunc ``np.clip`` ends in, without its Python wrapper (same values)."""
 
 
-_MADE: OrderedDict = OrderedDict()
-"""The references :meth:`ReferencePath.for_path` made last, by their arguments."""
-_MADE_KEPT = 8
-"""How many it keeps."""
+def _as_tuples(rows) -> tuple:
+    return tuple(tuple(float(v) for v in row) for row in rows)
+
+
+@functools.lru_cache(maxsize=8)
+def _made_reference(cls, waypoints: tuple, speed, centers: tuple, radii: tuple, options: tuple) -> "ReferencePath":
+    """``cls(waypoints, speed, centers=..., radii=..., **options)``, the last few kept (:meth:`ReferencePath.for_path`)."""
+    return cls(waypoints, speed, centers=list(centers), radii=list(radii), **dict(options))
 
 
 class _HermiteEvaluator:
@@ -341,19 +345,9 @@ class ReferencePath:
         radii = [o.radius for o in obstacles]
         kwargs.setdefault("keep_out", float(d_safe) + DETOUR_MARGIN)
         # the same reference is asked for more than once per run (a campaign's field sets its duration from
-        # it, then the controller tracks it): made once, it is immutable
-        key = (cls, np.asarray(path.waypoints, dtype=float).tobytes(), np.shape(path.waypoints), float(path.speed),
-               np.asarray(centers, dtype=float).tobytes(), np.asarray(radii, dtype=float).tobytes(),
-               tuple(sorted((name, float(value)) for name, value in kwargs.items())))
-        made = _MADE.get(key)
-        if made is None:
-            made = cls(path.waypoints, path.speed, centers=centers, radii=radii, **kwargs)
-            _MADE[key] = made
-            while len(_MADE) > _MADE_KEPT:
-                _MADE.popitem(last=False)
-        else:
-            _MADE.move_to_end(key)
-        return made
+        # it, then the controller tracks it): made once (it is immutable), by its arguments as plain numbers
+        return _made_reference(cls, _as_tuples(path.waypoints), path.speed, _as_tuples(centers), tuple(radii),
+                               tuple(sorted(kwargs.items())))
 
     @classmethod
     def for_controller(cls, path, obstacles, settings, model, **kwargs) -> "ReferencePath":
