@@ -19,8 +19,8 @@ import pytest
 
 from odin_cosim.errors import FMUError, ScenarioError
 from odin_cosim.fmu.build import validate_fmu_file
-from odin_cosim.fmu.controller_bench import compare_updates, record_python_updates, replay_in_fmu
-from odin_cosim.fmu.controller_export import export_controller
+from odin_cosim.exchange.controller_bench import compare_updates, record_python_updates, replay_in_fmu
+from odin_cosim.exchange.controller_export import export_controller
 from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.scenario import load_scenario
 from tests.fmu_helpers import OK, RawInstance, zip_fmu
@@ -325,7 +325,7 @@ def test_the_cli_writes_the_fmu_and_the_closed_loop_and_says_so(tmp_path, capsys
 
 
 def test_the_interface_table_of_the_docs_lists_every_variable_in_order():
-    from odin_cosim.fmu._controller_design import VARIABLES
+    from odin_cosim.exchange._controller_design import VARIABLES
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "controller-fmu.md").read_text()
     rows = [line.split("|")[1].strip().strip("`") for line in text.splitlines() if line.startswith("| `")]

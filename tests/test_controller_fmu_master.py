@@ -1,6 +1,6 @@
 """Our controller exported as an FMU, driven by the master: the same trajectory and the same verdicts as in Python.
 
-Issue 20, item 3: with the exported FMU (:func:`odin_cosim.fmu.controller_export.export_controller`
+Issue 20, item 3: with the exported FMU (:func:`odin_cosim.exchange.controller_export.export_controller`
 for paper-3d, FMI 2.0 and 3.0) as ``[controller] fmu``, paper-3d's trajectory
 equals the Python controller's within 1e-4 m; item 5: a campaign over a few
 fields with the FMU controller gives the same verdicts as the Python
@@ -32,7 +32,7 @@ POSITION_TOLERANCE_M = 1e-4
 
 
 def _export(tmp_path, fmi_version: int):
-    export = pytest.importorskip("odin_cosim.fmu.controller_export")
+    export = pytest.importorskip("odin_cosim.exchange.controller_export")
     return export.export_controller(load_scenario("paper-3d"), tmp_path / f"fmi{fmi_version}", fmi_version=fmi_version)
 
 

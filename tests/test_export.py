@@ -13,7 +13,7 @@ from fmpy.util import read_csv, read_ref_opt_file
 
 from odin_cosim import __version__
 from odin_cosim.cli import main
-from odin_cosim.fmu import export
+from odin_cosim.exchange import export
 
 FILES = ["ODIN.fmu", "ODIN_in.csv", "ODIN_ref.csv", "ODIN_ref.opt", "README.md"]
 

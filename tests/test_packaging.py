@@ -53,8 +53,8 @@ def test_wheel_carries_the_c_sources_and_license_metadata(wheel):
     assert expected and expected <= names, sorted(expected - names)
     assert {"odin_cosim/fmu/csrc/fmi2.c", "odin_cosim/fmu/csrc/include/fmi2Functions.h"} <= names
     nmpc = REPO / "fmus" / "odin_nmpc"
-    expected_nmpc = {f"odin_cosim/fmu/csrc_nmpc/{p.name}" for p in nmpc.iterdir() if p.is_file()}
-    assert "odin_cosim/fmu/csrc_nmpc/controller.c" in expected_nmpc and expected_nmpc <= names
+    expected_nmpc = {f"odin_cosim/exchange/csrc_nmpc/{p.name}" for p in nmpc.iterdir() if p.is_file()}
+    assert "odin_cosim/exchange/csrc_nmpc/controller.c" in expected_nmpc and expected_nmpc <= names
     assert "odin_cosim/control/odin_sqp.c" in names
     assert not any(n.endswith("/config.h") for n in names)  # generated at build time
     assert "odin_cosim/scenario/builtin/paper-xy.toml" in names

@@ -5,7 +5,7 @@ our controller FMU) and ``OspSystemStructure.xml``.  Each engine runs the
 scenario's whole duration in a child process (their C++ loggers write to the
 process's own streams); the plant's path there stays within 0.05 m of our
 master's run of the same scenario.  The SSP loop lags our master by one
-communication step (see :mod:`odin_cosim.fmu.ssp`), which is what keeps it
+communication step (see :mod:`odin_cosim.exchange.ssp`), which is what keeps it
 from matching to rounding.
 """
 
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from odin_cosim.cosim.master import run_scenario
-from odin_cosim.fmu import ssp
+from odin_cosim.exchange import ssp
 from odin_cosim.model import STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.scenario import load_scenario
 

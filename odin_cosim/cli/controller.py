@@ -54,14 +54,14 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
     """Write the command's files into ``out_dir`` (created); returns them in the order written.
 
     ``ODIN_NMPC.fmu``, then the closed loop with the ODIN plant FMU of the
-    same FMI version (:func:`odin_cosim.fmu.ssp.write_closed_loop`):
+    same FMI version (:func:`odin_cosim.exchange.ssp.write_closed_loop`):
     ``closed_loop.ssp``, ``OspSystemStructure.xml`` and the copy of
     ``ODIN.fmu`` the OSP file names.  What a user should know about the
     system (a start state libcosim cannot apply) goes to stderr.
     """
     from odin_cosim.fmu.build import ensure_fmu
-    from odin_cosim.fmu.controller_export import export_controller
-    from odin_cosim.fmu.ssp import write_closed_loop
+    from odin_cosim.exchange.controller_export import export_controller
+    from odin_cosim.exchange.ssp import write_closed_loop
 
     controller_fmu = export_controller(scenario, out_dir, fmi_version=fmi_version, obstacle_slots=obstacle_slots)
     loop = write_closed_loop(out_dir, scenario, plant_fmu=ensure_fmu(fmi_version), controller_fmu=controller_fmu)
@@ -90,8 +90,8 @@ def format_bench(name: str, exports: list, bench: dict) -> str:
 def _bench(args: argparse.Namespace) -> int:
     import tempfile
 
-    from odin_cosim.fmu.controller_bench import bench_controller
-    from odin_cosim.fmu.controller_export import check_exportable, export_controller_result
+    from odin_cosim.exchange.controller_bench import bench_controller
+    from odin_cosim.exchange.controller_export import check_exportable, export_controller_result
     from odin_cosim.scenario.definition import load_scenario
 
     scenario = load_scenario(args.scenario)

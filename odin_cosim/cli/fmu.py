@@ -45,7 +45,7 @@ def fmu_command(args: argparse.Namespace) -> int:
             prepare_solvers(load_scenario(name) for name in builtin_names())
         return 0
     if args.fmu_command == "export":
-        from odin_cosim.fmu.export import export_fmu
+        from odin_cosim.exchange.export import export_fmu
 
         for path in export_fmu(args.out, fmi_version=args.fmi).values():
             print(path)

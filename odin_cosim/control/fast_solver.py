@@ -240,7 +240,7 @@ def generate_code(problem: NLPProblem) -> GeneratedCode:
 
     The one generator of the fast solver's code: :class:`FastSolver` compiles
     it with the driver (cached), and the controller FMU
-    (:mod:`odin_cosim.fmu.controller_export`) writes the same functions and
+    (:mod:`odin_cosim.exchange.controller_export`) writes the same functions and
     tables into its sources.  The driver text is :func:`driver_source`.
     """
     structure = _analyse(problem)
@@ -325,7 +325,7 @@ def driver_vectors(
     """Check :class:`FastSolver`'s options and turn them into the driver's vectors (see its parameters).
 
     The controller FMU passes the same vectors to the same driver
-    (:mod:`odin_cosim.fmu.controller_export`; :data:`DEFAULT_OPTIONS` are
+    (:mod:`odin_cosim.exchange.controller_export`; :data:`DEFAULT_OPTIONS` are
     :class:`FastSolver`'s defaults).
 
     Raises

@@ -1,4 +1,7 @@
-"""The ODIN plant FMU: build (code generation, compile, zip), validation and the fmpy wrapper."""
+"""Reading and driving FMUs: the ODIN plant FMU (build from model/, validation, the fmpy wrapper), a user's plant and controller FMU.
+
+What exports FMUs and SSP files (built on control/) is :mod:`odin_cosim.exchange`.
+"""
 
 from odin_cosim.fmu.build import build_fmu, default_fmu_path, ensure_fmu, sources_digest, validate_fmu_file
 

@@ -1,7 +1,7 @@
 """The closed loop as a system structure: an SSP 1.0 archive and an OSP system structure file.
 
 :func:`write_closed_loop` puts the ODIN plant FMU and a controller FMU (our
-exported NMPC-APF controller, :mod:`odin_cosim.fmu.controller_export`) into
+exported NMPC-APF controller, :mod:`odin_cosim.exchange.controller_export`) into
 
 * ``closed_loop.ssp``: an SSP 1.0 archive (a zip) holding
   ``SystemStructure.ssd``, both FMUs under ``resources/`` and one parameter

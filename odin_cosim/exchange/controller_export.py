@@ -5,7 +5,7 @@ linux64) for a scenario's ``[controller]`` table, path and obstacles: native
 C, no Python inside.  The FMU is made from
 
 * the hand-written C of ``fmus/odin_nmpc/`` (package data
-  ``odin_cosim/fmu/csrc_nmpc/`` in a wheel): the controller core
+  ``odin_cosim/exchange/csrc_nmpc/`` in a wheel): the controller core
   ``controller.c`` (``NMPCController.update`` with the fast solver),
   ``actuation.c`` (APF, allocation), ``resources.c`` (the CSV files),
   ``reference.c`` (the reference path and its detours), the
@@ -16,7 +16,7 @@ C, no Python inside.  The FMU is made from
   the problem tables (``odin_nmpc_tables.h``), both from
   :func:`~odin_cosim.control.fast_solver.generate_code`, and the driver
   ``odin_sqp.c`` unchanged;
-* the generated ``odin_nmpc_design.h`` (:mod:`odin_cosim.fmu._controller_design`):
+* the generated ``odin_nmpc_design.h`` (:mod:`odin_cosim.exchange._controller_design`):
   dimensions, layouts, settings, tables, the variables;
 * CasADi's HPIPM and BLASFEO: their headers in ``sources/``, the shared
   libraries ``libhpipm.so`` and ``libblasfeo.so.0`` in ``binaries/<platform>/``
@@ -51,7 +51,7 @@ from odin_cosim.control._hpipm_driver import driver_source
 from odin_cosim.control.fast_solver import generate_code
 from odin_cosim.errors import FMUError, InputError, ScenarioError
 from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
-from odin_cosim.fmu import _controller_design as design_mod
+from odin_cosim.exchange import _controller_design as design_mod
 from odin_cosim.fmu import _description
 from odin_cosim.fmu.build import FMI_VERSIONS, _check_platform
 
@@ -67,7 +67,7 @@ _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _CHECKOUT_SOURCES = _PACKAGE_DIR.parent / "fmus" / "odin_nmpc"
 _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc_nmpc"
 _CHECKOUT_INCLUDE = _PACKAGE_DIR.parent / "fmus" / "odin" / "include"
-_INSTALLED_INCLUDE = Path(__file__).resolve().parent / "csrc" / "include"
+_INSTALLED_INCLUDE = _PACKAGE_DIR / "fmu" / "csrc" / "include"
 _HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "resources.h", "resources.c",
                  "reference.h", "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c")
 _C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver.c",
