@@ -22,6 +22,7 @@ from functools import lru_cache
 import numpy as np
 
 from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_body_to_inertial
+from odin_cosim.control.decision import ControlDecision
 from odin_cosim.control.lqr import terminal_weight
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
@@ -65,33 +66,6 @@ SUCCESS_STATUSES = (STATUS_OK, STATUS_RESCUED)
 
 _SOLVER_ERRORS = (SolverError, RuntimeError, ValueError, ArithmeticError, OSError)
 """What a solver call may raise that the controller turns into a failed solve (recorded, never raised)."""
-
-
-@dataclass
-class ControlDecision:
-    """One controller update.
-
-    Attributes
-    ----------
-    thrust : numpy.ndarray
-        The 8 thruster forces to apply (N).
-    reference : numpy.ndarray
-        The reference pose used at this step (6).
-    status : str
-        ``"ok"``, ``"ok_ipopt"``, ``"fallback_shifted"`` or ``"fallback_hold"``.
-    solver_status : str
-        The solver's own return status; for a fallback, why the solve was
-        not used (e.g. ``"qp_failed:min_step"``, ``"exception:..."``,
-        ``"non_finite_control"``) and, after a rescue, IPOPT's status.
-    solve_ms : float
-        Wall time of the solve (ms).
-    """
-
-    thrust: np.ndarray
-    reference: np.ndarray
-    status: str
-    solver_status: str
-    solve_ms: float
 
 
 @lru_cache(maxsize=32)

@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from odin_cosim.control.controller import ControlDecision
+from odin_cosim.control.decision import ControlDecision
 from odin_cosim.control.reference import ReferencePath
 from odin_cosim.control.user_module import load_factory, user_frame
 from odin_cosim.errors import ControllerError, FMUError, InputError
