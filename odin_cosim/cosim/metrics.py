@@ -7,17 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from odin_cosim.cosim.columns import RESOLVED_STATUSES
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.geometry import VehicleShape, pod_clearance
 
 __all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
-
-RESOLVED_STATUSES = ("ok", "ok_ipopt")
-"""Update statuses that are not failures: solved, or rescued by IPOPT after the fast solver failed.
-
-The same tuple as :data:`odin_cosim.control.controller.SUCCESS_STATUSES` (a test keeps them equal);
-repeated here so that metrics need not import the controller (and CasADi).
-"""
 
 
 def obstacle_distances(states: np.ndarray, obstacles, shape: VehicleShape | None = None):

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from odin_cosim.scenario.requirements import Requirements
-from odin_cosim.cosim.results import TAU_COLUMNS, THRUST_COLUMNS
+from odin_cosim.cosim.columns import TAU_COLUMNS, THRUST_COLUMNS
 from odin_cosim.model.allocation import allocation_matrix
 
 __all__ = [

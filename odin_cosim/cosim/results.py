@@ -18,10 +18,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from odin_cosim.cosim.columns import (
+    REFERENCE_COLUMNS,
+    STATE_COLUMNS,
+    TAU_COLUMNS,
+    THRUST_CMD_COLUMNS,
+    THRUST_COLUMNS,
+    TRAJECTORY_COLUMNS,
+)
 from odin_cosim.cosim.csv_writer import frame_to_csv
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.files import atomic_write_text, folder_lock
-from odin_cosim.model.dynamics import STATE_NAMES, THRUSTER_NAMES
 
 __all__ = [
     "STATE_COLUMNS",
@@ -33,37 +40,6 @@ __all__ = [
     "METRIC_KEYS",
     "RunResult",
 ]
-
-STATE_COLUMNS = list(STATE_NAMES)
-"""The 12 plant states: x y z phi theta psi (inertial pose) u v w p q r (body velocity)."""
-REFERENCE_COLUMNS = ["ref_x", "ref_y", "ref_z", "ref_phi", "ref_theta", "ref_psi"]
-"""Reference pose handed to the controller at that step."""
-THRUST_COLUMNS = list(THRUSTER_NAMES)
-"""The 8 thruster forces the plant applied (N): the commands saturated at the plant's ``thrust_max``."""
-TAU_COLUMNS = ["tau_x", "tau_y", "tau_z", "tau_roll", "tau_pitch", "tau_yaw"]
-"""Generalized body forces E u of the applied thrusts (N, N m)."""
-THRUST_CMD_COLUMNS = [f"thrust_cmd_{i}" for i in range(1, len(THRUSTER_NAMES) + 1)]
-"""The 8 thruster forces the controller commanded (N), before the plant's saturation."""
-TRAJECTORY_COLUMNS = (
-    ["time"]
-    + STATE_COLUMNS
-    + REFERENCE_COLUMNS
-    + THRUST_COLUMNS
-    + TAU_COLUMNS
-    + THRUST_CMD_COLUMNS
-    + ["clearance_m", "hull_clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
-)
-"""Columns of ``trajectory.csv``, in order.
-
-``clearance_m`` is the whole vehicle's clearance (the hull sphere or any of its
-eight thruster pods, attitude applied, to the nearest obstacle surface;
-:mod:`odin_cosim.model.geometry`), ``hull_clearance_m`` the hull sphere's alone,
-``centre_distance_m`` the
-vehicle centre to the nearest obstacle centre (the published "distance"),
-``solver_status`` the controller's status at its latest solve ("ok",
-"fallback_shifted", "fallback_hold", ...), ``solve_ms`` that solve's wall time,
-NaN between control updates.
-"""
 
 METRIC_KEYS = CONTRACT_KEYS
 _FLOAT_METRICS = frozenset(k for k, m in METRICS.items() if m.kind is float)
@@ -192,7 +168,7 @@ class RunResult:
             When the folder lacks ``trajectory.csv``, ``metrics.json`` or ``scenario.toml``.
         """
         from odin_cosim.errors import InputError
-        from odin_cosim.scenario import load_scenario
+        from odin_cosim.cosim.loading import load_scenario
 
         out_dir = Path(out_dir)
         missing = [n for n in ("trajectory.csv", "metrics.json", "scenario.toml") if not (out_dir / n).is_file()]

@@ -109,7 +109,7 @@ def _tracking_rmse(frame, requirements) -> np.ndarray:
 
 def _failed_solve_fraction(frame) -> np.ndarray:
     """Running share of failed control updates (the rows with a solve time are the updates)."""
-    from odin_cosim.cosim.metrics import RESOLVED_STATUSES
+    from odin_cosim.cosim.columns import RESOLVED_STATUSES
 
     updates = np.isfinite(_column(frame, "solve_ms"))
     failed = updates & ~frame["solver_status"].astype(str).isin(RESOLVED_STATUSES).to_numpy()
@@ -118,7 +118,7 @@ def _failed_solve_fraction(frame) -> np.ndarray:
 
 
 def _tau_mismatch(frame, scenario) -> np.ndarray:
-    from odin_cosim.cosim.results import TAU_COLUMNS, THRUST_COLUMNS
+    from odin_cosim.cosim.columns import TAU_COLUMNS, THRUST_COLUMNS
     from odin_cosim.model.allocation import allocation_matrix
 
     thrust = np.column_stack([_column(frame, c) for c in THRUST_COLUMNS])
@@ -140,7 +140,7 @@ def signal_values(frame, scenario, requirements, names) -> dict[str, np.ndarray]
     names : iterable of str
         Keys of :data:`~odin_cosim.scenario.stl.STL_SIGNALS`.
     """
-    from odin_cosim.cosim.results import THRUST_COLUMNS
+    from odin_cosim.cosim.columns import THRUST_COLUMNS
 
     derived = {
         "t": lambda: _column(frame, "time"),
