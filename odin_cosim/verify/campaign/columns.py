@@ -4,7 +4,7 @@ The end of a campaign must not hold every stored row (a million-field campaign s
 each row with its scenario's text).  :func:`read_columns` reads the store once (a scan of the
 ``runs`` table and one of ``stl``) into numpy arrays of the columns that decide the outcome of each
 run, about 40 bytes per run: a million fields x 2 configurations take about 80 MB.  The failure
-kinds are those of :func:`odin_cosim.verify.campaign.verdicts.outcome_flags`, computed in SQL with
+kinds are those of :func:`outcome_flags`, computed in SQL with
 the same meaning (a NULL count is 0, a NULL ``goal_reached`` a missed goal).
 :func:`columns_from_rows` makes the same columns from rows held in memory.
 """
@@ -20,7 +20,7 @@ import numpy as np
 from odin_cosim.verify.campaign.executor import INVALID_SCENARIO
 from odin_cosim.verify.campaign.store import STL_TABLE
 
-__all__ = ["StlColumns", "ConfigColumns", "RunColumns", "read_columns", "columns_from_rows", "INVALID_PREFIX"]
+__all__ = ["StlColumns", "ConfigColumns", "RunColumns", "outcome_flags", "read_columns", "columns_from_rows", "INVALID_PREFIX"]
 
 INVALID_PREFIX = f"{INVALID_SCENARIO}:"
 """How the ``error`` of a run whose scenario failed validation begins."""
@@ -76,7 +76,7 @@ class ConfigColumns:
 
     def failing(self) -> np.ndarray:
         """Whether each run fails: it failed, or completed with a failure kind of
-        :func:`~odin_cosim.verify.campaign.verdicts.outcome_flags`."""
+        :func:`outcome_flags`."""
         return ~self.ok | self.collision | self.violation | self.goal_missed | self.stl_violated
 
     def first_of_each_kind(self) -> list[int]:
@@ -122,6 +122,18 @@ def _case(column: str, names: list[str]) -> tuple[str, list[str]]:
     if not names:
         return "-1", []
     return f"CASE {column} " + " ".join(f"WHEN ? THEN {j}" for j in range(len(names))) + " ELSE -1 END", list(names)
+
+
+def outcome_flags(row: dict) -> dict[str, bool]:
+    """The failure kinds of one completed row (``stl.NAME`` for each STL formula it was judged by)."""
+    flags = {
+        "collision": (row.get("collisions") or 0) > 0,
+        "violation": (row.get("safety_violations") or 0) > 0,
+        "goal_missed": not bool(row.get("goal_reached")),
+    }
+    for name, entry in (row.get("stl") or {}).items():
+        flags[f"stl.{name}"] = not entry.get("holds")
+    return flags
 
 
 def read_columns(db: sqlite3.Connection, configs, runs: int | None, formulas=()) -> RunColumns:
@@ -220,7 +232,6 @@ def _read_stl(db, out: dict, configs: list, formulas: list, where: str, args: li
 
 def columns_from_rows(rows: Iterable[dict], configs, runs: int | None = None, formulas=()) -> RunColumns:
     """The columns of rows held in memory (as :meth:`RunStore.rows` gives them), as :func:`read_columns` reads them."""
-    from odin_cosim.verify.campaign.verdicts import outcome_flags
 
     configs, formulas, rows = list(configs), list(formulas), list(rows)
     mine = {c: sorted((r for r in rows if r["config"] == c and (runs is None or r["idx"] < runs)), key=lambda r: r["idx"])

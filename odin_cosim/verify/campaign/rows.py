@@ -31,7 +31,7 @@ def failing_file(folder: Path, row: dict) -> str:
 def failing_entry(row: dict, folder: Path) -> dict | None:
     """``row`` with ``why`` (its failure kinds, ``["failed"]`` or ``["invalid scenario"]``) and ``file``
     (:func:`failing_file`), or None when the run does not fail."""
-    from odin_cosim.verify.campaign.verdicts import outcome_flags
+    from odin_cosim.verify.campaign.columns import outcome_flags
 
     if row["status"] != "ok":
         why = ["invalid scenario"] if (row.get("error") or "").startswith(INVALID_PREFIX) else ["failed"]

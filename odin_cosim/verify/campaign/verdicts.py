@@ -23,7 +23,7 @@ import itertools
 import numpy as np
 from scipy.stats import binomtest
 
-from odin_cosim.verify.campaign.columns import ConfigColumns, RunColumns
+from odin_cosim.verify.campaign.columns import ConfigColumns, RunColumns, outcome_flags
 
 __all__ = [
     "CONFIDENCE",
@@ -56,18 +56,6 @@ def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> list[floa
         return None
     ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="exact")
     return [float(ci.low), float(ci.high)]
-
-
-def outcome_flags(row: dict) -> dict[str, bool]:
-    """The failure kinds of one completed row (``stl.NAME`` for each STL formula it was judged by)."""
-    flags = {
-        "collision": (row.get("collisions") or 0) > 0,
-        "violation": (row.get("safety_violations") or 0) > 0,
-        "goal_missed": not bool(row.get("goal_reached")),
-    }
-    for name, entry in (row.get("stl") or {}).items():
-        flags[f"stl.{name}"] = not entry.get("holds")
-    return flags
 
 
 def stl_verdict(done: list[dict], name: str) -> dict:
