@@ -48,6 +48,7 @@ def write_campaign(result) -> dict[str, Path]:
     The failing runs are read from the store a batch at a time as their files are written.
     """
     from odin_cosim.report.campaign_report import render_campaign_report
+    from odin_cosim.verify.campaign.columns import columns_from_rows
 
     out = result.out
     out.mkdir(parents=True, exist_ok=True)
@@ -63,7 +64,7 @@ def write_campaign(result) -> dict[str, Path]:
         header = f"# Failing run of campaign {name!r}: {why}\n# Replay: odin-cosim run {path}\n"
         atomic_write_text(path, header + r["scenario_toml"])
     files = {"json": write_json_file(out / "campaign.json", result.json_document(), make_parent=False)}
-    runs = result.columns if result.columns is not None else result.rows
+    runs = result.columns if result.columns is not None else columns_from_rows(result.rows, list(result.doc["configs"]))
     files["html"] = atomic_write_text(out / "campaign.html", render_campaign_report(result.doc, runs, result.failing))
     return files
 

@@ -228,9 +228,10 @@ def render_campaign_report(doc: dict, runs, failing) -> str:
     ----------
     doc : dict
         The campaign.json document.
-    runs : RunColumns or iterable of dict
-        The stored runs: their outcome columns (:func:`~odin_cosim.verify.campaign.columns.read_columns`,
-        what ``odin-cosim campaign`` passes), or the stored rows (the ``runs`` table).
+    runs : RunColumns
+        The stored runs' outcome columns (:func:`~odin_cosim.verify.campaign.columns.read_columns`, what
+        ``odin-cosim campaign`` passes; :func:`~odin_cosim.verify.campaign.columns.columns_from_rows` makes
+        them from rows held in memory).
     failing : sequence of dict
         The failing rows, each with ``why`` (list of kinds) and ``file`` (its scenario file): a list, or
         the campaign's :class:`~odin_cosim.verify.campaign.rows.FailingRuns`.
@@ -242,12 +243,8 @@ def render_campaign_report(doc: dict, runs, failing) -> str:
     """
     if not isinstance(doc, dict) or "configs" not in doc:
         raise TypeError("doc must be a campaign.json document (a dict with 'configs')")
-    from odin_cosim.verify.campaign.columns import RunColumns, columns_from_rows
-
     configs = list(doc["configs"])
     req = doc["campaign"]["requirements"]
-    if not isinstance(runs, RunColumns):
-        runs = columns_from_rows(runs, configs)
     (clearance, obstacles), figure_note = _figures(runs, configs, req["min_clearance_m"])
     figures = [
         Figure.from_plotly("rates", _rates_figure(doc["configs"])),

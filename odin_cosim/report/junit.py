@@ -133,10 +133,8 @@ def _verify_case(name: str, outcome, margin) -> JUnitCase:
 
 def verification_junit(result, *, timestamp: _dt.datetime | None = None) -> str:
     """The JUnit XML of a :class:`~odin_cosim.verify.verification.VerificationResult`: a test case per property."""
-    from odin_cosim.verify.verification import margin_value
-
     report = result.search
-    cases = [_verify_case(name, o, margin_value(o)) for name, o in report.outcomes.items()]
+    cases = [_verify_case(name, o, o.margin) for name, o in report.outcomes.items()]
     if report.interrupted:
         cases.append(JUnitCase("odin-cosim.verify", "search", "error",
                                f"interrupted (Ctrl-C): the verdicts are those of the {report.runs} runs made until then",

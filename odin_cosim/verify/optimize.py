@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from odin_cosim.verify.budget import Budget
 from odin_cosim.verify.parameterization import ScenarioSpace
 from odin_cosim.verify.strategies import timed
 
@@ -304,14 +305,12 @@ def optimize_properties(
         Minimize each falsifying example within ``state.max_shrink_runs`` new runs.
     settings : CrossEntropySettings, optional
     """
-    from odin_cosim.verify.search import _Budget
-
     if method not in OPTIMIZERS:
         raise ValueError(f"method={method!r} is unknown; choose one of {list(OPTIMIZERS)}")
     cfg = settings or CrossEntropySettings()
     opt = _Optimization(state, space)
     for name in names:
-        budget = _Budget()
+        budget = Budget()
         outcome = state.outcomes[name]
         if outcome.worst is not None and outcome.worst_margin < 0:  # a run of an earlier search falsified it
             failing = outcome.worst, outcome.worst_verdict

@@ -28,6 +28,7 @@ from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.scenario.stl import DEFAULT_PERIOD_S
 from odin_cosim.cosim.properties import check_property, evaluate_all, property_names
 from odin_cosim.cosim.identity import identity_of_table
+from odin_cosim.verify.budget import Budget
 from odin_cosim.verify.optimize import OPTIMIZERS
 from odin_cosim.verify.strategies import FieldSettings, scenarios
 
@@ -154,6 +155,11 @@ class PropertyOutcome:
         """True when at least one run gave this property a margin."""
         return self.worst is not None
 
+    @property
+    def margin(self) -> float | None:
+        """The worst margin; None when no run measured it."""
+        return self.worst_margin if self.measured and self.worst_margin != math.inf else None
+
 
 @dataclass
 class SearchReport:
@@ -196,15 +202,6 @@ _HYPOTHESIS_SETTINGS = {
 
 
 @dataclass
-class _Budget:
-    """Closed-loop runs of one property's search."""
-
-    examples: int = 0
-    shrink_runs: int = 0
-    failed: bool = False
-
-
-@dataclass
 class _SearchState:
     """What the searches of all properties share: the cache of runs and verdicts, and what they found."""
 
@@ -231,7 +228,7 @@ class _SearchState:
         self.outcomes = self.outcomes or {name: PropertyOutcome(name) for name in names}
         self.not_applicable = self.not_applicable or {name: set() for name in names}
 
-    def evaluate(self, scenario, budget: _Budget):
+    def evaluate(self, scenario, budget: Budget):
         """Run ``scenario`` (once: cached) and fold its verdicts in; None when the shrink budget is spent."""
         key = scenario.to_toml()
         if key not in self.runs:
@@ -291,7 +288,7 @@ class _SearchState:
 
 def _search_property(state: _SearchState, name: str, strategy, n_examples: int, phases: list, seed_value: int) -> None:
     """One hypothesis search for property ``name``: it shrinks its own failure; runs are shared via the state."""
-    budget = _Budget()
+    budget = Budget()
     start = time.perf_counter()
 
     @settings(max_examples=n_examples, phases=phases, **_HYPOTHESIS_SETTINGS)

@@ -52,7 +52,7 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
     controller = data.get("controller", {})
     if not isinstance(controller, dict):
         raise ScenarioError(source, "controller", f"= {controller!r} must be a table")
-    from odin_cosim.scenario.definition import resolve_controller_table
+    from odin_cosim.cosim.loading import resolve_controller_table
 
     controller = resolve_controller_table(controller, source)  # a module or FMU taken from the file's folder
     vehicle = data.get("vehicle")
@@ -65,7 +65,7 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
 
 
 def _check_config(source: str, controller: dict, vehicle) -> None:
-    from odin_cosim.scenario.definition import scenario_from_dict
+    from odin_cosim.cosim.loading import scenario_from_dict
 
     scenario_from_dict(
         {
@@ -108,9 +108,7 @@ def load_requirements(path: Path | None) -> Requirements:
 
 def margin_value(outcome) -> float | None:
     """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it."""
-    if outcome.measured and outcome.worst_margin != float("inf"):
-        return outcome.worst_margin
-    return None
+    return outcome.margin
 
 
 def replay_counterexamples(report, out_dir: Path) -> None:
@@ -264,7 +262,7 @@ def _controller(value) -> tuple[dict, str | None]:
     if value is None:
         return {}, None
     if isinstance(value, Mapping):
-        from odin_cosim.scenario.definition import resolve_controller_table
+        from odin_cosim.cosim.loading import resolve_controller_table
 
         return resolve_controller_table(dict(value), "<controller>"), None  # a module next to the working folder
     return load_config(Path(value))
