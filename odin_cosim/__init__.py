@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.1.0"
+from odin_cosim.provenance import VERSION
+
+__version__ = VERSION
 
 __all__ = [
     "__version__",
@@ -43,8 +45,8 @@ __all__ = [
 ]
 
 _LAZY = {
-    "load_scenario": ("odin_cosim.scenario.definition", "load_scenario"),
-    "scenario_from_dict": ("odin_cosim.scenario.definition", "scenario_from_dict"),
+    "load_scenario": ("odin_cosim.cosim.loading", "load_scenario"),
+    "scenario_from_dict": ("odin_cosim.cosim.loading", "scenario_from_dict"),
     "Scenario": ("odin_cosim.scenario.definition", "Scenario"),
     "run_scenario": ("odin_cosim.cosim.master", "run_scenario"),
     "RunResult": ("odin_cosim.cosim.results", "RunResult"),

@@ -10,7 +10,10 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["VERSION_PACKAGES", "git_revision", "package_versions"]
+__all__ = ["VERSION", "VERSION_PACKAGES", "git_revision", "package_versions"]
+
+VERSION = "0.1.0"
+"""The version of odin-cosim (``odin_cosim.__version__``; the same as ``pyproject.toml``'s)."""
 
 VERSION_PACKAGES = ("casadi", "fmpy", "hypothesis", "control", "numpy", "scipy", "pandas", "plotly", "jinja2")
 """Distributions whose versions the metadata section lists (after odin-cosim and Python)."""
@@ -62,9 +65,7 @@ def package_versions(packages: Sequence[str] = VERSION_PACKAGES) -> list[tuple[s
     list of (str, str)
         ``(name, version)``; ``"not installed"`` for a missing distribution.
     """
-    from odin_cosim import __version__
-
-    rows = [("odin-cosim", __version__), ("Python", f"{platform.python_version()} ({platform.python_implementation()})")]
+    rows = [("odin-cosim", VERSION), ("Python", f"{platform.python_version()} ({platform.python_implementation()})")]
     for name in packages:
         try:
             rows.append((str(name), importlib.metadata.version(name)))

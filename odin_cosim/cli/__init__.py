@@ -56,10 +56,10 @@ EPILOG = "Run 'odin-cosim COMMAND --help' for a command's options. Exit codes: 0
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``odin-cosim``."""
-    from odin_cosim import __version__
+    from odin_cosim.provenance import VERSION
 
     parser = argparse.ArgumentParser(prog="odin-cosim", description=DESCRIPTION, epilog=EPILOG)
-    parser.add_argument("--version", action="version", version=f"odin-cosim {__version__}")
+    parser.add_argument("--version", action="version", version=f"odin-cosim {VERSION}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add_parser, _ in _COMMANDS.values():
         add_parser(sub)

@@ -45,7 +45,6 @@ from pathlib import Path
 
 import casadi as ca
 
-import odin_cosim
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
 from odin_cosim.control._hpipm_driver import driver_source
 from odin_cosim.control.fast_solver import generate_code
@@ -54,6 +53,7 @@ from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
 from odin_cosim.exchange import _controller_design as design_mod
 from odin_cosim.fmu import _description
 from odin_cosim.fmu.build import FMI_VERSIONS, _check_platform
+from odin_cosim.provenance import VERSION
 
 __all__ = ["FMU_NAME", "MODEL_IDENTIFIER", "LICENSE_ATTRIBUTE", "ExportResult", "export_controller",
            "export_controller_result", "controller_sources_dir", "check_exportable"]
@@ -247,7 +247,7 @@ def _model_description(design, fmi_version: int, token: str) -> str:
         "token": token,
         "description": (f"odin-cosim's NMPC-APF controller of the ODIN vehicle (exported from scenario {sc.name}): "
                         "a new command at every multiple of sample_time from the states, held between"),
-        "version": odin_cosim.__version__,
+        "version": VERSION,
         "casadi_version": ca.__version__,
         "license": LICENSE_ATTRIBUTE,
         "copyright": "Copyright (c) 2026 the odin-cosim authors; HPIPM and BLASFEO (c) 2019 Gianluca Frison",

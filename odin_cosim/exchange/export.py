@@ -146,7 +146,7 @@ def _reference_run(fmu_path: Path) -> list[tuple[float, list[float]]]:
 
 
 def _readme(fmi_version: int) -> str:
-    from odin_cosim import __version__
+    from odin_cosim.provenance import VERSION
 
     inputs = ", ".join(f"`{n}`" for n in _INPUTS)
     refs = ", ".join(f"`{n}`" for n in REFERENCE_VARIABLES)
@@ -155,7 +155,7 @@ def _readme(fmi_version: int) -> str:
 The ODIN spherical underwater vehicle: 6-DOF rigid body with added mass,
 damping, restoring forces, 8 saturated thrusters and an ocean current.
 FMI {fmi_version}.0, Model Exchange and Co-Simulation, platform linux64, C
-sources included (`sources/`). Exported by odin-cosim {__version__}
+sources included (`sources/`). Exported by odin-cosim {VERSION}
 (`odin-cosim fmu export --fmi {fmi_version}`).
 
 ## Variables

@@ -21,9 +21,9 @@ import casadi as ca
 import jinja2
 import markupsafe
 
-import odin_cosim
 from odin_cosim.errors import FMUError
 from odin_cosim.fmu._codegen import Variable
+from odin_cosim.provenance import VERSION
 
 __all__ = ["MODEL_IDENTIFIER", "UNIT_DEFINITIONS", "model_description", "build_description"]
 
@@ -187,7 +187,7 @@ def model_description(
         "model_identifier": MODEL_IDENTIFIER,
         "token_attribute": "guid" if fmi_version == 2 else "instantiationToken",
         "token": token,
-        "version": odin_cosim.__version__,
+        "version": VERSION,
         "casadi_version": ca.__version__,
         "sources": list(c_sources),
         "units": units,

@@ -28,7 +28,7 @@ import jinja2
 import plotly.graph_objects as go
 from markupsafe import Markup
 
-from odin_cosim import __version__
+from odin_cosim.provenance import VERSION
 from odin_cosim.files import atomic_write_text, cache_home
 from odin_cosim.report.plots import figure_json
 
@@ -217,7 +217,7 @@ def render_page(template_name: str, *, meta: list[MetaItem], generated_at: _dt.d
     packed = bool(context.pop("pack_plotly", True)) and bool(context["figures"])
     return template.render(
         meta=meta,
-        version=__version__,
+        version=VERSION,
         generated=format_timestamp(when),
         plotly_js=plotly_js() if context["figures"] and not packed else Markup(""),
         plotly_packed=Markup(plotly_js_packed()) if packed else Markup(""),

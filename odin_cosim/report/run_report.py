@@ -64,11 +64,11 @@ def _fmt_time(value) -> str:
 
 
 def _metadata(result, name: str, generated: str) -> list[MetaItem]:
-    from odin_cosim import __version__
+    from odin_cosim.provenance import VERSION
 
     scenario, df = result.scenario, result.trajectory
     controller = getattr(scenario, "controller", None)
-    items = [MetaItem("Scenario", name), MetaItem("Run date", generated), MetaItem("odin-cosim", __version__)]
+    items = [MetaItem("Scenario", name), MetaItem("Run date", generated), MetaItem("odin-cosim", VERSION)]
     duration = getattr(scenario, "duration", None)
     if duration is not None:
         items.append(MetaItem("Duration", f"{float(duration):g} s"))
