@@ -92,7 +92,7 @@ def _bench(args: argparse.Namespace) -> int:
 
     from odin_cosim.exchange.controller_bench import bench_controller
     from odin_cosim.exchange.controller_export import check_exportable, export_controller_result
-    from odin_cosim.scenario.definition import load_scenario
+    from odin_cosim.cosim.loading import load_scenario
 
     scenario = load_scenario(args.scenario)
     check_exportable(scenario)
@@ -107,7 +107,7 @@ def _bench(args: argparse.Namespace) -> int:
 def controller_command(args: argparse.Namespace) -> int:
     """Export (prints each written file with its size and the time taken) or bench (prints its table)."""
     from odin_cosim.cli.common import check_output_dir
-    from odin_cosim.scenario.definition import load_scenario
+    from odin_cosim.cosim.loading import load_scenario
 
     if args.controller_command == "bench":
         return _bench(args)

@@ -78,7 +78,7 @@ def run_command(args: argparse.Namespace) -> int:
     same); bad input raises :class:`~odin_cosim.errors.InputError` (exit 2)
     before anything runs.
     """
-    from odin_cosim.scenario.definition import load_scenario
+    from odin_cosim.cosim.loading import load_scenario
 
     scenario = load_scenario(args.scenario)
     out_dir = Path(args.out) if args.out is not None else Path("reports") / scenario.name
@@ -116,7 +116,8 @@ def run_command(args: argparse.Namespace) -> int:
 
 def scenarios_command(args: argparse.Namespace) -> int:
     """Print the built-in scenarios, one per line with a short description."""
-    from odin_cosim.scenario.definition import builtin_names, load_scenario
+    from odin_cosim.cosim.loading import load_scenario
+    from odin_cosim.scenario.definition import builtin_names
 
     for name in builtin_names():
         sc = load_scenario(name)

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from odin_cosim.errors import InputError, ScenarioError
 from odin_cosim.files import file_sha256, local_copy
+from odin_cosim.scenario import user_files
 from odin_cosim.scenario.user_controller import PythonControllerSpec
 
 __all__ = [
@@ -199,3 +200,6 @@ def resolve_python_controller(module: str, factory: str, given: Path | None, bas
     except InputError as exc:
         raise ScenarioError(source, field, f"= {str(given) if field.endswith('_file') else spec.name!r}: {exc}") from None
     return spec
+
+
+user_files.register(user_files.PYTHON_CONTROLLER, resolve_python_controller)

@@ -388,7 +388,7 @@ def run_scenario(
     from odin_cosim.scenario.definition import Scenario
 
     if not isinstance(scenario, Scenario):
-        from odin_cosim.scenario.definition import load_scenario
+        from odin_cosim.cosim.loading import load_scenario
 
         scenario = load_scenario(scenario)  # a name, a path or a table; TypeError for anything else
     if not isinstance(divergence, DivergenceLimits):

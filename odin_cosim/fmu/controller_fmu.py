@@ -33,6 +33,7 @@ import numpy as np
 from odin_cosim.errors import FMUError, InputError, ScenarioError
 from odin_cosim.files import local_copy
 from odin_cosim.model.dynamics import CURRENT_NAMES, N_STATES, N_THRUSTERS, STATE_NAMES, THRUSTER_NAMES
+from odin_cosim.scenario import user_files
 from odin_cosim.scenario.user_controller import FMUControllerSpec
 
 __all__ = [
@@ -157,6 +158,9 @@ def check_controller_spec(spec: FMUControllerSpec, source: str, prefix: str = "c
         check_controller_fmu(local_copy(spec.fmu), spec)
     except ControllerFMUMismatch as exc:
         raise ScenarioError(source, f"{prefix}{exc.key}", str(exc)) from None
+
+
+user_files.register(user_files.CONTROLLER_FMU, check_controller_spec)
 
 
 def controller_fmu_identity(path) -> dict:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from odin_cosim.errors import InputError, ScenarioError
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
+from odin_cosim.scenario import user_files
 from odin_cosim.scenario.plant import PLANT_KEYS, PlantSpec
 
 __all__ = ["PLANT_KEYS", "PlantSpec", "plant_interface", "check_plant_spec", "open_plant"]
@@ -56,3 +57,6 @@ def open_plant(spec: PlantSpec, vehicle_parameters=(), **kwargs):
     from odin_cosim.fmu.plant import Plant
 
     return Plant(spec.fmu, interface=plant_interface(spec, vehicle_parameters), **kwargs)
+
+
+user_files.register(user_files.PLANT_FMU, check_plant_spec)

@@ -50,7 +50,7 @@ import tomli_w
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
-from odin_cosim.scenario import schema
+from odin_cosim.scenario import schema, user_files
 from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
 from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
@@ -456,21 +456,17 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
 def user_controller_from_keys(user: dict, source: str, prefix: str = "controller.") -> UserControllerSpec | None:
     """The user's controller the keys name (None: none), found and checked; a bad one is refused at load (exit 2).
 
-    A module is found and imported by :func:`odin_cosim.control.user_module.resolve_python_controller`,
-    an FMU checked by :func:`odin_cosim.fmu.controller_fmu.check_controller_spec`: the calls above the
-    scenario layer, made only for a table that names a user's controller.
+    A module is found and imported, an FMU checked, by the checks that the layers above register
+    (:mod:`odin_cosim.scenario.user_files`), called only for a table that names a user's controller.
     """
     if not user:
         return None
     if "python" in user:
-        from odin_cosim.control.user_module import resolve_python_controller
-
         module, factory, given = python_spec_from_table(user, source, prefix)
-        return resolve_python_controller(module, factory, given, base_dir_of(source), source, prefix)
-    from odin_cosim.fmu.controller_fmu import check_controller_spec
-
+        resolve = user_files.checker(user_files.PYTHON_CONTROLLER)
+        return resolve(module, factory, given, base_dir_of(source), source, prefix)
     spec = fmu_spec_from_table(user, source, prefix)
-    check_controller_spec(spec, source, prefix)
+    user_files.checker(user_files.CONTROLLER_FMU)(spec, source, prefix)
     return spec
 
 
@@ -506,13 +502,11 @@ def _refuse_model_key(table: dict, spec: UserControllerSpec, source: str, prefix
 def _checked_plant(table, source: str, vehicle_parameters) -> PlantSpec:
     """The ``[plant]`` table read, and its FMU checked against it (a bad FMU is refused at load, exit 2).
 
-    Opening the FMU is the FMU layer's (:func:`odin_cosim.fmu.user_plant.check_plant_spec`):
-    the one call above the scenario layer, made only for a scenario with a ``[plant]`` table.
+    Opening the FMU is the FMU layer's, through the check it registers (:mod:`odin_cosim.scenario.user_files`),
+    called only for a scenario with a ``[plant]`` table.
     """
-    from odin_cosim.fmu.user_plant import check_plant_spec
-
     spec = plant_spec_from_table(table, source)
-    check_plant_spec(spec, source, vehicle_parameters)
+    user_files.checker(user_files.PLANT_FMU)(spec, source, vehicle_parameters)
     return spec
 
 

@@ -86,7 +86,7 @@ def replay_in_fresh_process(
 def main(argv: list[str] | None = None) -> int:
     """Child process: run FILE, evaluate PROPERTY against the REQUIREMENTS JSON, print the verdict."""
     from odin_cosim.cosim.master import run_scenario
-    from odin_cosim.scenario.definition import load_scenario
+    from odin_cosim.cosim.loading import load_scenario
     from odin_cosim.cosim.properties import check_property
 
     args = sys.argv[1:] if argv is None else argv

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 from odin_cosim.control.reference import ReferencePath
 from odin_cosim.scenario.requirements import Requirements
-from odin_cosim.scenario.definition import scenario_from_dict
+from odin_cosim.cosim.loading import scenario_from_dict
 from odin_cosim.errors import ScenarioError
 from odin_cosim.model.parameters import HULL_RADIUS, PRESETS, preset
 from odin_cosim.scenario import fields as random_fields

@@ -401,7 +401,7 @@ def _outcome(result) -> dict:
 def execute_task(task: RunTask) -> dict:
     """Run one task in this process and return its row (never raises for a failing run)."""
     from odin_cosim.cosim.master import run_scenario
-    from odin_cosim.scenario.definition import scenario_from_dict
+    from odin_cosim.cosim.loading import scenario_from_dict
 
     start = time.perf_counter()
     worker = _worker_id()

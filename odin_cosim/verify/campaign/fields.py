@@ -215,7 +215,7 @@ def random_field(seed: int, index: int, settings: RandomFieldSettings | None = N
         the same ``(seed, index, settings)`` always gives the same table.
     """
     from odin_cosim.control.reference import ReferencePath
-    from odin_cosim.scenario.definition import scenario_from_dict
+    from odin_cosim.cosim.loading import scenario_from_dict
 
     cfg = settings if settings is not None else RandomFieldSettings()
     if not isinstance(cfg, RandomFieldSettings):

@@ -42,13 +42,11 @@ from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.definition import (
     requirements_error,
     CONTROLLER_TABLE_KEYS,
-    resolve_controller_table,
     Scenario,
     apply_controller_overrides,
     builtin_names,
-    load_scenario,
-    scenario_from_dict,
 )
+from odin_cosim.cosim.loading import load_scenario, resolve_controller_table, scenario_from_dict
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.verify.campaign.fields import FIELD_KEYS, RandomFieldSettings, random_field
