@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import os
 
 import pytest
@@ -10,19 +9,18 @@ import pytest
 
 @pytest.fixture(scope="session")
 def ecospy():
-    """The ecospy module (Ecos), or a skip where it cannot load.
+    """The ecospy module (Ecos), loaded by :func:`odin_cosim.exchange.ecos.load_ecospy`, or a skip where it cannot load.
 
-    ecospy loads its C++ library when imported, and that needs Debian's
-    libtbb12: without it the import raises OSError, which
-    ``pytest.importorskip`` does not catch.  On CI (``CI=true``, where
-    ``.ci/run`` installs libtbb12) a failed load is a test failure.
+    ecospy's C++ library needs ``libtbb.so.12``, which the PyPI wheel ``tbb`` of the test
+    extra ships and ``load_ecospy`` loads first: pip alone suffices.  On CI (``CI=true``)
+    a failed load is a test failure.
     """
+    from odin_cosim.exchange.ecos import load_ecospy
+
     try:
-        return importlib.import_module("ecospy")
+        return load_ecospy()
     except ImportError as exc:
-        why = f"ecospy is not installed: {exc}"
-    except OSError as exc:
-        why = f"ecospy's library does not load (install Debian's libtbb12): {exc}"
+        why = f"Ecos cannot load: {exc} (pip install -e '.[test]' installs ecospy and tbb)"
     if os.environ.get("CI") == "true":
-        pytest.fail(f"{why} (on CI, .ci/run installs libtbb12)")
+        pytest.fail(why)
     pytest.skip(why)

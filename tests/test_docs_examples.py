@@ -16,6 +16,7 @@ A fenced block is checked by its language and content:
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import subprocess
@@ -177,6 +178,7 @@ def test_shell_example_parses(block):
 def test_python_example_runs(block, tmp_path):
     doc, line, _, text, _ = block
     proc = subprocess.run(
-        [sys.executable, "-c", text], cwd=tmp_path, capture_output=True, text=True, timeout=600, check=False
+        [sys.executable, "-c", text], cwd=tmp_path, capture_output=True, text=True, timeout=600, check=False,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},  # this checkout's odin_cosim, whatever the venv installed
     )
     assert proc.returncode == 0, f"{doc.name}:{line} failed:\n{proc.stderr[-3000:]}"

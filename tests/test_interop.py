@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
 import re
 import shutil
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,8 +154,14 @@ for u in job["thrusts"]:
 json.dump({"states": states}, open(sys.argv[2], "w"))
 """
 
+CHILD_ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+"""The environment of the engines' child Pythons: they import this checkout's odin_cosim."""
+
 _ECOS = """
 import json, sys
+from odin_cosim.exchange.ecos import load_ecospy
+
+load_ecospy()  # the tbb wheel's libtbb.so.12 first: Ecos from pip alone
 from ecospy.EcosSimulation import EcosSimulation
 from ecospy.EcosSimulationStructure import EcosSimulationStructure
 from ecospy.lib import EcosLib
@@ -182,7 +190,7 @@ def run_importer(script: str, fmu_path, tmp_path) -> tuple[np.ndarray, str]:
     job.write_text(json.dumps({"fmu": str(fmu_path), "step": STEP, "thrusts": THRUSTS.tolist(),
                                "thrusters": list(THRUSTER_NAMES), "states": list(STATE_NAMES)}))
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script), str(job), str(result)],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path, env=CHILD_ENV)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
     return np.array(json.loads(result.read_text())["states"]), log

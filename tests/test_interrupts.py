@@ -14,9 +14,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 CODE = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
 
-# runs of 15 s (about 0.7 s each): the interrupt, sent once the first row is stored, lands while the
-# campaign still runs, however late the poll below sees that row on a loaded machine (with 3 s runs the
-# campaign could end first, and a Ctrl-C during its shutdown is no interruption of a run)
+# The campaign's controller (HOLDING, written next to it) lets the first run go and holds the second
+# from its start until the test's Ctrl-C lands, having said so in a file: the interrupt is sent once the
+# first row is stored and the second run is held, so the campaign cannot end before it, however slow
+# the machine.  The resumed campaign runs without the hold.
 CAMPAIGN = """
 name = "interrupted"
 seed = 4
@@ -28,16 +29,46 @@ max_obstacles = 2
 box_m = 3.0
 start_box_m = 0.0
 speeds = [0.3]
-duration_s = 15.0
+duration_s = 2.0
 [requirements]
 min_clearance_m = 0.2
 [[configs]]
-name = "ours"
+name = "holding"
+python = "holding:factory"
+"""
+
+HOLD = "ODIN_TEST_HOLD"
+"""The variable naming the file that the held run writes; without it nothing is held."""
+
+HOLDING = f"""
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+_MADE = []
+
+
+class Idle:
+    def update(self, t, state):
+        return np.zeros(8)
+
+
+def factory(scenario):
+    _MADE.append(scenario.name)
+    hold = os.environ.get({HOLD!r})
+    if hold and len(_MADE) >= 2:
+        Path(hold).write_text(scenario.name)
+        deadline = time.monotonic() + 300.0
+        while time.monotonic() < deadline:
+            time.sleep(0.05)
+    return Idle()
 """
 
 
-def _env() -> dict:
-    return {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def _env(**extra: str) -> dict:
+    return {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
 
 
 def _rows(db: Path) -> int:
@@ -65,16 +96,18 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> 
 def test_ctrl_c_in_a_campaign_keeps_its_rows_and_says_how_to_resume(tmp_path, fmu_path):
     campaign = tmp_path / "interrupted.toml"
     campaign.write_text(CAMPAIGN, encoding="utf-8")
+    (tmp_path / "holding.py").write_text(HOLDING, encoding="utf-8")
+    held = tmp_path / "held"
     out = tmp_path / "out"
     db = out / "campaign.db"
     args = ["campaign", str(campaign), "--workers", "1", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-c", CODE, *args], env=_env(), stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", CODE, *args], env=_env(**{HOLD: str(held)}), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-    _interrupt_when(proc, lambda: db.exists() and _rows(db) >= 1)
+    _interrupt_when(proc, lambda: held.exists() and db.exists() and _rows(db) >= 1)
     err = proc.stderr.read()
     assert proc.returncode == 130, err
     kept = _rows(db)
-    assert 1 <= kept < 4
+    assert kept == 1  # the first run; the second was held until the interrupt
     lines = err.strip().splitlines()
     assert "stored" in err and lines[-1].strip().startswith("odin-cosim campaign")
     again = shlex.split(lines[-1].strip())[1:]

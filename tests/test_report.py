@@ -640,7 +640,8 @@ def load_in_chromium(binary: str, page: Path, *, settle: float = 1.0, timeout: f
 
 
 CHROMIUM = find_chromium()
-needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (/usr/bin/chromium, chromium, chromium-browser)")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="needs Chromium, not found (/usr/bin/chromium, chromium or "
+                                    "chromium-browser on PATH): sudo apt-get install chromium (.ci/run installs it)")
 
 
 @pytest.mark.slow  # a headless browser

@@ -12,9 +12,11 @@ from matching to rounding.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 import zipfile
 from xml.etree import ElementTree as ET
 
@@ -54,8 +56,14 @@ for _ in range(job["steps"]):
 json.dump({"positions": positions}, open(sys.argv[2], "w"))
 """
 
+CHILD_ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+"""The environment of the engines' child Pythons: they import this checkout's odin_cosim."""
+
 _ECOS = """
 import json, sys
+from odin_cosim.exchange.ecos import load_ecospy
+
+load_ecospy()  # the tbb wheel's libtbb.so.12 first: Ecos from pip alone
 from ecospy.EcosSimulation import EcosSimulation
 from ecospy.lib import EcosLib
 
@@ -95,7 +103,7 @@ def _run_engine(script: str, job: dict, tmp_path) -> tuple[np.ndarray, str]:
     job_file, result = tmp_path / "job.json", tmp_path / "result.json"
     job_file.write_text(json.dumps(job))
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script), str(job_file), str(result)],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path, env=CHILD_ENV)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
     return np.array(json.loads(result.read_text())["positions"]), log

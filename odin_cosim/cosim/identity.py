@@ -66,7 +66,7 @@ def identity_of_table(table, source: str = "<controller table>") -> dict:
     A user's controller is found and checked on a trivial scenario (a bad one
     raises :class:`~odin_cosim.errors.ScenarioError`).
     """
-    from odin_cosim.scenario.definition import scenario_from_dict
+    from odin_cosim.cosim.loading import scenario_from_dict
     from odin_cosim.scenario.user_controller import USER_CONTROLLER_KEYS
 
     table = dict(table or {})
