@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
+.PHONY: demo test test-quick docs bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ test: fmu
 # the pre-commit loop: everything but the tests marked slow (closed loops, searches, builds)
 test-quick: fmu
 	$(BIN)/python -m pytest -q -n auto -m "not slow"
+
+# the documentation site (mkdocs.yml: docs/ and the API reference from the docstrings) into build/site
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json

@@ -92,7 +92,7 @@ def test_toml_example_loads(block, tmp_path):
 
         Requirements.from_dict(data["requirements"])
     else:
-        from odin_cosim.scenario import load_scenario
+        from odin_cosim import load_scenario
 
         path = tmp_path / "scenario.toml"
         path.write_text(text, encoding="utf-8")
