@@ -25,7 +25,7 @@ from odin_cosim.verify.campaign.spec import load_campaign
 from odin_cosim.verify.campaign.store import COLUMNS, WALL_CLOCK_COLUMNS
 from odin_cosim.verify.campaign.verdicts import campaign_verdicts, clopper_pearson
 from odin_cosim.verify.currents import current_bound
-from campaign_helpers import TINY_FIELDS
+from campaign_helpers import HOLD, TINY_FIELDS, write_holding
 
 REPO = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
@@ -111,21 +111,29 @@ def test_serial_and_two_workers_give_identical_tables(reference, tmp_path):
 
 @pytest.mark.slow  # a campaign killed and resumed
 def test_kill_minus_nine_then_resume_gives_the_uninterrupted_table(reference, tmp_path):
+    # the tiny campaign with a third configuration whose second run holds until the kill (scenario-major
+    # order: ours/paper/holding of field 0, ours/paper of field 1, then holding's second run): the campaign
+    # cannot end before the kill however slow the machine, and the resumed one runs without the hold
+    campaign = tmp_path / "tiny.toml"
+    campaign.write_text(reference["campaign"].read_text() + '[[configs]]\nname = "holding"\npython = "holding:factory"\n')
+    write_holding(tmp_path)
+    held = tmp_path / "held"
     out = tmp_path / "out"
     db = out / "campaign.db"
-    cmd = [PYTHON, "-m", "odin_cosim.cli", "campaign", str(reference["campaign"]), "--workers", "1", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    cmd = [PYTHON, "-m", "odin_cosim.cli", "campaign", str(campaign), "--workers", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, env={**_env(), HOLD: str(held)}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     stored = 0
     try:
-        deadline = time.monotonic() + 180
+        deadline = time.monotonic() + 300
         while time.monotonic() < deadline and proc.poll() is None:
-            if db.exists():
+            if held.exists() and db.exists():
                 try:
                     with sqlite3.connect(db, timeout=1) as con:
                         stored = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
                 except sqlite3.OperationalError:
                     stored = 0
-                if stored >= 2:
+                if stored >= 5:
                     break
             time.sleep(0.05)
         assert proc.poll() is None, "the campaign ended before it could be killed"
@@ -136,13 +144,13 @@ def test_kill_minus_nine_then_resume_gives_the_uninterrupted_table(reference, tm
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     killed_at = len(_table(db))
-    assert 2 <= killed_at < 6
+    assert killed_at == 5  # every run before the held one
     resumed = subprocess.run(cmd + ["--resume"], env=_env(), capture_output=True, text=True, timeout=300)
     assert resumed.returncode in (0, 1), resumed.stderr
-    assert f"{6 - killed_at} run now ({killed_at} resumed)" in resumed.stdout
-    assert _table(db) == reference["table"]
+    assert f"{9 - killed_at} run now ({killed_at} resumed)" in resumed.stdout
+    assert [row for row in _table(db) if row[COMPARED.index("config")] != "holding"] == reference["table"]
     with sqlite3.connect(db) as con:
-        assert con.execute("SELECT COUNT(*), COUNT(DISTINCT config || '/' || idx) FROM runs").fetchone() == (6, 6)
+        assert con.execute("SELECT COUNT(*), COUNT(DISTINCT config || '/' || idx) FROM runs").fetchone() == (9, 9)
 
 
 @contextlib.contextmanager

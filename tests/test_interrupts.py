@@ -11,10 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+from campaign_helpers import HOLD, write_holding
+
 REPO = Path(__file__).resolve().parent.parent
 CODE = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
 
-# The campaign's controller (HOLDING, written next to it) lets the first run go and holds the second
+# The campaign's controller (campaign_helpers.HOLDING, written next to it) lets the first run go and holds the second
 # from its start until the test's Ctrl-C lands, having said so in a file: the interrupt is sent once the
 # first row is stored and the second run is held, so the campaign cannot end before it, however slow
 # the machine.  The resumed campaign runs without the hold.
@@ -36,36 +38,6 @@ min_clearance_m = 0.2
 name = "holding"
 python = "holding:factory"
 """
-
-HOLD = "ODIN_TEST_HOLD"
-"""The variable naming the file that the held run writes; without it nothing is held."""
-
-HOLDING = f"""
-import os
-import time
-from pathlib import Path
-
-import numpy as np
-
-_MADE = []
-
-
-class Idle:
-    def update(self, t, state):
-        return np.zeros(8)
-
-
-def factory(scenario):
-    _MADE.append(scenario.name)
-    hold = os.environ.get({HOLD!r})
-    if hold and len(_MADE) >= 2:
-        Path(hold).write_text(scenario.name)
-        deadline = time.monotonic() + 300.0
-        while time.monotonic() < deadline:
-            time.sleep(0.05)
-    return Idle()
-"""
-
 
 def _env(**extra: str) -> dict:
     return {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra}
@@ -96,7 +68,7 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> 
 def test_ctrl_c_in_a_campaign_keeps_its_rows_and_says_how_to_resume(tmp_path, fmu_path):
     campaign = tmp_path / "interrupted.toml"
     campaign.write_text(CAMPAIGN, encoding="utf-8")
-    (tmp_path / "holding.py").write_text(HOLDING, encoding="utf-8")
+    write_holding(tmp_path)
     held = tmp_path / "held"
     out = tmp_path / "out"
     db = out / "campaign.db"

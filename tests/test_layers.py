@@ -15,13 +15,14 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_the_import_contracts_hold(capsys):
-    from importlinter.cli import lint_imports
-
-    code = lint_imports(config_filename=str(REPO / "pyproject.toml"), no_cache=True, no_logo=True)
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "2 kept, 0 broken" in out
+def test_the_import_contracts_hold():
+    # in a child process: import-linter configures logging (dictConfig), which would silence this process's loggers
+    code = ("import sys; from importlinter.cli import lint_imports; "
+            "sys.exit(lint_imports(config_filename=sys.argv[1], no_cache=True, no_logo=True))")
+    done = subprocess.run([sys.executable, "-c", code, str(REPO / "pyproject.toml")], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "2 kept, 0 broken" in done.stdout
 
 
 def _fresh(code: str) -> subprocess.CompletedProcess:
