@@ -61,7 +61,7 @@ def _stl_lines(stl: dict) -> list[str]:
     width = max([18, *(len(name) for name in stl)])
     for name, entry in stl.items():
         robustness, decided = entry.get("robustness"), entry.get("decided_at_s")
-        verdict = "holds" if entry.get("holds") else "VIOLATED"
+        verdict = "holds" if entry.get("holds") else "VIOLATED" if not entry.get("fault") else "FAULT"
         value = "-" if robustness is None else f"{robustness:.4g}"
         at = f" at t = {decided:.2f} s" if decided is not None else ""
         lines.append(f"  stl.{name:<{width}} {verdict:>8}  robustness {value}{at}")

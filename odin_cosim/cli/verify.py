@@ -47,6 +47,8 @@ def margin_text(outcome) -> str:
     value = margin_value(outcome)
     if value is not None:
         return f"{value:.4g} {outcome.unit}"
+    if outcome.fault is not None:
+        return "none (fault)"
     if outcome.note:
         return outcome.note
     return "-"
@@ -63,6 +65,8 @@ def write_verification(result, out_dir: Path) -> dict[str, Path]:
 
 
 def _print_verdicts(report) -> None:
+    from odin_cosim.verify.verification import counterexample_margin, margin_value
+
     print(f"verification ({report.profile}, seed {report.seed}): {report.examples_run} examples, {report.runs} runs")
     d_safe = "-" if report.controller_d_safe_m is None else f"{report.controller_d_safe_m:g} m"
     print(
@@ -78,10 +82,16 @@ def _print_verdicts(report) -> None:
     for name, formula in report.requirements.stl:
         print(f"  requirement: stl.{name} = {formula!r} (robustness >= 0)")
     width = max([14, *map(len, report.outcomes)])
-    print(f"  {'property':<{width}} {'verdict':<10} {'worst margin':>14}")
+    verdicts = {name: o.verdict.upper() if not o.held else o.verdict for name, o in report.outcomes.items()}
+    column = max([10, *map(len, verdicts.values())])
+    print(f"  {'property':<{width}} {'verdict':<{column}} {'worst margin':>14}")
     for name, o in report.outcomes.items():
-        verdict = "held" if o.held else "FALSIFIED"
-        print(f"  {name:<{width}} {verdict:<10} {margin_text(o):>14}")
+        print(f"  {name:<{width}} {verdicts[name]:<{column}} {margin_text(o):>14}")
+        if o.fault is not None:
+            print(f"      fault: {o.fault}")
+        shrunk = counterexample_margin(o)
+        if not o.held and shrunk is not None and shrunk != margin_value(o):
+            print(f"      counterexample margin (shrunk, the run the replay makes): {shrunk:.4g} {o.unit}")
         if o.replay_command:
             print(f"      replay: {o.replay_command}")
         if o.replay is not None:
@@ -127,4 +137,7 @@ def verify_command(args: argparse.Namespace) -> int:
         print(f"odin-cosim: interrupted: the report holds the {result.search.runs} runs made until then",
               file=sys.stderr)
         return 130
+    if result.search.faulted_runs:
+        print(f"odin-cosim: {result.search.faulted_runs} of {result.search.runs} runs ended in a fault: every "
+              "property is falsified by fault on them (exit 1)", file=sys.stderr)
     return 0 if result.all_held else 1

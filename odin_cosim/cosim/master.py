@@ -38,6 +38,8 @@ import pandas as pd
 from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
 from odin_cosim.model.geometry import VehicleShape
 from odin_cosim.cosim.metrics import RESOLVED_STATUSES, compute_metrics, obstacle_distances
+from odin_cosim.cosim.properties import fault_sentence
+from odin_cosim.cosim.stl import faulted_stl_metrics
 from odin_cosim.cosim.results import (
     REFERENCE_COLUMNS,
     STATE_COLUMNS,
@@ -454,6 +456,8 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error
     metrics["fmu_error"] = fmu_error
+    if error is not None and "stl" in metrics:  # a run a fault ended is no evidence that a formula held
+        metrics["stl"] = faulted_stl_metrics(metrics["stl"], fault_sentence(error))
     metrics["setup_s"] = timings["setup_s"]
     # the controller's first solve, made before t = 0 (in setup_s): the first update's work, done early
     metrics["warm_up_s"] = float(getattr(controller, "warm_up_ms", 0.0)) * 1e-3

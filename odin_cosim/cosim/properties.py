@@ -20,6 +20,7 @@ robustness at t = 0 (:mod:`odin_cosim.cosim.stl`, ``docs/stl.md``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -31,6 +32,8 @@ from odin_cosim.model.allocation import allocation_matrix
 
 __all__ = [
     "Verdict",
+    "run_fault",
+    "fault_sentence",
     "requirements_of",
     "check_safety",
     "check_tracking",
@@ -38,6 +41,7 @@ __all__ = [
     "check_solver_health",
     "PROPERTIES",
     "STL_PREFIX",
+    "FALSIFIED_BY_FAULT",
     "check_stl",
     "property_names",
     "check_property",
@@ -46,6 +50,36 @@ __all__ = [
 
 NO_OBSTACLES = "no obstacles"
 """Note of a safety verdict on a field without obstacles: nothing to measure."""
+
+FALSIFIED_BY_FAULT = "falsified by fault"
+"""The outcome of every property on a run that a fault ended (:attr:`Verdict.fault`)."""
+
+
+def run_fault(result) -> str | None:
+    """The fault that ended a run, as one sentence (``"controller error at t = 3.00 s: ..."``); None when none did.
+
+    Every fault kind the master records counts (an FMU error, a controller
+    error, a divergence, an interrupt): the run did not finish.
+    """
+    return fault_sentence(getattr(result, "error", None))
+
+
+def fault_sentence(error: dict | None) -> str | None:
+    """A run's recorded fault ``{"kind", "step", "time", "message"}`` as one sentence; None for None."""
+    if not error:
+        return None
+    kind = str(error.get("kind", "error")).replace("_", " ")
+    return f"{kind} at t = {float(error.get('time', 0.0)):.2f} s: {error.get('message')}"
+
+
+def _judged(verdict: Verdict, fault: str | None) -> Verdict:
+    """``verdict`` as the verdict of a run that ``fault`` ended (unchanged without a fault)."""
+    if fault is None:
+        return verdict
+    own_failure = not verdict.held and verdict.margin is not None
+    margin = verdict.margin if own_failure else -math.inf
+    return dataclasses.replace(verdict, held=False, margin=margin, fault=fault,
+                               details={**verdict.details, "fault": fault})
 
 
 @dataclass(frozen=True)
@@ -67,6 +101,13 @@ class Verdict:
         The quantities the verdict was computed from.
     note : str or None
         Why there is no margin (e.g. ``"no obstacles"``).
+    fault : str or None
+        The fault that ended the run (:func:`run_fault`), when one did: the
+        property is then falsified by fault (``held`` False), whatever the
+        steps before the fault measured, since a run that did not finish is
+        no evidence that a property held.  ``margin`` is -inf unless the
+        steps before the fault falsified the property on their own (then it
+        is their margin); ``details["fault"]`` repeats the fault.
     """
 
     name: str
@@ -75,9 +116,19 @@ class Verdict:
     unit: str
     details: dict = field(default_factory=dict)
     note: str | None = None
+    fault: str | None = None
+
+    @property
+    def outcome(self) -> str:
+        """``"held"``, ``"falsified"`` or ``"falsified by fault"`` (the word the console and verification.json use)."""
+        if self.fault is not None:
+            return FALSIFIED_BY_FAULT
+        return "held" if self.held else "falsified"
 
     def missed(self) -> str:
         """The sentence of a property that does not hold, naming the requirement it misses."""
+        if self.fault is not None and self.margin == -math.inf:
+            return f"{self.name}: {FALSIFIED_BY_FAULT}: {self.fault}"
         d = self.details
         if self.name == "safety":
             return (f"safety: min clearance {d.get('min_clearance_m'):.3f} m < requirements.min_clearance_m = "
@@ -302,18 +353,22 @@ def property_names(requirements: Requirements | None = None) -> tuple[str, ...]:
 
 
 def check_property(name: str, result, requirements: Requirements | None = None) -> Verdict:
-    """The verdict of property ``name`` (a built-in one or ``stl.NAME``) on a run."""
+    """The verdict of property ``name`` (a built-in one or ``stl.NAME``) on a run (falsified by fault on a faulted run)."""
     if name in PROPERTIES:
-        return PROPERTIES[name](result, requirements)
+        return _judged(PROPERTIES[name](result, requirements), run_fault(result))
     if name.startswith(STL_PREFIX):
-        return check_stl(result, requirements, name.removeprefix(STL_PREFIX))
+        return _judged(check_stl(result, requirements, name.removeprefix(STL_PREFIX)), run_fault(result))
     raise ValueError(f"property {name!r} is unknown; the properties are {', '.join(PROPERTIES)} and stl.NAME")
 
 
 def evaluate_all(result, requirements: Requirements | None = None) -> dict[str, Verdict]:
-    """Every property's verdict on one run, against ``requirements`` (default: the run's own), STL formulas last."""
+    """Every property's verdict on one run, against ``requirements`` (default: the run's own), STL formulas last.
+
+    On a run that a fault ended every verdict is falsified by fault (:attr:`Verdict.fault`).
+    """
     req = requirements_of(result.scenario, requirements)
-    out = {name: check(result, req) for name, check in PROPERTIES.items()}
+    fault = run_fault(result)
+    out = {name: _judged(check(result, req), fault) for name, check in PROPERTIES.items()}
     for name, _ in req.stl:
-        out[STL_PREFIX + name] = check_stl(result, req, name)
+        out[STL_PREFIX + name] = _judged(check_stl(result, req, name), fault)
     return out

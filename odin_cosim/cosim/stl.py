@@ -33,7 +33,8 @@ import numpy as np
 
 from odin_cosim.scenario.stl import STL_SIGNALS, compiled, signals_of
 
-__all__ = ["StlOutcome", "signal_values", "evaluate_formula", "evaluate_stl", "stl_metrics", "formula_unit"]
+__all__ = ["StlOutcome", "signal_values", "evaluate_formula", "evaluate_stl", "stl_metrics", "faulted_stl_metrics",
+           "formula_unit"]
 
 
 @dataclass(frozen=True)
@@ -254,3 +255,14 @@ def stl_metrics(outcomes: dict[str, StlOutcome]) -> dict[str, dict]:
         }
         for name, o in outcomes.items()
     }
+
+
+def faulted_stl_metrics(entries: dict[str, dict], fault: str | None) -> dict[str, dict]:
+    """The ``stl`` entry of a run that ``fault`` ended: no formula holds on it (each entry gets ``fault``).
+
+    A run that did not finish is no evidence that a formula held; the
+    robustness of the steps recorded is kept as measured.
+    """
+    if fault is None:
+        return entries
+    return {name: {**entry, "holds": False, "fault": fault} for name, entry in entries.items()}

@@ -102,6 +102,8 @@ def junit_document(suite: str, cases: list[JUnitCase], *, time_s: float = 0.0,
 def _margin(value, unit: str) -> str:
     if value is None or (isinstance(value, float) and math.isinf(value) and value > 0):
         return "no margin"
+    if isinstance(value, float) and math.isinf(value):
+        return "no margin (the run faulted)"
     return f"margin {value:.6g} {unit}".rstrip()
 
 
@@ -110,14 +112,18 @@ def _verify_case(name: str, outcome, margin) -> JUnitCase:
     unit = str(outcome.unit or "")
     replay = outcome.replay_command
     measured = f"worst {_margin(margin, unit)} over {outcome.examples_run} examples"
+    if margin is None and getattr(outcome, "fault", None) is not None:
+        measured = f"worst: a run that faulted, over {outcome.examples_run} examples"
     if outcome.not_applicable:
         measured += f"; not applicable on {outcome.not_applicable} runs ({outcome.note})"
     time_s = getattr(outcome, "wall_s", 0.0)
     if outcome.held:
         return JUnitCase(classname, name, output=measured, time_s=time_s)
     verdict = outcome.counterexample_verdict or outcome.worst_verdict
+    which = "counterexample (shrunk)" if outcome.counterexample_verdict is not None else "worst run"
     shown = verdict.margin if verdict is not None else margin
-    message = f"{name} falsified: {_margin(shown, unit)}" + (f"; replay: {replay}" if replay else "")
+    worst = f"; worst {_margin(margin, unit)} seen" if margin is not None and margin != shown else ""
+    message = f"{name} falsified: {which} {_margin(shown, unit)}{worst}" + (f"; replay: {replay}" if replay else "")
     lines = [verdict.missed()] if verdict is not None else []
     if outcome.replay is not None:
         lines.append(outcome.replay.message)
@@ -126,7 +132,8 @@ def _verify_case(name: str, outcome, margin) -> JUnitCase:
     fault = getattr(outcome.counterexample, "error", None)
     if fault:
         kind = str(fault.get("kind", "error"))
-        message = f"{name}: the counterexample's run ended in {kind.replace('_', ' ')} ({fault.get('message')}); " + message
+        message = (f"{name} falsified by fault: the counterexample's run ended in {kind.replace('_', ' ')} "
+                   f"({fault.get('message')}); " + message)
         return JUnitCase(classname, name, "error", message, "\n".join(lines), kind, time_s, measured)
     return JUnitCase(classname, name, "failure", message, "\n".join(lines), "falsified", time_s, measured)
 

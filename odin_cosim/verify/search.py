@@ -154,6 +154,26 @@ class PropertyOutcome:
         """True when at least one run gave this property a margin."""
         return self.worst is not None
 
+    @property
+    def fault(self) -> str | None:
+        """The fault that ended the counterexample's (else the worst) run, when one did (:func:`run_fault`)."""
+        for verdict in (self.counterexample_verdict, self.worst_verdict):
+            if verdict is not None and verdict.fault is not None:
+                return verdict.fault
+        return None
+
+    @property
+    def verdict(self) -> str:
+        """``"held"``, ``"falsified"``, or ``"falsified by fault"`` when the counterexample's run faulted.
+
+        A run a fault ended is never evidence that a property held: every
+        property is falsified on it (:attr:`~odin_cosim.cosim.properties.Verdict.fault`).
+        """
+        if self.held:
+            return "held"
+        judged = self.counterexample_verdict or self.worst_verdict
+        return judged.outcome if judged is not None else "falsified"
+
 
 @dataclass
 class SearchReport:
@@ -178,6 +198,8 @@ class SearchReport:
     """Plant presets the examples were drawn from."""
     method: str = DEFAULT_METHOD
     """The search that ran (one of :data:`METHODS`)."""
+    faulted_runs: int = 0
+    """Closed-loop runs that a fault ended (an FMU or controller error, a divergence): each falsifies every property."""
 
     @property
     def all_held(self) -> bool:
@@ -432,6 +454,7 @@ def search(
         vehicles=(vehicle,) if vehicle is not None else tuple(field_settings.vehicles),
         interrupted=interrupted,
         method=method,
+        faulted_runs=sum(getattr(r, "error", None) is not None for r in state.runs.values()),
     )
 
 

@@ -9,6 +9,7 @@ counterexample is replayed from its file in a fresh process.
 
 from __future__ import annotations
 
+import math
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -27,7 +28,10 @@ __all__ = [
     "load_requirements",
     "run_verification",
     "replay_counterexamples",
-    "margin_value", "verify"]
+    "margin_value",
+    "counterexample_margin",
+    "verify",
+]
 
 _CONFIG_KEYS = {"controller", "vehicle"}
 
@@ -107,10 +111,20 @@ def load_requirements(path: Path | None) -> Requirements:
 
 
 def margin_value(outcome) -> float | None:
-    """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it."""
-    if outcome.measured and outcome.worst_margin != float("inf"):
+    """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it
+    (or when its worst run is one a fault ended: margin -inf, see ``fault``)."""
+    if outcome.measured and math.isfinite(outcome.worst_margin):
         return outcome.worst_margin
     return None
+
+
+def counterexample_margin(outcome) -> float | None:
+    """The margin of a property's counterexample (the shrunk run the search kept): None when it has none or it is
+    not finite (a fault)."""
+    verdict = outcome.counterexample_verdict
+    if verdict is None or verdict.margin is None or not math.isfinite(verdict.margin):
+        return None
+    return float(verdict.margin)
 
 
 def replay_counterexamples(report, out_dir: Path) -> None:
@@ -169,6 +183,7 @@ class VerificationResult:
         report = self.search
         return {
             "all_held": report.all_held,
+            "faulted_runs": report.faulted_runs,
             "interrupted": report.interrupted,
             "examples_run": report.examples_run,
             "runs": report.runs,
@@ -184,7 +199,10 @@ class VerificationResult:
             "properties": {
                 name: {
                     "held": o.held,
+                    "verdict": o.verdict,
+                    "fault": o.fault,
                     "worst_margin": margin_value(o),
+                    "counterexample_margin": counterexample_margin(o),
                     "unit": o.unit,
                     "note": None if o.measured else o.note,
                     "not_applicable_runs": o.not_applicable,
