@@ -9,7 +9,10 @@ controller (the master records it and ends the run).
 
 from __future__ import annotations
 
-__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError"]
+import ast
+import math
+
+__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError", "NO_VALUE"]
 
 
 class OdinCosimError(Exception):
@@ -37,6 +40,27 @@ class InputError(OdinCosimError, ValueError):
         return str(self)
 
 
+NO_VALUE = object()
+"""The ``value`` of a :class:`ScenarioError` that names no value."""
+
+
+def _split_value(problem: str):
+    """``("= -0.3 must be > 0")`` -> ``(-0.3, "must be > 0")``: the quoted value and the rest; ``(NO_VALUE, problem)``
+    when ``problem`` does not start with ``= VALUE `` (a Python literal, or inf/nan)."""
+    if not problem.startswith("= "):
+        return NO_VALUE, problem
+    body = problem[2:]
+    specials = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+    for end in [i for i, c in enumerate(body) if c == " "] + [len(body)]:
+        head = body[:end]
+        try:
+            value = specials[head] if head in specials else ast.literal_eval(head)
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            continue
+        return value, body[end:].strip()
+    return NO_VALUE, problem
+
+
 class ScenarioError(InputError):
     """A scenario file or table is invalid.
 
@@ -47,13 +71,24 @@ class ScenarioError(InputError):
     field : str
         The offending field, e.g. ``obstacles[2].radius``.
     problem : str
-        What is wrong, quoting the value, e.g. ``= -0.3 must be > 0``.
+        What is wrong, e.g. ``must be > 0``; it may quote the value first
+        (``= -0.3 must be > 0``), as the message does.
+    value : object, optional
+        The value at fault, quoted in the message before ``problem``.
+
+    Attributes
+    ----------
+    value : object
+        The value at fault (:data:`NO_VALUE` when none is named); ``problem``
+        is then what is wrong without it (``"must be > 0"``).
     """
 
-    def __init__(self, source: str, field: str, problem: str) -> None:
+    def __init__(self, source: str, field: str, problem: str, *, value=NO_VALUE) -> None:
+        if value is not NO_VALUE:
+            problem = f"= {value!r} {problem}"
         self.source = source
         self.field = field
-        self._problem = problem
+        self.value, self._problem = _split_value(problem)
         super().__init__(f"{source}: {field} {problem}" if field else f"{source}: {problem}")
 
     @property
@@ -63,7 +98,7 @@ class ScenarioError(InputError):
 
     @property
     def problem(self) -> str:
-        """What is wrong, quoting the value."""
+        """What is wrong, without the value the message quotes (see ``value``)."""
         return self._problem
 
 

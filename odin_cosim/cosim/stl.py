@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from odin_cosim.scenario.stl import STL_SIGNALS, compiled, signals_of
+from odin_cosim.scenario.stl import STL_SIGNALS, StlFormulaError, compiled, signals_of
 
 __all__ = ["StlOutcome", "signal_values", "evaluate_formula", "evaluate_stl", "stl_metrics", "faulted_stl_metrics",
            "formula_unit"]
@@ -158,7 +158,7 @@ def signal_values(frame, scenario, requirements, names) -> dict[str, np.ndarray]
     out = {}
     for name in names:
         if name not in STL_SIGNALS:
-            raise ValueError(f"{name!r} is not a signal; the signals are {', '.join(STL_SIGNALS)}")
+            raise StlFormulaError(f"reads {name!r}, which is not a signal; the signals are {', '.join(STL_SIGNALS)}")
         out[name] = derived[name]() if name in derived else _column(frame, name)
     return out
 
@@ -226,7 +226,16 @@ def evaluate_formula(frame, scenario, requirements, name: str, text: str) -> Stl
                              note=f"signal {bad[0]} is not a number at t = {times[k]:.2f} s")
     else:
         spec = compiled(text, period)
-        result = spec.evaluate({"time": times, **{s: v.tolist() for s, v in values.items()}})
+        try:
+            result = spec.evaluate({"time": times, **{s: v.tolist() for s, v in values.items()}})
+        except (ArithmeticError, ValueError) as exc:  # a division by a signal that is 0, sqrt of a negative one
+            outcome = StlOutcome(name, text, -math.inf, None, used, period,
+                                 note=f"its arithmetic failed on this run ({exc}): a formula whose value cannot be "
+                                      "computed at some step does not hold")
+            cached[key] = outcome
+            return outcome
+        except Exception as exc:  # noqa: BLE001 - RTAMT raises its own RTAMTException: ours to the caller
+            raise StlFormulaError(f"could not be evaluated on this run: {exc}") from None
         robustness = float(result[0][1])
         note = None
         if robustness == math.inf:

@@ -533,7 +533,7 @@ def _requirements_from_table(data, source: str) -> Requirements:
 
 def requirements_error(source: str, exc: RequirementsError) -> ScenarioError:
     """The ScenarioError of a bad ``[requirements]`` table: ``SOURCE: requirements.KEY PROBLEM``."""
-    return ScenarioError(source, f"requirements.{exc.key}" if exc.key else "requirements", exc.problem)
+    return ScenarioError(source, f"requirements.{exc.key}" if exc.key else "requirements", exc.problem, value=exc.value)
 
 
 def with_mode(scenario: Scenario, mode: str, **changes) -> Scenario:
@@ -615,6 +615,21 @@ def _read_file(path: Path, source: str) -> dict:
     return read_toml(path, source, what="scenario file")
 
 
+def _windows_checked(scenario: Scenario) -> Scenario:
+    """``scenario``, once no STL window of its requirements starts after the end of its run (a ScenarioError if one does).
+
+    Checked where a whole scenario is loaded, not in ``Scenario`` itself: the
+    search and the campaigns build scenarios with a placeholder duration and
+    set the real one after.
+    """
+    if scenario.requirements.stl:
+        try:
+            scenario.requirements.check_period(scenario.communication_step, scenario.duration)
+        except RequirementsError as exc:
+            raise requirements_error(scenario.source, exc) from None
+    return scenario
+
+
 def load_scenario(spec) -> Scenario:
     """Load a scenario: a built-in name (see :func:`builtin_names`), a ``.toml`` path, or a table.
 
@@ -627,19 +642,21 @@ def load_scenario(spec) -> Scenario:
     Raises
     ------
     ScenarioError
-        When the file is missing, unreadable, not TOML, or invalid.
+        When the file is missing, unreadable, not TOML, or invalid; also when
+        an STL formula's window starts after the end of the scenario's run
+        (its ``duration``).
     """
     if isinstance(spec, Mapping):
-        return scenario_from_dict(spec, "<dict>")
+        return _windows_checked(scenario_from_dict(spec, "<dict>"))
     if not isinstance(spec, (str, Path)):
         raise TypeError(f"spec={spec!r} must be a scenario name, a path or a dict")
     text = str(spec)
     if isinstance(spec, str) and spec in builtin_names() and not Path(spec).exists():
         source = f"<built-in {spec}>"
-        return scenario_from_dict(_read_file(builtin_path(spec), source), source)
+        return _windows_checked(scenario_from_dict(_read_file(builtin_path(spec), source), source))
     path = Path(spec)
     if path.suffix != ".toml" and not path.exists():
         raise ScenarioError(
             text, "", f"is neither a built-in scenario ({', '.join(builtin_names())}) nor a .toml file"
         )
-    return scenario_from_dict(_read_file(path, text), text)
+    return _windows_checked(scenario_from_dict(_read_file(path, text), text))

@@ -25,6 +25,8 @@ import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 
+from odin_cosim.errors import NO_VALUE, InputError
+
 __all__ = ["Requirements", "RequirementsError", "REQUIREMENT_KEYS", "STL_KEY"]
 
 STL_KEY = "stl"
@@ -32,7 +34,7 @@ STL_KEY = "stl"
 _STL_NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
-class RequirementsError(ValueError):
+class RequirementsError(InputError):
     """A ``[requirements]`` table is malformed.
 
     Parameters
@@ -40,13 +42,29 @@ class RequirementsError(ValueError):
     key : str
         The offending key ("" when the table itself is wrong).
     problem : str
-        What is wrong, quoting the value, e.g. ``= -1.0 must be > 0``.
+        What is wrong, e.g. ``must be > 0`` (older callers quote the value in it: ``= -1.0 must be > 0``).
+    value : object, optional
+        The value at fault, quoted in the message before ``problem`` (``key = value problem``).
     """
 
-    def __init__(self, key: str, problem: str) -> None:
+    def __init__(self, key: str, problem: str, *, value=NO_VALUE) -> None:
         self.key = key
-        self.problem = problem
-        super().__init__(f"{key} {problem}" if key else problem)
+        self.value = value
+        self._problem = problem
+        quoted = f"{problem}" if value is NO_VALUE else f"= {value!r} {problem}"
+        self.quoted = quoted
+        """The problem as the message says it: the value quoted, then the problem."""
+        super().__init__(f"{key} {quoted}" if key else quoted)
+
+    @property
+    def field(self) -> str:
+        """The offending key."""
+        return self.key
+
+    @property
+    def problem(self) -> str:
+        """What is wrong (without the value, when the value was given apart)."""
+        return self._problem
 
 
 @dataclass(frozen=True)
@@ -121,21 +139,24 @@ class Requirements:
         """The STL formulas by name, in the table's order."""
         return dict(self.stl)
 
-    def check_period(self, period: float) -> None:
-        """Check that every STL formula can be evaluated every ``period`` seconds (its time bounds are multiples).
+    def check_period(self, period: float, duration: float | None = None) -> None:
+        """Check that every STL formula can be evaluated every ``period`` seconds (its time bounds are multiples)
+        and, with ``duration`` (s), that none of its windows starts after the end of a run that long.
 
         Raises
         ------
         RequirementsError
             Naming the formula (``stl.NAME``) and the problem.
         """
-        from odin_cosim.scenario.stl import StlFormulaError, check_period
+        from odin_cosim.scenario.stl import StlFormulaError, check_duration, check_period
 
         for name, text in self.stl:
             try:
                 check_period(text, float(period))
+                if duration is not None:
+                    check_duration(text, float(duration))
             except StlFormulaError as exc:
-                raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} {exc.problem}") from None
+                raise RequirementsError(f"{STL_KEY}.{name}", exc.problem, value=text) from None
 
     def replace(self, **changes) -> "Requirements":
         """A copy with some fields changed (validated again)."""
@@ -164,7 +185,7 @@ def _checked_formulas(value) -> tuple[tuple[str, str], ...]:
         try:
             signals_of(text)
         except StlFormulaError as exc:
-            raise RequirementsError(f"{STL_KEY}.{name}", f"= {text!r} {exc.problem}") from None
+            raise RequirementsError(f"{STL_KEY}.{name}", exc.problem, value=text) from None
     return tuple((str(n), normalized(t)) for n, t in pairs)
 
 

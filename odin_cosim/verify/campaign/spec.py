@@ -603,8 +603,10 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
         for config in spec.configs:
             scenario = spec.scenario(config, index)
             if requirements.stl:  # the formulas' time bounds against the scenario's communication step
+                # and its duration where every run has it: a grid, a folder, fields with a fixed duration_s
+                fixed = kind != "fields" or getattr(settings, "duration_s", None) is not None
                 try:
-                    requirements.check_period(scenario.communication_step)
+                    requirements.check_period(scenario.communication_step, scenario.duration if fixed else None)
                 except RequirementsError as exc:
                     raise requirements_error(source, exc) from None
     return spec
