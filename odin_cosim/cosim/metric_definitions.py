@@ -136,9 +136,15 @@ _DEFINITIONS = (
     Metric("safety_violations", "communication steps with a clearance below the required clearance", kind=int,
            label="Safety violations (clearance < required minimum)", unit="steps", fmt="d", contract=True,
            summary_label="steps below required", kpi_label="Safety violations", column="INTEGER"),
-    Metric("tracking_rmse_m", "root mean square distance of the position from the reference (m)",
-           label="Tracking RMSE", unit="m", fmt=".3f", contract=True,
-           summary_label="tracking RMSE", summary_unit="m", kpi_label="Tracking RMSE", column="REAL"),
+    Metric("tracking_rmse_m", "root mean square distance of the position from the reference over the steps with "
+           "no obstacle within requirements.influence_m of the vehicle: the value the tracking requirement "
+           "(requirements.tracking_rmse_m) judges (m); 0 when no step is free of obstacles",
+           label="Tracking RMSE away from obstacles", unit="m", fmt=".3f", contract=True,
+           summary_label="tracking RMSE (judged)", summary_unit="m", kpi_label="Tracking RMSE", column="REAL"),
+    Metric("tracking_rmse_all_m", "root mean square distance of the position from the reference over every step, "
+           "those near obstacles included (m); not judged by any requirement",
+           label="Tracking RMSE over every step (not judged)", unit="m", fmt=".3f",
+           summary_label="tracking RMSE all steps", summary_unit="m"),
     Metric("final_error_m", "distance of the last position from the goal (the path's last waypoint) (m)",
            label="Final position error", unit="m", fmt=".3f", contract=True,
            summary_label="final error", summary_unit="m", kpi_label="Final error", column="REAL"),
@@ -216,7 +222,7 @@ CONTRACT_KEYS: tuple[str, ...] = tuple(m.key for m in _DEFINITIONS if m.contract
 
 SUMMARY_KEYS: tuple[str, ...] = (
     "min_clearance_m", "min_hull_clearance_m", "min_centre_distance_m", "safety_violations", "collisions",
-    "tracking_rmse_m",
+    "tracking_rmse_m", "tracking_rmse_all_m",
     "final_error_m", "goal_reached", "time_to_goal_s", "max_thrust_n", "solver_failures",
     "solve_ms_median", "solve_ms_max", "wall_s", "real_time_factor",
 )  # fmt: skip

@@ -10,7 +10,8 @@ import numpy as np
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.geometry import VehicleShape, pod_clearance
 
-__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
+__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes",
+           "RESOLVED_STATUSES", "tracking_errors", "free_tracking_rmse"]
 
 RESOLVED_STATUSES = ("ok", "ok_ipopt")
 """Update statuses that are not failures: solved, or rescued by IPOPT after the fast solver failed.
@@ -98,9 +99,31 @@ def time_to_goal(time: np.ndarray, goal_dist: np.ndarray, tolerance: float, refe
     return float(time[arrivals[0]]) if arrivals.size else None
 
 
+def tracking_errors(frame) -> np.ndarray:
+    """The distance of the position from the reference at every communication step (m)."""
+    return np.linalg.norm(columns_of(frame, ["x", "y", "z"]) - columns_of(frame, ["ref_x", "ref_y", "ref_z"]), axis=1)
+
+
+def free_tracking_rmse(frame, influence_m: float) -> tuple[float, int]:
+    """The RMS tracking error the tracking requirement judges, and the number of steps it is taken over.
+
+    The steps with an obstacle within ``influence_m`` of the vehicle
+    (``clearance_m <= influence_m``) are excused; a step without obstacles
+    (clearance NaN or +inf) counts.  0.0 when no step is free.  One function
+    for ``metrics.json``'s ``tracking_rmse_m`` and the tracking property
+    (:func:`odin_cosim.cosim.properties.check_tracking`), so that what is
+    judged is what is shown.
+    """
+    err = tracking_errors(frame)
+    free = ~(frame["clearance_m"].to_numpy() <= influence_m)  # NaN (no obstacles) counts as free
+    rmse = float(np.sqrt(np.mean(err[free] ** 2))) if free.any() else 0.0
+    return rmse, int(free.sum())
+
+
 def _empty_metrics(wall_s: float) -> dict:
     """The contract keys of a run that recorded no step (a fault before the first)."""
     out = {key: METRICS[key].empty for key in CONTRACT_KEYS}
+    out["tracking_rmse_all_m"] = None
     out["wall_s"] = float(wall_s)
     return out
 
@@ -176,7 +199,8 @@ def compute_metrics(
             "min_clearance_m": float(np.min(clearance)) if has_obstacles else None,
             "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,
             "safety_violations": int(np.sum(clearance < required_clearance)) if has_obstacles else 0,
-            "tracking_rmse_m": float(np.sqrt(np.mean(np.sum((pos - ref) ** 2, axis=1)))),
+            "tracking_rmse_m": free_tracking_rmse(frame, req.influence_m)[0],
+            "tracking_rmse_all_m": float(np.sqrt(np.mean(np.sum((pos - ref) ** 2, axis=1)))),
             "final_error_m": final_error,
             "goal_reached": bool(final_error <= req.goal_tolerance_m),
             "time_to_goal_s": time_to_goal(time, goal_dist, req.goal_tolerance_m, reference_end_s),

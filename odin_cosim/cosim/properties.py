@@ -224,14 +224,12 @@ def check_tracking(result, requirements: Requirements | None = None) -> Verdict:
     ``goal_tolerance_m - final_error`` (m); steps with an obstacle within
     ``influence_m`` of the hull are excused from the RMS error.
     """
+    from odin_cosim.cosim.metrics import free_tracking_rmse
+
     req = requirements_of(result.scenario, requirements)
     frame = result.trajectory
     pos = frame[["x", "y", "z"]].to_numpy()
-    ref = frame[["ref_x", "ref_y", "ref_z"]].to_numpy()
-    clearance = frame["clearance_m"].to_numpy()
-    free = ~(clearance <= req.influence_m)  # NaN (no obstacles) counts as free
-    err = np.linalg.norm(pos - ref, axis=1)
-    rmse = float(np.sqrt(np.mean(err[free] ** 2))) if free.any() else 0.0
+    rmse, free_steps = free_tracking_rmse(frame, req.influence_m)  # metrics.json's tracking_rmse_m
     goal = np.asarray(result.scenario.path.waypoints[-1], dtype=float)
     final_error = float(np.linalg.norm(pos[-1] - goal))
     tol = req.goal_tolerance_m
@@ -249,7 +247,7 @@ def check_tracking(result, requirements: Requirements | None = None) -> Verdict:
             "required_rmse_m": req.tracking_rmse_m,
             "final_error_m": final_error,
             "goal_tolerance_m": tol,
-            "free_steps": int(free.sum()),
+            "free_steps": free_steps,
         },
     )
 
