@@ -132,6 +132,13 @@ def verify_command(args: argparse.Namespace) -> int:
     if junit is not None:
         write_junit(junit, verification_junit(result))
     _print_verdicts(result.search)
+    from odin_cosim.verify.optimize import budget_note
+    from odin_cosim.verify.search import PROFILES
+
+    examples = args.max_examples if args.max_examples is not None else PROFILES[args.profile].max_examples
+    note = budget_note(method, examples)
+    if note:
+        print(f"  note: {note}")
     print(f"wrote {Path(args.out) / 'verification.html'}" + (f", {junit}" if junit is not None else ""))
     if result.search.interrupted:
         print(f"odin-cosim: interrupted: the report holds the {result.search.runs} runs made until then",

@@ -195,6 +195,10 @@ _DEFINITIONS = (
     Metric("saturated_steps", "steps with a command beyond the plant's thrust_max", kind=int,
            label="Steps with a command beyond the plant's thrust_max", unit="steps", fmt="d"),
     Metric("control_updates", "controller updates of the run", kind=int, column="INTEGER"),
+    Metric("sample_time_s", "the controller's sample time: the period of its updates (s)"),
+    Metric("overrun_updates", "control updates whose computation took longer than the controller's sample time "
+           "(it could not run in real time at that rate)", kind=int,
+           label="Control updates slower than the sample time", unit="", fmt="d"),
     Metric("failed_solve_fraction", "share of the control updates whose solve failed"),
     Metric("rescued_solves", "updates the fast solver failed and IPOPT solved", kind=int),
     Metric("max_failed_solve_fraction", "the share of failed solves the requirements allow"),

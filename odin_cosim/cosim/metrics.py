@@ -255,10 +255,11 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
         "thrust_limit_n": float(thrust_limit),
         "plant_thrust_max_n": float(plant_thrust_max),
         "net_weight_n": net_weight(scenario.plant_parameters()),
+        "sample_time_s": float(cfg.sample_time),
     }
     if n == 0:
         out.update({"tracking_cost": None, "min_centre_distance_m": None, "min_hull_clearance_m": None, "simulated_s": 0.0,
-                    "max_thrust_cmd_n": None, "saturated_steps": 0})  # fmt: skip
+                    "max_thrust_cmd_n": None, "saturated_steps": 0, "overrun_updates": 0})  # fmt: skip
         return out
     time = frame["time"].to_numpy()
     pos = columns_of(frame, ["x", "y", "z"])
@@ -279,9 +280,18 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
             "saturated_steps": (
                 int(np.sum(np.any(np.abs(commands) > plant_thrust_max, axis=1))) if commands is not None else 0
             ),
+            "overrun_updates": _overruns(frame, cfg.sample_time),
         }
     )
     return out
+
+
+def _overruns(frame, sample_time) -> int:
+    """Control updates (the rows with a solve time) that took longer than ``sample_time`` seconds."""
+    solve_ms = frame["solve_ms"].to_numpy()
+    if sample_time is None:
+        return 0
+    return int(np.sum(solve_ms[np.isfinite(solve_ms)] > float(sample_time) * 1e3))
 
 
 def summary_notes(metrics: dict) -> list[str]:
@@ -296,6 +306,14 @@ def summary_notes(metrics: dict) -> list[str]:
         way = "sinks" if net > 0 else "rises"
         notes.append(
             f"net weight W - B = {net:+.3g} N: the plant is not neutrally buoyant and {way} without thrust"
+        )
+    overruns = metrics.get("overrun_updates") or 0
+    if overruns:
+        rtf = metrics.get("real_time_factor")
+        notes.append(
+            f"warning: {overruns} of {metrics.get('control_updates')} control updates took longer than the controller's "
+            f"sample time {1e3 * (metrics.get('sample_time_s') or 0.0):g} ms (slowest {metrics.get('solve_ms_max'):.4g} ms): it cannot run in real time at this rate"
+            + (f" (real-time factor {rtf:.2f})" if isinstance(rtf, float) else "")
         )
     saturated = metrics.get("saturated_steps") or 0
     if saturated:

@@ -48,6 +48,7 @@ closest approach, else one at a time.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,7 @@ __all__ = [
     "OPTIMIZERS",
     "NO_MARGIN_OBJECTIVE",
     "CrossEntropySettings",
+    "budget_note",
     "objective",
     "optimize_properties",
 ]
@@ -92,6 +94,23 @@ class CrossEntropySettings:
             raise ValueError(f"smoothing={self.smoothing!r} must be in (0, 1]")
         if not 0 < self.min_sigma <= 0.5:
             raise ValueError(f"min_sigma={self.min_sigma!r} must be in (0, 0.5]")
+
+
+def budget_note(method: str, n_examples: int, settings: CrossEntropySettings | None = None) -> str | None:
+    """Why a search at this budget is another method's: cross-entropy within its first generation is random search.
+
+    The cross-entropy method's first generation is uniform over [0, 1]^D and
+    drawn from the same seeded generator as random search (common random
+    numbers: the two are compared on the same first samples); it adapts from
+    its second generation on.  With ``n_examples`` <= the population it never
+    gets there and makes exactly random search's runs.  None for any other case.
+    """
+    population = (settings or CrossEntropySettings()).population
+    if method == "cross-entropy" and n_examples <= population:
+        return (f"cross-entropy with {n_examples} examples per property is random search: its first generation "
+                f"({population} samples) is uniform and drawn as random search's (the same seed, the same samples); "
+                f"it adapts from the second generation on (--max-examples > {population})")
+    return None
 
 
 def objective(verdict) -> float:
@@ -132,11 +151,23 @@ class _Optimization:
     space: ScenarioSpace
     points: dict = field(default_factory=dict)
     """``id(RunResult)`` to its :class:`_Point`."""
+    new_runs_left: int | None = None
+    """New closed-loop runs the searches (not the minimizing) may still make, all properties together; None: no cap."""
 
     def run(self, name: str, budget, u=None, scenario=None, simplest=None):
-        """Run (or look up) the scenario of ``u`` (or ``scenario``); ``(result, verdict of name)`` or None (budget)."""
+        """Run (or look up) the scenario of ``u`` (or ``scenario``); ``(result, verdict of name)`` or None (budget).
+
+        Raises
+        ------
+        _Spent
+            When the scenario is not yet run and the searches' shared budget of new runs is spent.
+        """
         if scenario is None:
             scenario, simplest = self.space.draw(u)
+        if self.new_runs_left is not None and not budget.failed and scenario.to_toml() not in self.state.runs:
+            if self.new_runs_left <= 0:
+                raise _Spent
+            self.new_runs_left -= 1
         found = self.state.evaluate(scenario, budget)
         if found is None:
             return None
@@ -214,6 +245,8 @@ def _search_one(opt: _Optimization, name: str, budget, method: str, n_examples: 
             _random_search(score, opt.space.dimension, n_examples, rng)
     except _Falsified as found:
         return found.result, found.verdict
+    except _Spent:  # the searches' shared budget of new runs is spent
+        pass
     return None
 
 
@@ -297,7 +330,9 @@ def optimize_properties(
         One of :data:`OPTIMIZERS`.
     space : ScenarioSpace
     n_examples : int
-        Examples (evaluations of u) per property.
+        Examples (evaluations of u) per property, and the new closed-loop runs the searches make in all
+        (before minimizing): a property's search may reuse every run made so far, but makes new ones
+        only while fewer than ``n_examples`` were made (``--max-examples 4`` runs at most 4).
     seed_value : int
         Seed of every sample: the same seed, the same runs.
     shrink : bool
@@ -309,8 +344,9 @@ def optimize_properties(
     if method not in OPTIMIZERS:
         raise ValueError(f"method={method!r} is unknown; choose one of {list(OPTIMIZERS)}")
     cfg = settings or CrossEntropySettings()
-    opt = _Optimization(state, space)
+    opt = _Optimization(state, space, new_runs_left=int(n_examples))
     for name in names:
+        start = time.perf_counter()
         budget = _Budget()
         outcome = state.outcomes[name]
         if outcome.worst is not None and outcome.worst_margin < 0:  # a run of an earlier search falsified it
@@ -318,9 +354,9 @@ def optimize_properties(
         else:
             failing = _search_one(opt, name, budget, method, n_examples, seed_value, cfg)
         outcome.examples_run = budget.examples
-        if failing is None:
-            continue
-        budget.failed = True
-        state.falsified(name, *failing)
-        if shrink:
-            _minimize(opt, name, budget, failing[0])
+        if failing is not None:
+            budget.failed = True
+            state.falsified(name, *failing)
+            if shrink:
+                _minimize(opt, name, budget, failing[0])
+        outcome.wall_s = time.perf_counter() - start

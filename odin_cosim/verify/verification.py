@@ -34,6 +34,8 @@ __all__ = [
 ]
 
 _CONFIG_KEYS = {"controller", "vehicle"}
+_DICT_SOURCE = "<controller>"
+"""What messages call a ``[controller]`` table given to :func:`verify` as a dict."""
 
 
 def load_config(path: Path | None) -> tuple[dict, str | None]:
@@ -278,13 +280,24 @@ def _requirements(value):
     return load_requirements(Path(value))
 
 
-def _controller(value) -> tuple[dict, str | None]:
+def _controller(value, vehicle: str | None = None) -> tuple[dict, str | None]:
+    """The ``[controller]`` table and pinned vehicle of ``verify(controller=...)``, checked before any run.
+
+    A dict is checked as ``--config``'s table is (:func:`load_config`), on a
+    trivial scenario of each preset the search may draw: a bad key or value
+    raises :class:`~odin_cosim.errors.ScenarioError` naming ``<controller>``
+    and the field, before hypothesis starts.
+    """
     if value is None:
         return {}, None
     if isinstance(value, Mapping):
         from odin_cosim.scenario.definition import resolve_controller_table
+        from odin_cosim.verify.strategies import FieldSettings
 
-        return resolve_controller_table(dict(value), "<controller>"), None  # a module next to the working folder
+        table = resolve_controller_table(dict(value), _DICT_SOURCE)  # a module next to the working folder
+        for preset_name in FieldSettings().vehicles if vehicle is None else (vehicle,):
+            _check_config(_DICT_SOURCE, table, preset_name)
+        return table, None
     return load_config(Path(value))
 
 
@@ -335,7 +348,7 @@ def verify(
         ``.all_held``, ``.search`` (verdicts, counterexamples, replays),
         ``.linear``; ``.to_dict()`` is ``verification.json``.
     """
-    table, pinned = _controller(controller)
+    table, pinned = _controller(controller, vehicle)
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
     return run_verification(
         controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
