@@ -10,9 +10,12 @@ controller (the master records it and ends the run).
 from __future__ import annotations
 
 import ast
+import difflib
 import math
+import re
 
-__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError", "NO_VALUE"]
+__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError", "NO_VALUE",
+           "did_you_mean", "with_article"]
 
 
 class OdinCosimError(Exception):
@@ -116,3 +119,34 @@ class ControllerError(OdinCosimError, RuntimeError):
     The message names the controller, the time and what happened; the master
     records it as the run's ``controller_error`` fault.
     """
+
+
+def _words(name: str) -> str:
+    """A key's words in sorted order (``linear_damping_x`` -> ``damping_linear_x``)."""
+    return "_".join(sorted(w for w in re.split(r"[_\W]+", str(name).lower()) if w))
+
+
+def did_you_mean(key, known) -> str:
+    """``"; did you mean 'damping_linear_x'?"`` for a misspelt ``key`` among ``known``, else "".
+
+    The one place a suggestion for an unknown key is made: the closest known
+    key by :func:`difflib.get_close_matches`, as written or with its words in
+    any order (``linear_damping_x`` for ``damping_linear_x``).
+    """
+    known = [str(k) for k in known]
+    close = difflib.get_close_matches(str(key), known, n=1)
+    if not close:
+        by_words = {_words(k): k for k in known}
+        match = difflib.get_close_matches(_words(key), list(by_words), n=1)
+        close = [by_words[match[0]]] if match else []
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def with_article(noun: str) -> str:
+    """``noun`` after "a" or "an": ``"an int"``, ``"an object"``, ``"a float"``, ``"a unicode"``.
+
+    "an" before a, e, i and o; "a" otherwise (type names starting with u are
+    mostly read "you": ``a UserDict``).
+    """
+    text = str(noun)
+    return f"{'an' if text[:1].lower() in ('a', 'e', 'i', 'o') else 'a'} {text}"

@@ -39,7 +39,7 @@ import numpy as np
 from odin_cosim.control.controller import ControlDecision
 from odin_cosim.control.reference import ReferencePath
 from odin_cosim.control.user_module import load_factory, user_frame
-from odin_cosim.errors import ControllerError, FMUError, InputError
+from odin_cosim.errors import ControllerError, FMUError, InputError, with_article
 from odin_cosim.model.dynamics import N_THRUSTERS
 
 __all__ = ["PythonController", "FMUController", "user_reference", "checked_thrust", "FMU_STATUS_OK"]
@@ -122,7 +122,8 @@ class PythonController:
                                   f"{user_frame(exc, spec.file)}") from None
         update = getattr(self.controller, "update", None)
         if not callable(update):
-            raise ControllerError(f"{self.who}: {spec.factory}(scenario) returned a {type(self.controller).__name__} "
+            raise ControllerError(f"{self.who}: {spec.factory}(scenario) returned "
+                                  f"{with_article(type(self.controller).__name__)} "
                                   "without an update(t, state) method")
         self._update = update
         reset = getattr(self.controller, "reset", None)

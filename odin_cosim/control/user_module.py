@@ -32,7 +32,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from odin_cosim.errors import InputError, ScenarioError
+from odin_cosim.errors import InputError, ScenarioError, with_article
 from odin_cosim.files import file_sha256, local_copy
 from odin_cosim.scenario.user_controller import PythonControllerSpec
 
@@ -49,6 +49,8 @@ __all__ = [
 MODULE_PREFIX = "_odin_user_"
 """Start of the ``sys.modules`` name of every imported user module."""
 
+_CALLABLES_SHOWN = 8
+"""How many of a module's callables the message of a misspelt factory lists (then "... and N more")."""
 _LOADED: dict[tuple[str, str], object] = {}
 """(absolute file, SHA-256 of its bytes) to the imported module."""
 
@@ -156,12 +158,14 @@ def load_factory(spec: PythonControllerSpec):
     module = load_module(spec.module, file)
     if not hasattr(module, spec.factory):
         public = sorted(n for n, v in vars(module).items() if callable(v) and not n.startswith("_"))
-        hint = f" (its callables: {', '.join(public[:8])})" if public else ""
+        shown = public[:_CALLABLES_SHOWN]
+        more = f", ... and {len(public) - len(shown)} more" if len(public) > len(shown) else ""
+        hint = f" (its callables: {', '.join(shown)}{more})" if public else ""
         raise InputError(f"module {spec.module!r} ({spec.file}) has no attribute {spec.factory!r}{hint}")
     factory = getattr(module, spec.factory)
     if not callable(factory):
         raise InputError(f"{spec.factory!r} of module {spec.module!r} ({spec.file}) is not callable "
-                         f"(it is a {type(factory).__name__}): it must be factory(scenario) -> controller")
+                         f"(it is {with_article(type(factory).__name__)}): it must be factory(scenario) -> controller")
     return factory
 
 

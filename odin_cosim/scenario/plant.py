@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import ScenarioError, did_you_mean
 from odin_cosim.model.dynamics import CURRENT_NAMES, STATE_NAMES, THRUSTER_NAMES
 
 __all__ = ["PLANT_KEYS", "PlantSpec", "plant_spec_from_table"]
@@ -76,7 +76,7 @@ def plant_spec_from_table(table, source: str) -> PlantSpec:
         raise ScenarioError(source, "plant", f"= {table!r} must be a table ([plant])")
     unknown = sorted(set(table) - set(PLANT_KEYS))
     if unknown:
-        raise ScenarioError(source, f"plant.{unknown[0]}", f"is not a key of [plant] (known: {', '.join(PLANT_KEYS)})")
+        raise ScenarioError(source, f"plant.{unknown[0]}", f"is not a key of [plant]{did_you_mean(unknown[0], PLANT_KEYS)} (known: {', '.join(PLANT_KEYS)})")
     if "fmu" not in table:
         raise ScenarioError(source, "plant.fmu", "is missing (required: the path of a Co-Simulation .fmu)")
     fmu = table["fmu"]

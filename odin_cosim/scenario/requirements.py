@@ -25,7 +25,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 
-from odin_cosim.errors import NO_VALUE, InputError
+from odin_cosim.errors import NO_VALUE, InputError, did_you_mean
 
 __all__ = ["Requirements", "RequirementsError", "REQUIREMENT_KEYS", "STL_KEY"]
 
@@ -124,7 +124,9 @@ class Requirements:
         unknown = sorted(set(data) - set(REQUIREMENT_KEYS))
         if unknown:
             raise RequirementsError(
-                unknown[0], f"is not a requirement; the requirements are {', '.join(REQUIREMENT_KEYS)}"
+                unknown[0],
+                f"is not a requirement{did_you_mean(unknown[0], REQUIREMENT_KEYS)} (the requirements are "
+                f"{', '.join(REQUIREMENT_KEYS)})",
             )
         return cls(**data)
 

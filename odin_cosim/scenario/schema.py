@@ -9,14 +9,13 @@ so it does not import :mod:`odin_cosim.scenario.definition`.
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import ScenarioError, did_you_mean
 from odin_cosim.files import parse_toml
 from odin_cosim.scenario.limits import DIVERGENCE, DivergenceLimits
 from odin_cosim.model.parameters import HULL_RADIUS, PARAMETER_NAMES, PRESETS
@@ -142,8 +141,7 @@ def check_keys(source: str, prefix: str, table: Mapping, allowed: Sequence[str])
     """Reject keys of ``table`` not in ``allowed``, naming the first unknown one."""
     for key in table:
         if key not in allowed:
-            close = difflib.get_close_matches(str(key), allowed, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(key, allowed)
             raise ScenarioError(
                 source, f"{prefix}{key}", f"is not a known key{hint} (known keys: {', '.join(allowed)})"
             )
@@ -293,9 +291,7 @@ def check_parameter_overrides(source: str, field: str, pairs, preset_name: str) 
     base = PRESETS[preset_name]
     for name, value in pairs:
         if name not in PARAMETER_NAMES:
-            close = difflib.get_close_matches(str(name), PARAMETER_NAMES, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ScenarioError(source, f"{field}.{name}", f"is not a vehicle parameter{hint}")
+            raise ScenarioError(source, f"{field}.{name}", f"is not a vehicle parameter{did_you_mean(name, PARAMETER_NAMES)}")
         _number(source, f"{field}.{name}", value)
         try:
             base.replace(**{name: value})

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import ScenarioError, did_you_mean
 from odin_cosim.files import read_toml
 from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
@@ -54,7 +54,8 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
     data = read_toml(path, source, what="config file")
     unknown = sorted(set(data) - _CONFIG_KEYS)
     if unknown:
-        raise ScenarioError(source, unknown[0], f"is not a config key; allowed: {sorted(_CONFIG_KEYS)}")
+        raise ScenarioError(source, unknown[0],
+                            f"is not a config key{did_you_mean(unknown[0], sorted(_CONFIG_KEYS))} (allowed: {sorted(_CONFIG_KEYS)})")
     controller = data.get("controller", {})
     if not isinstance(controller, dict):
         raise ScenarioError(source, "controller", f"= {controller!r} must be a table")
