@@ -60,7 +60,8 @@ def test_scenarios_are_changed_by_replace_and_errors_name_file_field_problem(tmp
     bad.write_text('name = "b"\nduration = -1\n[path]\nwaypoints = [[0, 0, 0], [1, 0, 0]]\n', encoding="utf-8")
     with pytest.raises(odin_cosim.ScenarioError) as exc:
         odin_cosim.load_scenario(bad)
-    assert (exc.value.file, exc.value.field, exc.value.problem) == (str(bad), "duration", "= -1 must be > 0")
+    assert (exc.value.file, exc.value.field, exc.value.problem) == (str(bad), "duration", "must be > 0")
+    assert exc.value.value == -1 and str(exc.value) == f"{bad}: duration = -1 must be > 0"
 
 
 @pytest.mark.slow

@@ -237,7 +237,7 @@ def test_model_parameters_have_no_effect_on_a_user_controller(hover):
     ("none", 0, r"returned None, not the 8 thrusts"),
     ("broken", 0, r"controller set-up failed: python controller 'hover:broken': broken\(scenario\) raised "
                   r"RuntimeError: the factory cannot make it \(hover\.py:\d+\)"),
-    ("no_update", 0, r"no_update\(scenario\) returned a int without an update\(t, state\) method"),
+    ("no_update", 0, r"no_update\(scenario\) returned an int without an update\(t, state\) method"),
 ])
 def test_a_fault_of_a_user_controller_ends_the_run_and_keeps_the_outputs(hover, capsys, factory, step, text):
     out = hover / "out"
