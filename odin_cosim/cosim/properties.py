@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from odin_cosim.errors import InputError
 from odin_cosim.scenario.requirements import Requirements
 from odin_cosim.cosim.results import TAU_COLUMNS, THRUST_COLUMNS
 from odin_cosim.model.allocation import allocation_matrix
@@ -331,7 +332,7 @@ def check_stl(result, requirements: Requirements | None, formula: str) -> Verdic
     req = requirements_of(result.scenario, requirements)
     formulas = req.formulas()
     if formula not in formulas:
-        raise ValueError(f"formula={formula!r} is not in requirements.stl ({', '.join(formulas) or 'none'})")
+        raise InputError(f"formula={formula!r} is not in requirements.stl ({', '.join(formulas) or 'none'})")
     outcome = evaluate_formula(result.trajectory, result.scenario, req, formula, formulas[formula])
     details = {
         "formula": outcome.formula,
