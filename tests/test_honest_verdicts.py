@@ -109,8 +109,9 @@ def test_every_property_of_a_faulted_run_is_falsified_by_fault(users, fmu_path):
     verdicts = evaluate_all(result)
     assert set(verdicts) == {"safety", "tracking", "actuators", "solver_health", "stl.up"}
     for name, verdict in verdicts.items():
-        assert not verdict.held and verdict.outcome == FALSIFIED_BY_FAULT, name
-        assert "injected at t = 0.3 s" in verdict.fault and verdict.details["fault"] == verdict.fault
+        assert not verdict.held and "injected at t = 0.3 s" in verdict.fault, name
+        assert verdict.details["fault"] == verdict.fault
+        assert verdict.outcome == (FALSIFIED_BY_FAULT if name != "tracking" else "falsified"), name  # see below
     assert verdicts["safety"].margin == -math.inf  # its clearance (> 1 m) held until the fault: no evidence
     assert verdicts["safety"].details["min_clearance_m"] > 1.0  # what the steps measured is kept
     failures = result.failures()
@@ -128,20 +129,24 @@ def test_verify_with_a_controller_that_always_faults_falsifies_every_property_ev
     out, junit = tmp_path / "v", tmp_path / "v.xml"
     assert _cli("verify", "--config", config, "--max-examples", 1, "--out", out, "--junit", junit) == 1
     captured = capsys.readouterr()
-    for name in ("safety", "tracking", "actuators", "solver_health"):
-        assert any(line.split()[:4] == [name, "FALSIFIED", "BY", "FAULT"] for line in captured.out.splitlines()), name
+    by_fault = ("safety", "actuators", "solver_health")  # held until the fault: falsified by it alone
+    lines = captured.out.splitlines()
+    for name in by_fault:
+        assert any(line.split()[:4] == [name, "FALSIFIED", "BY", "FAULT"] for line in lines), name
+    assert any(line.split()[:2] == ["tracking", "FALSIFIED"] for line in lines)  # 2 m from the goal: on its own too
     assert "fault: controller error at t = 0.30 s" in captured.out and "held" not in captured.out.split("property")[1]
     assert "ended in a fault: every property is falsified by fault on them (exit 1)" in captured.err
     doc = json.loads((out / "verification.json").read_text())
     assert doc["all_held"] is False and doc["faulted_runs"] == doc["runs"] >= 1
     for name, entry in doc["properties"].items():
-        assert entry["held"] is False and entry["verdict"] == "falsified by fault", name
-        assert "injected at t = 0.3 s" in entry["fault"]
+        assert entry["held"] is False and "injected at t = 0.3 s" in entry["fault"], name
+        assert entry["verdict"] == ("falsified by fault" if name in by_fault else "falsified"), name
     assert doc["properties"]["safety"]["worst_margin"] is None  # no number pretends to be a margin
     cases = {c.get("name"): c for c in ET.parse(junit).getroot().iter("testcase")}
     for name in ("safety", "tracking", "actuators", "solver_health"):
         error = cases[name].find("error")
-        assert error is not None and error.get("message").startswith(f"{name} falsified by fault"), name
+        lead = f"{name} falsified by fault" if name in by_fault else f"{name} falsified, then the run faulted"
+        assert error is not None and error.get("message").startswith(lead), name
         assert "injected at t = 0.3 s" in error.get("message")
     page = (out / "verification.html").read_text(encoding="utf-8")
     assert "injected at t = 0.3 s" in page and "all 4 properties held" not in page

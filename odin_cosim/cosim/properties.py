@@ -120,15 +120,24 @@ class Verdict:
     fault: str | None = None
 
     @property
+    def by_fault(self) -> bool:
+        """True when the fault alone falsifies the property (the steps before it did not: margin -inf)."""
+        return self.fault is not None and self.margin == -math.inf
+
+    @property
     def outcome(self) -> str:
-        """``"held"``, ``"falsified"`` or ``"falsified by fault"`` (the word the console and verification.json use)."""
-        if self.fault is not None:
+        """``"held"``, ``"falsified"`` or ``"falsified by fault"`` (the word the console and verification.json use).
+
+        A property the steps before a fault falsified on their own is ``"falsified"`` (its ``fault`` still says
+        how the run ended).
+        """
+        if self.by_fault:
             return FALSIFIED_BY_FAULT
         return "held" if self.held else "falsified"
 
     def missed(self) -> str:
         """The sentence of a property that does not hold, naming the requirement it misses."""
-        if self.fault is not None and self.margin == -math.inf:
+        if self.by_fault:
             return f"{self.name}: {FALSIFIED_BY_FAULT}: {self.fault}"
         d = self.details
         if self.name == "safety":

@@ -160,7 +160,7 @@ class RunResult:
         if self.trajectory is None or len(self.trajectory) == 0:
             return out or ["the run recorded no step"]
         for verdict in self.verdicts(requirements).values():
-            if verdict.held or (verdict.fault is not None and verdict.margin == -math.inf):
+            if verdict.held or verdict.by_fault:
                 continue  # a property falsified by the fault alone: the fault is listed above
             out.append(verdict.missed())
         return out

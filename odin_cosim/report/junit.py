@@ -132,8 +132,9 @@ def _verify_case(name: str, outcome, margin) -> JUnitCase:
     fault = getattr(outcome.counterexample, "error", None)
     if fault:
         kind = str(fault.get("kind", "error"))
-        message = (f"{name} falsified by fault: the counterexample's run ended in {kind.replace('_', ' ')} "
-                   f"({fault.get('message')}); " + message)
+        lead = f"{name} falsified by fault" if verdict is not None and verdict.by_fault else \
+            f"{name} falsified, then the run faulted"
+        message = f"{lead}: the counterexample's run ended in {kind.replace('_', ' ')} ({fault.get('message')}); " + message
         return JUnitCase(classname, name, "error", message, "\n".join(lines), kind, time_s, measured)
     return JUnitCase(classname, name, "failure", message, "\n".join(lines), "falsified", time_s, measured)
 
