@@ -135,7 +135,7 @@ def test_verify_with_a_controller_that_always_faults_falsifies_every_property_ev
         assert any(line.split()[:4] == [name, "FALSIFIED", "BY", "FAULT"] for line in lines), name
     assert any(line.split()[:2] == ["tracking", "FALSIFIED"] for line in lines)  # 2 m from the goal: on its own too
     assert "fault: controller error at t = 0.30 s" in captured.out and "held" not in captured.out.split("property")[1]
-    assert "ended in a fault: every property is falsified by fault on them (exit 1)" in captured.err
+    assert "ended in a fault: no property can hold on them (exit 1)" in captured.err
     doc = json.loads((out / "verification.json").read_text())
     assert doc["all_held"] is False and doc["faulted_runs"] == doc["runs"] >= 1
     for name, entry in doc["properties"].items():

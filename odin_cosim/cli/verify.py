@@ -4,7 +4,8 @@ Writes ``OUT/verification.html`` and ``OUT/verification.json`` (the
 counterexample files beside them come from the search, see
 :mod:`odin_cosim.verify.verification`), and with ``--junit FILE`` the verdicts
 as JUnit XML for CI (:mod:`odin_cosim.report.junit`); exit 0 when every
-property held, 1 when one was falsified.
+property held, 1 when one was falsified (also by a fault: a run that a fault
+ended falsifies every property, see ``docs/verification.md``).
 """
 
 from __future__ import annotations
@@ -145,6 +146,6 @@ def verify_command(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 130
     if result.search.faulted_runs:
-        print(f"odin-cosim: {result.search.faulted_runs} of {result.search.runs} runs ended in a fault: every "
-              "property is falsified by fault on them (exit 1)", file=sys.stderr)
+        print(f"odin-cosim: {result.search.faulted_runs} of {result.search.runs} runs ended in a fault: no property "
+              "can hold on them (exit 1)", file=sys.stderr)
     return 0 if result.all_held else 1
