@@ -9,7 +9,13 @@ controller (the master records it and ends the run).
 
 from __future__ import annotations
 
-__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError"]
+import ast
+import difflib
+import math
+import re
+
+__all__ = ["OdinCosimError", "InputError", "ScenarioError", "FMUError", "SolverError", "ControllerError", "NO_VALUE",
+           "did_you_mean", "with_article"]
 
 
 class OdinCosimError(Exception):
@@ -37,6 +43,27 @@ class InputError(OdinCosimError, ValueError):
         return str(self)
 
 
+NO_VALUE = object()
+"""The ``value`` of a :class:`ScenarioError` that names no value."""
+
+
+def _split_value(problem: str):
+    """``("= -0.3 must be > 0")`` -> ``(-0.3, "must be > 0")``: the quoted value and the rest; ``(NO_VALUE, problem)``
+    when ``problem`` does not start with ``= VALUE `` (a Python literal, or inf/nan)."""
+    if not problem.startswith("= "):
+        return NO_VALUE, problem
+    body = problem[2:]
+    specials = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+    for end in [i for i, c in enumerate(body) if c == " "] + [len(body)]:
+        head = body[:end]
+        try:
+            value = specials[head] if head in specials else ast.literal_eval(head)
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            continue
+        return value, body[end:].strip()
+    return NO_VALUE, problem
+
+
 class ScenarioError(InputError):
     """A scenario file or table is invalid.
 
@@ -47,13 +74,24 @@ class ScenarioError(InputError):
     field : str
         The offending field, e.g. ``obstacles[2].radius``.
     problem : str
-        What is wrong, quoting the value, e.g. ``= -0.3 must be > 0``.
+        What is wrong, e.g. ``must be > 0``; it may quote the value first
+        (``= -0.3 must be > 0``), as the message does.
+    value : object, optional
+        The value at fault, quoted in the message before ``problem``.
+
+    Attributes
+    ----------
+    value : object
+        The value at fault (:data:`NO_VALUE` when none is named); ``problem``
+        is then what is wrong without it (``"must be > 0"``).
     """
 
-    def __init__(self, source: str, field: str, problem: str) -> None:
+    def __init__(self, source: str, field: str, problem: str, *, value=NO_VALUE) -> None:
+        if value is not NO_VALUE:
+            problem = f"= {value!r} {problem}"
         self.source = source
         self.field = field
-        self._problem = problem
+        self.value, self._problem = _split_value(problem)
         super().__init__(f"{source}: {field} {problem}" if field else f"{source}: {problem}")
 
     @property
@@ -63,7 +101,7 @@ class ScenarioError(InputError):
 
     @property
     def problem(self) -> str:
-        """What is wrong, quoting the value."""
+        """What is wrong, without the value the message quotes (see ``value``)."""
         return self._problem
 
 
@@ -81,3 +119,34 @@ class ControllerError(OdinCosimError, RuntimeError):
     The message names the controller, the time and what happened; the master
     records it as the run's ``controller_error`` fault.
     """
+
+
+def _words(name: str) -> str:
+    """A key's words in sorted order (``linear_damping_x`` -> ``damping_linear_x``)."""
+    return "_".join(sorted(w for w in re.split(r"[_\W]+", str(name).lower()) if w))
+
+
+def did_you_mean(key, known) -> str:
+    """``"; did you mean 'damping_linear_x'?"`` for a misspelt ``key`` among ``known``, else "".
+
+    The one place a suggestion for an unknown key is made: the closest known
+    key by :func:`difflib.get_close_matches`, as written or with its words in
+    any order (``linear_damping_x`` for ``damping_linear_x``).
+    """
+    known = [str(k) for k in known]
+    close = difflib.get_close_matches(str(key), known, n=1)
+    if not close:
+        by_words = {_words(k): k for k in known}
+        match = difflib.get_close_matches(_words(key), list(by_words), n=1)
+        close = [by_words[match[0]]] if match else []
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def with_article(noun: str) -> str:
+    """``noun`` after "a" or "an": ``"an int"``, ``"an object"``, ``"a float"``, ``"a unicode"``.
+
+    "an" before a, e, i and o; "a" otherwise (type names starting with u are
+    mostly read "you": ``a UserDict``).
+    """
+    text = str(noun)
+    return f"{'an' if text[:1].lower() in ('a', 'e', 'i', 'o') else 'a'} {text}"

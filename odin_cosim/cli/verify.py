@@ -4,7 +4,8 @@ Writes ``OUT/verification.html`` and ``OUT/verification.json`` (the
 counterexample files beside them come from the search, see
 :mod:`odin_cosim.verify.verification`), and with ``--junit FILE`` the verdicts
 as JUnit XML for CI (:mod:`odin_cosim.report.junit`); exit 0 when every
-property held, 1 when one was falsified.
+property held, 1 when one was falsified (also by a fault: a run that a fault
+ended falsifies every property, see ``docs/verification.md``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ def margin_text(outcome) -> str:
     value = margin_value(outcome)
     if value is not None:
         return f"{value:.4g} {outcome.unit}"
+    if outcome.fault is not None:
+        return "none (fault)"
     if outcome.note:
         return outcome.note
     return "-"
@@ -63,6 +66,8 @@ def write_verification(result, out_dir: Path) -> dict[str, Path]:
 
 
 def _print_verdicts(report) -> None:
+    from odin_cosim.verify.verification import counterexample_margin, margin_value
+
     print(f"verification ({report.profile}, seed {report.seed}): {report.examples_run} examples, {report.runs} runs")
     d_safe = "-" if report.controller_d_safe_m is None else f"{report.controller_d_safe_m:g} m"
     print(
@@ -78,10 +83,16 @@ def _print_verdicts(report) -> None:
     for name, formula in report.requirements.stl:
         print(f"  requirement: stl.{name} = {formula!r} (robustness >= 0)")
     width = max([14, *map(len, report.outcomes)])
-    print(f"  {'property':<{width}} {'verdict':<10} {'worst margin':>14}")
+    verdicts = {name: o.verdict.upper() if not o.held else o.verdict for name, o in report.outcomes.items()}
+    column = max([10, *map(len, verdicts.values())])
+    print(f"  {'property':<{width}} {'verdict':<{column}} {'worst margin':>14}")
     for name, o in report.outcomes.items():
-        verdict = "held" if o.held else "FALSIFIED"
-        print(f"  {name:<{width}} {verdict:<10} {margin_text(o):>14}")
+        print(f"  {name:<{width}} {verdicts[name]:<{column}} {margin_text(o):>14}")
+        if o.fault is not None:
+            print(f"      fault: {o.fault}")
+        shrunk = counterexample_margin(o)
+        if not o.held and shrunk is not None and shrunk != margin_value(o):
+            print(f"      counterexample margin (shrunk, the run the replay makes): {shrunk:.4g} {o.unit}")
         if o.replay_command:
             print(f"      replay: {o.replay_command}")
         if o.replay is not None:
@@ -122,9 +133,19 @@ def verify_command(args: argparse.Namespace) -> int:
     if junit is not None:
         write_junit(junit, verification_junit(result))
     _print_verdicts(result.search)
+    from odin_cosim.verify.optimize import budget_note
+    from odin_cosim.verify.search import PROFILES
+
+    examples = args.max_examples if args.max_examples is not None else PROFILES[args.profile].max_examples
+    note = budget_note(method, examples)
+    if note:
+        print(f"  note: {note}")
     print(f"wrote {Path(args.out) / 'verification.html'}" + (f", {junit}" if junit is not None else ""))
     if result.search.interrupted:
         print(f"odin-cosim: interrupted: the report holds the {result.search.runs} runs made until then",
               file=sys.stderr)
         return 130
+    if result.search.faulted_runs:
+        print(f"odin-cosim: {result.search.faulted_runs} of {result.search.runs} runs ended in a fault: no property "
+              "can hold on them (exit 1)", file=sys.stderr)
     return 0 if result.all_held else 1

@@ -11,7 +11,8 @@ from odin_cosim.cosim.columns import RESOLVED_STATUSES
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.geometry import VehicleShape, pod_clearance
 
-__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes", "RESOLVED_STATUSES"]
+__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes",
+           "RESOLVED_STATUSES", "tracking_errors", "free_tracking_rmse"]
 
 
 def obstacle_distances(states: np.ndarray, obstacles, shape: VehicleShape | None = None):
@@ -92,9 +93,31 @@ def time_to_goal(time: np.ndarray, goal_dist: np.ndarray, tolerance: float, refe
     return float(time[arrivals[0]]) if arrivals.size else None
 
 
+def tracking_errors(frame) -> np.ndarray:
+    """The distance of the position from the reference at every communication step (m)."""
+    return np.linalg.norm(columns_of(frame, ["x", "y", "z"]) - columns_of(frame, ["ref_x", "ref_y", "ref_z"]), axis=1)
+
+
+def free_tracking_rmse(frame, influence_m: float) -> tuple[float, int]:
+    """The RMS tracking error the tracking requirement judges, and the number of steps it is taken over.
+
+    The steps with an obstacle within ``influence_m`` of the vehicle
+    (``clearance_m <= influence_m``) are excused; a step without obstacles
+    (clearance NaN or +inf) counts.  0.0 when no step is free.  One function
+    for ``metrics.json``'s ``tracking_rmse_m`` and the tracking property
+    (:func:`odin_cosim.cosim.properties.check_tracking`), so that what is
+    judged is what is shown.
+    """
+    err = tracking_errors(frame)
+    free = ~(frame["clearance_m"].to_numpy() <= influence_m)  # NaN (no obstacles) counts as free
+    rmse = float(np.sqrt(np.mean(err[free] ** 2))) if free.any() else 0.0
+    return rmse, int(free.sum())
+
+
 def _empty_metrics(wall_s: float) -> dict:
     """The contract keys of a run that recorded no step (a fault before the first)."""
     out = {key: METRICS[key].empty for key in CONTRACT_KEYS}
+    out["tracking_rmse_all_m"] = None
     out["wall_s"] = float(wall_s)
     return out
 
@@ -170,7 +193,8 @@ def compute_metrics(
             "min_clearance_m": float(np.min(clearance)) if has_obstacles else None,
             "collisions": int(np.sum(clearance < 0.0)) if has_obstacles else 0,
             "safety_violations": int(np.sum(clearance < required_clearance)) if has_obstacles else 0,
-            "tracking_rmse_m": float(np.sqrt(np.mean(np.sum((pos - ref) ** 2, axis=1)))),
+            "tracking_rmse_m": free_tracking_rmse(frame, req.influence_m)[0],
+            "tracking_rmse_all_m": float(np.sqrt(np.mean(np.sum((pos - ref) ** 2, axis=1)))),
             "final_error_m": final_error,
             "goal_reached": bool(final_error <= req.goal_tolerance_m),
             "time_to_goal_s": time_to_goal(time, goal_dist, req.goal_tolerance_m, reference_end_s),
@@ -225,10 +249,11 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
         "thrust_limit_n": float(thrust_limit),
         "plant_thrust_max_n": float(plant_thrust_max),
         "net_weight_n": net_weight(scenario.plant_parameters()),
+        "sample_time_s": float(cfg.sample_time),
     }
     if n == 0:
         out.update({"tracking_cost": None, "min_centre_distance_m": None, "min_hull_clearance_m": None, "simulated_s": 0.0,
-                    "max_thrust_cmd_n": None, "saturated_steps": 0})  # fmt: skip
+                    "max_thrust_cmd_n": None, "saturated_steps": 0, "overrun_updates": 0})  # fmt: skip
         return out
     time = frame["time"].to_numpy()
     pos = columns_of(frame, ["x", "y", "z"])
@@ -249,9 +274,18 @@ def _extras(frame, scenario, n: int, thrust_limit: float, plant_thrust_max: floa
             "saturated_steps": (
                 int(np.sum(np.any(np.abs(commands) > plant_thrust_max, axis=1))) if commands is not None else 0
             ),
+            "overrun_updates": _overruns(frame, cfg.sample_time),
         }
     )
     return out
+
+
+def _overruns(frame, sample_time) -> int:
+    """Control updates (the rows with a solve time) that took longer than ``sample_time`` seconds."""
+    solve_ms = frame["solve_ms"].to_numpy()
+    if sample_time is None:
+        return 0
+    return int(np.sum(solve_ms[np.isfinite(solve_ms)] > float(sample_time) * 1e3))
 
 
 def summary_notes(metrics: dict) -> list[str]:
@@ -266,6 +300,14 @@ def summary_notes(metrics: dict) -> list[str]:
         way = "sinks" if net > 0 else "rises"
         notes.append(
             f"net weight W - B = {net:+.3g} N: the plant is not neutrally buoyant and {way} without thrust"
+        )
+    overruns = metrics.get("overrun_updates") or 0
+    if overruns:
+        rtf = metrics.get("real_time_factor")
+        notes.append(
+            f"warning: {overruns} of {metrics.get('control_updates')} control updates took longer than the controller's "
+            f"sample time {1e3 * (metrics.get('sample_time_s') or 0.0):g} ms (slowest {metrics.get('solve_ms_max'):.4g} ms): it cannot run in real time at this rate"
+            + (f" (real-time factor {rtf:.2f})" if isinstance(rtf, float) else "")
         )
     saturated = metrics.get("saturated_steps") or 0
     if saturated:

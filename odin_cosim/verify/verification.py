@@ -9,12 +9,13 @@ counterexample is replayed from its file in a fresh process.
 
 from __future__ import annotations
 
+import math
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from odin_cosim.errors import ScenarioError
+from odin_cosim.errors import ScenarioError, did_you_mean
 from odin_cosim.files import read_toml
 from odin_cosim.scenario.definition import requirements_error
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
@@ -27,9 +28,14 @@ __all__ = [
     "load_requirements",
     "run_verification",
     "replay_counterexamples",
-    "margin_value", "verify"]
+    "margin_value",
+    "counterexample_margin",
+    "verify",
+]
 
 _CONFIG_KEYS = {"controller", "vehicle"}
+_DICT_SOURCE = "<controller>"
+"""What messages call a ``[controller]`` table given to :func:`verify` as a dict."""
 
 
 def load_config(path: Path | None) -> tuple[dict, str | None]:
@@ -48,7 +54,8 @@ def load_config(path: Path | None) -> tuple[dict, str | None]:
     data = read_toml(path, source, what="config file")
     unknown = sorted(set(data) - _CONFIG_KEYS)
     if unknown:
-        raise ScenarioError(source, unknown[0], f"is not a config key; allowed: {sorted(_CONFIG_KEYS)}")
+        raise ScenarioError(source, unknown[0],
+                            f"is not a config key{did_you_mean(unknown[0], sorted(_CONFIG_KEYS))} (allowed: {sorted(_CONFIG_KEYS)})")
     controller = data.get("controller", {})
     if not isinstance(controller, dict):
         raise ScenarioError(source, "controller", f"= {controller!r} must be a table")
@@ -107,8 +114,18 @@ def load_requirements(path: Path | None) -> Requirements:
 
 
 def margin_value(outcome) -> float | None:
-    """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it."""
+    """The worst margin of a :class:`~odin_cosim.verify.search.PropertyOutcome`; None when no run measured it
+    (or when its worst run is one a fault ended: margin -inf, see ``fault``)."""
     return outcome.margin
+
+
+def counterexample_margin(outcome) -> float | None:
+    """The margin of a property's counterexample (the shrunk run the search kept): None when it has none or it is
+    not finite (a fault)."""
+    verdict = outcome.counterexample_verdict
+    if verdict is None or verdict.margin is None or not math.isfinite(verdict.margin):
+        return None
+    return float(verdict.margin)
 
 
 def replay_counterexamples(report, out_dir: Path) -> None:
@@ -167,6 +184,7 @@ class VerificationResult:
         report = self.search
         return {
             "all_held": report.all_held,
+            "faulted_runs": report.faulted_runs,
             "interrupted": report.interrupted,
             "examples_run": report.examples_run,
             "runs": report.runs,
@@ -182,7 +200,10 @@ class VerificationResult:
             "properties": {
                 name: {
                     "held": o.held,
+                    "verdict": o.verdict,
+                    "fault": o.fault,
                     "worst_margin": margin_value(o),
+                    "counterexample_margin": counterexample_margin(o),
                     "unit": o.unit,
                     "note": None if o.measured else o.note,
                     "not_applicable_runs": o.not_applicable,
@@ -258,13 +279,24 @@ def _requirements(value):
     return load_requirements(Path(value))
 
 
-def _controller(value) -> tuple[dict, str | None]:
+def _controller(value, vehicle: str | None = None) -> tuple[dict, str | None]:
+    """The ``[controller]`` table and pinned vehicle of ``verify(controller=...)``, checked before any run.
+
+    A dict is checked as ``--config``'s table is (:func:`load_config`), on a
+    trivial scenario of each preset the search may draw: a bad key or value
+    raises :class:`~odin_cosim.errors.ScenarioError` naming ``<controller>``
+    and the field, before hypothesis starts.
+    """
     if value is None:
         return {}, None
     if isinstance(value, Mapping):
         from odin_cosim.cosim.loading import resolve_controller_table
+        from odin_cosim.verify.strategies import FieldSettings
 
-        return resolve_controller_table(dict(value), "<controller>"), None  # a module next to the working folder
+        table = resolve_controller_table(dict(value), _DICT_SOURCE)  # a module next to the working folder
+        for preset_name in FieldSettings().vehicles if vehicle is None else (vehicle,):
+            _check_config(_DICT_SOURCE, table, preset_name)
+        return table, None
     return load_config(Path(value))
 
 
@@ -315,7 +347,7 @@ def verify(
         ``.all_held``, ``.search`` (verdicts, counterexamples, replays),
         ``.linear``; ``.to_dict()`` is ``verification.json``.
     """
-    table, pinned = _controller(controller)
+    table, pinned = _controller(controller, vehicle)
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
     return run_verification(
         controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
