@@ -199,6 +199,7 @@ def tracking_design(model: VehicleParameters, settings: ControllerSettings, n_ob
         obstacle_constraints=bool(settings.obstacle_constraints) and constrained,
         obstacle_slots=obstacle_slots_for(n_obstacles, MAX_OBSTACLES) if obstacle_slots is None else obstacle_slots,
         terminal_weight=p_term,
+        offset_free=settings.resolved_offset_free(),
     )
     key = (ocp, p_term.tobytes())
     return TrackingDesign(limit, sample_time, keep_clear_radius, p_term, lqr_gain, ocp, key, _tracking_problem(*key))
@@ -265,7 +266,11 @@ class NMPCController:
         self._x0_rows = slice(lay["w"]["X"].start, lay["w"]["X"].start + N_STATES)
         self._p_centers = lay["p"].get("centers")
         self._p_radii = lay["p"].get("radii")
+        self._offset_free = bool(self.settings.offset_free)
+        self._tau_d = np.zeros(6)
+        self._u_ref = self.u_hover
         order = ("x0", "ref", "x_terminal", "u_ref", "u_prev", "centers", "radii", "v_c", "params")
+        order += ("tau_d",) if self._offset_free else ()
         if tuple(lay["p"]) != order:
             raise ValueError(f"the tracking OCP's parameter blocks {tuple(lay['p'])} are not {order}")
         self._obstacle_rows = bool(self.settings.obstacle_constraints)
@@ -297,11 +302,28 @@ class NMPCController:
         ref = self.reference.horizon(t, self.sample_time, pr.n_intervals + 1)
         centers, radii = self._nearest_obstacles(_finite_position(x) if position is None else position)
         # pr.pack(x0=..., ref=..., ...) of these blocks, in the layout's order (checked at construction)
-        p = np.concatenate((x, ref.ravel(), self._terminal_target(ref), self.u_hover, self._u_prev,
-                            centers.ravel(), radii, self.current, self._param_vector))
+        blocks = (x, ref.ravel(), self._terminal_target(ref), self._u_ref, self._u_prev,
+                  centers.ravel(), radii, self.current, self._param_vector)
+        p = np.concatenate(blocks + (self._tau_d,) if self._offset_free else blocks)
         if p.size != self._n_p:
             raise ValueError(f"the parameter blocks have {p.size} entries, the problem has {self._n_p} parameters")
         return p, ref
+
+    def set_disturbance(self, tau_d) -> None:
+        """The estimated generalized body force disturbance (6: N, N m) the next updates predict with.
+
+        Offset-free control (``offset_free``): the prediction adds ``tau_d`` to
+        ``E u``, and the input cost's reference becomes the thrust that holds the
+        vehicle against it (``u_hover - E^+ tau_d``).  Without offset-free
+        control the estimate is ignored.  A non-finite estimate is ignored.
+        """
+        if not self._offset_free:
+            return
+        tau_d = np.asarray(tau_d, dtype=float)
+        if tau_d.shape != (6,) or not np.all(np.isfinite(tau_d)):
+            return
+        self._tau_d = tau_d.copy()
+        self._u_ref = self.u_hover - self.allocator.minimum_norm(tau_d)
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
@@ -400,7 +422,7 @@ class NMPCController:
         self._lam_x = self._lam_g = None
         if self._hold_state is None:
             self._hold_state = np.concatenate([x[0:6], np.zeros(6)])
-        return self.u_hover - self.lqr_gain @ (x - self._hold_state), STATUS_HOLD
+        return self._u_ref - self.lqr_gain @ (x - self._hold_state), STATUS_HOLD
 
     def _apply(self, x: np.ndarray, u_nmpc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(thrust to apply, clipped NMPC move): saturation and the APF's term."""

@@ -31,6 +31,7 @@ from odin_cosim.model.dynamics import (
     N_PARAMS,
     N_STATES,
     N_THRUSTERS,
+    ode_disturbed_function,
     ode_function,
     ode_tau_function,
     rk4_function,
@@ -170,7 +171,8 @@ def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
     Parameters: ``x0`` (12), ``ref`` ((N+1) x 6 poses), ``x_terminal`` (12, the
     terminal target incl. velocity), ``u_ref`` (8, hover thrust), ``u_prev`` (8),
     ``centers`` (obstacle_slots x 3), ``radii`` (obstacle_slots), ``v_c`` (3),
-    ``params`` (vehicle model parameters).
+    ``params`` (vehicle model parameters) and, with ``settings.offset_free``, ``tau_d`` (6, the
+    estimated generalized body force disturbance, added to ``E u`` over the whole horizon).
     """
     _validate(settings)
     n, n_c = settings.horizon, settings.control_horizon
@@ -188,9 +190,10 @@ def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
             ("v_c", N_CURRENT),
             ("params", N_PARAMS),
         ]
+        + ([("tau_d", 6)] if settings.offset_free else [])
     )
     w = ca.SX.sym("w", w_layout["S"].stop)
-    p = ca.SX.sym("p", p_layout["params"].stop)
+    p = ca.SX.sym("p", max(sl.stop for sl in p_layout.values()))
     X = ca.reshape(w[w_layout["X"]], nx, n + 1)
     U = ca.reshape(w[w_layout["U"]], nu, n_c)
     S = w[w_layout["S"]]
@@ -204,7 +207,12 @@ def build_tracking_ocp(settings: OCPSettings) -> NLPProblem:
     v_c = p[p_layout["v_c"]]
     params = p[p_layout["params"]]
 
-    step = rk4_function(ode_function(saturate=False), nu)
+    if settings.offset_free:
+        tau_d = p[p_layout["tau_d"]]
+        disturbed = rk4_function(ode_disturbed_function(saturate=False), nu + 6)
+        step = lambda x_k, u_k, v, par, dt: disturbed(x_k, ca.vertcat(u_k, tau_d), v, par, dt)  # noqa: E731
+    else:
+        step = rk4_function(ode_function(saturate=False), nu)
     h = settings.sample_time / settings.rk4_substeps
     q = ca.DM(np.diag([settings.position_weight] * 3 + [settings.angle_weight] * 3))
     p_term = settings.terminal_weight

@@ -74,6 +74,8 @@ class OCPSettings:
     """
     rk4_substeps: int = 1
     """RK4 steps per shooting interval in the prediction model."""
+    offset_free: bool = False
+    """The prediction adds a parameter block ``tau_d`` (6), the estimated generalized body force disturbance."""
     terminal_weight: np.ndarray | None = field(default=None, compare=False)
     """12x12 terminal cost matrix (from dlqr); None: the stage weights."""
 

@@ -29,6 +29,7 @@ into a :class:`_Recorder` and reports faults and solver failures to an
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -43,6 +44,7 @@ from odin_cosim.cosim.results import (
     STATE_COLUMNS,
     TAU_COLUMNS,
     THRUST_CMD_COLUMNS,
+    ESTIMATE_COLUMNS,
     THRUST_COLUMNS,
     TRAJECTORY_COLUMNS,
     RunResult,
@@ -51,6 +53,7 @@ from odin_cosim.errors import ControllerError, FMUError
 from odin_cosim.fmu.plant import Plant
 from odin_cosim.fmu.user_plant import open_plant
 from odin_cosim.model.allocation import allocation_matrix
+from odin_cosim.world import build_world
 
 __all__ = ["DivergenceLimits", "DIVERGENCE", "run_scenario", "steps_of"]
 
@@ -120,6 +123,10 @@ class _Recorder:
         n = n_steps + 1
         self.states = np.zeros((n, 12))
         self.commands = np.zeros((n, 8))
+        self.estimates = np.zeros((n, 12))
+        """What the controller got at the latest update (the true state without [navigation])."""
+        self.nav_error = np.zeros(n)
+        """Distance (m) of the position the controller got from the true one, at the latest update."""
         self.refs = np.zeros((n, 6))
         self.solve_ms = np.full(n, np.nan)
         self.status_index = np.zeros(n, dtype=np.int16)
@@ -136,10 +143,13 @@ class _Recorder:
             self.status_names.append(status)
         return self.status_names.index(status)
 
-    def append(self, x: np.ndarray, u: np.ndarray, ref: np.ndarray, code: int) -> None:
-        """Record one more row (the last measured state, after the final step)."""
+    def append(self, x: np.ndarray, u: np.ndarray, ref: np.ndarray, code: int, x_c: np.ndarray | None,
+               nav_error: float) -> None:
+        """Record one more row (the last measured state, after the final step; ``x_c`` None: the true state)."""
         row = self.recorded + 1
         self.states[row], self.commands[row], self.refs[row], self.status_index[row] = x, u, ref, code
+        self.estimates[row] = x if x_c is None else x_c
+        self.nav_error[row] = nav_error
         self.recorded = row
 
     def trajectory(self, scenario, h: float, thrust_max: float, plant_params) -> pd.DataFrame:
@@ -147,7 +157,7 @@ class _Recorder:
         rows = slice(0, self.recorded + 1)
         status = np.array(self.status_names, dtype=object)[self.status_index[rows]]
         return _trajectory(scenario, self.states[rows], self.refs[rows], self.commands[rows], self.solve_ms[rows],
-                           status, h, thrust_max, plant_params)
+                           status, h, thrust_max, plant_params, self.estimates[rows], self.nav_error[rows])
 
 
 class _Progress:
@@ -196,15 +206,20 @@ class _LoopPlan:
     """Time (s) the reference reaches the goal."""
 
 
-def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar) -> float:
+def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar, world=None) -> float:
     """Step the plant and run the controller every ``plan.ratio`` steps until the end or a fault.
 
     Every communication step is recorded into ``rec``; a fault is recorded in
     ``log`` and ends the loop.  Returns the wall time spent in the controller (s).
+    ``world`` (:class:`~odin_cosim.world.World`, None: none) says what the controller
+    gets of the state and what current the plant meets, every period.
     """
     n_steps, ratio, h, lo, hi, divergence = plan.n_steps, plan.ratio, plan.h, plan.lo, plan.hi, plan.divergence
     stop_at_goal, goal, tolerance, reference_end = plan.stop_at_goal, plan.goal, plan.goal_tolerance, plan.reference_end
     states, commands, refs, solve_ms, status_index = rec.states, rec.commands, rec.refs, rec.solve_ms, rec.status_index
+    estimates, nav_error = rec.estimates, rec.nav_error
+    x_c = x
+    error_c = 0.0
     fault = log.fault
     controller_s = 0.0
     recorded = rec.recorded
@@ -226,7 +241,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 break
             tick = time.perf_counter()
             try:
-                decision = controller.update(t, x)
+                x_c = x if world is None else world.observe(t, x)
+                decision = controller.update(t, x_c)
             except ControllerError as exc:  # a user's controller: its message says what, when and where
                 controller_s += time.perf_counter() - tick
                 fault("controller_error", k, str(exc))
@@ -258,6 +274,11 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 bar.at(k)
             try:
                 plant.set_thrust(u)
+                if world is not None:
+                    world.commanded(u)
+                    current = world.current()
+                    if current is not None:
+                        plant.set_current(current)
             except FMUError as exc:
                 fault("fmu_error", k, str(exc))
                 break
@@ -274,6 +295,10 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             states[k] = x
             commands[k : k + m] = u
             refs[k : k + m] = ref
+            estimates[k : k + m] = x_c
+            if world is not None:
+                error_c = math.dist(x_c[0:3], x[0:3])
+                nav_error[k : k + m] = error_c
             status_index[k : k + m] = code
             recorded = k
             pending = False
@@ -300,7 +325,7 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     rec.recorded = recorded
     if pending:
         # the last measured state: after the final step, where stop_at_goal or a fault ended the run
-        rec.append(x, u, ref, code)
+        rec.append(x, u, ref, code, None if world is None else x_c, error_c)
     return controller_s
 
 
@@ -419,7 +444,7 @@ def run_scenario(
             plan = _LoopPlan(n_steps, ratio, h, *_state_bounds(scenario, x0, divergence), divergence, stop_at_goal,
                              np.asarray(scenario.path.waypoints[-1], dtype=float), scenario.goal_tolerance,
                              reference_end)
-            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar)
+            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, build_world(scenario, controller))
         loop_s = time.perf_counter() - loop_start
     finally:
         if plant is not None and plant is not given_plant:
@@ -476,7 +501,8 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     )
 
 
-def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_max, plant_params) -> pd.DataFrame:
+def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_max, plant_params,
+                estimates, nav_error) -> pd.DataFrame:
     """The trajectory table; thrust and tau as the plant applied them (saturated at ``thrust_max``)."""
     n = len(states)
     applied = np.clip(commands, -thrust_max, thrust_max)
@@ -493,5 +519,7 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     data["centre_distance_m"] = centre
     data["solver_status"] = status
     data["solve_ms"] = solve_ms
+    data.update(dict(zip(ESTIMATE_COLUMNS, estimates.T)))
+    data["nav_error_m"] = nav_error
     return pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
 

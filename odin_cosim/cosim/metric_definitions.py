@@ -202,6 +202,12 @@ _DEFINITIONS = (
     Metric("warm_up_s", "the controller's first solve, made before t = 0 during the set-up (s)", source="master"),
     Metric("loop_s", "wall time of the closed loop (s)", source="master"),
     Metric("controller_s", "wall time of the controller's updates in the loop (s)", source="master"),
+    Metric("nav_error_rms_m", "root mean square distance of the position the controller got from the true one, "
+           "at its updates (m); 0 without [navigation]", label="Navigation error (RMS)", unit="m", fmt=".3f",
+           summary_label="navigation error rms", summary_unit="m", column="REAL"),
+    Metric("nav_error_max_m", "largest distance of the position the controller got from the true one (m); 0 "
+           "without [navigation]", label="Navigation error (max)", unit="m", fmt=".3f",
+           summary_label="navigation error max", summary_unit="m", column="REAL"),
     Metric("master_overhead_us_per_step", "loop time beside the controller, per communication step (us)",
            source="master"),
     Metric("solve_ms_p99", "99th percentile of the per-update solve times over the bench's repetitions (ms)",
@@ -216,7 +222,7 @@ CONTRACT_KEYS: tuple[str, ...] = tuple(m.key for m in _DEFINITIONS if m.contract
 
 SUMMARY_KEYS: tuple[str, ...] = (
     "min_clearance_m", "min_hull_clearance_m", "min_centre_distance_m", "safety_violations", "collisions",
-    "tracking_rmse_m",
+    "tracking_rmse_m", "nav_error_rms_m", "nav_error_max_m",
     "final_error_m", "goal_reached", "time_to_goal_s", "max_thrust_n", "solver_failures",
     "solve_ms_median", "solve_ms_max", "wall_s", "real_time_factor",
 )  # fmt: skip

@@ -105,6 +105,14 @@ def _empty_metrics(wall_s: float) -> dict:
     return out
 
 
+def _navigation_metrics(frame, n: int) -> dict:
+    """``nav_error_rms_m`` and ``nav_error_max_m``: the estimated vs the true position (0 without navigation)."""
+    if n == 0 or "nav_error_m" not in frame:
+        return {"nav_error_rms_m": 0.0, "nav_error_max_m": 0.0}
+    error = frame["nav_error_m"].to_numpy(dtype=float)
+    return {"nav_error_rms_m": float(np.sqrt(np.mean(error * error))), "nav_error_max_m": float(np.max(error))}
+
+
 def compute_metrics(
     frame,
     scenario,
@@ -189,6 +197,7 @@ def compute_metrics(
             "real_time_factor": float(simulated / wall_s) if wall_s > 0 else None,
         }
     out.update(_extras(frame, scenario, n, thrust_limit, plant_thrust_max))
+    out.update(_navigation_metrics(frame, n))
     out.update(
         {
             "control_updates": len(statuses),

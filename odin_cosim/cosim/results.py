@@ -29,6 +29,7 @@ __all__ = [
     "THRUST_COLUMNS",
     "TAU_COLUMNS",
     "THRUST_CMD_COLUMNS",
+    "ESTIMATE_COLUMNS",
     "TRAJECTORY_COLUMNS",
     "METRIC_KEYS",
     "RunResult",
@@ -44,6 +45,9 @@ TAU_COLUMNS = ["tau_x", "tau_y", "tau_z", "tau_roll", "tau_pitch", "tau_yaw"]
 """Generalized body forces E u of the applied thrusts (N, N m)."""
 THRUST_CMD_COLUMNS = [f"thrust_cmd_{i}" for i in range(1, len(THRUSTER_NAMES) + 1)]
 """The 8 thruster forces the controller commanded (N), before the plant's saturation."""
+ESTIMATE_COLUMNS = [f"est_{name}" for name in STATE_NAMES]
+"""The 12 states the controller got at its latest update (held over the period): the estimate with
+``[navigation]``, the true state without."""
 TRAJECTORY_COLUMNS = (
     ["time"]
     + STATE_COLUMNS
@@ -52,6 +56,8 @@ TRAJECTORY_COLUMNS = (
     + TAU_COLUMNS
     + THRUST_CMD_COLUMNS
     + ["clearance_m", "hull_clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
+    + ESTIMATE_COLUMNS
+    + ["nav_error_m"]
 )
 """Columns of ``trajectory.csv``, in order.
 
@@ -62,7 +68,10 @@ eight thruster pods, attitude applied, to the nearest obstacle surface;
 vehicle centre to the nearest obstacle centre (the published "distance"),
 ``solver_status`` the controller's status at its latest solve ("ok",
 "fallback_shifted", "fallback_hold", ...), ``solve_ms`` that solve's wall time,
-NaN between control updates.
+NaN between control updates.  ``est_x`` ... ``est_r`` are the 12 states the
+controller got at its latest update (held over the period; the true state
+without ``[navigation]``), ``nav_error_m`` that update's distance between the
+estimated and the true position (0 without ``[navigation]``).
 """
 
 METRIC_KEYS = CONTRACT_KEYS

@@ -52,6 +52,7 @@ __all__ = [
     "thruster_dynamics",
     "ode_function",
     "ode_tau_function",
+    "ode_disturbed_function",
     "rk4_function",
     "kinetic_energy_function",
 ]
@@ -255,6 +256,24 @@ def ode_tau_function() -> ca.Function:
     return ca.Function(
         "odin_ode_tau", [x, tau, v_c, p], [body_dynamics(x, tau, v_c, p)], ["x", "tau", "v_c", "p"], ["xdot"]
     )
+
+
+def ode_disturbed_function(*, saturate: bool = True) -> ca.Function:
+    """``f(x[12], w[14], v_c[3], p) -> xdot[12]`` with ``w = [u (8 thrusts); tau_d (6)]``: ``tau = E u + tau_d``.
+
+    ``tau_d`` is a generalized body force the equations do not model (a weight or a buoyancy the
+    parameters miss, a thrust loss): the offset-free NMPC predicts with its estimate, and the
+    estimator (:mod:`odin_cosim.control.estimator`) carries it as a state.
+    """
+    x, u, v_c, p = _symbols()
+    w = ca.SX.sym("w", N_THRUSTERS + 6)
+    thrust = w[0:N_THRUSTERS]
+    if saturate:
+        limit = _param(p, "thrust_max")
+        thrust = ca.fmin(ca.fmax(thrust, -limit), limit)
+    tau = allocation_matrix(p) @ thrust + w[N_THRUSTERS:]
+    return ca.Function("odin_ode_disturbed", [x, w, v_c, p], [body_dynamics(x, tau, v_c, p)],
+                       ["x", "w", "v_c", "p"], ["xdot"])
 
 
 def rk4_function(ode: ca.Function, n_input: int, *, name: str = "odin_rk4") -> ca.Function:

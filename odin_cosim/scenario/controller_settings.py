@@ -98,6 +98,9 @@ class ControllerSettings:
     """Tracking weight of phi, theta, psi."""
     input_weight: float = 1e-3
     """Weight of the inputs."""
+    offset_free: bool | None = None
+    """Offset-free NMPC: a constant generalized-force disturbance is estimated and predicted with; None:
+    the mode's default (``nmpc``: true; ``paper``, the published algorithm, has none: true is refused)."""
     user: PythonControllerSpec | FMUControllerSpec | None = None
     """A user's controller (``python = ...`` or ``fmu = ...``, :mod:`odin_cosim.scenario.user_controller`);
     None: ours (``mode``).  With one, only ``sample_time`` of the other fields takes effect."""
@@ -117,6 +120,12 @@ class ControllerSettings:
         if self.apf_influence is not None:
             return self.apf_influence
         return PAPER_INFLUENCE if self.mode == "paper" else DEFAULT_INFLUENCE
+
+    def resolved_offset_free(self) -> bool:
+        """Whether the controller predicts with an estimated disturbance: ``offset_free`` or the mode default."""
+        if self.offset_free is not None:
+            return bool(self.offset_free)
+        return self.mode == "nmpc"
 
     def thrust_limit_for(self, model) -> float:
         """The thruster limit (N) in effect with the prediction model ``model``: ``thrust_limit``, else its ``thrust_max``.

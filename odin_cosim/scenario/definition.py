@@ -14,6 +14,8 @@ The layout (``docs/file-formats.md``, "Scenario file")::
     [vehicle_parameters]         # overrides of the plant preset
     [model_parameters]           # overrides of the prediction-model preset
     [plant]                      # a user's own plant FMU (odin_cosim.scenario.plant)
+    [navigation]                 # the sensors the controller's estimate is made of (scenario.navigation)
+    [disturbance]                # the current's drift (scenario.disturbance)
 
 Every :class:`Scenario` is validated when it is made (also by
 :meth:`Scenario.replace`); a problem raises
@@ -52,6 +54,8 @@ from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
 from odin_cosim.scenario import schema
 from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
+from odin_cosim.scenario.disturbance import DisturbanceSettings, disturbance_from_table
+from odin_cosim.scenario.navigation import NavigationSettings, check_navigation, navigation_from_table
 from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.user_controller import (
@@ -183,6 +187,10 @@ class Scenario:
     """Overrides of the prediction-model preset, sorted pairs (a dict is accepted)."""
     plant: PlantSpec | None = None
     """A user's own plant FMU (the ``[plant]`` table); None: the ODIN FMU."""
+    navigation: NavigationSettings | None = None
+    """The navigation sensors (``[navigation]``); None: the controller gets the plant's true state."""
+    disturbance: DisturbanceSettings | None = None
+    """The current's drift (``[disturbance]``); None: the current is the constant ``current``."""
     source: str = field(default="<memory>", compare=False)
     """Where the scenario came from, for messages; not written to TOML, not compared."""
 
@@ -198,6 +206,7 @@ class Scenario:
         for name in ("vehicle_parameters", "model_parameters"):
             object.__setattr__(self, name, schema.as_pairs(getattr(self, name), floats=False))
         schema.check_scenario(self)
+        self._check_world()
         for name, value in _floats(self, ("duration", "communication_step", "goal_tolerance"), ("current",)).items():
             object.__setattr__(self, name, value)
         if self.requirements.stl:  # the formulas' time bounds against this scenario's sampling
@@ -219,6 +228,15 @@ class Scenario:
         object.__setattr__(
             self, "start", StartState(position, schema.as_vector(st.attitude), schema.as_vector(st.velocity))
         )
+
+    def _check_world(self) -> None:
+        """``[navigation]`` and ``[disturbance]``: their types and figures."""
+        if self.navigation is not None:
+            if not isinstance(self.navigation, NavigationSettings):
+                raise ScenarioError(self.source, "navigation", f"= {self.navigation!r} must be a NavigationSettings")
+            check_navigation(self.navigation, self.source)
+        if self.disturbance is not None and not isinstance(self.disturbance, DisturbanceSettings):
+            raise ScenarioError(self.source, "disturbance", f"= {self.disturbance!r} must be a DisturbanceSettings")
 
     def _sync_goal_tolerance(self) -> None:
         """``goal_tolerance`` and ``requirements.goal_tolerance_m`` are one value."""
@@ -336,6 +354,10 @@ class Scenario:
             data["model_parameters"] = dict(s.model_parameters)
         if s.plant is not None:
             data["plant"] = s.plant.to_table()
+        if s.navigation is not None:
+            data["navigation"] = s.navigation.to_table()
+        if s.disturbance is not None:
+            data["disturbance"] = s.disturbance.to_table()
         return data
 
     def to_toml(self) -> str:
@@ -436,6 +458,10 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
     kwargs = {k: data[k] for k in ("vehicle", "communication_step", "seed", "goal_tolerance") if k in data}
     if "plant" in data:
         kwargs["plant"] = _checked_plant(data["plant"], source, dict(params["vehicle_parameters"]).items())
+    if "navigation" in data:
+        kwargs["navigation"] = navigation_from_table(data["navigation"], source)
+    if "disturbance" in data:
+        kwargs["disturbance"] = disturbance_from_table(data["disturbance"], source)
     scenario = Scenario(
         name=data["name"],
         duration=data["duration"],

@@ -64,6 +64,8 @@ TOP_KEYS = (
     "vehicle_parameters",
     "model_parameters",
     "plant",
+    "navigation",
+    "disturbance",
 )
 """Keys allowed at the top level of a scenario file."""
 PATH_KEYS = ("waypoints", "speed")
@@ -232,6 +234,7 @@ def inapplicable_reason(ctrl, key: str) -> str | None:
             "d_safe": "mode = 'paper' has no obstacle constraints, which d_safe parametrizes",
             "sensor_range": "mode = 'paper' uses the nearest obstacle whatever its distance",
             "input_weight": "mode = 'paper' weighs input rates, not inputs",
+            "offset_free": "mode = 'paper' is the published algorithm, which estimates no disturbance",
         }
         if key in reasons:
             return reasons[key]
@@ -249,7 +252,7 @@ def check_applicable(ctrl, keys, source: str, prefix: str = "controller.") -> No
     effect, whether given or inherited.
     """
     given = set(keys)
-    for name in ("thrust_limit", "tau_limit", "k_rep", "apf_influence"):
+    for name in ("thrust_limit", "tau_limit", "k_rep", "apf_influence", "offset_free"):
         if getattr(ctrl, name, None) is not None:
             given.add(name)
     for key in sorted(given):
@@ -358,6 +361,8 @@ def check_controller(ctrl, communication_step: float, source: str, prefix: str =
     _number(source, f("d_safe"), ctrl.d_safe, ge=0)
     _boolean(source, f("apf"), ctrl.apf)
     _boolean(source, f("obstacle_constraints"), ctrl.obstacle_constraints)
+    if getattr(ctrl, "offset_free", None) is not None:
+        _boolean(source, f("offset_free"), ctrl.offset_free)
     _choice(source, f("solver"), ctrl.solver, SOLVERS)
     if ctrl.model is not None:
         _choice(source, f("model"), ctrl.model, tuple(PRESETS))

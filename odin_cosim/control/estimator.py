@@ -1,0 +1,268 @@
+"""An extended Kalman filter on the ODIN model, with a constant generalized-force disturbance.
+
+The filter's state is the vehicle's 12 states and a generalized body force
+``tau_d`` (6: forces and moments the prediction model does not have, e.g. a
+weight that differs from the buoyancy, a thrust loss), modelled as a random
+walk.  Its input is what the controller commanded (the 8 thrusts, held over the
+controller period); its model is the prediction model's
+(:func:`odin_cosim.model.dynamics.ode_disturbed_function`, the mean current),
+discretized with RK4 over the controller period, and its Jacobian comes from
+CasADi, so the equations are written once (:mod:`odin_cosim.model`).
+
+Where the controller gets the exact state (no ``[navigation]``), the
+disturbance alone is estimated, by :class:`DisturbanceObserver`: the model
+predicts the body velocity over a period, and a fraction of the mismatch,
+turned into a force through the mass matrix, corrects the estimate.
+
+Measurements are any subset of the states (the navigation sensors, or the
+whole exact state), each with its own standard deviation; angle innovations
+are wrapped to (-pi, pi].  The offset-free NMPC predicts with ``tau_d``'s
+estimate (:attr:`ExtendedKalmanFilter.disturbance`).
+
+Example
+-------
+>>> from odin_cosim.model.parameters import PRESETS
+>>> f = ExtendedKalmanFilter(PRESETS["hydro"], sample_time=0.1, x0=np.zeros(12))
+>>> f.state.shape, f.disturbance.shape
+((12,), (6,))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from odin_cosim.model.dynamics import (
+    N_CURRENT,
+    N_PARAMS,
+    N_STATES,
+    N_THRUSTERS,
+    mass_matrix_value,
+    ode_disturbed_function,
+    rk4_function,
+)
+
+__all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES"]
+
+N_DISTURBANCE = 6
+"""Generalized body force disturbance components (3 forces N, 3 moments N m)."""
+ANGLE_STATES = (3, 4, 5)
+"""State indices whose innovations are wrapped (phi, theta, psi)."""
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """The filter's tuning: process noise per controller period and the initial uncertainty."""
+
+    position_noise_m: float = 0.002
+    """Process noise of x, y, z per controller period (m, 1 sigma)."""
+    angle_noise_rad: float = 0.002
+    """Process noise of phi, theta, psi per controller period (rad, 1 sigma)."""
+    velocity_noise_mps: float = 0.01
+    """Process noise of u, v, w per controller period (m/s, 1 sigma)."""
+    rate_noise_rad_s: float = 0.01
+    """Process noise of p, q, r per controller period (rad/s, 1 sigma)."""
+    force_walk_n: float = 1.0
+    """Random walk of each disturbance force per controller period (N, 1 sigma)."""
+    moment_walk_nm: float = 0.1
+    """Random walk of each disturbance moment per controller period (N m, 1 sigma)."""
+    initial_position_m: float = 1.0
+    """Initial uncertainty of the position (m, 1 sigma) about the prior (the scenario's start)."""
+    initial_angle_rad: float = 0.1
+    """Initial uncertainty of the attitude (rad, 1 sigma)."""
+    initial_velocity_mps: float = 0.1
+    """Initial uncertainty of the body velocity (m/s, rad/s, 1 sigma)."""
+    initial_force_n: float = 30.0
+    """Initial uncertainty of each disturbance force (N, 1 sigma; the prior is zero)."""
+    initial_moment_nm: float = 3.0
+    """Initial uncertainty of each disturbance moment (N m, 1 sigma)."""
+    measurement_floor: float = 1e-3
+    """Smallest measurement standard deviation the filter uses (an exact reading is weighed as this)."""
+    rk4_substeps: int = 1
+    """RK4 steps per controller period in the filter's model."""
+    observer_gain: float = 0.3
+    """Exact state (:class:`DisturbanceObserver`): the fraction of the disturbance's error corrected per period, in (0, 1]."""
+
+    def process_noise(self) -> np.ndarray:
+        """The 18x18 diagonal process noise covariance per controller period."""
+        sig = ([self.position_noise_m] * 3 + [self.angle_noise_rad] * 3 + [self.velocity_noise_mps] * 3
+               + [self.rate_noise_rad_s] * 3 + [self.force_walk_n] * 3 + [self.moment_walk_nm] * 3)
+        return np.diag(np.square(sig))
+
+    def initial_covariance(self) -> np.ndarray:
+        """The 18x18 diagonal covariance of the prior."""
+        sig = ([self.initial_position_m] * 3 + [self.initial_angle_rad] * 3 + [self.initial_velocity_mps] * 6
+               + [self.initial_force_n] * 3 + [self.initial_moment_nm] * 3)
+        return np.diag(np.square(sig))
+
+
+@lru_cache(maxsize=4)
+def _transition(substeps: int) -> ca.Function:
+    """``F([z (18); u (8); v_c (3); p; T]) -> (z_next[18], dz_next/dz[18x18])``: RK4 over ``T`` in ``substeps``.
+
+    One packed input: a CasADi call from Python costs about 20 us per argument.
+    """
+    n = N_STATES + N_DISTURBANCE
+    z = ca.SX.sym("z", n)
+    u = ca.SX.sym("u", N_THRUSTERS)
+    v_c = ca.SX.sym("v_c", N_CURRENT)
+    p = ca.SX.sym("p", N_PARAMS)
+    period = ca.SX.sym("T")
+    ode = ode_disturbed_function(saturate=True)
+    x, d = z[0:N_STATES], z[N_STATES:]
+    w = ca.vertcat(u, d)
+    h = period / substeps
+    for _ in range(substeps):
+        k1 = ode(x, w, v_c, p)
+        k2 = ode(x + h / 2 * k1, w, v_c, p)
+        k3 = ode(x + h / 2 * k2, w, v_c, p)
+        k4 = ode(x + h * k3, w, v_c, p)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    z_next = ca.vertcat(x, d)
+    packed = ca.vertcat(z, u, v_c, p, period)
+    return ca.Function("odin_ekf_transition", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpT"], ["z_next", "F"])
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class ExtendedKalmanFilter:
+    """The EKF of the vehicle's state and a constant generalized-force disturbance.
+
+    Parameters
+    ----------
+    model : VehicleParameters
+        The prediction model's parameters (the controller's, not the plant's).
+    sample_time : float
+        The controller period (s): the filter predicts over it.
+    x0 : array_like
+        The prior of the 12 states (e.g. the scenario's start).
+    current : array_like, optional
+        The mean current (m/s, inertial) the model assumes.
+    settings : EstimatorSettings, optional
+        The tuning.
+    """
+
+    def __init__(self, model, sample_time: float, x0, current=(0.0, 0.0, 0.0), settings: EstimatorSettings | None = None):
+        self.settings = settings or EstimatorSettings()
+        self._params = np.asarray(model.to_vector(), dtype=float)
+        self._current = np.asarray(current, dtype=float)
+        self._period = float(sample_time)
+        self._f = _transition(int(self.settings.rk4_substeps))
+        self._q = self.settings.process_noise()
+        self.z = np.concatenate([np.asarray(x0, dtype=float), np.zeros(N_DISTURBANCE)])
+        """The estimate: 12 states, then the 6 disturbance components."""
+        self.p = self.settings.initial_covariance()
+        """Its covariance (18 x 18)."""
+        self._u = None
+        self._tail = np.concatenate((self._current, self._params, [self._period]))
+
+    @property
+    def state(self) -> np.ndarray:
+        """The estimated 12 states (a copy)."""
+        return self.z[0:N_STATES].copy()
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The estimated generalized body force disturbance (6: N, N m; a copy)."""
+        return self.z[N_STATES:].copy()
+
+    def commanded(self, thrust) -> None:
+        """The thrusts commanded for the coming period: the input of the next :meth:`predict`."""
+        self._u = np.asarray(thrust, dtype=float).copy()
+
+    def predict(self) -> None:
+        """Propagate the estimate over one controller period with the last command (none yet: nothing)."""
+        if self._u is None:
+            return
+        z_next, jac = self._f(np.concatenate((self.z, self._u, self._tail)))
+        z_next = np.asarray(z_next, dtype=float).ravel()
+        if not np.all(np.isfinite(z_next)):  # a diverged model step: keep the estimate, widen it
+            self.p = self.p + self._q
+            return
+        jac = np.asarray(jac, dtype=float)
+        self.z = z_next
+        self.p = jac @ self.p @ jac.T + self._q
+
+    def update(self, indices, values, sigmas) -> None:
+        """Fuse readings of the states ``indices`` (``values``, white noise ``sigmas``)."""
+        idx = np.asarray(indices, dtype=int)
+        if idx.size == 0:
+            return
+        floor = self.settings.measurement_floor
+        r = np.diag(np.square(np.maximum(np.asarray(sigmas, dtype=float), floor)))
+        innovation = np.asarray(values, dtype=float) - self.z[idx]
+        angles = np.isin(idx, ANGLE_STATES)
+        innovation[angles] = _wrap(innovation[angles])
+        p_h = self.p[:, idx]  # P H^T
+        s = self.p[np.ix_(idx, idx)] + r
+        gain = np.linalg.solve(s, p_h.T).T
+        self.z = self.z + gain @ innovation
+        n = self.z.size
+        i_kh = np.eye(n)
+        i_kh[:, idx] -= gain
+        self.p = i_kh @ self.p @ i_kh.T + gain @ r @ gain.T  # Joseph form: stays symmetric positive
+        self.p = 0.5 * (self.p + self.p.T)
+
+
+@lru_cache(maxsize=4)
+def _step() -> ca.Function:
+    """``f([x (12); u (8); tau_d (6); v_c (3); p; T]) -> x_next``: one RK4 step of the disturbed model."""
+    rk4 = rk4_function(ode_disturbed_function(saturate=True), N_THRUSTERS + N_DISTURBANCE)
+    packed = ca.SX.sym("v", N_STATES + N_THRUSTERS + N_DISTURBANCE + N_CURRENT + N_PARAMS + 1)
+    x, w = packed[0:N_STATES], packed[N_STATES : N_STATES + N_THRUSTERS + N_DISTURBANCE]
+    rest = N_STATES + N_THRUSTERS + N_DISTURBANCE
+    v_c, p, period = packed[rest : rest + N_CURRENT], packed[rest + N_CURRENT : -1], packed[-1]
+    return ca.Function("odin_observer_step", [packed], [rk4(x, w, v_c, p, period)], ["xudvpT"], ["x_next"])
+
+
+class DisturbanceObserver:
+    """The disturbance of a vehicle whose state is measured exactly (offset-free control without navigation).
+
+    Every period, the prediction model (with the current estimate) predicts the
+    body velocity from the last state and command; ``d += gain * M (nu - nu_pred) / T``
+    (``M`` the model's mass matrix): a constant disturbance is found within a
+    few periods, with no noise to filter.
+
+    Parameters
+    ----------
+    model, sample_time, current, settings
+        As :class:`ExtendedKalmanFilter`'s.
+    """
+
+    def __init__(self, model, sample_time: float, current=(0.0, 0.0, 0.0), settings: EstimatorSettings | None = None):
+        self.settings = settings or EstimatorSettings()
+        gain = float(self.settings.observer_gain)
+        if not 0.0 < gain <= 1.0:
+            raise ValueError(f"observer_gain={gain!r} must be in (0, 1]")
+        self._f = _step()
+        self._period = float(sample_time)
+        self._gain = gain * mass_matrix_value(model) / self._period
+        self._tail = np.concatenate((np.asarray(current, dtype=float), np.asarray(model.to_vector(), dtype=float),
+                                     [self._period]))
+        self._d = np.zeros(N_DISTURBANCE)
+        self._x = None
+        self._u = None
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The estimated generalized body force disturbance (6: N, N m; a copy)."""
+        return self._d.copy()
+
+    def commanded(self, thrust) -> None:
+        """The thrusts commanded for the coming period."""
+        self._u = np.asarray(thrust, dtype=float).copy()
+
+    def measured(self, x) -> None:
+        """The state at the start of a period: corrects the estimate with the last period's prediction error."""
+        x = np.asarray(x, dtype=float)
+        if self._x is not None and self._u is not None and np.all(np.isfinite(x)):
+            x_pred = np.asarray(self._f(np.concatenate((self._x, self._u, self._d, self._tail))), dtype=float).ravel()
+            correction = self._gain @ (x[6:12] - x_pred[6:12])
+            if np.all(np.isfinite(correction)):
+                self._d = self._d + correction
+        self._x = x.copy()
