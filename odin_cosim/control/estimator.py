@@ -126,6 +126,9 @@ def _transition(substeps: int) -> ca.Function:
     return ca.Function("odin_ekf_transition", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpT"], ["z_next", "F"])
 
 
+_IS_ANGLE = np.isin(np.arange(N_STATES + N_DISTURBANCE), ANGLE_STATES)
+
+
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -196,8 +199,9 @@ class ExtendedKalmanFilter:
         floor = self.settings.measurement_floor
         r = np.diag(np.square(np.maximum(np.asarray(sigmas, dtype=float), floor)))
         innovation = np.asarray(values, dtype=float) - self.z[idx]
-        angles = np.isin(idx, ANGLE_STATES)
-        innovation[angles] = _wrap(innovation[angles])
+        angles = _IS_ANGLE[idx]
+        if angles.any():
+            innovation[angles] = _wrap(innovation[angles])
         p_h = self.p[:, idx]  # P H^T
         s = self.p[np.ix_(idx, idx)] + r
         gain = np.linalg.solve(s, p_h.T).T

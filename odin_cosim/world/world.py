@@ -75,10 +75,10 @@ class World:
         est = self.estimator
         if self._filters:
             est.predict()
-            for sensor in self.sensors:
-                if sensor.due(t):
-                    reading = sensor.read(t, x_true)
-                    est.update(reading.indices, reading.values, [reading.sigma] * len(reading.indices))
+            readings = [sensor.read(t, x_true) for sensor in self.sensors if sensor.due(t)]
+            if readings:  # fused at once: one gain for every reading of the update
+                est.update(np.concatenate([r.indices for r in readings]), np.concatenate([r.values for r in readings]),
+                           np.concatenate([np.full(len(r.indices), r.sigma) for r in readings]))
             x_c = est.state
         else:
             x_c = x_true
