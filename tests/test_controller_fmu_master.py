@@ -39,7 +39,8 @@ def _export(tmp_path, fmi_version: int):
 @pytest.mark.parametrize("fmi_version", [2, 3])
 def test_paper_3d_driven_by_the_exported_fmu_follows_the_python_controller(tmp_path, fmi_version):
     fmu = _export(tmp_path, fmi_version)
-    ours = load_scenario("paper-3d")
+    # the controller FMU has no disturbance estimate (its tau_d block stays 0): compared with ours without one
+    ours = apply_controller_overrides(load_scenario("paper-3d"), {"offset_free": False}, "<test>")
     theirs = apply_controller_overrides(ours, {"fmu": str(fmu)}, "<test>")
     python = run_scenario(ours)
     driven = run_scenario(theirs)
@@ -65,7 +66,7 @@ def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tm
         "grid": {"base": "paper-3d", "duration": [45.0], "start.position": [[0.0, 0.0, 0.0], [0.4, -0.3, 0.2]],
                  "current.velocity": [[-0.1, 0.0, 0.0], [0.1, 0.1, 0.0]]},
         "requirements": {"min_clearance_m": 0.2},
-        "configs": [{"name": "python"}, {"name": "fmu", "fmu": str(fmu)}],
+        "configs": [{"name": "python", "offset_free": False}, {"name": "fmu", "fmu": str(fmu)}],
     }
     file = tmp_path / "campaign.toml"
     file.write_text(tomli_w.dumps(campaign))

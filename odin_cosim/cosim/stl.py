@@ -153,6 +153,7 @@ def signal_values(frame, scenario, requirements, names) -> dict[str, np.ndarray]
         "tracking_rmse": lambda: _tracking_rmse(frame, requirements),
         "failed_solve_fraction": lambda: _failed_solve_fraction(frame),
         "tau_mismatch": lambda: _tau_mismatch(frame, scenario),
+        "nav_error": lambda: (_column(frame, "nav_error_m") if "nav_error_m" in frame else np.zeros(len(frame))),
     }
     out = {}
     for name in names:

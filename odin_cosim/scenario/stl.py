@@ -67,6 +67,8 @@ STL_SIGNALS: dict[str, StlSignal] = {
     "failed_solve_fraction": StlSignal("", "share of the control updates so far whose solve failed (IPOPT "
                                            "rescues are not failures)"),
     "tau_mismatch": StlSignal("N, N m", "largest |tau_j - (E u)_j| of the recorded generalized forces"),
+    "nav_error": StlSignal("m", "distance of the position the controller got at its latest update from the true "
+                                "one (0 without [navigation])"),
     "x": StlSignal("m", "inertial position, north"),
     "y": StlSignal("m", "inertial position, east"),
     "z": StlSignal("m", "inertial position, down"),

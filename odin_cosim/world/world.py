@@ -31,11 +31,15 @@ __all__ = ["World", "build_world", "scenario_seed"]
 
 
 def scenario_seed(scenario) -> int:
-    """The default noise seed of a scenario: 63 bits of the SHA-256 of its content (the seeds left out).
+    """The default noise seed of a scenario: 63 bits of the SHA-256 of its content.
 
-    The same scenario gives the same seed in any process (never Python's ``hash()``).
+    The same scenario gives the same seed in any process (never Python's ``hash()``).  Left out: the
+    seeds themselves, the name and the ``[controller]`` table (the noise belongs to the world: two
+    controllers on the same scenario, e.g. a campaign's configurations, meet the same noise).
     """
     data = scenario.to_dict()
+    data.pop("name", None)
+    data.pop("controller", None)
     for table in ("navigation", "disturbance"):
         if table in data:
             data[table] = {k: v for k, v in data[table].items() if k != "seed"}

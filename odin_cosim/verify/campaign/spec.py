@@ -52,6 +52,7 @@ from odin_cosim.scenario.definition import (
 from odin_cosim.errors import ScenarioError
 from odin_cosim.files import read_toml
 from odin_cosim.verify.campaign.fields import FIELD_KEYS, RandomFieldSettings, random_field
+from odin_cosim.verify.campaign.world_fields import WORLD_TABLES, WorldSampling, world_sampling
 
 __all__ = [
     "CAMPAIGN_KEYS",
@@ -66,7 +67,8 @@ __all__ = [
     "campaign_from_dict",
 ]
 
-CAMPAIGN_KEYS = ("name", "seed", "runs", "fields", "grid", "scenarios", "requirements", "acceptance", "configs")
+CAMPAIGN_KEYS = ("name", "seed", "runs", "fields", "grid", "scenarios", "requirements", "acceptance", "configs",
+                 *WORLD_TABLES)
 """Keys allowed at the top level of a campaign file."""
 ACCEPTANCE_KEYS = ("max_collision_rate", "max_violation_rate", "max_goal_missed_rate", "max_failed_rate",
                    "max_stl_violation_rate")
@@ -185,6 +187,8 @@ class CampaignSpec:
     folder: FolderSource | None = None
     source: str = "<memory>"
     """The campaign file, for messages."""
+    world: WorldSampling = field(default_factory=WorldSampling)
+    """The world tables every scenario gets, and the figures sampled per field (``world_fields``)."""
 
     @property
     def size(self) -> int | None:
@@ -207,11 +211,12 @@ class CampaignSpec:
         if not isinstance(index, int) or index < 0:
             raise ValueError(f"index={index!r} must be an integer >= 0")
         if self.kind == "fields":
-            return random_field(self.seed, index, self.fields, name=self.name)
-        if self.kind == "grid":
-            return self.grid.table(index)
-        path = self.folder.files[index]
-        return read_toml(path)
+            data = random_field(self.seed, index, self.fields, name=self.name)
+        elif self.kind == "grid":
+            data = self.grid.table(index)
+        else:
+            data = read_toml(self.folder.files[index])
+        return data if self.world.empty else self.world.apply(data, self.seed, index)
 
     def config_named(self, name: str) -> ConfigSpec:
         """The configuration called ``name``."""
@@ -306,6 +311,8 @@ class CampaignSpec:
             "configs": [[c.name, [list(p) for p in c.controller]] for c in self.configs],
             "requirements": self.requirements.to_dict(),
         }
+        if not self.world.empty:  # a campaign without world tables keeps its fingerprint
+            doc["world"] = self.world.to_dict()
         users = {c.name: c.identity().get("sha256") for c in self.configs if c.user_file() is not None}
         if users:  # a user's changed module or FMU is another campaign (ours: the fingerprint as before)
             doc["controller_files"] = users
@@ -333,6 +340,7 @@ class CampaignSpec:
             "requirements": self.requirements.to_dict(),
             "acceptance": self.acceptance.limits(),
             "file": self.source,
+            **({} if self.world.empty else {"world": self.world.to_dict()}),
         }
 
 
@@ -562,8 +570,9 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
         raise ScenarioError(source, " and ".join(given) if given else "fields", f"{'conflict: ' if given else 'missing: '}{problem}")
     kind = {"fields": "fields", "grid": "grid", "scenarios": "folder"}[given[0]]
     settings = grid = folder = None
+    world, fields_table = world_sampling(data, data.get("fields") if kind == "fields" else None, source)
     if kind == "fields":
-        settings = _fields(source, data["fields"])
+        settings = _fields(source, fields_table)
         size = None
     elif kind == "grid":
         grid = _grid(source, data["grid"], source_file)
@@ -597,6 +606,7 @@ def campaign_from_dict(data, source: str = "<memory>", *, source_file: Path | No
         grid=grid,
         folder=folder,
         source=source,
+        world=world,
     )
     # every configuration on the first scenario; a grid or a folder: every scenario
     for index in range(runs if kind != "fields" else 1):
