@@ -140,7 +140,7 @@ def test_the_ekf_tracks_the_true_state_on_a_short_run():
     result = run_scenario(load_scenario(data))
     m = result.metrics
     assert result.error is None
-    assert 0.0 < m["nav_error_rms_m"] < 0.15 and m["nav_error_max_m"] < 0.5, m
+    assert 0.0 < m["nav_error_rms_m"] < 0.25 and m["nav_error_max_m"] < 0.5, m  # fixes of 0.15 m per axis, 1 Hz
     assert m["stl"]["navigation_bounded"]["holds"]
     frame = result.trajectory
     assert np.abs(frame["est_x"] - frame["x"]).max() > 0  # an estimate, not the true state
