@@ -46,7 +46,7 @@ _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
     "final_error_m", "goal_reached", "solver_failures", "solve_ms_median", "solve_ms_max", "wall_s", "worker",
     "error", "vehicle", "n_obstacles", "tracking_rmse_m", "time_to_goal_s", "simulated_s", "control_updates",
-    "loop_s", "overhead_ms", "min_hull_clearance_m",
+    "loop_s", "overhead_ms", "min_hull_clearance_m", "nav_error_rms_m", "nav_error_max_m",
 )  # fmt: skip
 """The order of the ``runs`` table's columns."""
 
@@ -230,9 +230,11 @@ class RunStore:
         missing = [n for n, _ in COLUMNS if n not in have]
         if missing:
             self._db.close()
+            why = (": its min_clearance_m is the hull sphere's alone, not the whole vehicle's"
+                   if missing[0] == "min_hull_clearance_m" else "")
             raise InputError(
-                f"{self.path}: written by an earlier odin-cosim (no column {missing[0]}: its min_clearance_m is the "
-                "hull sphere's alone, not the whole vehicle's); run the campaign into a new --out or --db"
+                f"{self.path}: written by an earlier odin-cosim (no column {missing[0]}{why}); run the campaign "
+                "into a new --out or --db"
             )
 
     # ------------------------------------------------------------ meta
