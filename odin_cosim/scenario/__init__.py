@@ -13,7 +13,8 @@ the one home of the controller's defaults and of the thrust-limit rule),
 :mod:`~odin_cosim.scenario.user_controller` (a user's controller in the ``[controller]`` table),
 :mod:`~odin_cosim.scenario.schema` (validation helpers, messages naming file,
 field and problem), :mod:`~odin_cosim.scenario.requirements` (the requirements
-table), ``builtin/`` (the built-in scenario files).
+table), :mod:`~odin_cosim.scenario.navigation` and :mod:`~odin_cosim.scenario.disturbance`
+(the ``[navigation]`` and ``[disturbance]`` tables, docs/world.md), ``builtin/`` (the built-in scenario files).
 """
 
 from odin_cosim.scenario.definition import (
@@ -29,12 +30,17 @@ from odin_cosim.scenario.definition import (
     scenario_from_dict,
     with_mode,
 )
+from odin_cosim.scenario.disturbance import DisturbanceSettings
+from odin_cosim.scenario.navigation import NAVIGATION_PRESETS, NavigationSettings
 from odin_cosim.scenario.plant import PlantSpec
 from odin_cosim.scenario.user_controller import FMUControllerSpec, PythonControllerSpec
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 
 __all__ = [
     "ControllerSettings",
+    "DisturbanceSettings",
+    "NavigationSettings",
+    "NAVIGATION_PRESETS",
     "Obstacle",
     "PathSpec",
     "PlantSpec",
