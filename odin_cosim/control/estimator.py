@@ -100,6 +100,22 @@ class EstimatorSettings:
 
 
 @lru_cache(maxsize=4)
+def _compiled_transition(substeps: int) -> ca.Function:
+    """:func:`_transition` compiled to C once per machine (the solver cache, :mod:`~odin_cosim.control.codegen_cache`).
+
+    About 4x faster per call than CasADi's virtual machine; where no C compiler
+    works, the SX function itself (the same numbers up to rounding).
+    """
+    from odin_cosim.control.codegen_cache import CompileError, load_or_build
+
+    fn = _transition(substeps)
+    try:
+        return load_or_build([fn], name="odin_ekf").functions[fn.name()]
+    except CompileError:
+        return fn
+
+
+@lru_cache(maxsize=4)
 def _transition(substeps: int) -> ca.Function:
     """``F([z (18); u (8); v_c (3); p; T]) -> (z_next[18], dz_next/dz[18x18])``: RK4 over ``T`` in ``substeps``.
 
@@ -155,7 +171,7 @@ class ExtendedKalmanFilter:
         self._params = np.asarray(model.to_vector(), dtype=float)
         self._current = np.asarray(current, dtype=float)
         self._period = float(sample_time)
-        self._f = _transition(int(self.settings.rk4_substeps))
+        self._f = _compiled_transition(int(self.settings.rk4_substeps))
         self._q = self.settings.process_noise()
         self.z = np.concatenate([np.asarray(x0, dtype=float), np.zeros(N_DISTURBANCE)])
         """The estimate: 12 states, then the 6 disturbance components."""
