@@ -98,6 +98,9 @@ class ControllerSettings:
     """Tracking weight of phi, theta, psi."""
     input_weight: float = 1e-3
     """Weight of the inputs."""
+    delay_s: float = 0.0
+    """Time (s) from the measurement a command is computed from to the plant applying it, a whole number of
+    communication steps, >= 0; 0: applied at once (every controller, ours or a user's)."""
     user: PythonControllerSpec | FMUControllerSpec | None = None
     """A user's controller (``python = ...`` or ``fmu = ...``, :mod:`odin_cosim.scenario.user_controller`);
     None: ours (``mode``).  With one, only ``sample_time`` of the other fields takes effect."""

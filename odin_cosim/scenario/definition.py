@@ -52,6 +52,8 @@ from odin_cosim.files import read_toml
 from odin_cosim.model.parameters import PRESETS, VehicleParameters
 from odin_cosim.scenario import schema
 from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
+from odin_cosim.scenario.faults import ThrusterFault, check_faults, faults_from_tables
+from odin_cosim.scenario.perception import PerceptionSpec, check_perception, perception_from_table
 from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.user_controller import (
@@ -88,7 +90,7 @@ CONTROLLER_TABLE_KEYS = CONTROLLER_KEYS + USER_CONTROLLER_KEYS
 
 _FLOAT_FIELDS_CONTROLLER = (
     "sample_time", "d_safe", "thrust_limit", "tau_limit", "k_rep", "apf_influence",
-    "sensor_range", "position_weight", "angle_weight", "input_weight",
+    "sensor_range", "position_weight", "angle_weight", "input_weight", "delay_s",
 )  # fmt: skip
 
 
@@ -183,6 +185,10 @@ class Scenario:
     """Overrides of the prediction-model preset, sorted pairs (a dict is accepted)."""
     plant: PlantSpec | None = None
     """A user's own plant FMU (the ``[plant]`` table); None: the ODIN FMU."""
+    perception: PerceptionSpec | None = None
+    """The sonar (``[perception]``, :mod:`odin_cosim.scenario.perception`); None: every obstacle known from t = 0."""
+    faults: tuple[ThrusterFault, ...] = ()
+    """Thruster faults (``[[faults]]``, :mod:`odin_cosim.scenario.faults`)."""
     source: str = field(default="<memory>", compare=False)
     """Where the scenario came from, for messages; not written to TOML, not compared."""
 
@@ -214,6 +220,10 @@ class Scenario:
         object.__setattr__(self, "obstacles", obstacles)
         ctrl = self.controller
         object.__setattr__(self, "controller", dataclasses.replace(ctrl, **_floats(ctrl, _FLOAT_FIELDS_CONTROLLER)))
+        if self.perception is not None:
+            object.__setattr__(self, "perception", check_perception(self.perception, self.source))
+        object.__setattr__(self, "faults", check_faults(tuple(self.faults) if isinstance(self.faults, list)
+                                                        else self.faults, self.source))
         st = self.start
         position = None if st.position is None else schema.as_vector(st.position)
         object.__setattr__(
@@ -336,6 +346,10 @@ class Scenario:
             data["model_parameters"] = dict(s.model_parameters)
         if s.plant is not None:
             data["plant"] = s.plant.to_table()
+        if s.perception is not None:
+            data["perception"] = s.perception.to_table()
+        if s.faults:
+            data["faults"] = [f.to_table() for f in s.faults]
         return data
 
     def to_toml(self) -> str:
@@ -436,6 +450,10 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
     kwargs = {k: data[k] for k in ("vehicle", "communication_step", "seed", "goal_tolerance") if k in data}
     if "plant" in data:
         kwargs["plant"] = _checked_plant(data["plant"], source, dict(params["vehicle_parameters"]).items())
+    if "perception" in data:
+        kwargs["perception"] = perception_from_table(data["perception"], source)
+    if "faults" in data:
+        kwargs["faults"] = faults_from_tables(data["faults"], source)
     scenario = Scenario(
         name=data["name"],
         duration=data["duration"],

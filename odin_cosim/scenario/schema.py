@@ -64,6 +64,8 @@ TOP_KEYS = (
     "vehicle_parameters",
     "model_parameters",
     "plant",
+    "perception",
+    "faults",
 )
 """Keys allowed at the top level of a scenario file."""
 PATH_KEYS = ("waypoints", "speed")
@@ -218,7 +220,7 @@ def inapplicable_reason(ctrl, key: str) -> str | None:
     """
     mode = getattr(ctrl, "mode", "nmpc")
     if mode in USER_MODES:
-        if key == "sample_time":
+        if key in ("sample_time", "delay_s"):
             return None
         return (f"{mode} = ... names your own controller, which the master calls every sample_time; "
                 "the other keys configure ours")
@@ -365,8 +367,18 @@ def check_controller(ctrl, communication_step: float, source: str, prefix: str =
         if getattr(ctrl, name) is not None:
             _number(source, f(name), getattr(ctrl, name), gt=0)
     _number(source, f("sensor_range"), ctrl.sensor_range, gt=0)
+    _check_delay(source, f("delay_s"), ctrl.delay_s, communication_step)
     for name in ("position_weight", "angle_weight", "input_weight"):
         _number(source, f(name), getattr(ctrl, name), ge=0)
+
+
+def _check_delay(source: str, field: str, delay, communication_step: float) -> None:
+    """``delay_s``: >= 0 and a whole number of communication steps (the master delays by steps)."""
+    _number(source, field, delay, ge=0)
+    n = round(delay / communication_step)
+    if abs(delay - n * communication_step) > MULTIPLE_TOLERANCE * max(delay, communication_step):
+        raise ScenarioError(source, field, f"= {fmt(delay)} must be a whole number of communication steps "
+                            f"(communication_step = {communication_step!r}): the command is delayed by steps")
 
 
 def _check_path(source: str, path) -> list[tuple[float, float, float]]:
