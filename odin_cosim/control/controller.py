@@ -26,11 +26,11 @@ from odin_cosim.control.lqr import terminal_weight
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
 from odin_cosim.control.problem_memo import tracking_problem
-from odin_cosim.control.reference import PaperProgress, ReferencePath, _clip
+from odin_cosim.control.reference import PaperProgress, ReferencePath, TimeShiftedReference, _clip
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.control.solvers import IpoptSolver, make_solver
 from odin_cosim.errors import SolverError
-from odin_cosim.model.allocation import Allocator
+from odin_cosim.model.allocation import Allocator, bounded_allocation
 from odin_cosim.model.dynamics import N_STATES
 from odin_cosim.model.linearization import hover_point
 from odin_cosim.model.parameters import VehicleParameters
@@ -222,17 +222,24 @@ class NMPCController:
     start_state : array_like, optional
         The 12 states of the first update, solved in advance (see
         :meth:`_warm_up`); default the origin at rest.
+    obstacle_capacity : int, optional
+        How many obstacles the controller may come to know during the run
+        (:meth:`observe_obstacles`); the OCP's obstacle slots are sized for
+        them so that the problem's shape never changes mid-run.  Default:
+        ``len(obstacles)``.
     """
 
     def __init__(self, model: VehicleParameters, settings: ControllerSettings, path, obstacles=(),
-                 current=(0.0, 0.0, 0.0), *, start_state=None) -> None:
+                 current=(0.0, 0.0, 0.0), *, start_state=None, obstacle_capacity: int | None = None) -> None:
         cfg = self.config = settings
         self.params = model
         self._param_vector = self.params.to_vector()
         self.current = np.asarray(current, dtype=float)
         self.centers, self.radii = _obstacle_arrays(obstacles)
+        self._path = path
         self.reference = ReferencePath.for_controller(path, obstacles, cfg, self.params)
-        design = tracking_design(model, cfg, len(self.radii))
+        capacity = len(self.radii) if obstacle_capacity is None else max(int(obstacle_capacity), len(self.radii))
+        design = tracking_design(model, cfg, capacity)
         self.limit = design.limit
         self.sample_time = design.sample_time
         self.keep_clear_radius = design.keep_clear_radius
@@ -269,7 +276,60 @@ class NMPCController:
         if tuple(lay["p"]) != order:
             raise ValueError(f"the tracking OCP's parameter blocks {tuple(lay['p'])} are not {order}")
         self._obstacle_rows = bool(self.settings.obstacle_constraints)
+        self._u_lo = self._u_hi = None  # the thruster bounds of a known fault (observe_thrusters); None: +-limit
+        self._bounds = None
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
+
+    def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
+        """Plan from now on around ``obstacles`` (what the vehicle perceives) instead of the ones it had.
+
+        The centres and radii, the APF, the OCP's obstacle slots (their number
+        fixed at construction) and the reference's detours change; the
+        reference keeps its arc length at ``t`` (:class:`TimeShiftedReference`),
+        so the time law stays continuous.
+        """
+        cfg = self.config
+        self.centers, self.radii = _obstacle_arrays(obstacles)
+        fresh = ReferencePath.for_controller(self._path, obstacles, cfg, self.params)
+        self.reference = TimeShiftedReference.continuing(self.reference, fresh, t)
+        self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
+                    if cfg.apf and len(self.radii) > 0 else None)
+        self._slot_order = None
+
+    def observe_thrusters(self, faults, t: float = 0.0) -> None:
+        """Plan from now on with the known thruster ``faults`` (each ``thruster``, ``effect``, ``value_n``, ``gain``).
+
+        A dead thruster is bounded to 0 N, a stuck one to its force, a weak one
+        to ``gain`` times the limit, in the OCP (solved by IPOPT from then on:
+        it takes the bounds per solve, the compiled fast solver has them built
+        in) and in the allocation of the APF's term.
+        """
+        lo, hi = np.full(8, -self.limit), np.full(8, self.limit)
+        for fault in faults:
+            i = int(fault.thruster) - 1
+            if fault.effect == "dead":
+                lo[i] = hi[i] = 0.0
+            elif fault.effect == "stuck":
+                lo[i] = hi[i] = float(np.clip(fault.value_n, -self.limit, self.limit))
+            else:
+                lo[i], hi[i] = -float(fault.gain) * self.limit, float(fault.gain) * self.limit
+        pr = self.problem
+        lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
+        lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
+        ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
+        self._u_lo, self._u_hi, self._bounds = lo, hi, (lbw, ubw)
+        self.solver = _shared_ipopt(*self._solver_key)
+        self._rescue = None
+
+    def _allocate(self, tau: np.ndarray) -> np.ndarray:
+        """Thrusts for ``tau`` within the limit, over the thrusters that work (the known faults fixed)."""
+        if self._u_lo is None:
+            return self.allocator.bounded(tau)
+        fixed = self._u_lo == self._u_hi
+        u = np.where(fixed, self._u_lo, 0.0)
+        e = self.allocator.e_matrix
+        u[~fixed] = bounded_allocation(e[:, ~fixed], tau - e[:, fixed] @ u[fixed], self.limit)
+        return _clip(u, self._u_lo, self._u_hi)
 
     def _warm_up(self, start_state) -> None:
         """Solve the first update's problem from ``start_state`` now, so that the solve at t = 0 starts warm.
@@ -372,6 +432,8 @@ class NMPCController:
     def _call(self, solver, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> SolveOutput:
         start = time.perf_counter()
         try:
+            if self._bounds is not None:  # a known thruster fault: IPOPT with its bounds
+                return solver.solve(p, w0, self._lam_x, self._lam_g, bounds=self._bounds)
             if rows is not None:
                 return solver.solve(p, w0, self._lam_x, self._lam_g, path_rows=rows)
             return solver.solve(p, w0, self._lam_x, self._lam_g)
@@ -404,12 +466,15 @@ class NMPCController:
 
     def _apply(self, x: np.ndarray, u_nmpc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(thrust to apply, clipped NMPC move): saturation and the APF's term."""
-        u = _clip(u_nmpc, -self.limit, self.limit)
+        if self._u_lo is None:
+            u = _clip(u_nmpc, -self.limit, self.limit)
+        else:
+            u = _clip(u_nmpc, self._u_lo, self._u_hi)
         if self.apf is None:
             return u.copy(), u
         tau_apf = np.zeros(6)
         tau_apf[0:3] = self.apf.body_force(x[0:6])
-        return self.allocator.bounded(self.allocator.tau(u) + tau_apf), u
+        return self._allocate(self.allocator.tau(u) + tau_apf), u
 
     def update(self, t: float, x: np.ndarray) -> ControlDecision:
         """Solve the OCP from state ``x`` at time ``t`` and return the thrust to apply.
@@ -530,11 +595,42 @@ class PaperController:
         self.reference = ReferencePath.for_controller(path, obstacles, cfg, self.params)
         self.progress = PaperProgress.from_path(self.reference)
         self.allocator = Allocator(self.params)
+        self._e_pinv = self.allocator.e_pinv
+        self._fixed_thrust = np.zeros(8)
         self.apf = bool(cfg.apf) and len(self.radii) > 0
         self.k_rep = cfg.resolved_k_rep()
         self.influence = cfg.resolved_apf_influence()
         self._w = None
         self._tau_prev = np.zeros(6)
+
+    def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
+        """Use ``obstacles`` (what the vehicle perceives) from now on: the APF's and the progress's slow-down.
+
+        The published reference samples the waypoints only (no detour), so its
+        progress keeps its sample index.
+        """
+        self.centers, self.radii = _obstacle_arrays(obstacles)
+        self.progress.centers, self.progress.radii = self.centers, self.radii
+        self.apf = bool(self.config.apf) and len(self.radii) > 0
+
+    def observe_thrusters(self, faults, t: float = 0.0) -> None:
+        """Allocate tau over the thrusters that work, the known ``faults`` accounted for (dead 0 N, stuck its force,
+        weak its gain: the minimum-norm allocation of the published controller over the weighted columns)."""
+        e = self.allocator.e_matrix.copy()
+        fixed = np.zeros(8)
+        for fault in faults:
+            i = int(fault.thruster) - 1
+            if fault.effect == "stuck":
+                fixed[i] = float(fault.value_n)
+            gain = float(fault.gain) if fault.effect == "weak" else 0.0
+            e[:, i] *= gain
+        self._e_pinv, self._fixed_thrust = np.linalg.pinv(e), fixed
+
+    def _allocate(self, tau: np.ndarray) -> np.ndarray:
+        if not self._fixed_thrust.any() and self._e_pinv is self.allocator.e_pinv:
+            return self.allocator.minimum_norm(tau)
+        u = self._e_pinv @ (np.asarray(tau, dtype=float) - self.allocator.e_matrix @ self._fixed_thrust)
+        return u + self._fixed_thrust
 
     def update(self, t: float, x: np.ndarray) -> ControlDecision:
         """One published control step from state ``x``.
@@ -566,7 +662,7 @@ class PaperController:
         self._tau_prev = tau.copy()
         if self.apf:
             tau[0:3] -= paper_apf_force(x[0:3], self.centers, k_rep=self.k_rep, d=self.influence)
-        thrust = self.allocator.minimum_norm(tau)
+        thrust = self._allocate(tau)
         if not np.all(np.isfinite(thrust)):
             return self._fallback(ref, f"non_finite_control: thrust with the APF term ({out.status})", out.solve_ms)
         return ControlDecision(thrust, ref, STATUS_OK, out.status, out.solve_ms)
@@ -578,11 +674,11 @@ class PaperController:
         is finite (never a non-finite thrust).
         """
         self._w = None
-        thrust = self.allocator.minimum_norm(self._tau_prev)
+        thrust = self._allocate(self._tau_prev)
         if self.apf and x is not None:
             tau = self._tau_prev.copy()
             tau[0:3] -= paper_apf_force(x[0:3], self.centers, k_rep=self.k_rep, d=self.influence)
-            with_apf = self.allocator.minimum_norm(tau)
+            with_apf = self._allocate(tau)
             if np.all(np.isfinite(with_apf)):
                 thrust = with_apf
         return ControlDecision(thrust, ref, STATUS_SHIFTED, reason, solve_ms)
@@ -605,10 +701,15 @@ def make_controller(scenario):
     if settings.mode in ("python", "fmu"):  # a user's controller (odin_cosim.control.external)
         from odin_cosim.control.external import FMUController, PythonController
 
-        return PythonController(scenario) if settings.mode == "python" else FMUController(scenario)
-    parts = (scenario.model_parameters_resolved(), settings, scenario.path, scenario.obstacles, scenario.current)
+        if settings.mode == "fmu":  # an FMU keeps its own resources: it is not told what the sonar sees
+            return FMUController(scenario)
+        # with [perception] the user's factory gets no obstacles: it learns them by observe_obstacles
+        return PythonController(scenario.replace(obstacles=()) if scenario.perception is not None else scenario)
+    perceived = scenario.perception is not None  # the obstacles become known as the sonar sees them
+    parts = (scenario.model_parameters_resolved(), settings, scenario.path, () if perceived else scenario.obstacles,
+             scenario.current)
     if settings.mode == "nmpc":
-        return NMPCController(*parts, start_state=scenario.start_state)
+        return NMPCController(*parts, start_state=scenario.start_state, obstacle_capacity=len(scenario.obstacles))
     if settings.mode == "paper":
         return PaperController(*parts)
     raise ValueError(f"controller mode={settings.mode!r} is unknown; choose 'nmpc' or 'paper'")

@@ -133,6 +133,24 @@ class PythonController:
                 raise ControllerError(f"{self.who}: reset() raised {type(exc).__name__}: {exc}"
                                       f"{user_frame(exc, spec.file)}") from None
 
+    def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
+        """The user's ``observe_obstacles(obstacles)``, if it has one: the obstacles the sonar has seen so far."""
+        self._tell("observe_obstacles", obstacles, t)
+
+    def observe_thrusters(self, faults, t: float = 0.0) -> None:
+        """The user's ``observe_thrusters(faults)``, if it has one: the thruster faults the controller is told of."""
+        self._tell("observe_thrusters", faults, t)
+
+    def _tell(self, name: str, what, t: float) -> None:
+        method = getattr(self.controller, name, None)
+        if not callable(method):
+            return
+        try:
+            method(what)
+        except Exception as exc:  # noqa: BLE001 - the user's method may raise anything: a recorded fault
+            raise ControllerError(f"{self.who}: {name}(...) at t={t:.2f} s raised {type(exc).__name__}: {exc}"
+                                  f"{user_frame(exc, self.spec.file)}") from None
+
     def update(self, t: float, x: np.ndarray) -> ControlDecision:
         """The user's ``update(t, state)``, its thrust checked; the decision with the path's pose at ``t``."""
         state = np.array(x, dtype=float)

@@ -57,6 +57,7 @@ from odin_cosim.scenario.controller_settings import ControllerSettings
 
 __all__ = [
     "ReferencePath",
+    "TimeShiftedReference",
     "PaperProgress",
     "centripetal_knots",
     "smoothstep",
@@ -565,6 +566,55 @@ class ReferencePath:
         curve = self._paper_curve(heights)
         d = curve(np.linspace(0.0, curve.end, int(n)), 1)
         return _yaw_from_tangents(d[:, 0], d[:, 1], unwrap=unwrap)
+
+
+class TimeShiftedReference:
+    """A :class:`ReferencePath` run ``offset`` seconds late: its pose at ``t`` is the path's at ``t - offset``.
+
+    What a controller tracks after its known obstacles change mid-run
+    (:meth:`continuing`): the new detours' reference, shifted in time so that
+    its arc length at the switch is the old one's (the time law continues
+    where it was; the point may move onto the new detour).  Every other
+    attribute is the inner path's.
+
+    Parameters
+    ----------
+    path : ReferencePath
+        The reference with the new detours.
+    offset : float
+        Time shift (s).
+    """
+
+    def __init__(self, path: "ReferencePath", offset: float) -> None:
+        self.path = path
+        self.offset = float(offset)
+
+    @classmethod
+    def continuing(cls, old, new: "ReferencePath", t: float) -> "TimeShiftedReference":
+        """``new`` shifted so that its arc length at ``t`` is ``old``'s (``old`` a path or a shifted one)."""
+        s_now = float(old.s_at(t))
+        t_new = float(np.interp(s_now, new._s_grid, new._time_grid))
+        return cls(new, float(t) - t_new)
+
+    @property
+    def end_time(self) -> float:
+        """Time (s) the reference reaches the goal."""
+        return self.path.end_time + self.offset
+
+    def s_at(self, t):
+        """Path arc length at ``t`` (s)."""
+        return self.path.s_at(np.asarray(t, dtype=float) - self.offset if np.ndim(t) else t - self.offset)
+
+    def pose_at(self, t) -> np.ndarray:
+        """Reference pose at ``t``."""
+        return self.path.pose_at(np.asarray(t, dtype=float) - self.offset if np.ndim(t) else t - self.offset)
+
+    def horizon(self, t0: float, dt: float, n: int) -> np.ndarray:
+        """Reference poses at ``t0 + k dt`` (see :meth:`ReferencePath.horizon`)."""
+        return self.path.horizon(t0 - self.offset, dt, n)
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["path"], name)
 
 
 class PaperProgress:

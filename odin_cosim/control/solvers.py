@@ -52,10 +52,15 @@ class IpoptSolver:
         }
         self._solver = ca.nlpsol("odin_nmpc_ipopt", "ipopt", problem.nlp, opts)
 
-    def solve(self, p, w0, lam_x0=None, lam_g0=None) -> SolveOutput:
-        """Solve for parameters ``p`` from the initial guess ``w0``."""
+    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, bounds=None) -> SolveOutput:
+        """Solve for parameters ``p`` from the initial guess ``w0``.
+
+        ``bounds`` (optional): ``(lbw, ubw)`` of this solve instead of the problem's (a controller that
+        plans without a failed thruster); the instance is shared, so they are never kept.
+        """
         pr = self.problem
-        args = dict(x0=w0, p=p, lbx=pr.lbw, ubx=pr.ubw, lbg=pr.lbg, ubg=pr.ubg)
+        lbw, ubw = (pr.lbw, pr.ubw) if bounds is None else bounds
+        args = dict(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=pr.lbg, ubg=pr.ubg)
         if lam_x0 is not None:
             args["lam_x0"] = lam_x0
         if lam_g0 is not None:

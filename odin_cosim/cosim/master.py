@@ -196,11 +196,13 @@ class _LoopPlan:
     """Time (s) the reference reaches the goal."""
 
 
-def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar) -> float:
+def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar, world=None) -> float:
     """Step the plant and run the controller every ``plan.ratio`` steps until the end or a fault.
 
     Every communication step is recorded into ``rec``; a fault is recorded in
-    ``log`` and ends the loop.  Returns the wall time spent in the controller (s).
+    ``log`` and ends the loop.  ``world`` (:class:`~odin_cosim.world.loop_hooks.WorldHooks`,
+    None without ``[perception]``, ``[[faults]]`` and ``delay_s``) scans before each update and
+    takes the command to the plant.  Returns the wall time spent in the controller (s).
     """
     n_steps, ratio, h, lo, hi, divergence = plan.n_steps, plan.ratio, plan.h, plan.lo, plan.hi, plan.divergence
     stop_at_goal, goal, tolerance, reference_end = plan.stop_at_goal, plan.goal, plan.goal_tolerance, plan.reference_end
@@ -219,6 +221,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     try:
         while k < n_steps:  # one controller period per pass: its update at step k, then its plant steps
             t = k * h
+            if world is not None and world.sonar is not None:  # the detours, and so the end, follow what is seen
+                reference_end = controller.reference.end_time
             if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
                 break
             if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
@@ -226,6 +230,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 break
             tick = time.perf_counter()
             try:
+                if world is not None:  # the sonar scans the true state; the controller is told what changed
+                    world.before_update(t, x, controller)
                 decision = controller.update(t, x)
             except ControllerError as exc:  # a user's controller: its message says what, when and where
                 controller_s += time.perf_counter() - tick
@@ -257,7 +263,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             if bar is not None:
                 bar.at(k)
             try:
-                plant.set_thrust(u)
+                if world is None:  # with the world's hooks the thrust is set through its delay and faults
+                    plant.set_thrust(u)
             except FMUError as exc:
                 fault("fmu_error", k, str(exc))
                 break
@@ -275,10 +282,12 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             commands[k : k + m] = u
             refs[k : k + m] = ref
             status_index[k : k + m] = code
+            if world is not None:
+                world.hold(k, m)
             recorded = k
             pending = False
             stepping = True
-            made, error = plant.advance(h, after[:m])
+            made, error = plant.advance(h, after[:m]) if world is None else world.advance(plant, k, m, u, h, after)
             stepping = False
             if made:
                 states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]
@@ -404,6 +413,9 @@ def run_scenario(
     setup_start = time.perf_counter()
     given_plant, plant = plant, None
     controller = None
+    from odin_cosim.world.loop_hooks import WorldHooks
+
+    world = WorldHooks.of(scenario, n_steps)
     try:
         controller, reference_end, path_points = _set_up_controller(scenario, make_controller, log)
         if log.error is None:
@@ -419,7 +431,9 @@ def run_scenario(
             plan = _LoopPlan(n_steps, ratio, h, *_state_bounds(scenario, x0, divergence), divergence, stop_at_goal,
                              np.asarray(scenario.path.waypoints[-1], dtype=float), scenario.goal_tolerance,
                              reference_end)
-            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar)
+            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, world)
+            if world is not None and world.sonar is not None:  # the reference it ended with (perceived detours)
+                reference_end, path_points = float(controller.reference.end_time), controller.reference.points(800)
         loop_s = time.perf_counter() - loop_start
     finally:
         if plant is not None and plant is not given_plant:
@@ -433,14 +447,25 @@ def run_scenario(
     timings = {"wall_s": loop_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
     if log.error is not None and log.error.get("kind") == "interrupted" and not keep_on_interrupt:
         raise KeyboardInterrupt
-    return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings)
+    return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings, world)
 
 
 def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_end, path_points, plant_params,
-                timings: dict) -> RunResult:
+                timings: dict, world=None) -> RunResult:
     """The :class:`RunResult` of a run: the trajectory table, the metrics (timings included) and the events."""
     thrust_max = float(plant_params.thrust_max)
     frame = rec.trajectory(scenario, log.h, thrust_max, plant_params)
+    end_s = rec.recorded * log.h
+    if world is not None:
+        rows = slice(0, rec.recorded + 1)
+        frame["known_obstacles"] = world.known[rows]
+        if world.actuation is not None:  # what the plant got: through the delay and the faults, then saturated
+            applied = pd.DataFrame(world.applied[rows]).ffill().fillna(0.0).to_numpy()
+            applied = np.clip(applied, -thrust_max, thrust_max)
+            frame[THRUST_COLUMNS] = applied
+            frame[TAU_COLUMNS] = applied @ allocation_matrix(plant_params).T
+        log.events.extend(e for e in world.events if e["time"] <= end_s + 1e-9)
+        log.events.sort(key=lambda e: e["time"])
     metrics = compute_metrics(
         frame,
         scenario,
@@ -450,6 +475,11 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
         reference_end_s=reference_end,
         plant_thrust_max=thrust_max,
     )
+    if world is not None:
+        metrics.update(world.metrics(end_s))
+    else:
+        metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
+                       obstacles_seen=len(scenario.obstacles), faults=[], faults_applied=0)
     error = log.error
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error
@@ -493,5 +523,6 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     data["centre_distance_m"] = centre
     data["solver_status"] = status
     data["solve_ms"] = solve_ms
+    data["known_obstacles"] = np.full(n, float(len(scenario.obstacles)))  # every obstacle known (no [perception])
     return pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
 

@@ -198,6 +198,14 @@ _DEFINITIONS = (
     Metric("controller", "which controller of the user's ran (python or fmu only): its identity record "
            "(kind, name, file, SHA-256; the module, or the FMU's GUID / instantiation token), "
            "odin_cosim.cosim.identity", kind=dict, label="Controller"),
+    Metric("first_detection_s", "per obstacle index: the time (s) the sonar first detected it ([perception]; "
+           "0 without it, null never seen)", kind=dict, label="First detection", source="master"),
+    Metric("obstacles_seen", "obstacles the controller came to know during the run (all without [perception])",
+           kind=int, fmt="d", unit="", column="INTEGER", source="master"),
+    Metric("faults", "the thruster faults of the run: each [[faults]] entry, applied_from_s and known_at_s "
+           "(null: not within the run)", kind=list, label="Thruster faults", source="master"),
+    Metric("faults_applied", "thruster faults that acted within the run", kind=int, fmt="d", unit="",
+           column="INTEGER", source="master"),
     Metric("setup_s", "wall time of the set-up: controller, reference path and plant (s)", source="master"),
     Metric("warm_up_s", "the controller's first solve, made before t = 0 during the set-up (s)", source="master"),
     Metric("loop_s", "wall time of the closed loop (s)", source="master"),

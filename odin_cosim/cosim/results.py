@@ -52,6 +52,7 @@ TRAJECTORY_COLUMNS = (
     + TAU_COLUMNS
     + THRUST_CMD_COLUMNS
     + ["clearance_m", "hull_clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
+    + ["known_obstacles"]
 )
 """Columns of ``trajectory.csv``, in order.
 
