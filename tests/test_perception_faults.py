@@ -1,0 +1,223 @@
+"""[perception], [[faults]] and [controller] delay_s: validation, the sonar, the actuation, closed-loop runs."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+from odin_cosim.cli import main
+from odin_cosim.control.reference import ReferencePath, TimeShiftedReference
+from odin_cosim.cosim.master import run_scenario
+from odin_cosim.scenario.definition import Obstacle, load_scenario
+from odin_cosim.scenario.faults import ThrusterFault
+from odin_cosim.scenario.perception import PerceptionSpec, world_seed_sequence
+from odin_cosim.world.actuators import Actuation
+from odin_cosim.world.perception import Sonar
+
+BASE = """
+name = "world-check"
+duration = 2.0
+[path]
+waypoints = [[0, 0, 0], [1, 0, 0], [2, 1, 0]]
+speed = 0.5
+[[obstacles]]
+center = [1.0, 1.0, 0.0]
+radius = 0.3
+"""
+
+BAD = [
+    ("range", "[perception]\nrange_m = 0\n", ["perception.range_m", "> 0"]),
+    ("probability", "[perception]\ndetection_probability = 1.5\n", ["perception.detection_probability"]),
+    ("unknown", "[perception]\nrange = 5\n", ["perception.range", "range_m"]),
+    ("seed", "[perception]\nseed = -1\n", ["perception.seed"]),
+    ("thruster", "[[faults]]\nthruster = 9\nat_s = 1.0\neffect = \"dead\"\n", ["faults[0].thruster", "1..8"]),
+    ("effect", "[[faults]]\nthruster = 1\nat_s = 1.0\neffect = \"broken\"\n", ["faults[0].effect"]),
+    ("stuck-value", "[[faults]]\nthruster = 1\nat_s = 1.0\neffect = \"stuck\"\n", ["faults[0].value_n", "missing"]),
+    ("gain", "[[faults]]\nthruster = 2\nat_s = 1.0\neffect = \"weak\"\ngain = 1.5\n", ["faults[0].gain"]),
+    ("twice", "[[faults]]\nthruster = 2\nat_s = 1.0\neffect = \"dead\"\n[[faults]]\nthruster = 2\nat_s = 2.0\n"
+              "effect = \"dead\"\n", ["faults[1].thruster", "one fault per thruster"]),
+    ("delay", "[controller]\ndelay_s = 0.015\n", ["controller.delay_s", "communication steps"]),
+    ("delay-negative", "[controller]\ndelay_s = -0.1\n", ["controller.delay_s", ">= 0"]),
+]
+
+
+@pytest.mark.parametrize("label,extra,needles", BAD, ids=[b[0] for b in BAD])
+def test_bad_world_table_exits_2_naming_file_and_field(tmp_path, capsys, label, extra, needles):
+    path = tmp_path / f"{label}.toml"
+    path.write_text(textwrap.dedent(BASE) + extra)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert path.name in err and "Traceback" not in err
+    for needle in needles:
+        assert needle in err, f"{needle!r} not in {err!r}"
+    assert not out.exists()
+
+
+def _scenario(**tables):
+    data = {"name": "w", "duration": 2.0, "path": {"waypoints": [[0, 0, 0], [1, 0, 0], [2, 1, 0]], "speed": 0.5},
+            "obstacles": [{"center": [1.0, 1.0, 0.0], "radius": 0.3}]}
+    data.update(tables)
+    return load_scenario(data)
+
+
+def test_world_tables_round_trip_through_toml():
+    import tomllib
+
+    from odin_cosim.scenario.definition import scenario_from_dict
+
+    s = _scenario(perception={"range_m": 3.0, "seed": 4},
+                  faults=[{"thruster": 3, "at_s": 1.0, "effect": "stuck", "value_n": 2.0}],
+                  controller={"delay_s": 0.05})
+    again = scenario_from_dict(tomllib.loads(s.to_toml()), "again.toml")
+    assert again == s and again.perception.seed == 4 and again.faults[0].value_n == 2.0
+
+
+def test_default_seed_is_stable_and_depends_on_the_content():
+    a, b = _scenario(perception={}), _scenario(perception={})
+    assert world_seed_sequence(a, "perception").generate_state(4).tolist() == \
+        world_seed_sequence(b, "perception").generate_state(4).tolist()
+    other = a.replace(seed=1)
+    assert world_seed_sequence(a, "perception").generate_state(4).tolist() != \
+        world_seed_sequence(other, "perception").generate_state(4).tolist()
+    assert world_seed_sequence(a, "perception").generate_state(2).tolist() != \
+        world_seed_sequence(a, "navigation").generate_state(2).tolist()
+
+
+def _walk(sonar, far_x=0.0, steps=60, dt=0.1):
+    """Move the vehicle along x; the known sets over time."""
+    out = []
+    for k in range(steps):
+        known = sonar.update(k * dt, np.array([far_x + 0.05 * k, 0, 0] + [0.0] * 9))
+        if known is not None:
+            out.append((k, [(o.index, o.center, o.radius, o.detections) for o in known]))
+    return out
+
+
+def test_detections_are_deterministic_and_noisy():
+    obstacles = [Obstacle((2.0, 0.5, 0.0), 0.4), Obstacle((3.0, -1.0, 0.0), 0.3)]
+    spec = PerceptionSpec(range_m=5.0, detection_probability=0.7, position_sigma_m=0.1, radius_sigma_m=0.05)
+    first = _walk(Sonar(spec, obstacles, np.random.SeedSequence(11)))
+    assert first == _walk(Sonar(spec, obstacles, np.random.SeedSequence(11)))
+    assert first != _walk(Sonar(spec, obstacles, np.random.SeedSequence(12)))
+    index, center, radius, count = first[0][1][0]
+    assert center != obstacles[index].center  # noisy
+    assert count == 1
+
+
+def test_latency_and_first_detection_times():
+    spec = PerceptionSpec(range_m=10.0, detection_probability=1.0, scan_period_s=0.5, latency_s=0.3)
+    sonar = Sonar(spec, [Obstacle((2.0, 0.0, 0.0), 0.3)], np.random.SeedSequence(0))
+    changes = _walk(sonar, steps=12)
+    assert sonar.first_detection_s == [0.0]
+    assert [k for k, _ in changes] == [3, 8]  # scans at 0.0 and 0.5 s, known 0.3 s later
+
+
+def test_an_obstacle_beyond_range_stays_unknown():
+    spec = PerceptionSpec(range_m=2.0, detection_probability=1.0)
+    near, far = Obstacle((1.5, 0.0, 0.0), 0.3), Obstacle((20.0, 0.0, 0.0), 1.0)
+    sonar = Sonar(spec, [near, far], np.random.SeedSequence(3))
+    changes = _walk(sonar)
+    assert changes and all(all(o[0] == 0 for o in known) for _, known in changes)
+    assert sonar.first_detection_s[1] is None
+
+
+class _RecordingPlant:
+    def __init__(self):
+        self.thrust = np.zeros(8)
+        self.per_step = []
+
+    def set_thrust(self, u):
+        self.thrust = np.array(u, dtype=float)
+
+    def advance(self, h, states):
+        for i in range(len(states)):
+            self.per_step.append(self.thrust.copy())
+            states[i] = 0.0
+        return len(states), None
+
+
+@pytest.mark.parametrize("delay_steps", [0, 3, 10, 14])
+def test_delay_shifts_the_applied_command_by_exactly_delay_s(delay_steps):
+    h, ratio, periods = 0.01, 10, 6
+    actuation = Actuation((), delay_steps * h, h)
+    plant, applied, after = _RecordingPlant(), np.full((ratio * periods + 1, 8), np.nan), np.zeros((ratio, 12))
+    commands = np.zeros((ratio * periods, 8))
+    for p in range(periods):
+        u = np.full(8, float(p + 1))
+        commands[p * ratio: (p + 1) * ratio] = u
+        actuation.advance(plant, p * ratio, ratio, u, h, after, applied)
+    got = np.array(plant.per_step)
+    np.testing.assert_array_equal(got[delay_steps:], commands[: len(commands) - delay_steps])
+    np.testing.assert_array_equal(got[:delay_steps], 0.0)
+    np.testing.assert_array_equal(applied[:-1], got)
+
+
+def test_faults_act_from_their_step_on():
+    h = 0.01
+    faults = (ThrusterFault(1, 0.25, "dead"), ThrusterFault(2, 0.0, "stuck", value_n=3.0),
+              ThrusterFault(3, 0.1, "weak", gain=0.5, known_after_s=0.2))
+    actuation = Actuation(faults, 0.0, h)
+    plant, applied, after = _RecordingPlant(), np.full((41, 8), np.nan), np.zeros((10, 12))
+    for p in range(4):
+        actuation.advance(plant, p * 10, 10, np.full(8, 10.0), h, after, applied)
+    got = np.array(plant.per_step)
+    assert (got[:25, 0] == 10.0).all() and (got[25:, 0] == 0.0).all()
+    assert (got[:, 1] == 3.0).all()
+    assert (got[:10, 2] == 10.0).all() and (got[10:, 2] == 5.0).all()
+    assert actuation.newly_known(0.29) is None
+    assert [f.thruster for f in actuation.newly_known(0.3)] == [3]
+    assert actuation.newly_known(0.4) is None
+
+
+def test_shifted_reference_keeps_the_arc_length():
+    s = load_scenario("paper-3d")
+    bare = ReferencePath.for_path(s.path, ())
+    detoured = ReferencePath.for_path(s.path, s.obstacles)
+    shifted = TimeShiftedReference.continuing(bare, detoured, 12.0)
+    assert shifted.s_at(12.0) == pytest.approx(bare.s_at(12.0), abs=1e-6)
+    assert shifted.end_time > bare.end_time
+    np.testing.assert_allclose(shifted.horizon(12.0, 0.1, 3), detoured.horizon(12.0 - shifted.offset, 0.1, 3))
+
+
+def _short(**changes):
+    s = load_scenario("paper-3d")
+    return s.replace(duration=3.0, **changes)
+
+
+def test_a_run_with_delay_applies_each_command_delay_s_later(fmu_path):
+    s = _short()
+    s = s.replace(controller=s.controller.replace(delay_s=0.05))
+    frame = run_scenario(s, fmu_path=fmu_path).trajectory
+    thrust, cmd = frame["thrust_1"].to_numpy(), frame["thrust_cmd_1"].to_numpy()
+    np.testing.assert_array_equal(thrust[5:-1], np.clip(cmd[:-6], -25.0 * 2, 25.0 * 2)[: len(thrust[5:-1])])
+    assert (thrust[:5] == 0.0).all()
+
+
+def test_a_dead_thruster_records_zero_from_at_s(fmu_path):
+    s = _short(faults=(ThrusterFault(1, 1.0, "dead"),))
+    result = run_scenario(s, fmu_path=fmu_path)
+    frame = result.trajectory
+    assert (frame.loc[frame.time >= 1.0 - 1e-9, "thrust_1"] == 0.0).all()
+    assert (frame.loc[frame.time < 1.0, "thrust_1"] != 0.0).any()
+    assert result.metrics["faults"][0]["applied_from_s"] == 1.0 and result.metrics["faults_applied"] == 1
+    assert any(e["kind"] == "thruster_fault" for e in result.events)
+
+
+def test_perceived_run_counts_known_obstacles(fmu_path):
+    s = _short(perception=PerceptionSpec(range_m=2.0, detection_probability=1.0))
+    result = run_scenario(s, fmu_path=fmu_path)
+    known = result.trajectory["known_obstacles"].to_numpy()
+    assert known[0] == 0 and known.max() == 1  # only the first obstacle comes within 2 m in 3 s
+    assert result.metrics["first_detection_s"]["1"] is None and result.metrics["first_detection_s"]["0"] is not None
+
+
+@pytest.mark.slow
+def test_acceptance_thruster_1_dead_from_10_s_known_after_half_a_second(fmu_path):
+    s = load_scenario("paper-3d").replace(faults=(ThrusterFault(1, 10.0, "dead", known_after_s=0.5),))
+    result = run_scenario(s, fmu_path=fmu_path)
+    frame, m = result.trajectory, result.metrics
+    assert m["goal_reached"] and m["min_clearance_m"] >= 0.2
+    assert (frame.loc[frame.time >= 10.0 - 1e-9, "thrust_1"] == 0.0).all()
