@@ -221,3 +221,14 @@ def test_acceptance_thruster_1_dead_from_10_s_known_after_half_a_second(fmu_path
     frame, m = result.trajectory, result.metrics
     assert m["goal_reached"] and m["min_clearance_m"] >= 0.2
     assert (frame.loc[frame.time >= 10.0 - 1e-9, "thrust_1"] == 0.0).all()
+
+
+def test_known_obstacles_is_an_stl_signal():
+    import pandas as pd
+
+    from odin_cosim.cosim.stl import signal_values
+
+    s = _scenario(perception={})
+    frame = pd.DataFrame({"time": [0.0, 0.1, 0.2], "known_obstacles": [0.0, 0.0, 1.0]})
+    values = signal_values(frame, s, s.requirements, ["known_obstacles"])["known_obstacles"]
+    np.testing.assert_array_equal(values, [0.0, 0.0, 1.0])

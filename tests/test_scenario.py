@@ -275,7 +275,7 @@ def test_to_toml_writes_every_default_and_resolves_model(tmp_path):
     assert data["controller"]["model"] == "hydro"
     assert set(data["controller"]) == {
         "mode", "sample_time", "horizon", "control_horizon", "d_safe", "apf", "obstacle_constraints",
-        "solver", "model", "sensor_range", "position_weight", "angle_weight", "input_weight",
+        "solver", "model", "sensor_range", "position_weight", "angle_weight", "input_weight", "delay_s",
     }  # fmt: skip
     assert {"communication_step", "seed", "vehicle", "current", "start", "requirements"} <= set(data)
     assert "goal_tolerance" not in data and data["requirements"]["goal_tolerance_m"] == s.goal_tolerance

@@ -338,6 +338,8 @@ class Scenario:
             if getattr(s.controller, k) is not None and schema.inapplicable_reason(s.controller, k) is None
         }
         if s.controller.user is not None:
+            if s.controller.delay_s == 0:  # a user's table keeps sample_time and its own keys unless delayed
+                data["controller"].pop("delay_s", None)
             data["controller"].update(s.controller.user.to_table())
         data["requirements"] = s.requirements.to_dict()
         if s.vehicle_parameters:

@@ -67,6 +67,8 @@ STL_SIGNALS: dict[str, StlSignal] = {
     "failed_solve_fraction": StlSignal("", "share of the control updates so far whose solve failed (IPOPT "
                                            "rescues are not failures)"),
     "tau_mismatch": StlSignal("N, N m", "largest |tau_j - (E u)_j| of the recorded generalized forces"),
+    "known_obstacles": StlSignal("", "how many obstacles the controller knows ([perception]: as the sonar sees "
+                                 "them; without it every obstacle from t = 0)"),
     "x": StlSignal("m", "inertial position, north"),
     "y": StlSignal("m", "inertial position, east"),
     "z": StlSignal("m", "inertial position, down"),

@@ -46,7 +46,7 @@ _COLUMN_ORDER = (
     "config", "idx", "status", "scenario_toml", "min_clearance_m", "collisions", "safety_violations",
     "final_error_m", "goal_reached", "solver_failures", "solve_ms_median", "solve_ms_max", "wall_s", "worker",
     "error", "vehicle", "n_obstacles", "tracking_rmse_m", "time_to_goal_s", "simulated_s", "control_updates",
-    "loop_s", "overhead_ms", "min_hull_clearance_m",
+    "loop_s", "overhead_ms", "min_hull_clearance_m", "obstacles_seen", "faults_applied",
 )  # fmt: skip
 """The order of the ``runs`` table's columns."""
 
