@@ -90,6 +90,57 @@ def _print_verdicts(report) -> None:
             print(f"      first falsified by simulation {o.simulations_to_falsify} of {report.runs} ({report.method})")
 
 
+def _boundary_config(args):
+    """The :class:`~odin_cosim.verify.boundary.BoundarySettings` of a ``--config`` file with ``[boundary]``; else None."""
+    if args.config is None:
+        return None
+    from odin_cosim.files import read_toml
+
+    data = read_toml(args.config, str(args.config), what="config file")
+    if "boundary" not in data:
+        return None
+    from odin_cosim.verify.boundary import load_boundary_config
+
+    if getattr(args, "method", None) not in (None, "bisection"):
+        raise InputError(f"--method={args.method!r}: a [boundary] config is searched by bisection; give --method "
+                         "bisection or no --method")
+    return load_boundary_config(args.config, data)
+
+
+def _boundary_command(args, settings) -> int:
+    """``verify --method bisection``: the boundary of one figure; exit 0 when a boundary was found in the bracket."""
+    from odin_cosim.verify.boundary import find_boundary
+    from odin_cosim.verify.verification import load_requirements
+
+    check_output_dir(args.out)
+    requirements = load_requirements(getattr(args, "requirements", None))
+
+    def progress(record):
+        if show_progress(args):
+            margins = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in record["margins"].items())
+            print(f"  {settings.parameter} = {record['value']:.4g}: {'held' if record['held'] else 'FAILED'} "
+                  f"({margins})", file=sys.stderr)
+
+    result = find_boundary(settings, requirements, seed=args.seed, out_dir=args.out, progress=progress)
+    write_json_file(Path(args.out) / "boundary.json", result.to_dict())
+    side = "smallest" if settings.holds_at == "high" else "largest"
+    print(f"boundary of {settings.parameter} on {settings.scenario.name} (seed {args.seed}), "
+          f"{len(result.probes)} runs, properties {', '.join(settings.properties)}:")
+    for record in result.probes:
+        print(f"  {record['value']:10.4f}  {'held' if record['held'] else 'FAILED':<7} "
+              f"min clearance {record['min_clearance_m']:.3f} m, goal {'reached' if record['goal_reached'] else 'missed'}")
+    if result.boundary is None:
+        print(f"  no value in [{settings.low:g}, {settings.high:g}] holds")
+    elif result.failing is None:
+        print(f"  every value in [{settings.low:g}, {settings.high:g}] holds")
+    else:
+        print(f"  {side} value that holds: {result.boundary:.4f} (fails at {result.failing:.4f})")
+    for key, path in result.files.items():
+        print(f"  {key}: {path}  (replay: odin-cosim run {path})")
+    print(f"wrote {Path(args.out) / 'boundary.json'}")
+    return 0 if result.boundary is not None and result.failing is not None else 1
+
+
 def verify_command(args: argparse.Namespace) -> int:
     """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
     from odin_cosim.report.junit import verification_junit
@@ -98,6 +149,11 @@ def verify_command(args: argparse.Namespace) -> int:
 
     if args.max_examples is not None and args.max_examples < 1:
         raise InputError(f"--max-examples={args.max_examples} must be >= 1")
+    boundary = _boundary_config(args)
+    if boundary is not None:
+        return _boundary_command(args, boundary)
+    if getattr(args, "method", None) == "bisection":
+        raise InputError("--method bisection needs a --config file with a [boundary] table (see docs/perception-and-faults.md)")
     method = DEFAULT_METHOD if getattr(args, "method", None) is None else args.method
     if method not in METHODS:
         raise InputError(f"--method={method!r} is unknown; choose one of {', '.join(METHODS)}")
