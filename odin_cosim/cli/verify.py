@@ -145,7 +145,7 @@ def verify_command(args: argparse.Namespace) -> int:
     """``odin-cosim verify``: exit 0 when every property held, 1 when one was falsified."""
     from odin_cosim.report.junit import verification_junit
     from odin_cosim.verify.search import DEFAULT_METHOD, METHODS
-    from odin_cosim.verify.verification import load_config, load_requirements, run_verification
+    from odin_cosim.verify.verification import load_config, load_requirements, load_world, run_verification
 
     if args.max_examples is not None and args.max_examples < 1:
         raise InputError(f"--max-examples={args.max_examples} must be >= 1")
@@ -162,6 +162,7 @@ def verify_command(args: argparse.Namespace) -> int:
     if junit is not None:
         check_output_file(junit, "--junit")
     controller, vehicle = load_config(args.config)
+    world = load_world(args.config)
     requirements = load_requirements(getattr(args, "requirements", None))
     result = run_verification(
         requirements=requirements,
@@ -173,6 +174,7 @@ def verify_command(args: argparse.Namespace) -> int:
         out_dir=args.out,
         progress=show_progress(args),
         method=method,
+        world=world,
     )
     write_verification(result, args.out)
     if junit is not None:

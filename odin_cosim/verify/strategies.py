@@ -35,6 +35,7 @@ from odin_cosim.model.parameters import HULL_RADIUS, PRESETS, preset
 from odin_cosim.scenario import fields as random_fields
 from odin_cosim.scenario.fields import HypothesisDraws, unit_or_x
 from odin_cosim.verify.currents import current_bound
+from odin_cosim.verify.world_space import WORLD_BLOCK_SIZE, WorldDraws
 
 __all__ = [
     "FieldSettings",
@@ -89,6 +90,9 @@ class FieldSettings:
     """Relative plant/model mismatch of mass, added mass and damping (+-)."""
     slack_time_s: float = 12.0
     """Time beyond the reference's arrival at the goal (s)."""
+    world: WorldDraws | None = None
+    """What each example draws of the world (a verify config's ``[world]``, :mod:`odin_cosim.verify.world_space`);
+    None: nothing (every obstacle known, every thruster working)."""
 
     def __post_init__(self) -> None:
         unknown = [v for v in self.vehicles if v not in PRESETS]
@@ -191,6 +195,7 @@ BLOCK_SIZES = {
     "speed": lambda cfg: 1,
     "current": lambda cfg: 3,
     "mismatch": lambda cfg: 4,
+    "world": lambda cfg: 0 if cfg.world is None else WORLD_BLOCK_SIZE,
 }
 """Most draws of each part of a scenario (of one item: ``"obstacle"`` is repeated ``max_obstacles`` times),
 in the order :func:`build_scenario` draws them."""
@@ -291,6 +296,9 @@ def build_scenario(
     if with_mismatch and draws.boolean():
         factors = [draws.uniform(1.0 - cfg.mismatch, 1.0 + cfg.mismatch) for _ in range(3)]
         data["vehicle_parameters"] = random_fields.mismatch_parameters(vehicle, *factors)
+    if cfg.world is not None:  # the sonar's seed and figures, a thruster fault: written into the example
+        draws.begin("world")
+        data.update(cfg.world.tables(draws))
     if requirements is not None and SCENARIO_HAS_REQUIREMENTS:
         data["requirements"] = requirements.to_dict()
     return timed(scenario_from_dict(data, source=source), cfg)

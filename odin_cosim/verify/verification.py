@@ -25,11 +25,12 @@ __all__ = [
     "VerificationResult",
     "load_config",
     "load_requirements",
+    "load_world",
     "run_verification",
     "replay_counterexamples",
     "margin_value", "verify"]
 
-_CONFIG_KEYS = {"controller", "vehicle"}
+_CONFIG_KEYS = {"controller", "vehicle", "world"}
 
 
 def load_config(path: Path | None) -> tuple[dict, str | None]:
@@ -77,6 +78,18 @@ def _check_config(source: str, controller: dict, vehicle) -> None:
         },
         source=source,
     )
+
+
+def load_world(path: Path | None):
+    """The :class:`~odin_cosim.verify.world_space.WorldDraws` of a ``--config`` file's ``[world]`` table (None: none)."""
+    if path is None:
+        return None
+    data = read_toml(path, str(path), what="config file")
+    if "world" not in data:
+        return None
+    from odin_cosim.verify.world_space import world_from_table
+
+    return world_from_table(data["world"], str(path))
 
 
 def load_requirements(path: Path | None) -> Requirements:
@@ -211,16 +224,20 @@ def run_verification(
     progress: bool,
     requirements: Requirements | None = None,
     method: str = "hypothesis",
+    world=None,
 ) -> VerificationResult:
     """Run the property search, replay its counterexamples, and run the linear analysis.
 
     ``vehicle`` None draws examples from both plant presets (the linear
     analysis then covers hydro, the preset with damping and saturation).
     The counterexample files go to ``out_dir/counterexamples/``.  ``method``
-    is the search (:data:`odin_cosim.verify.search.METHODS`).
+    is the search (:data:`odin_cosim.verify.search.METHODS`).  ``world``
+    (:class:`~odin_cosim.verify.world_space.WorldDraws`, from the config's
+    ``[world]``) makes each example draw the world's figures too.
     """
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.verify.search import search
+    from odin_cosim.verify.strategies import FieldSettings
 
     bar = None
     if progress:
@@ -237,6 +254,7 @@ def run_verification(
     report = search(
         run_scenario, controller=controller, profile=profile, max_examples=max_examples, seed_value=seed,
         out_dir=out_dir, vehicle=vehicle, progress=tick, requirements=requirements, method=method,
+        field_settings=None if world is None else FieldSettings(world=world),
     )
     if bar is not None:
         bar.close()
