@@ -232,3 +232,63 @@ def test_known_obstacles_is_an_stl_signal():
     frame = pd.DataFrame({"time": [0.0, 0.1, 0.2], "known_obstacles": [0.0, 0.0, 1.0]})
     values = signal_values(frame, s, s.requirements, ["known_obstacles"])["known_obstacles"]
     np.testing.assert_array_equal(values, [0.0, 0.0, 1.0])
+
+
+def test_the_search_space_draws_the_world_when_asked():
+    from odin_cosim.verify.parameterization import ScenarioSpace
+    from odin_cosim.verify.strategies import FieldSettings
+    from odin_cosim.verify.world_space import world_from_table
+
+    world = world_from_table({"perception.range_m": [1.0, 6.0], "fault_probability": 1.0,
+                              "fault_window_s": [2.0, 10.0], "fault_known_after_s": 0.5}, "w.toml")
+    plain = ScenarioSpace(vehicle="paper")
+    space = ScenarioSpace(vehicle="paper", settings=FieldSettings(world=world))
+    assert space.dimension == plain.dimension + 10
+    u = np.full(space.dimension, 0.3)
+    a, b = space.scenario(u), space.scenario(u)
+    assert a == b and a.perception is not None and a.perception.seed is not None
+    assert 1.0 <= a.perception.range_m <= 6.0 and len(a.faults) == 1 and 2.0 <= a.faults[0].at_s <= 10.0
+    assert plain.scenario(np.full(plain.dimension, 0.3)).perception is None
+
+
+@pytest.mark.parametrize("table,needle", [({"perception.range_m": [-1.0, 2.0]}, "world.perception.range_m"),
+                                          ({"fault_probability": 2.0}, "world.fault_probability"),
+                                          ({"fault_effect": "weak"}, "world.fault_gain"),
+                                          ({"sonar": 1}, "world.sonar")])
+def test_a_bad_world_table_names_its_key(table, needle):
+    from odin_cosim.errors import ScenarioError
+    from odin_cosim.verify.world_space import world_from_table
+
+    with pytest.raises(ScenarioError, match=needle.replace(".", r"\.")):
+        world_from_table(table, "w.toml")
+
+
+@pytest.mark.parametrize("extra,needle", [('[boundary]\nparameter = "perception.range"\nlow = 1\nhigh = 2\n',
+                                           "boundary.parameter"),
+                                          ('[boundary]\nparameter = "perception.range_m"\nlow = 3\nhigh = 2\n',
+                                           "boundary.high"),
+                                          ('[boundary]\nparameter = "perception.range_m"\nlow = -1\nhigh = 2\n',
+                                           "range_m")])
+def test_a_bad_boundary_config_exits_2(tmp_path, capsys, extra, needle):
+    path = tmp_path / "b.toml"
+    path.write_text('scenario = "paper-3d"\n' + extra)
+    assert main(["verify", "--config", str(path), "--method", "bisection", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "b.toml" in err and needle in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bisection_brackets_a_boundary(monkeypatch):
+    from odin_cosim.verify import boundary
+
+    settings = boundary.BoundarySettings(load_scenario("paper-3d"), "perception.range_m", 0.1, 4.0, 0.1)
+
+    def fake(settings_, value, seed, requirements):
+        scenario = boundary.with_parameter(settings_.scenario, settings_.parameter, value, seed)
+        assert scenario.perception.range_m == value and scenario.perception.seed == seed
+        held = value >= 1.234
+        return {"value": value, "held": held, "margins": {}, "min_clearance_m": 0.0, "goal_reached": True}, None
+
+    monkeypatch.setattr(boundary, "_probe", fake)
+    result = boundary.find_boundary(settings, None, seed=3)
+    assert result.failing < 1.234 <= result.boundary and result.boundary - result.failing <= 0.1
