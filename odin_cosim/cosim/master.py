@@ -479,7 +479,7 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
         metrics.update(world.metrics(end_s))
     else:
         metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
-                       obstacles_seen=len(scenario.obstacles), faults=[], faults_applied=0)
+                       obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0)
     error = log.error
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error

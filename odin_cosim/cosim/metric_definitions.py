@@ -202,6 +202,9 @@ _DEFINITIONS = (
            "0 without it, null never seen)", kind=dict, label="First detection", source="master"),
     Metric("obstacles_seen", "obstacles the controller came to know during the run (all without [perception])",
            kind=int, fmt="d", unit="", column="INTEGER", source="master"),
+    Metric("perceived_obstacles", "the obstacles as the controller knew them at the end ([perception]): index, "
+           "center, radius (the mean of the detections), detections, known_since_s", kind=list,
+           label="Perceived obstacles", source="master"),
     Metric("faults", "the thruster faults of the run: each [[faults]] entry, applied_from_s and known_at_s "
            "(null: not within the run)", kind=list, label="Thruster faults", source="master"),
     Metric("faults_applied", "thruster faults that acted within the run", kind=int, fmt="d", unit="",

@@ -86,6 +86,8 @@ def format_metric(key: str, value) -> tuple[str, str, str]:
             return label, f"{int(v):,}", unit
         text = format(v, fmt if fmt and fmt not in ("d", "bool") else ".4g")
         return label, text.replace("-", "\u2212"), unit
+    if isinstance(value, (list, tuple)) and any(isinstance(v, Mapping) for v in value):  # records: counted
+        return label, f"{len(value)} (see metrics.json)", unit
     if isinstance(value, (list, tuple)):
         return label, ", ".join(str(v) for v in value), unit
     if isinstance(value, Mapping):

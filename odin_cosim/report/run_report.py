@@ -209,6 +209,9 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
     notes = summary_notes(metrics)
 
     figs = run_figures(result, max_points=max_points)
+    from odin_cosim.report.world_figures import world_figures
+
+    figs.update(world_figures(result, max_points=max_points))  # empty without a world table
     blocks = {
         key: Figure.from_plotly(f"fig-{key}", fig, {"toImageButtonOptions": {"filename": f"{stem}-{key}"}})
         for key, fig in figs.items()
@@ -224,6 +227,8 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
            ("thrust", "Thrusters"), ("solve-times", "Solve times"), ("events", "Events"), ("scenario", "Scenario")]
     if stl:
         nav.insert(0, ("stl", "STL"))
+    if "world_scene" in figs:
+        nav.insert(nav.index(("positions", "Positions")), ("world", "World"))
     return render_page(
         "run_report.html",
         meta=_metadata(result, name, format_timestamp(when)),

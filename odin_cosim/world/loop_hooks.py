@@ -87,5 +87,8 @@ class WorldHooks:
         first = {} if self.sonar is None else {str(i): s for i, s in enumerate(self.sonar.first_detection_s)}
         faults = [] if self.actuation is None else self.actuation.summary(end_s)
         seen = int(self.known_now)
-        return {"first_detection_s": first, "obstacles_seen": seen, "faults": faults,
+        perceived = [] if self.sonar is None else [
+            {"index": o.index, "center": list(o.center), "radius": o.radius, "detections": o.detections,
+             "known_since_s": self.sonar.known_since_s[o.index]} for o in self.sonar.known]
+        return {"first_detection_s": first, "obstacles_seen": seen, "perceived_obstacles": perceived, "faults": faults,
                 "faults_applied": sum(f["applied_from_s"] is not None for f in faults)}
