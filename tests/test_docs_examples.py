@@ -86,6 +86,16 @@ def test_toml_example_loads(block, tmp_path):
         path.write_text(text, encoding="utf-8")
         spec = load_campaign(path)
         assert spec.configs, where
+    elif "boundary" in data:  # verify --method bisection's config (docs/perception-and-faults.md)
+        from odin_cosim.verify.boundary import load_boundary_config
+
+        path = tmp_path / "boundary.toml"
+        path.write_text(text, encoding="utf-8")
+        assert load_boundary_config(path, data).parameter, where
+    elif "world" in data and set(data) <= {"controller", "vehicle", "world"}:  # a verify config with [world]
+        from odin_cosim.verify.world_space import world_from_table
+
+        world_from_table(data["world"], where)
     elif set(data) == {"requirements"}:
         from odin_cosim.scenario import Requirements
 

@@ -292,3 +292,9 @@ def test_bisection_brackets_a_boundary(monkeypatch):
     monkeypatch.setattr(boundary, "_probe", fake)
     result = boundary.find_boundary(settings, None, seed=3)
     assert result.failing < 1.234 <= result.boundary and result.boundary - result.failing <= 0.1
+
+
+def test_a_renamed_copy_has_the_same_default_noise():
+    a = _scenario(perception={})
+    assert world_seed_sequence(a, "perception").generate_state(4).tolist() == \
+        world_seed_sequence(a.replace(name="renamed"), "perception").generate_state(4).tolist()

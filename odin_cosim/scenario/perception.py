@@ -111,8 +111,9 @@ def world_seed_sequence(scenario, stream: str, seed: int | None = None) -> np.ra
     """The SeedSequence of one world table's randomness in ``scenario`` (the one rule for every table).
 
     ``seed`` given (the table's own ``seed``): ``SeedSequence([seed, stream])``.  Otherwise the
-    scenario's ``seed`` and a SHA-256 digest of its content (name, duration, path, obstacles,
-    start, current; never Python's ``hash()``), so that two scenarios that differ get different
+    scenario's ``seed`` and a SHA-256 digest of its content (duration, path, obstacles, start,
+    current; not its name, so that a renamed copy, e.g. a written counterexample, replays the
+    same noise; never Python's ``hash()``), so that two scenarios that differ get different
     noise and one scenario gets the same noise in every process.
 
     Parameters
@@ -128,7 +129,6 @@ def world_seed_sequence(scenario, stream: str, seed: int | None = None) -> np.ra
     if seed is not None:
         return np.random.SeedSequence([int(seed), code])
     content = {
-        "name": scenario.name,
         "duration": scenario.duration,
         "path": [list(w) for w in scenario.path.waypoints] + [scenario.path.speed],
         "obstacles": [[*o.center, o.radius] for o in scenario.obstacles],
