@@ -298,3 +298,43 @@ def test_a_renamed_copy_has_the_same_default_noise():
     a = _scenario(perception={})
     assert world_seed_sequence(a, "perception").generate_state(4).tolist() == \
         world_seed_sequence(a.replace(name="renamed"), "perception").generate_state(4).tolist()
+
+
+OBSERVER = '''
+import json, os
+import numpy as np
+
+class Observer:
+    def __init__(self, scenario):
+        self.log = {"obstacles_at_start": len(scenario.obstacles), "seen": [], "faults": []}
+    def update(self, t, state):
+        return np.zeros(8)
+    def observe_obstacles(self, obstacles):
+        self.log["seen"].append([o.index for o in obstacles])
+        self._write()
+    def observe_thrusters(self, faults):
+        self.log["faults"].append([f.thruster for f in faults])
+        self._write()
+    def _write(self):
+        with open(os.environ["OBSERVER_LOG"], "w") as f:
+            json.dump(self.log, f)
+
+def factory(scenario):
+    return Observer(scenario)
+'''
+
+
+def test_a_python_controller_is_told_what_the_sonar_sees_and_the_faults(tmp_path, monkeypatch, fmu_path):
+    import json
+
+    (tmp_path / "observer.py").write_text(OBSERVER)
+    log = tmp_path / "log.json"
+    monkeypatch.setenv("OBSERVER_LOG", str(log))
+    scenario_file = tmp_path / "s.toml"
+    scenario_file.write_text(textwrap.dedent(BASE) + '[controller]\npython = "observer:factory"\n'
+                             "[perception]\nrange_m = 10.0\ndetection_probability = 1.0\nlatency_s = 0.0\n"
+                             '[[faults]]\nthruster = 2\nat_s = 0.5\neffect = "dead"\nknown_after_s = 0.2\n')
+    s = load_scenario(scenario_file).replace(duration=1.0)
+    run_scenario(s, fmu_path=fmu_path)
+    got = json.loads(log.read_text())
+    assert got["obstacles_at_start"] == 0 and got["seen"][0] == [0] and got["faults"] == [[2]]

@@ -299,6 +299,7 @@ def verify(
     out=None,
     progress: bool = False,
     method: str = "hypothesis",
+    world=None,
 ):
     """Search for scenarios that falsify the properties, as ``odin-cosim verify`` does.
 
@@ -328,6 +329,9 @@ def verify(
     method : str
         The search: ``"hypothesis"`` or an optimizer (``"cross-entropy"``,
         ``"dual-annealing"``, ``"random"``; see :mod:`odin_cosim.verify.optimize`).
+    world : Mapping or WorldDraws, optional
+        What every example also draws of the world (a ``[world]`` table, see
+        :mod:`odin_cosim.verify.world_space`); default: a config file's ``[world]``, else nothing.
 
     Returns
     -------
@@ -336,8 +340,15 @@ def verify(
         ``.linear``; ``.to_dict()`` is ``verification.json``.
     """
     table, pinned = _controller(controller)
+    drawn = None
+    if world is not None:
+        from odin_cosim.verify.world_space import WorldDraws, world_from_table
+
+        drawn = world if isinstance(world, WorldDraws) else world_from_table(dict(world), "<world>")
+    elif controller is not None and not isinstance(controller, Mapping):
+        drawn = load_world(Path(controller))  # a --config file's [world]
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
     return run_verification(
         controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
-        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method,
+        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method, world=drawn,
     )
