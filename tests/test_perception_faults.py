@@ -338,3 +338,13 @@ def test_a_python_controller_is_told_what_the_sonar_sees_and_the_faults(tmp_path
     run_scenario(s, fmu_path=fmu_path)
     got = json.loads(log.read_text())
     assert got["obstacles_at_start"] == 0 and got["seen"][0] == [0] and got["faults"] == [[2]]
+
+
+def test_bisection_needs_a_boundary_config_and_a_boundary_config_needs_bisection(tmp_path, capsys):
+    assert main(["verify", "--method", "bisection", "--out", str(tmp_path / "o")]) == 2
+    assert "[boundary]" in capsys.readouterr().err
+    path = tmp_path / "b.toml"
+    path.write_text('scenario = "paper-3d"\n[boundary]\nparameter = "perception.range_m"\nlow = 1\nhigh = 2\n')
+    assert main(["verify", "--config", str(path), "--method", "random", "--out", str(tmp_path / "o")]) == 2
+    assert "bisection" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -33,7 +33,8 @@ def add_verify_parser(sub) -> None:
     verify.add_argument("--profile", choices=("quick", "thorough"), default="quick", help="settings profile")
     verify.add_argument(
         "--method", default=None, metavar="NAME",
-        help="the search: hypothesis (default), cross-entropy, dual-annealing or random (see docs/falsification.md)",
+        help="the search: hypothesis (default), cross-entropy, dual-annealing or random (see docs/falsification.md); "
+             "bisection with a [boundary] config (docs/perception-and-faults.md)",
     )
     verify.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
     verify.add_argument("--junit", type=Path, default=None, metavar="FILE",

@@ -109,7 +109,11 @@ class Actuation:
                 plant.set_thrust(u)
             except FMUError as exc:
                 return made_total, exc
-            made, error = plant.advance(h, after[made_total: made_total + end - start])
+            try:
+                made, error = plant.advance(h, after[made_total: made_total + end - start])
+            except KeyboardInterrupt as exc:  # Ctrl-C: the steps made count from the period's start
+                exc.steps_made = made_total + getattr(exc, "steps_made", 0)
+                raise
             made_total += made
             if error is not None:
                 return made_total, error
