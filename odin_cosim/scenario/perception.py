@@ -7,8 +7,8 @@ and available to the controller ``latency_s`` after the scan (the world that doe
 :mod:`odin_cosim.world.perception`).  Every requirement is still judged on the true obstacles.
 
 The noise is seeded: ``seed`` when given, else a seed derived from the scenario's content
-(:func:`world_seed_sequence`), so that the same scenario gives the same detections on any
-number of workers.
+(:func:`content_seed`), so that the same scenario gives the same detections on any number of
+workers.
 
 Example
 -------
@@ -29,7 +29,7 @@ import numpy as np
 from odin_cosim.errors import ScenarioError
 
 __all__ = ["PerceptionSpec", "PERCEPTION_KEYS", "perception_from_table", "check_perception", "world_seed_sequence",
-           "WORLD_STREAMS"]
+           "content_seed", "WORLD_STREAMS"]
 
 
 @dataclass(frozen=True)
@@ -107,14 +107,30 @@ def perception_from_table(table, source: str, prefix: str = "perception.") -> Pe
     return check_perception(PerceptionSpec(**table), source, prefix)
 
 
-def world_seed_sequence(scenario, stream: str, seed: int | None = None) -> np.random.SeedSequence:
-    """The SeedSequence of one world table's randomness in ``scenario`` (the one rule for every table).
+def content_seed(scenario) -> int:
+    """The default noise seed of a scenario: 63 bits of the SHA-256 of its content.
 
-    ``seed`` given (the table's own ``seed``): ``SeedSequence([seed, stream])``.  Otherwise the
-    scenario's ``seed`` and a SHA-256 digest of its content (duration, path, obstacles, start,
-    current; not its name, so that a renamed copy, e.g. a written counterexample, replays the
-    same noise; never Python's ``hash()``), so that two scenarios that differ get different
-    noise and one scenario gets the same noise in every process.
+    The same scenario gives the same seed in any process (never Python's ``hash()``).  Left out:
+    the world tables' own seeds, the name (a renamed copy, e.g. a written counterexample, meets the
+    same noise) and the ``[controller]`` table (two controllers on one scenario meet the same
+    noise).  The rule of the navigation's default seed (``odin_cosim.world.world.scenario_seed``
+    on the navigation branch): one rule for every world table.
+    """
+    data = scenario.to_dict()
+    data.pop("name", None)
+    data.pop("controller", None)
+    for table in ("navigation", "disturbance", "perception"):
+        if table in data:
+            data[table] = {k: v for k, v in data[table].items() if k != "seed"}
+    text = json.dumps(data, sort_keys=True, default=repr)
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
+
+
+def world_seed_sequence(scenario, stream: str, seed: int | None = None) -> np.random.SeedSequence:
+    """The SeedSequence of one world table's randomness in ``scenario``.
+
+    ``SeedSequence([seed, stream])`` with the table's own ``seed``, or :func:`content_seed`
+    without one; the stream (:data:`WORLD_STREAMS`) keeps the tables' numbers apart.
 
     Parameters
     ----------
@@ -126,15 +142,4 @@ def world_seed_sequence(scenario, stream: str, seed: int | None = None) -> np.ra
         The table's own seed.
     """
     code = WORLD_STREAMS[stream]
-    if seed is not None:
-        return np.random.SeedSequence([int(seed), code])
-    content = {
-        "duration": scenario.duration,
-        "path": [list(w) for w in scenario.path.waypoints] + [scenario.path.speed],
-        "obstacles": [[*o.center, o.radius] for o in scenario.obstacles],
-        "start": list(scenario.start_state),
-        "current": list(scenario.current),
-    }
-    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).digest()
-    words = [int.from_bytes(digest[i: i + 4], "little") for i in range(0, 16, 4)]
-    return np.random.SeedSequence([int(scenario.seed), *words, code])
+    return np.random.SeedSequence([int(content_seed(scenario) if seed is None else seed), code])
