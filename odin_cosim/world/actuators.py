@@ -117,9 +117,9 @@ class Actuation:
             made_total += made
             if error is not None:
                 return made_total, error
-        last = k + m - 1
-        keep = max(i for i, (s, _) in enumerate(self._queue) if s <= last) if any(s <= last for s, _ in self._queue) else 0
-        self._queue = self._queue[keep:]
+        # the command in effect at the period's last step and those still to come are kept
+        in_effect = [i for i, (s, _) in enumerate(self._queue) if s <= k + m - 1]
+        self._queue = self._queue[in_effect[-1]:]
         return made_total, None
 
     def summary(self, end_s: float) -> list[dict]:

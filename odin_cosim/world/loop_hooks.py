@@ -39,6 +39,7 @@ class WorldHooks:
         self.applied = np.full((n_steps + 1, 8), np.nan)
         """Per row: the thrusts the plant got before its saturation (NaN: not stepped through the actuation)."""
         self.events: list[dict] = [] if self.actuation is None else self.actuation.events()
+        self._known_indices: set[int] = set()
 
     @classmethod
     def of(cls, scenario, n_steps: int) -> "WorldHooks | None":
@@ -52,9 +53,9 @@ class WorldHooks:
         if self.sonar is not None:
             known = self.sonar.update(t, x_true)
             if known is not None:
-                if len(known) > self.known_now:
-                    new = sorted({o.index for o in known} - {o.index for o in self.sonar.history[-2][1]}) \
-                        if len(self.sonar.history) > 1 else [o.index for o in known]
+                new = sorted({o.index for o in known} - self._known_indices)
+                if new:
+                    self._known_indices.update(new)
                     self.events.append({"time": float(t), "kind": "obstacle_known",
                                         "message": f"the controller knows obstacle(s) {new} (sonar)"})
                 self.known_now = len(known)
