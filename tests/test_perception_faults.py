@@ -196,6 +196,12 @@ def test_a_run_with_delay_applies_each_command_delay_s_later(fmu_path):
     assert (thrust[:5] == 0.0).all()
 
 
+def test_a_run_without_world_tables_has_no_world_figures(fmu_path):
+    from odin_cosim.report.world_figures import world_figures
+
+    assert world_figures(run_scenario(_short().replace(duration=0.5), fmu_path=fmu_path)) == {}
+
+
 def test_a_dead_thruster_records_zero_from_at_s(fmu_path):
     s = _short(faults=(ThrusterFault(1, 1.0, "dead"),))
     result = run_scenario(s, fmu_path=fmu_path)
@@ -212,6 +218,14 @@ def test_perceived_run_counts_known_obstacles(fmu_path):
     known = result.trajectory["known_obstacles"].to_numpy()
     assert known[0] == 0 and known.max() == 1  # only the first obstacle comes within 2 m in 3 s
     assert result.metrics["first_detection_s"]["1"] is None and result.metrics["first_detection_s"]["0"] is not None
+    from odin_cosim.report.run_report import render_run_report
+    from odin_cosim.report.world_figures import world_figures
+
+    figures = world_figures(result)
+    assert set(figures) == {"world_scene", "world_timeline"}
+    names = {trace.name for trace in figures["world_scene"].data}
+    assert "perceived obstacles (the controller's tracks)" in names and "true obstacles" in names
+    assert 'id="world"' in render_run_report(result)
 
 
 @pytest.mark.slow

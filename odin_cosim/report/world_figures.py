@@ -16,7 +16,6 @@ It formats what the result holds and judges nothing.
 
 from __future__ import annotations
 
-import numpy as np
 import plotly.graph_objects as go
 
 from odin_cosim.report.figures import column as _column
