@@ -42,7 +42,7 @@ TRAJECTORY_COLUMNS = (
     + THRUST_CMD_COLUMNS
     + ["clearance_m", "hull_clearance_m", "centre_distance_m", "solver_status", "solve_ms"]
     + ESTIMATE_COLUMNS
-    + ["nav_error_m"]
+    + ["nav_error_m", "known_obstacles"]
 )
 """Columns of ``trajectory.csv``, in order.
 
@@ -56,7 +56,8 @@ vehicle centre to the nearest obstacle centre (the published "distance"),
 NaN between control updates.  ``est_x`` ... ``est_r`` are the 12 states the
 controller got at its latest update (held over the period; the true state
 without ``[navigation]``), ``nav_error_m`` that update's distance between the
-estimated and the true position (0 without ``[navigation]``).
+estimated and the true position (0 without ``[navigation]``), ``known_obstacles``
+how many obstacles the controller knew (``[perception]``; all of them without it).
 """
 
 RESOLVED_STATUSES = ("ok", "ok_ipopt")

@@ -56,6 +56,7 @@ from odin_cosim.fmu.plant import Plant
 from odin_cosim.fmu.user_plant import open_plant
 from odin_cosim.model.allocation import allocation_matrix
 from odin_cosim.world import build_world
+from odin_cosim.world.loop_hooks import WorldHooks
 
 __all__ = ["DivergenceLimits", "DIVERGENCE", "run_scenario", "steps_of"]
 
@@ -208,13 +209,16 @@ class _LoopPlan:
     """Time (s) the reference reaches the goal."""
 
 
-def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar, world=None) -> float:
+def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar, world=None,
+                 hooks=None) -> float:
     """Step the plant and run the controller every ``plan.ratio`` steps until the end or a fault.
 
     Every communication step is recorded into ``rec``; a fault is recorded in
     ``log`` and ends the loop.  Returns the wall time spent in the controller (s).
     ``world`` (:class:`~odin_cosim.world.World`, None: none) says what the controller
-    gets of the state and what current the plant meets, every period.
+    gets of the state and what current the plant meets, every period; ``hooks``
+    (:class:`~odin_cosim.world.loop_hooks.WorldHooks`, None without ``[perception]``,
+    ``[[faults]]`` and ``delay_s``) scans before each update and takes the command to the plant.
     """
     n_steps, ratio, h, lo, hi, divergence = plan.n_steps, plan.ratio, plan.h, plan.lo, plan.hi, plan.divergence
     stop_at_goal, goal, tolerance, reference_end = plan.stop_at_goal, plan.goal, plan.goal_tolerance, plan.reference_end
@@ -236,6 +240,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     try:
         while k < n_steps:  # one controller period per pass: its update at step k, then its plant steps
             t = k * h
+            if hooks is not None and hooks.sonar is not None:  # the detours, and so the end, follow what is seen
+                reference_end = controller.reference.end_time
             if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
                 break
             if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
@@ -244,6 +250,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             tick = time.perf_counter()
             try:
                 x_c = x if world is None else world.observe(t, x)
+                if hooks is not None:  # the sonar scans the true state; the controller is told what changed
+                    hooks.before_update(t, x, controller)
                 decision = controller.update(t, x_c)
             except ControllerError as exc:  # a user's controller: its message says what, when and where
                 controller_s += time.perf_counter() - tick
@@ -275,7 +283,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             if bar is not None:
                 bar.at(k)
             try:
-                plant.set_thrust(u)
+                if hooks is None:  # with the world's hooks the thrust is set through its delay and faults
+                    plant.set_thrust(u)
                 if world is not None:
                     world.commanded(u)
                     current = world.current()
@@ -302,10 +311,12 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
                 error_c = math.dist(x_c[0:3], x[0:3])
                 nav_error[k : k + m] = error_c
             status_index[k : k + m] = code
+            if hooks is not None:
+                hooks.hold(k, m)
             recorded = k
             pending = False
             stepping = True
-            made, error = plant.advance(h, after[:m])
+            made, error = plant.advance(h, after[:m]) if hooks is None else hooks.advance(plant, k, m, u, h, after)
             stepping = False
             if made:
                 states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]
@@ -431,6 +442,7 @@ def run_scenario(
     setup_start = time.perf_counter()
     given_plant, plant = plant, None
     controller = None
+    hooks = WorldHooks.of(scenario, n_steps)
     try:
         controller, reference_end, path_points = _set_up_controller(scenario, make_controller, log)
         if log.error is None:
@@ -446,7 +458,10 @@ def run_scenario(
             plan = _LoopPlan(n_steps, ratio, h, *_state_bounds(scenario, x0, divergence), divergence, stop_at_goal,
                              np.asarray(scenario.path.waypoints[-1], dtype=float), scenario.goal_tolerance,
                              reference_end)
-            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, build_world(scenario, controller))
+            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, build_world(scenario, controller),
+                                        hooks)
+            if hooks is not None and hooks.sonar is not None:  # the reference it ended with (perceived detours)
+                reference_end, path_points = float(controller.reference.end_time), controller.reference.points(800)
         loop_s = time.perf_counter() - loop_start
     finally:
         if plant is not None and plant is not given_plant:
@@ -460,14 +475,25 @@ def run_scenario(
     timings = {"wall_s": loop_s, "setup_s": setup_s, "loop_s": loop_s, "controller_s": controller_s}
     if log.error is not None and log.error.get("kind") == "interrupted" and not keep_on_interrupt:
         raise KeyboardInterrupt
-    return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings)
+    return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings, hooks)
 
 
 def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_end, path_points, plant_params,
-                timings: dict) -> RunResult:
+                timings: dict, hooks=None) -> RunResult:
     """The :class:`RunResult` of a run: the trajectory table, the metrics (timings included) and the events."""
     thrust_max = float(plant_params.thrust_max)
     frame = rec.trajectory(scenario, log.h, thrust_max, plant_params)
+    end_s = rec.recorded * log.h
+    if hooks is not None:
+        rows = slice(0, rec.recorded + 1)
+        frame["known_obstacles"] = hooks.known[rows]
+        if hooks.actuation is not None:  # what the plant got: through the delay and the faults, then saturated
+            applied = pd.DataFrame(hooks.applied[rows]).ffill().fillna(0.0).to_numpy()
+            applied = np.clip(applied, -thrust_max, thrust_max)
+            frame[THRUST_COLUMNS] = applied
+            frame[TAU_COLUMNS] = applied @ allocation_matrix(plant_params).T
+        log.events.extend(e for e in hooks.events if e["time"] <= end_s + 1e-9)
+        log.events.sort(key=lambda e: e["time"])
     metrics = compute_metrics(
         frame,
         scenario,
@@ -477,6 +503,11 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
         reference_end_s=reference_end,
         plant_thrust_max=thrust_max,
     )
+    if hooks is not None:
+        metrics.update(hooks.metrics(end_s))
+    else:
+        metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
+                       obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0)
     error = log.error
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error
@@ -525,5 +556,6 @@ def _trajectory(scenario, states, refs, commands, solve_ms, status, h, thrust_ma
     data["solve_ms"] = solve_ms
     data.update(dict(zip(ESTIMATE_COLUMNS, estimates.T)))
     data["nav_error_m"] = nav_error
+    data["known_obstacles"] = np.full(n, float(len(scenario.obstacles)))  # every obstacle known (no [perception])
     return pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
 

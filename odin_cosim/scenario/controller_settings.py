@@ -101,6 +101,9 @@ class ControllerSettings:
     offset_free: bool | None = None
     """Offset-free NMPC: a constant generalized-force disturbance is estimated and predicted with; None:
     the mode's default (``nmpc``: true; ``paper``, the published algorithm, has none: true is refused)."""
+    delay_s: float = 0.0
+    """Time (s) from the measurement a command is computed from to the plant applying it, a whole number of
+    communication steps, >= 0; 0: applied at once (every controller, ours or a user's)."""
     user: PythonControllerSpec | FMUControllerSpec | None = None
     """A user's controller (``python = ...`` or ``fmu = ...``, :mod:`odin_cosim.scenario.user_controller`);
     None: ours (``mode``).  With one, only ``sample_time`` of the other fields takes effect."""

@@ -56,6 +56,8 @@ from odin_cosim.scenario import schema, user_files
 from odin_cosim.scenario.controller_settings import CONTROLLER_KEYS, ControllerSettings
 from odin_cosim.scenario.disturbance import DisturbanceSettings, disturbance_from_table
 from odin_cosim.scenario.navigation import NavigationSettings, check_navigation, navigation_from_table
+from odin_cosim.scenario.faults import ThrusterFault, check_faults, faults_from_tables
+from odin_cosim.scenario.perception import PerceptionSpec, check_perception, perception_from_table
 from odin_cosim.scenario.plant import PlantSpec, plant_spec_from_table
 from odin_cosim.scenario.requirements import Requirements, RequirementsError
 from odin_cosim.scenario.user_controller import (
@@ -92,7 +94,7 @@ CONTROLLER_TABLE_KEYS = CONTROLLER_KEYS + USER_CONTROLLER_KEYS
 
 _FLOAT_FIELDS_CONTROLLER = (
     "sample_time", "d_safe", "thrust_limit", "tau_limit", "k_rep", "apf_influence",
-    "sensor_range", "position_weight", "angle_weight", "input_weight",
+    "sensor_range", "position_weight", "angle_weight", "input_weight", "delay_s",
 )  # fmt: skip
 
 
@@ -191,6 +193,10 @@ class Scenario:
     """The navigation sensors (``[navigation]``); None: the controller gets the plant's true state."""
     disturbance: DisturbanceSettings | None = None
     """The current's drift (``[disturbance]``); None: the current is the constant ``current``."""
+    perception: PerceptionSpec | None = None
+    """The sonar (``[perception]``, :mod:`odin_cosim.scenario.perception`); None: every obstacle known from t = 0."""
+    faults: tuple[ThrusterFault, ...] = ()
+    """Thruster faults (``[[faults]]``, :mod:`odin_cosim.scenario.faults`)."""
     source: str = field(default="<memory>", compare=False)
     """Where the scenario came from, for messages; not written to TOML, not compared."""
 
@@ -223,6 +229,10 @@ class Scenario:
         object.__setattr__(self, "obstacles", obstacles)
         ctrl = self.controller
         object.__setattr__(self, "controller", dataclasses.replace(ctrl, **_floats(ctrl, _FLOAT_FIELDS_CONTROLLER)))
+        if self.perception is not None:
+            object.__setattr__(self, "perception", check_perception(self.perception, self.source))
+        object.__setattr__(self, "faults", check_faults(tuple(self.faults) if isinstance(self.faults, list)
+                                                        else self.faults, self.source))
         st = self.start
         position = None if st.position is None else schema.as_vector(st.position)
         object.__setattr__(
@@ -346,6 +356,8 @@ class Scenario:
             if getattr(s.controller, k) is not None and schema.inapplicable_reason(s.controller, k) is None
         }
         if s.controller.user is not None:
+            if s.controller.delay_s == 0:  # a user's table keeps sample_time and its own keys unless delayed
+                data["controller"].pop("delay_s", None)
             data["controller"].update(s.controller.user.to_table())
         data["requirements"] = s.requirements.to_dict()
         if s.vehicle_parameters:
@@ -358,6 +370,10 @@ class Scenario:
             data["navigation"] = s.navigation.to_table()
         if s.disturbance is not None:
             data["disturbance"] = s.disturbance.to_table()
+        if s.perception is not None:
+            data["perception"] = s.perception.to_table()
+        if s.faults:
+            data["faults"] = [f.to_table() for f in s.faults]
         return data
 
     def to_toml(self) -> str:
@@ -462,6 +478,10 @@ def scenario_from_dict(data, source: str = "<memory>") -> Scenario:
         kwargs["navigation"] = navigation_from_table(data["navigation"], source)
     if "disturbance" in data:
         kwargs["disturbance"] = disturbance_from_table(data["disturbance"], source)
+    if "perception" in data:
+        kwargs["perception"] = perception_from_table(data["perception"], source)
+    if "faults" in data:
+        kwargs["faults"] = faults_from_tables(data["faults"], source)
     scenario = Scenario(
         name=data["name"],
         duration=data["duration"],

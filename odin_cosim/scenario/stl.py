@@ -86,6 +86,8 @@ STL_SIGNALS: dict[str, StlSignal] = {
     "tau_mismatch": StlSignal("N, N m", "largest |tau_j - (E u)_j| of the recorded generalized forces"),
     "nav_error": StlSignal("m", "distance of the position the controller got at its latest update from the true "
                                 "one (0 without [navigation])"),
+    "known_obstacles": StlSignal("", "how many obstacles the controller knows ([perception]: as the sonar sees "
+                                 "them; without it every obstacle from t = 0)"),
     "x": StlSignal("m", "inertial position, north"),
     "y": StlSignal("m", "inertial position, east"),
     "z": StlSignal("m", "inertial position, down"),

@@ -26,6 +26,7 @@ __all__ = [
     "VerificationResult",
     "load_config",
     "load_requirements",
+    "load_world",
     "run_verification",
     "replay_counterexamples",
     "margin_value",
@@ -33,7 +34,7 @@ __all__ = [
     "verify",
 ]
 
-_CONFIG_KEYS = {"controller", "vehicle"}
+_CONFIG_KEYS = {"controller", "vehicle", "world"}
 _DICT_SOURCE = "<controller>"
 """What messages call a ``[controller]`` table given to :func:`verify` as a dict."""
 
@@ -84,6 +85,18 @@ def _check_config(source: str, controller: dict, vehicle) -> None:
         },
         source=source,
     )
+
+
+def load_world(path: Path | None):
+    """The :class:`~odin_cosim.verify.world_space.WorldDraws` of a ``--config`` file's ``[world]`` table (None: none)."""
+    if path is None:
+        return None
+    data = read_toml(path, str(path), what="config file")
+    if "world" not in data:
+        return None
+    from odin_cosim.verify.world_space import world_from_table
+
+    return world_from_table(data["world"], str(path))
 
 
 def load_requirements(path: Path | None) -> Requirements:
@@ -230,16 +243,20 @@ def run_verification(
     progress: bool,
     requirements: Requirements | None = None,
     method: str = "hypothesis",
+    world=None,
 ) -> VerificationResult:
     """Run the property search, replay its counterexamples, and run the linear analysis.
 
     ``vehicle`` None draws examples from both plant presets (the linear
     analysis then covers hydro, the preset with damping and saturation).
     The counterexample files go to ``out_dir/counterexamples/``.  ``method``
-    is the search (:data:`odin_cosim.verify.search.METHODS`).
+    is the search (:data:`odin_cosim.verify.search.METHODS`).  ``world``
+    (:class:`~odin_cosim.verify.world_space.WorldDraws`, from the config's
+    ``[world]``) makes each example draw the world's figures too.
     """
     from odin_cosim.cosim.master import run_scenario
     from odin_cosim.verify.search import search
+    from odin_cosim.verify.strategies import FieldSettings
 
     bar = None
     if progress:
@@ -256,6 +273,7 @@ def run_verification(
     report = search(
         run_scenario, controller=controller, profile=profile, max_examples=max_examples, seed_value=seed,
         out_dir=out_dir, vehicle=vehicle, progress=tick, requirements=requirements, method=method,
+        field_settings=None if world is None else FieldSettings(world=world),
     )
     if bar is not None:
         bar.close()
@@ -311,6 +329,7 @@ def verify(
     out=None,
     progress: bool = False,
     method: str = "hypothesis",
+    world=None,
 ):
     """Search for scenarios that falsify the properties, as ``odin-cosim verify`` does.
 
@@ -340,6 +359,9 @@ def verify(
     method : str
         The search: ``"hypothesis"`` or an optimizer (``"cross-entropy"``,
         ``"dual-annealing"``, ``"random"``; see :mod:`odin_cosim.verify.optimize`).
+    world : Mapping or WorldDraws, optional
+        What every example also draws of the world (a ``[world]`` table, see
+        :mod:`odin_cosim.verify.world_space`); default: a config file's ``[world]``, else nothing.
 
     Returns
     -------
@@ -348,8 +370,15 @@ def verify(
         ``.linear``; ``.to_dict()`` is ``verification.json``.
     """
     table, pinned = _controller(controller, vehicle)
+    drawn = None
+    if world is not None:
+        from odin_cosim.verify.world_space import WorldDraws, world_from_table
+
+        drawn = world if isinstance(world, WorldDraws) else world_from_table(dict(world), "<world>")
+    elif controller is not None and not isinstance(controller, Mapping):
+        drawn = load_world(Path(controller))  # a --config file's [world]
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
     return run_verification(
         controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
-        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method,
+        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method, world=drawn,
     )

@@ -18,11 +18,9 @@ Other parts of the world (the sonar, the actuator path) fit beside these calls.
 
 from __future__ import annotations
 
-import hashlib
-import json
-
 import numpy as np
 
+from odin_cosim.scenario.seeds import content_seed
 from odin_cosim.control.estimator import DisturbanceObserver, ExtendedKalmanFilter
 from odin_cosim.world.drift import CurrentDrift
 from odin_cosim.world.sensors import sensors_for
@@ -31,20 +29,9 @@ __all__ = ["World", "build_world", "scenario_seed"]
 
 
 def scenario_seed(scenario) -> int:
-    """The default noise seed of a scenario: 63 bits of the SHA-256 of its content.
-
-    The same scenario gives the same seed in any process (never Python's ``hash()``).  Left out: the
-    seeds themselves, the name and the ``[controller]`` table (the noise belongs to the world: two
-    controllers on the same scenario, e.g. a campaign's configurations, meet the same noise).
-    """
-    data = scenario.to_dict()
-    data.pop("name", None)
-    data.pop("controller", None)
-    for table in ("navigation", "disturbance"):
-        if table in data:
-            data[table] = {k: v for k, v in data[table].items() if k != "seed"}
-    text = json.dumps(data, sort_keys=True, default=repr)
-    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
+    """The default noise seed of a scenario (:func:`odin_cosim.scenario.seeds.content_seed`: one rule for every
+    world table)."""
+    return content_seed(scenario)
 
 
 class World:
