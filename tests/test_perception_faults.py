@@ -251,13 +251,13 @@ def test_known_obstacles_is_an_stl_signal():
 def test_the_search_space_draws_the_world_when_asked():
     from odin_cosim.verify.parameterization import ScenarioSpace
     from odin_cosim.verify.strategies import FieldSettings
-    from odin_cosim.verify.world_space import world_from_table
+    from odin_cosim.verify.world_space import WORLD_BLOCK_SIZE, world_from_table
 
     world = world_from_table({"perception.range_m": [1.0, 6.0], "fault_probability": 1.0,
                               "fault_window_s": [2.0, 10.0], "fault_known_after_s": 0.5}, "w.toml")
     plain = ScenarioSpace(vehicle="paper")
     space = ScenarioSpace(vehicle="paper", settings=FieldSettings(world=world))
-    assert space.dimension == plain.dimension + 10
+    assert space.dimension == plain.dimension + WORLD_BLOCK_SIZE
     u = np.full(space.dimension, 0.3)
     a, b = space.scenario(u), space.scenario(u)
     assert a == b and a.perception is not None and a.perception.seed is not None
@@ -265,7 +265,31 @@ def test_the_search_space_draws_the_world_when_asked():
     assert plain.scenario(np.full(plain.dimension, 0.3)).perception is None
 
 
+def test_the_search_space_draws_navigation_and_drift_with_the_same_seed():
+    from odin_cosim.verify.parameterization import ScenarioSpace
+    from odin_cosim.verify.strategies import FieldSettings
+    from odin_cosim.verify.world_space import world_from_table
+
+    world = world_from_table({"navigation.preset": "poor", "navigation.fix_sigma_m": [0.2, 1.0],
+                              "disturbance.current_sigma_mps": [0.0, 0.1]}, "w.toml")
+    space = ScenarioSpace(vehicle="paper", settings=FieldSettings(world=world))
+    a = space.scenario(np.full(space.dimension, 0.3))
+    b = space.scenario(np.full(space.dimension, 0.7))
+    assert a.navigation.preset == "poor" and 0.2 <= a.navigation.fix_sigma_m <= 1.0
+    assert a.navigation.seed is not None and a.navigation.seed == a.disturbance.seed
+    assert 0.0 <= a.disturbance.current_sigma_mps <= 0.1 and a.perception is None and not a.faults
+    assert (a.navigation.fix_sigma_m, a.navigation.seed) != (b.navigation.fix_sigma_m, b.navigation.seed)
+    # a fixed preset alone gives every example that preset's figures, with a drawn seed
+    only = world_from_table({"navigation.preset": "typical"}, "w.toml")
+    c = ScenarioSpace(vehicle="paper", settings=FieldSettings(world=only))
+    assert c.scenario(np.full(c.dimension, 0.5)).navigation.preset == "typical"
+
+
 @pytest.mark.parametrize("table,needle", [({"perception.range_m": [-1.0, 2.0]}, "world.perception.range_m"),
+                                          ({"navigation.preset": "great"}, "world.navigation.preset"),
+                                          ({"navigation.fix_sigma_m": [-1.0, 1.0]}, "world.navigation.fix_sigma_m"),
+                                          ({"disturbance.current_sigma_mps": [0.1, 0.0]},
+                                           "world.disturbance.current_sigma_mps"),
                                           ({"fault_probability": 2.0}, "world.fault_probability"),
                                           ({"fault_effect": "weak"}, "world.fault_gain"),
                                           ({"sonar": 1}, "world.sonar")])
