@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "cosimulation.h"
@@ -182,9 +183,110 @@ int odin_check_token(const OdinFMI *fmi, const OdinLogger *logger, const char *f
     return 0;
 }
 
+/* ---------------------------------------------------------------------------
+ * Start values carried in resources/start_values.txt
+ *
+ * A system structure (odin_cosim.fmu.ssp) gives its copy of the FMU the
+ * scenario's start state, current and vehicle parameters as start values:
+ * in modelDescription.xml and in this file, which the instance applies when
+ * it is created, so an engine that sets no start value (libcosim does not
+ * set outputs, Ecos applies a parameter set only when named) still runs the
+ * scenario.  One "name value" pair a line; '#' starts a comment.  A file
+ * that names an unknown variable or holds a bad number fails instantiation.
+ * ------------------------------------------------------------------------- */
+
+#define ODIN_START_VALUES_FILE "start_values.txt"
+
+static int hex_digit(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+char *odin_path_from_uri(const char *uri) {
+    const char *path;
+    char *out;
+    size_t i, n = 0;
+    if (uri == NULL) return NULL;
+    if (strncmp(uri, "file://localhost/", 17) == 0) {
+        path = uri + 16;
+    } else if (strncmp(uri, "file:///", 8) == 0) {
+        path = uri + 7;
+    } else if (strncmp(uri, "file:/", 6) == 0 && uri[6] != '/') {
+        path = uri + 5;
+    } else {
+        return NULL;
+    }
+    out = (char *)malloc(strlen(path) + 1);
+    if (out == NULL) return NULL;
+    for (i = 0; path[i]; i++) {
+        if (path[i] == '%' && hex_digit(path[i + 1]) >= 0 && hex_digit(path[i + 2]) >= 0) {
+            out[n++] = (char)(16 * hex_digit(path[i + 1]) + hex_digit(path[i + 2]));
+            i += 2;
+        } else {
+            out[n++] = path[i];
+        }
+    }
+    out[n] = '\0';
+    return out;
+}
+
+static int variable_index(const char *name) {
+    int vr;
+    for (vr = 0; vr < ODIN_N_VARIABLES; vr++) {
+        if (odin_variable_names[vr] != NULL && strcmp(odin_variable_names[vr], name) == 0) return vr;
+    }
+    return -1;
+}
+
+/* Apply resources/start_values.txt when it exists: 0 on success (or no file), -1 after logging the problem. */
+static int odin_read_start_values(OdinInstance *comp, const char *function, const char *resource_dir) {
+    char path[4096], line[512], name[256];
+    size_t len;
+    int line_no = 0, applied = 0;
+    FILE *file;
+    if (resource_dir == NULL || resource_dir[0] == '\0') return 0;
+    len = strlen(resource_dir);
+    if (len + sizeof(ODIN_START_VALUES_FILE) + 2 > sizeof(path)) return 0;
+    snprintf(path, sizeof(path), "%s%s%s", resource_dir, resource_dir[len - 1] == '/' ? "" : "/",
+             ODIN_START_VALUES_FILE);
+    file = fopen(path, "r");
+    if (file == NULL) return 0; /* the plain FMU: its built-in defaults */
+    while (fgets(line, sizeof(line), file) != NULL) {
+        char *hash = strchr(line, '#'), *end;
+        const char *rest;
+        double value;
+        int vr, used = 0;
+        unsigned int ref;
+        line_no++;
+        if (hash) *hash = '\0';
+        if (sscanf(line, " %255s%n", name, &used) != 1) continue; /* blank or comment */
+        rest = line + used;
+        value = strtod(rest, &end);
+        while (*end == ' ' || *end == '\t' || *end == '\r' || *end == '\n') end++;
+        vr = variable_index(name);
+        if (vr < 0 || end == rest || *end != '\0') {
+            odin_log_error(comp, "%s: %s line %d: %s", function, path, line_no,
+                           vr < 0 ? "names no variable of this FMU" : "expected \"name value\" with a number");
+            fclose(file);
+            return -1;
+        }
+        ref = (unsigned int)vr;
+        if (odin_set_values(comp, function, &ref, 1, &value) != OdinOK) {
+            fclose(file);
+            return -1;
+        }
+        applied++;
+    }
+    fclose(file);
+    odin_log_calls(comp, "%s: %d start values from %s", function, applied, path);
+    return 0;
+}
+
 OdinInstance *odin_new_instance(const OdinFMI *fmi, const OdinLogger *logger, void *(*allocate)(size_t, size_t),
                                 void (*release)(void *), const char *function, const char *instanceName,
-                                OdinType type, int loggingOn) {
+                                OdinType type, int loggingOn, const char *resource_dir) {
     OdinInstance *comp = (OdinInstance *)allocate(1, sizeof(OdinInstance));
     const size_t len = strlen(instanceName);
     if (comp) comp->instanceName = (char *)allocate(len + 1, 1);
@@ -203,6 +305,11 @@ OdinInstance *odin_new_instance(const OdinFMI *fmi, const OdinLogger *logger, vo
     comp->logCategories = loggingOn ? ODIN_ALL_CATEGORIES : 0u;
     odin_set_defaults(&comp->data);
     comp->state = fmi->states.instantiated;
+    if (odin_read_start_values(comp, function, resource_dir) != 0) {
+        release(comp->instanceName);
+        release(comp);
+        return NULL;
+    }
     odin_log_calls(comp, "%s: %s instance created", function, odin_type_name(type));
     return comp;
 }

@@ -135,9 +135,13 @@ int odin_check_instance_name(const OdinFMI *fmi, const OdinLogger *logger, const
                              const char *instanceName);
 int odin_check_token(const OdinFMI *fmi, const OdinLogger *logger, const char *function, const char *instanceName,
                      const char *token);
+/* The start values a copy of the FMU carries (see odin_read_start_values) are read from resource_dir, the
+   folder of the unzipped resources/ (a path, or NULL: the built-in defaults only). */
 OdinInstance *odin_new_instance(const OdinFMI *fmi, const OdinLogger *logger, void *(*allocate)(size_t, size_t),
                                 void (*release)(void *), const char *function, const char *instanceName,
-                                OdinType type, int loggingOn);
+                                OdinType type, int loggingOn, const char *resource_dir);
+/* The local path of an FMI 2.0 fmuResourceLocation (a file: URI), malloc'ed; NULL for another kind of URI. */
+char *odin_path_from_uri(const char *uri);
 void odin_free_instance(OdinInstance *comp, const char *function);
 OdinStatus odin_setup_experiment(OdinInstance *comp, const char *function, double startTime, int stopTimeDefined,
                                  double stopTime);

@@ -6,6 +6,7 @@
  * (the MASK_* bit sets below, after the state machines of FMI 2.0 sections
  * 3.2.3 and 4.2.4), then converts its arguments for the core.
  */
+#include <stdlib.h>
 #include <math.h>
 
 #include "cosimulation.h"
@@ -154,7 +155,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     OdinLogger logger;
-    (void)fmuResourceLocation;
+    OdinInstance *comp;
+    char *resource_dir;
     (void)visible;
     if (functions == NULL) return NULL; /* nowhere to log to */
     logger.callback = (OdinCallback)functions->logger;
@@ -171,8 +173,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (!odin_check_token(&FMI2, &logger, "fmi2Instantiate", instanceName, fmuGUID)) return NULL;
-    return odin_new_instance(&FMI2, &logger, functions->allocateMemory, functions->freeMemory, "fmi2Instantiate",
-                             instanceName, (OdinType)fmuType, loggingOn);
+    resource_dir = odin_path_from_uri(fmuResourceLocation);
+    comp = odin_new_instance(&FMI2, &logger, functions->allocateMemory, functions->freeMemory, "fmi2Instantiate",
+                             instanceName, (OdinType)fmuType, loggingOn, resource_dir);
+    free(resource_dir);
+    return comp;
 }
 
 void fmi2FreeInstance(fmi2Component c) {

@@ -180,14 +180,14 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 }
 
 static OdinInstance *instantiate(OdinType type, const char *function, fmi3String instanceName,
-                                 fmi3String instantiationToken, fmi3Boolean loggingOn,
+                                 fmi3String instantiationToken, fmi3String resourcePath, fmi3Boolean loggingOn,
                                  fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
     OdinLogger logger;
     logger.callback = (OdinCallback)logMessage;
     logger.environment = env;
     if (!odin_check_instance_name(&FMI3, &logger, function, instanceName)) return NULL;
     if (!odin_check_token(&FMI3, &logger, function, instanceName, instantiationToken)) return NULL;
-    return odin_new_instance(&FMI3, &logger, calloc, free, function, instanceName, type, loggingOn);
+    return odin_new_instance(&FMI3, &logger, calloc, free, function, instanceName, type, loggingOn, resourcePath);
 }
 
 static void log_instantiate_error(fmi3LogMessageCallback logMessage, fmi3InstanceEnvironment env,
@@ -202,10 +202,9 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)resourcePath;
     (void)visible;
     return instantiate(OdinModelExchange, "fmi3InstantiateModelExchange", instanceName, instantiationToken,
-                       loggingOn, instanceEnvironment, logMessage);
+                       resourcePath, loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -216,7 +215,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath;
     (void)visible;
     (void)requiredIntermediateVariables;
     (void)intermediateUpdate;
@@ -233,7 +231,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         return NULL;
     }
     return instantiate(OdinCoSimulation, "fmi3InstantiateCoSimulation", instanceName, instantiationToken,
-                       loggingOn, instanceEnvironment, logMessage);
+                       resourcePath, loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,

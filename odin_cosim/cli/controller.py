@@ -55,9 +55,10 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
 
     ``ODIN_NMPC.fmu``, then the closed loop with the ODIN plant FMU of the
     same FMI version (:func:`odin_cosim.fmu.ssp.write_closed_loop`):
-    ``closed_loop.ssp``, ``OspSystemStructure.xml`` and the copy of
-    ``ODIN.fmu`` the OSP file names.  What a user should know about the
-    system (a start state libcosim cannot apply) goes to stderr.
+    ``closed_loop.ssp``, ``OspSystemStructure.xml`` (FMI 2 only: libcosim
+    loads no FMI 3) and the copy of ``ODIN.fmu`` (carrying the scenario's
+    start values) the OSP file names.  What a user should know about the
+    system (no OSP file for FMI 3) goes to stderr.
     """
     from odin_cosim.fmu.build import ensure_fmu
     from odin_cosim.fmu.controller_export import export_controller
@@ -67,7 +68,7 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
     loop = write_closed_loop(out_dir, scenario, plant_fmu=ensure_fmu(fmi_version), controller_fmu=controller_fmu)
     for note in loop.notes:
         logging.getLogger("odin_cosim.notice").warning("note: %s", note)
-    return [controller_fmu, loop.ssp, loop.osp, *loop.fmus]
+    return [controller_fmu, loop.ssp, *([loop.osp] if loop.osp is not None else []), *loop.fmus]
 
 
 def format_bench(name: str, exports: list, bench: dict) -> str:

@@ -27,12 +27,29 @@ reaches the plant at ``t_k + h`` and drives it over
 controller before the plant, so there it drives ``[t_k, t_{k+1})``: the
 SSP's loop lags ours by one communication step (10 ms).
 
-The scenario's current is set as a start value on the current inputs of
-both components (they are not connected), the plant's vehicle parameters
-and start state as its parameter set.  libcosim applies parameter sets only
-to inputs and parameters: it starts the plant at the FMU's own start state
-(rest at the origin), so a scenario starting elsewhere runs from there in
-libcosim (:func:`write_closed_loop` says so in its notes).
+The scenario's values travel in two ways, so that an engine's default set-up
+runs the scenario:
+
+* the copies of the plant FMU (in the archive and next to the OSP file)
+  carry the scenario's start state, current and vehicle parameters as their
+  start values: ``modelDescription.xml``'s ``start`` attributes are
+  rewritten and ``resources/start_values.txt`` holds the same values, which
+  the plant FMU applies when it is instantiated.  Neither engine sets start
+  values itself (libcosim sets no outputs, so no start state, from a
+  parameter set; Ecos applies a parameter set only when ``init()`` names
+  it), so without this Ecos's ``init()`` ran without the current and
+  libcosim from the SSP started at rest at the origin;
+* each component's parameter set ``scenario`` (the current and the vehicle
+  parameters: the same values), for a tool that edits or applies sets.
+
+Our controller FMU is exported for the scenario: its start values (the
+current among them) are the scenario's already.
+
+libcosim (``libcosimpy``) loads FMI 2.0 only and counts time in integer
+nanoseconds: ``CosimExecution.from_step_size(step_size=10_000_000)`` for
+0.01 s (``0.01`` would be truncated to 0).  For FMI 3.0 FMUs no
+``OspSystemStructure.xml`` is written (libcosim cannot load it); the SSP
+runs in Ecos.
 """
 
 from __future__ import annotations
@@ -56,8 +73,10 @@ __all__ = [
     "PLANT_ELEMENT",
     "CONTROLLER_ELEMENT",
     "PARAMETER_SET",
+    "START_VALUES_FILE",
     "ClosedLoopFiles",
     "closed_loop_connections",
+    "with_start_values",
     "write_closed_loop",
 ]
 
@@ -69,6 +88,9 @@ PLANT_ELEMENT = "plant"
 """Component name of the ODIN plant in both files."""
 CONTROLLER_ELEMENT = "controller"
 """Component name of the controller in both files."""
+START_VALUES_FILE = "start_values.txt"
+"""The plant FMU's resource file of start values (``resources/start_values.txt``): one ``name value`` a line,
+applied when the FMU is instantiated (see fmus/odin/cosimulation.c)."""
 PARAMETER_SET = "scenario"
 """Name of both components' parameter sets: libcosim applies it by default (each component's
 first set); Ecos applies a set only when named: ``EcosSimulation.init(parameter_set="scenario")``."""
@@ -103,8 +125,8 @@ class ClosedLoopFiles:
 
     ssp: Path
     """The SSP 1.0 archive."""
-    osp: Path
-    """The OSP system structure file."""
+    osp: Path | None
+    """The OSP system structure file; None for FMI 3.0 FMUs (libcosim loads FMI 2.0 only)."""
     fmus: tuple[Path, ...]
     """The FMU copies written next to the OSP file (an FMU already there is not copied)."""
     notes: tuple[str, ...] = field(default=())
@@ -120,16 +142,83 @@ class _Variable:
     start: str | None
 
 
-def _variables(fmu: Path) -> dict[str, _Variable]:
+def _read(fmu: Path):
     try:
         md = read_model_description(str(fmu))
     except Exception as exc:  # noqa: BLE001 - fmpy raises many kinds for a bad archive
         raise InputError(f"{fmu}: not a readable FMU ({type(exc).__name__}: {exc})") from None
     if md.coSimulation is None:
         raise InputError(f"{fmu}: the FMU has no Co-Simulation interface")
+    return md
+
+
+def _variables(md) -> dict[str, _Variable]:
     return {v.name: _Variable(v.name, _SSC_TYPES.get(v.type, v.type), v.causality, v.unit,
                               None if v.start is None else str(v.start))
             for v in md.modelVariables}
+
+
+def _set_starts(description: bytes, values: dict[str, str]) -> bytes:
+    """``modelDescription.xml`` with the ``start`` attribute of each named variable set (FMI 2.0 and 3.0)."""
+    root = ET.fromstring(description)
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise InputError("modelDescription.xml has no ModelVariables")
+    missing = dict(values)
+    for var in variables:
+        name = var.get("name")
+        if name not in missing:
+            continue
+        # FMI 2.0: <ScalarVariable name=...><Real start=.../>; FMI 3.0: <Float64 name=... start=.../>
+        target = var[0] if var.tag == "ScalarVariable" and len(var) else var
+        target.set("start", missing.pop(name))
+    if missing:
+        raise InputError(f"modelDescription.xml has no variable {sorted(missing)[0]!r}")
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
+
+
+def with_start_values(fmu_bytes: bytes, values: list[tuple[str, str]]) -> bytes:
+    """A copy of an FMU archive that carries ``values`` as its start values.
+
+    The copy's ``modelDescription.xml`` states them as ``start`` attributes
+    and ``resources/start_values.txt`` (:data:`START_VALUES_FILE`) holds
+    them for the FMU to apply when it is instantiated (the ODIN plant FMU
+    does; any other member is copied unchanged).
+
+    Parameters
+    ----------
+    fmu_bytes : bytes
+        The FMU archive.
+    values : list of (str, str)
+        ``(variable name, value as text)`` pairs.
+
+    Returns
+    -------
+    bytes
+        The new archive (fixed timestamps: the same input gives the same bytes).
+
+    Raises
+    ------
+    InputError
+        The archive has no ``modelDescription.xml`` or no variable of that name.
+    """
+    text = "".join(f"{name} {value}\n" for name, value in values)
+    header = "# start values of this copy (odin-cosim closed loop): name value\n"
+    members = []
+    with zipfile.ZipFile(io.BytesIO(fmu_bytes)) as zf:
+        names = zf.namelist()
+        if "modelDescription.xml" not in names:
+            raise InputError("the FMU archive has no modelDescription.xml")
+        for name in names:
+            if name == f"resources/{START_VALUES_FILE}":
+                continue
+            data = zf.read(name)
+            if name == "modelDescription.xml":
+                data = _set_starts(data, dict(values))
+            members.append((name, data))
+    members.append((f"resources/{START_VALUES_FILE}", (header + text).encode("utf-8")))
+    return _zip_bytes(members)
 
 
 def closed_loop_connections() -> list[tuple[str, str, str, str]]:
@@ -250,15 +339,19 @@ def _start_state(plant_vars: dict[str, _Variable], x0: np.ndarray) -> list[tuple
     return out
 
 
-def _zip(archive: Path, members: list[tuple[str, bytes]]) -> None:
+def _zip_bytes(members: list[tuple[str, bytes]]) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         for name, data in members:
             info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
+            info.external_attr = (0o755 if name.endswith((".so", ".dll", ".dylib")) else 0o644) << 16
             zf.writestr(info, data)
-    atomic_write_bytes(archive, buf.getvalue())
+    return buf.getvalue()
+
+
+def _zip(archive: Path, members: list[tuple[str, bytes]]) -> None:
+    atomic_write_bytes(archive, _zip_bytes(members))
 
 
 def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> ClosedLoopFiles:
@@ -268,8 +361,10 @@ def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> Closed
     ----------
     out_dir : path-like
         The folder (made if missing).  ``closed_loop.ssp``,
-        ``OspSystemStructure.xml`` and copies of both FMUs (``ODIN.fmu``,
-        ``ODIN_NMPC.fmu``, unless they are already there) go into it.
+        ``OspSystemStructure.xml`` (FMI 2.0 only) and copies of both FMUs
+        (``ODIN.fmu``, ``ODIN_NMPC.fmu``) go into it.  The plant's copies
+        (there and in the archive) carry the scenario's start state, current
+        and vehicle parameters as start values (:func:`with_start_values`).
     scenario : odin_cosim.scenario.Scenario
         Its duration, communication step, current, start state and plant
         parameters configure the system.
@@ -284,12 +379,17 @@ def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> Closed
     Raises
     ------
     InputError
-        An FMU that cannot be read, has no Co-Simulation interface or lacks a
-        variable of the loop.
+        An FMU that cannot be read, has no Co-Simulation interface, lacks a
+        variable of the loop, or FMUs of two FMI versions.
     """
     out = Path(out_dir)
     plant_fmu, controller_fmu = Path(plant_fmu), Path(controller_fmu)
-    plant_vars, controller_vars = _variables(plant_fmu), _variables(controller_fmu)
+    plant_md, controller_md = _read(plant_fmu), _read(controller_fmu)
+    if plant_md.fmiVersion != controller_md.fmiVersion:
+        raise InputError(f"{controller_fmu}: FMI {controller_md.fmiVersion}, but the plant {plant_fmu} is FMI "
+                         f"{plant_md.fmiVersion}: the closed loop needs one FMI version")
+    fmi2 = plant_md.fmiVersion.startswith("2")
+    plant_vars, controller_vars = _variables(plant_md), _variables(controller_md)
     _check_names(plant_fmu, plant_vars, {**{n: "output" for n in STATE_NAMES}, **{n: "input" for n in THRUSTER_NAMES},
                                          **{n: "input" for n in CURRENT_NAMES}})
     _check_names(controller_fmu, controller_vars, {**{n: "input" for n in STATE_NAMES},
@@ -299,9 +399,11 @@ def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> Closed
     parameter_names = [n for n in PARAMETER_NAMES if n in plant_vars]
     current = [_number(c) for c in scenario.current]
     x0 = np.asarray(scenario.start_state, dtype=float)
-    plant_values = ([(n, "Real", c) for n, c in zip(CURRENT_NAMES, current)]
-                    + [(n, "Real", _number(v)) for n, v in zip(PARAMETER_NAMES, params) if n in plant_vars]
-                    + _start_state(plant_vars, x0))
+    plant_set = ([(n, "Real", c) for n, c in zip(CURRENT_NAMES, current)]
+                 + [(n, "Real", _number(v)) for n, v in zip(PARAMETER_NAMES, params) if n in plant_vars])
+    plant_starts = ([(n, text) for n, _, text in plant_set]
+                    + [(n, _number(v)) for n, v in zip(STATE_NAMES, x0)])
+    plant_copy = with_start_values(plant_fmu.read_bytes(), plant_starts)
     controller_parameters = _controller_parameters(controller_vars)
     controller_values = [(n, "Real", c) for n, c in zip(CURRENT_NAMES, current)] + controller_parameters
     ssd = _system_structure(scenario, plant_vars, controller_vars, parameter_names, controller_parameters)
@@ -309,21 +411,27 @@ def write_closed_loop(out_dir, scenario, *, plant_fmu, controller_fmu) -> Closed
     ssp = out / SSP_NAME
     _zip(ssp, [
         ("SystemStructure.ssd", ssd),
-        ("resources/ODIN.fmu", plant_fmu.read_bytes()),
+        ("resources/ODIN.fmu", plant_copy),
         ("resources/ODIN_NMPC.fmu", controller_fmu.read_bytes()),
-        ("resources/plant.ssv", _parameter_set(PARAMETER_SET, plant_values)),
+        ("resources/plant.ssv", _parameter_set(PARAMETER_SET, plant_set)),
         ("resources/controller.ssv", _parameter_set(PARAMETER_SET, controller_values)),
     ])
     copies = []
-    for source, name in ((plant_fmu, "ODIN.fmu"), (controller_fmu, "ODIN_NMPC.fmu")):
+    for data, source, name in ((plant_copy, plant_fmu, "ODIN.fmu"), (None, controller_fmu, "ODIN_NMPC.fmu")):
         target = out / name
-        if source.resolve() != target.resolve():
-            atomic_write_bytes(target, source.read_bytes())
+        if data is not None or source.resolve() != target.resolve():
+            atomic_write_bytes(target, data if data is not None else source.read_bytes())
             copies.append(target)
-    osp = out / OSP_NAME
-    atomic_write_text(osp, _osp_structure(scenario, plant_values, controller_values, "ODIN.fmu", "ODIN_NMPC.fmu"))
     notes = []
-    if _start_state(plant_vars, x0):
-        notes.append("the scenario starts away from the plant FMU's own start state: libcosim applies parameter sets "
-                     "only to inputs and parameters and starts the plant there (with a warning); Ecos applies it")
+    osp = None
+    if fmi2:
+        osp = out / OSP_NAME
+        atomic_write_text(osp, _osp_structure(scenario, plant_set + _start_state(plant_vars, x0), controller_values,
+                                              "ODIN.fmu", "ODIN_NMPC.fmu"))
+    else:
+        stale = out / OSP_NAME
+        if stale.is_file():
+            stale.unlink()
+        notes.append(f"FMI {plant_md.fmiVersion}: no {OSP_NAME} written (libcosim loads FMI 2.0 FMUs only); "
+                     f"run {SSP_NAME} in Ecos")
     return ClosedLoopFiles(ssp, osp, tuple(copies), tuple(notes))
