@@ -34,8 +34,8 @@ from odin_cosim.report.run_report import format_metric, render_run_report, write
 __all__ = ["make_result", "find_chromium", "DevToolsPipe", "load_in_chromium"]
 
 HOSTILE = "</script><script>alert(1)</script>"
-SECTION_IDS = ("metrics", "view-3d", "positions", "clearance", "thrust", "solve-times", "events", "scenario")
-FIGURE_IDS = ("fig-scene", "fig-positions", "fig-clearance", "fig-thrust", "fig-solve")
+SECTION_IDS = ("metrics", "view-3d", "top-view", "positions", "clearance", "thrust", "solve-times", "events", "scenario")
+FIGURE_IDS = ("fig-scene", "fig-top", "fig-positions", "fig-clearance", "fig-thrust", "fig-solve")
 
 
 # ---------------------------------------------------------------------------
@@ -169,7 +169,8 @@ def report_html(result) -> str:
 
 
 def _figure_specs(page: str) -> dict[str, dict]:
-    blocks = re.findall(r'<script type="application/json" data-figure="([^"]+)">(.*?)</script>', page, flags=re.S)
+    blocks = re.findall(r'<script type="application/json" data-figure="([^"]+)"(?: data-deferred="1")?>(.*?)</script>',
+                        page, flags=re.S)
     return {fig_id: json.loads(text) for fig_id, text in blocks}
 
 
@@ -219,7 +220,7 @@ def test_figures_carry_the_data(result, report_html):
     specs = _figure_specs(report_html)
     scene = specs["fig-scene"]["data"]
     names = [t.get("name") for t in scene]
-    assert {"obstacles", "reference path", "vehicle", "start", "goal", "minimum clearance"} <= set(names)
+    assert {"obstacles", "reference path", "vehicle path", "start", "goal", "minimum clearance"} <= set(names)
     mesh = next(t for t in scene if t["name"] == "obstacles")
     assert mesh["type"] == "mesh3d" and 0 < mesh["opacity"] < 1
     # both obstacle spheres are in the mesh, at their radius
@@ -228,7 +229,28 @@ def test_figures_carry_the_data(result, report_html):
     for o in result.scenario.obstacles:
         r = np.linalg.norm(verts - np.array(o.center), axis=1)
         assert np.isclose(r, o.radius).sum() > 50
-    assert specs["fig-scene"]["layout"]["scene"]["aspectmode"] == "data"
+    # the vehicle at its closest approach: the hull sphere around the minimum-clearance position, and pods
+    i = int(np.nanargmin(result.trajectory["clearance_m"].to_numpy()))
+    at = result.trajectory[["x", "y", "z"]].to_numpy()[i]
+    body = next(t for t in scene if str(t.get("name", "")).startswith("vehicle at closest approach"))
+    assert body["type"] == "mesh3d" and body["opacity"] == 1.0
+    r = np.linalg.norm(np.column_stack([_array(body[a]) for a in "xyz"]) - at, axis=1)
+    assert np.isclose(r, HULL_RADIUS, atol=1e-5).sum() > 50  # the hull
+    assert r.max() == pytest.approx(0.356 + 0.052, abs=1e-3)  # the horizontal pods' outer edge
+    # the axes hold the whole path and goal, at one scale for all three (true proportions)
+    layout = specs["fig-scene"]["layout"]["scene"]
+    assert layout["aspectmode"] == "manual"
+    spans = np.array([np.ptp(layout[a]["range"]) for a in ("xaxis", "yaxis", "zaxis")])
+    ratios = np.array([layout["aspectratio"][a] for a in "xyz"])
+    np.testing.assert_allclose(ratios / spans, ratios[0] / spans[0], rtol=1e-6)
+    for k, axis in enumerate(("xaxis", "yaxis", "zaxis")):
+        lo, hi = layout[axis]["range"]
+        assert lo < result.path_points[:, k].min() and result.path_points[:, k].max() < hi
+    # the top view draws the same vehicle: the hull and 8 pods as circles, at equal scales
+    top = specs["fig-top"]["layout"]
+    circles = [s for s in top["shapes"] if s["type"] == "circle"]
+    assert len(circles) == len(result.scenario.obstacles) + 9
+    assert top["yaxis"]["scaleanchor"] == "x"
 
     clearance = specs["fig-clearance"]
     shapes_y = sorted(s["y0"] for s in clearance["layout"]["shapes"] if s["type"] == "line")

@@ -181,7 +181,7 @@ def test_report_has_every_section(page, search_report):
         assert f'id="worst-{i}"' in page
     assert 'id="cx-0"' in page and 'id="cx-1"' not in page
     specs = _figure_specs(page)
-    expected = {f"fig-worst-{i}-{kind}" for i in range(4) for kind in ("scene", "detail")} | {"fig-cx-0", "fig-linear-0", "fig-linear-1"}
+    expected = {f"fig-worst-{i}-{kind}" for i in range(4) for kind in ("scene", "top", "detail")} | {"fig-cx-0", "fig-linear-0", "fig-linear-1"}
     assert set(specs) == expected
     for fig_id in expected:
         assert f'<div id="{fig_id}"' in page
@@ -250,7 +250,18 @@ def test_worst_case_figures_carry_the_data(page, search_report):
     specs = _figure_specs(page)
     worst = search_report.outcomes["safety"].worst
     scene = specs["fig-worst-0-scene"]["data"]
-    assert {"obstacles", "vehicle", "reference path", "minimum clearance"} <= {t.get("name") for t in scene}
+    names = {t.get("name") for t in scene}
+    assert {"obstacles", "vehicle path", "reference path", "minimum clearance"} <= names
+    # the vehicle (hull and pods) is drawn at the step of the minimum clearance, in 3D and from above
+    i = int(np.nanargmin(worst.trajectory["clearance_m"].to_numpy()))
+    at_time = f"vehicle at minimum clearance (t = {worst.trajectory['time'].to_numpy()[i]:.2f} s)"
+    assert at_time in names
+    top = specs["fig-worst-0-top"]
+    assert at_time in {t.get("name") for t in top["data"]}
+    hull = [s for s in top["layout"]["shapes"] if s["type"] == "circle"][len(worst.scenario.obstacles)]
+    assert (hull["x0"] + hull["x1"]) / 2 == pytest.approx(worst.trajectory["x"].to_numpy()[i])
+    assert (hull["x1"] - hull["x0"]) / 2 == pytest.approx(HULL_RADIUS)
+    assert 'data-figure="fig-worst-0-scene" data-deferred="1"' in page  # 3D views drawn when opened
     clearance = specs["fig-worst-0-detail"]
     line = next(t for t in clearance["data"] if t["name"] == "vehicle clearance")
     assert _array(line["y"]).min() == pytest.approx(worst.trajectory["clearance_m"].min(), abs=1e-6)
@@ -355,7 +366,7 @@ def test_all_held_without_linear_or_examples():
     assert "not evaluated" in page and "No example was evaluated for this property." in page
     assert "No [controller] overrides" in page
     assert "properties were falsified" not in page
-    assert set(_figure_specs(page)) == {"fig-worst-0-scene", "fig-worst-0-detail", "fig-worst-1-scene", "fig-worst-1-detail"}
+    assert set(_figure_specs(page)) == {f"fig-worst-{i}-{kind}" for i in (0, 1) for kind in ("scene", "top", "detail")}
 
 
 def test_user_strings_are_escaped(tmp_path):
@@ -377,7 +388,7 @@ def test_user_strings_are_escaped(tmp_path):
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     packed = '<script type="application/gzip+base64" data-plotly-packed>'  # plotly.js, compressed
     tags = [t for t in re.findall(r"<script\b[^>]*>", page) if t != packed]
-    assert all(t == "<script>" or re.fullmatch(r'<script type="application/json" data-figure="fig-[a-z0-9-]+">', t) for t in tags), tags
+    assert all(t == "<script>" or re.fullmatch(r'<script type="application/json" data-figure="fig-[a-z0-9-]+"( data-deferred="1")?>', t) for t in tags), tags
     assert tags.count("<script>") == re.findall(r"<script\b[^>]*>", benign).count("<script>")
     assert len(tags) - tags.count("<script>") == len(_figure_specs(page))
     assert _markup(page).count("</script>") == _markup(page).count("<script")
@@ -474,12 +485,13 @@ def test_a_straight_run_gets_a_scene_with_depth():
     scene = property_figures("tracking", run)["scene"].to_plotly_json()["layout"]["scene"]
     assert scene["aspectmode"] == "manual"
     x_span = np.ptp(scene["xaxis"]["range"])
-    for axis in ("yaxis", "zaxis"):
-        assert np.ptp(scene[axis]["range"]) == pytest.approx(0.2 * x_span, rel=0.1)
+    for axis in ("yaxis", "zaxis"):  # widened to a fifth of the run's length, plus the margin
+        assert 0.2 * x_span < np.ptp(scene[axis]["range"]) < 0.35 * x_span
     assert scene["aspectratio"]["x"] == 1.0
-    # a run that fills the space keeps the true proportions
-    curved = property_figures("tracking", make_property_run("curved", n_rows=300))["scene"]
-    assert curved.layout.scene.aspectmode == "data"
+    # every scene keeps the true proportions: one scale (aspect ratio per metre) on all three axes
+    for fig in (scene, property_figures("tracking", make_property_run("curved", n_rows=300))["scene"].layout.scene.to_plotly_json()):
+        per_metre = [fig["aspectratio"][a] / np.ptp(fig[f"{a}axis"]["range"]) for a in "xyz"]
+        np.testing.assert_allclose(per_metre, per_metre[0], rtol=1e-9)
 
 
 def test_property_figures_arguments():

@@ -81,6 +81,29 @@ class VehicleShape:
         params = VehicleParameters() if params is None else params
         return cls(HULL_RADIUS, pod_positions_body(params), float(pod_radius))
 
+    def spheres(self, position, attitude) -> tuple[np.ndarray, np.ndarray]:
+        """The hull and the eight pods placed at one pose, in the inertial frame.
+
+        Parameters
+        ----------
+        position : 3 floats
+            Hull centre (m).
+        attitude : 3 floats
+            Euler angles phi, theta, psi (rad), applied as in :func:`vehicle_clearance`.
+
+        Returns
+        -------
+        centres : (9, 3) numpy.ndarray
+            The hull centre, then the pod centres of thrusters 1-8 (m).
+        radii : (9,) numpy.ndarray
+            The hull radius, then the pod radius eight times (m).
+        """
+        p = np.asarray(position, dtype=float).reshape(3)
+        rot = _rotations(np.asarray(attitude, dtype=float).reshape(1, 3))[0]
+        centres = np.vstack([p, p + self.pod_centres @ rot.T])
+        radii = np.array([self.hull_radius] + [self.pod_radius] * len(self.pod_centres))
+        return centres, radii
+
     @property
     def bounding_radius(self) -> float:
         """Radius of the smallest centred sphere holding the hull and every pod (m)."""

@@ -92,7 +92,7 @@ def _drawn(runs, configs: list[str]) -> dict:
 
 
 def _clearance_figure(drawn: dict, min_clearance: float, binned: bool) -> go.Figure:
-    fig = new_figure(title="Minimum vehicle clearance (hull and pods) of each run", height=380, barmode="overlay",
+    fig = new_figure(title="Minimum vehicle clearance (hull and thrusters) of each run", height=380, barmode="overlay",
                      xaxis_title="min vehicle clearance (m)", yaxis_title="runs", hovermode="closest")
     values = [v for _, v, _ in drawn.values() if v.size]
     edges = np.histogram_bin_edges(np.concatenate(values), bins=HISTOGRAM_BINS) if binned and values else None
@@ -110,7 +110,7 @@ def _clearance_figure(drawn: dict, min_clearance: float, binned: bool) -> go.Fig
 
 
 def _obstacles_figure(drawn: dict, min_clearance: float, step: int) -> go.Figure:
-    fig = new_figure(title="Obstacle count against minimum clearance", height=380, boxmode="group",
+    fig = new_figure(title="Minimum vehicle clearance (hull and thrusters) by obstacle count", height=380, boxmode="group",
                      xaxis_title="obstacles in the field", yaxis_title="min vehicle clearance (m)", hovermode="closest")
     for j, (name, (idx, clearance, n_obstacles)) in enumerate(drawn.items()):
         keep = idx % step == 0

@@ -1,8 +1,8 @@
 """Figures of one run that both reports draw: the one home of the clearance plot and its data helpers.
 
 The run report (:mod:`odin_cosim.report.run_report`) and the verification
-report (:mod:`odin_cosim.report.verification_report`) draw the hull
-clearance of a run the same way: the contact line, the controller's
+report (:mod:`odin_cosim.report.verification_report`) draw the vehicle
+clearance (hull and thruster pods) of a run the same way: the contact line, the controller's
 ``d_safe`` (a design parameter) and, where the run is judged against one,
 the required clearance (``Requirements.min_clearance_m``) as its own line
 with the part of the run below it in red.  Lower-level helpers (template,
@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 
+from odin_cosim.model.geometry import VehicleShape
 from odin_cosim.report.plots import (
     COLORS,
     MAX_POINTS,
@@ -26,9 +27,11 @@ from odin_cosim.report.plots import (
     finite_or_nan,
     mark_clearance_minimum,
     new_figure,
+    VehiclePose,
 )
 
-__all__ = ["column", "positions", "tracking_error", "d_safe_of", "clearance_range", "clearance_figure"]
+__all__ = ["column", "positions", "tracking_error", "d_safe_of", "clearance_range", "clearance_figure",
+           "closest_approach", "vehicle_pose", "vehicle_shape_of"]
 
 
 def column(df: pd.DataFrame, name: str) -> np.ndarray | None:
@@ -50,6 +53,56 @@ def tracking_error(df: pd.DataFrame) -> np.ndarray | None:
     if any(c is None for c in cols):
         return None
     return np.sqrt((cols[0] - cols[3]) ** 2 + (cols[1] - cols[4]) ** 2 + (cols[2] - cols[5]) ** 2)
+
+
+def closest_approach(df: pd.DataFrame) -> int | None:
+    """The row of the smallest vehicle clearance (``clearance_m``), None when the run has none (no obstacles)."""
+    c = column(df, "clearance_m")
+    if c is None:
+        return None
+    c = finite_or_nan(c)
+    return int(np.nanargmin(c)) if np.isfinite(c).any() else None
+
+
+def vehicle_shape_of(scenario) -> VehicleShape:
+    """The vehicle's shape from the scenario's plant parameters (the paper's when they are unknown)."""
+    params = getattr(scenario, "plant_parameters", None)
+    try:
+        return VehicleShape.of(params() if callable(params) else None)
+    except (TypeError, ValueError):
+        return VehicleShape.of()
+
+
+def vehicle_pose(df: pd.DataFrame, scenario, index: int | None, what: str = "closest approach") -> VehiclePose | None:
+    """The vehicle (hull and pods, its attitude applied) at row ``index`` of the trajectory, for the figures.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The trajectory (``time``, ``x y z``, ``phi theta psi``; a missing attitude is level).
+    scenario : Scenario or None
+        Whose plant parameters place the pods.
+    index : int or None
+        The row; None gives None.
+    what : str, optional
+        What the pose is, for its label: ``"vehicle at WHAT (t = ... s)"``.
+
+    Returns
+    -------
+    VehiclePose or None
+        None without a finite position at that row.
+    """
+    if index is None:
+        return None
+    pos = positions(df)
+    if not 0 <= index < pos.shape[0] or not np.isfinite(pos[index]).all():
+        return None
+    attitude = [column(df, name) for name in ("phi", "theta", "psi")]
+    eta = np.array([0.0 if a is None or not math.isfinite(a[index]) else float(a[index]) for a in attitude])
+    centres, radii = vehicle_shape_of(scenario).spheres(pos[index], eta)
+    t = column(df, "time")
+    when = f" (t = {t[index]:.2f} s)" if t is not None and math.isfinite(t[index]) else ""
+    return VehiclePose(centres, radii, f"vehicle at {what}{when}")
 
 
 def d_safe_of(scenario) -> float | None:

@@ -61,14 +61,18 @@ class Figure:
     height : int
         Height of the placeholder ``<div>`` in pixels, so the page does not
         jump while plotly.js renders.
+    deferred : bool
+        Drawn only when the ``<details>`` element holding it is first opened
+        (a 3D view that costs a WebGL context), not when the page loads.
     """
 
     id: str
     json: Markup
     height: int
+    deferred: bool = False
 
     @classmethod
-    def from_plotly(cls, fig_id: str, fig: go.Figure, config: dict | None = None) -> Figure:
+    def from_plotly(cls, fig_id: str, fig: go.Figure, config: dict | None = None, *, deferred: bool = False) -> Figure:
         """Serialise a plotly figure for embedding.
 
         Parameters
@@ -78,6 +82,8 @@ class Figure:
         fig : plotly.graph_objects.Figure
         config : dict, optional
             plotly.js config over the defaults.
+        deferred : bool, optional
+            Draw it only when its ``<details>`` is opened (see the attribute).
 
         Returns
         -------
@@ -89,7 +95,7 @@ class Figure:
         if "<" in text or ">" in text or "&" in text:  # figure_json escapes them; keep it that way
             raise RuntimeError("figure JSON is not safe to embed in a script block")
         height = fig.layout.height or 450
-        return cls(id=fig_id, json=Markup(text), height=int(height))
+        return cls(id=fig_id, json=Markup(text), height=int(height), deferred=bool(deferred))
 
 
 @functools.lru_cache(maxsize=1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import plotly.graph_objects as go
@@ -38,7 +39,11 @@ __all__ = [
     "sphere_mesh",
     "spheres_trace",
     "add_hline",
+    "VehiclePose",
+    "vehicle_trace",
+    "scene_box",
     "scene_figure",
+    "top_view_figure",
     "figure_json",
 ]
 
@@ -445,6 +450,90 @@ def add_hline(
     )
 
 
+@dataclass(frozen=True)
+class VehiclePose:
+    """The vehicle's spheres at one pose, for a figure to draw.
+
+    Made by :func:`odin_cosim.report.figures.vehicle_pose` from a run (the
+    pose at its closest approach) and
+    :meth:`odin_cosim.model.geometry.VehicleShape.spheres`.
+    """
+
+    centres: np.ndarray
+    """(9, 3) centres (m): the hull, then the pods of thrusters 1-8, attitude applied."""
+    radii: np.ndarray
+    """(9,) radii (m): the hull's, then each pod's."""
+    label: str
+    """Legend and hover text, e.g. ``"vehicle at closest approach (t = 8.1 s)"``."""
+
+
+def vehicle_trace(pose: VehiclePose) -> go.Mesh3d:
+    """The hull sphere and its eight thruster pods as one solid ``Mesh3d`` trace.
+
+    Parameters
+    ----------
+    pose : VehiclePose
+
+    Returns
+    -------
+    plotly.graph_objects.Mesh3d
+    """
+    verts, faces, offset = [], [], 0
+    for centre, radius in zip(pose.centres, pose.radii):
+        coarse = radius < 0.5 * float(pose.radii.max())
+        v, f = sphere_mesh(centre, float(radius), n_lat=6 if coarse else 12, n_lon=10 if coarse else 20)
+        verts.append(v)
+        faces.append(f + offset)
+        offset += v.shape[0]
+    v, f = np.vstack(verts), np.vstack(faces).astype(np.int32)
+    return go.Mesh3d(
+        x=compact(v[:, 0]), y=compact(v[:, 1]), z=compact(v[:, 2]), i=f[:, 0], j=f[:, 1], k=f[:, 2],
+        name=pose.label, color=COLORS["vehicle"], opacity=1.0, flatshading=False, showlegend=True,
+        hovertemplate=f"{pose.label}<extra></extra>",
+        lighting={"ambient": 0.5, "diffuse": 0.8, "specular": 0.3, "roughness": 0.5},
+        lightposition={"x": 100, "y": 200, "z": 300},
+    )
+
+
+def scene_box(path, positions, obstacles: Iterable = (), vehicle: VehiclePose | None = None, *,
+              min_fraction: float = 0.2, pad: float = 0.06) -> tuple[np.ndarray, np.ndarray]:
+    """Axis ranges ``(lo, hi)`` that hold the path, trajectory, obstacles and vehicle, with a margin.
+
+    An axis spanning less than ``min_fraction`` of the largest span is
+    widened to it around its centre, so a flat or straight run keeps some
+    depth; every axis gets ``pad`` of the largest span on each side.
+
+    Parameters
+    ----------
+    path, positions : array_like
+        (N, 3) points (may be empty).
+    obstacles : iterable
+        Objects with ``.center`` and ``.radius``.
+    vehicle : VehiclePose, optional
+    min_fraction, pad : float, optional
+
+    Returns
+    -------
+    lo, hi : numpy.ndarray
+        3 floats each (m); a 2 m cube around the origin when there is nothing.
+    """
+    boxes = [np.asarray(path, dtype=float).reshape(-1, 3), np.asarray(positions, dtype=float).reshape(-1, 3)]
+    for o in obstacles:
+        c, r = np.asarray(o.center, dtype=float), float(o.radius)
+        boxes.append(np.vstack([c - r, c + r]))
+    if vehicle is not None:
+        boxes.append(np.vstack([vehicle.centres - vehicle.radii[:, None], vehicle.centres + vehicle.radii[:, None]]))
+    pts = np.vstack(boxes)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if pts.shape[0] == 0:
+        return np.full(3, -1.0), np.full(3, 1.0)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    largest = max(float((hi - lo).max()), 1.0)
+    span = np.maximum(hi - lo, min_fraction * largest) + 2.0 * pad * largest
+    centre = 0.5 * (lo + hi)
+    return centre - span / 2, centre + span / 2
+
+
 def scene_figure(
     path_points,
     positions,
@@ -453,11 +542,16 @@ def scene_figure(
     hull_radius: float | None = None,
     d_safe: float | None = None,
     highlight: Mapping[str, Sequence[float]] | None = None,
+    vehicle: VehiclePose | None = None,
     max_points: int = MAX_POINTS,
     height: int = 600,
     title: str | None = None,
 ) -> go.Figure:
-    """Interactive 3D view: reference path, vehicle trajectory, obstacles, start and goal.
+    """Interactive 3D view: reference path, vehicle trajectory, obstacles, start and goal, the vehicle at a pose.
+
+    The axis ranges hold the whole path, trajectory, goal, obstacles and
+    vehicle whatever their aspect (see :func:`scene_box`), and the camera
+    stands far enough back to see all of it.
 
     Parameters
     ----------
@@ -475,6 +569,8 @@ def scene_figure(
         Safety distance, hull to obstacle surface.
     highlight : mapping of str to 3 floats, optional
         Extra labelled markers, e.g. ``{"minimum clearance": (x, y, z)}``.
+    vehicle : VehiclePose, optional
+        The vehicle (hull and thruster pods, attitude applied) drawn where it is.
     max_points : int, optional
         Upper bound on the points per line.
     height : int, optional
@@ -515,7 +611,7 @@ def scene_figure(
             )
     for points, name, hover, line in (
         (path, "reference path", "reference", {"color": COLORS["reference"], "width": 4, "dash": "dash"}),
-        (pos, "vehicle", "vehicle", {"color": COLORS["vehicle"], "width": 6}),
+        (pos, "vehicle path", "vehicle", {"color": COLORS["vehicle"], "width": 6}),
     ):
         if points.shape[0]:
             kept = points[stride_indices(points.shape[0], max_points)]
@@ -525,6 +621,8 @@ def scene_figure(
                     line=line, hovertemplate=f"{hover}<br>x %{{x:.2f}} m<br>y %{{y:.2f}} m<br>z %{{z:.2f}} m<extra></extra>",
                 )
             )
+    if vehicle is not None:
+        fig.add_trace(vehicle_trace(vehicle))
     markers = []
     start = path[0] if path.shape[0] else (pos[0] if pos.shape[0] else None)
     goal = path[-1] if path.shape[0] else None
@@ -543,13 +641,20 @@ def scene_figure(
             )
         )
     axis = {"backgroundcolor": "#f8fafc", "gridcolor": "#dfe3ea", "showbackground": True, "zerolinecolor": "#c7ccd4"}
+    lo, hi = scene_box(path, pos, obstacles, vehicle)
+    span = hi - lo
+    ratio = span / span.max()
+    # the camera looks at the box centre from a fixed direction; a long box needs it farther back to fit
+    eye = np.array([1.4, -1.45, 0.85])
+    eye = eye / np.linalg.norm(eye) * 1.35 * float(np.linalg.norm(ratio))
     fig.update_layout(
         scene={
-            "aspectmode": "data",
-            "xaxis": {"title": {"text": "x (m)"}, **axis},
-            "yaxis": {"title": {"text": "y (m)"}, **axis},
-            "zaxis": {"title": {"text": "z (m)"}, **axis},
-            "camera": {"eye": {"x": 1.4, "y": -1.45, "z": 0.85}},
+            "aspectmode": "manual",
+            "aspectratio": {"x": float(ratio[0]), "y": float(ratio[1]), "z": float(ratio[2])},
+            "xaxis": {"title": {"text": "x (m)"}, "range": [float(lo[0]), float(hi[0])], **axis},
+            "yaxis": {"title": {"text": "y (m)"}, "range": [float(lo[1]), float(hi[1])], **axis},
+            "zaxis": {"title": {"text": "z (m)"}, "range": [float(lo[2]), float(hi[2])], **axis},
+            "camera": {"eye": {"x": float(eye[0]), "y": float(eye[1]), "z": float(eye[2])}},
         },
         legend={
             "orientation": "h",
@@ -562,6 +667,109 @@ def scene_figure(
         margin={"l": 0, "r": 0, "t": 40 if title else 24, "b": 56},
         uirevision="scene",
     )
+    return fig
+
+
+def _circle(cx: float, cy: float, r: float, *, fill: str, line: str, opacity: float = 1.0, width: float = 1.0) -> dict:
+    return {"type": "circle", "xref": "x", "yref": "y", "x0": cx - r, "y0": cy - r, "x1": cx + r, "y1": cy + r,
+            "fillcolor": fill, "opacity": opacity, "line": {"color": line, "width": width}, "layer": "above"}
+
+
+def top_view_figure(
+    path_points,
+    positions,
+    obstacles: Iterable = (),
+    *,
+    vehicle: VehiclePose | None = None,
+    highlight: Mapping[str, Sequence[float]] | None = None,
+    max_points: int = MAX_POINTS,
+    height: int | None = None,
+    title: str | None = None,
+) -> go.Figure:
+    """Top view (x-y, equal scales): path, trajectory, obstacle outlines and the vehicle at a pose.
+
+    Each sphere is drawn as its outline seen from above (a circle of its
+    radius around its centre): obstacles, and the hull and thruster pods of
+    ``vehicle``.  A 2D figure (SVG, no WebGL): cheap to draw in any browser.
+
+    Parameters
+    ----------
+    path_points, positions : array_like
+        (N, 3) points of the reference path and the vehicle (may be empty).
+    obstacles : iterable
+        Objects with ``.center`` and ``.radius``.
+    vehicle : VehiclePose, optional
+        The vehicle drawn where it is.
+    highlight : mapping of str to 3 floats, optional
+        Extra labelled markers.
+    max_points : int, optional
+        Upper bound on the points per line.
+    height : int, optional
+        Height in pixels (default: what a plot about 640 px wide needs at equal scales, 300 to 640).
+    title : str, optional
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+    """
+    path = np.asarray(path_points, dtype=float).reshape(-1, 3)
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    obstacles = list(obstacles)
+    lo, hi = scene_box(path, pos, obstacles, vehicle, min_fraction=0.0)
+    if height is None:
+        height = int(np.clip(170 + 640 * (hi[1] - lo[1]) / (hi[0] - lo[0]), 300, 640))
+    fig = new_figure(title=title, height=height, hovermode="closest")
+    shapes = []
+    if obstacles:
+        for o in obstacles:
+            shapes.append(_circle(float(o.center[0]), float(o.center[1]), float(o.radius), fill=COLORS["obstacle"],
+                                  line=COLORS["obstacle"], opacity=0.38))
+        fig.add_trace(go.Scatter(
+            x=[float(o.center[0]) for o in obstacles], y=[float(o.center[1]) for o in obstacles], mode="markers",
+            name="obstacles", marker={"color": COLORS["obstacle"], "size": 5, "symbol": "circle"},
+            text=[f"obstacle {i + 1}: r = {float(o.radius):.3g} m, z = {float(o.center[2]):.3g} m"
+                  for i, o in enumerate(obstacles)],
+            hovertemplate="%{text}<extra></extra>",
+        ))
+    for points, name, line in (
+        (path, "reference path", {"color": COLORS["reference"], "width": 2, "dash": "dash"}),
+        (pos, "vehicle path", {"color": COLORS["vehicle"], "width": 2}),
+    ):
+        if points.shape[0]:
+            kept = points[stride_indices(points.shape[0], max_points)]
+            fig.add_trace(go.Scatter(
+                x=compact(kept[:, 0]), y=compact(kept[:, 1]), mode="lines", name=name, line=line,
+                hovertemplate=f"{name}<br>x %{{x:.2f}} m<br>y %{{y:.2f}} m<extra></extra>",
+            ))
+    if vehicle is not None:
+        for k, (centre, radius) in enumerate(zip(vehicle.centres, vehicle.radii)):
+            hull = k == 0
+            shapes.append(_circle(float(centre[0]), float(centre[1]), float(radius),
+                                  fill=COLORS["vehicle"] if hull else "#ffffff", line=COLORS["vehicle"],
+                                  opacity=0.55 if hull else 1.0, width=1.0 if hull else 1.5))
+        fig.add_trace(go.Scatter(
+            x=compact(vehicle.centres[:, 0]), y=compact(vehicle.centres[:, 1]), mode="markers", name=vehicle.label,
+            marker={"color": COLORS["vehicle"], "size": 3},
+            text=["hull"] + [f"thruster {k} pod" for k in range(1, len(vehicle.centres))],
+            hovertemplate=f"{vehicle.label}<br>%{{text}}<extra></extra>",
+        ))
+    markers = []
+    if path.shape[0]:
+        markers += [("start", path[0], COLORS["start"], "circle"), ("goal", path[-1], COLORS["goal"], "diamond")]
+    elif pos.shape[0]:
+        markers.append(("start", pos[0], COLORS["start"], "circle"))
+    for i, (label, point) in enumerate((highlight or {}).items()):
+        markers.append((label, np.asarray(point, dtype=float), PALETTE[(i + 1) % len(PALETTE)], "x"))
+    for label, point, color, symbol in markers:
+        fig.add_trace(go.Scatter(
+            x=[float(point[0])], y=[float(point[1])], mode="markers", name=label, text=[label],
+            marker={"size": 9, "color": color, "symbol": symbol, "line": {"color": "#ffffff", "width": 1}},
+            hovertemplate="%{text}<br>x %{x:.2f} m<br>y %{y:.2f} m<extra></extra>",
+        ))
+    fig.update_layout(shapes=shapes, legend={"font": {"size": 11}})
+    fig.update_xaxes(title_text="x (m)", range=[float(lo[0]), float(hi[0])], constrain="domain")
+    fig.update_yaxes(title_text="y (m)", range=[float(lo[1]), float(hi[1])], scaleanchor="x", scaleratio=1,
+                     constrain="domain")
     return fig
 
 

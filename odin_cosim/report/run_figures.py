@@ -20,11 +20,14 @@ from plotly.subplots import make_subplots
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.report.figures import clearance_figure as _clearance_figure
 from odin_cosim.report.figures import clearance_range as _clearance_range
+from odin_cosim.report.figures import closest_approach as _closest_approach
 from odin_cosim.report.figures import column as _column
 from odin_cosim.report.figures import d_safe_of as _d_safe
+from odin_cosim.report.figures import positions as _positions
+from odin_cosim.report.figures import vehicle_pose as _vehicle_pose
 from odin_cosim.report.metric_table import is_missing
 from odin_cosim.report.plots import COLORS, MAX_POINTS, PALETTE, REPORT_TEMPLATE
-from odin_cosim.report.plots import add_hline, downsample, finite_or_nan, new_figure, scene_figure
+from odin_cosim.report.plots import add_hline, downsample, finite_or_nan, new_figure, scene_figure, top_view_figure
 
 __all__ = ["run_figures", "clearance_note", "solve_times", "obstacles_of", "required_clearance", "thrust_limit"]
 
@@ -125,12 +128,15 @@ def _solve_figure(solve_ms: np.ndarray) -> go.Figure | None:
         )
     )
     median, p95 = float(np.median(solve_ms)), float(np.percentile(solve_ms, 95))
-    fig.add_vline(x=median, line={"color": COLORS["text"], "dash": "dash", "width": 1.5},
-                  annotation_text=f"median {median:.2f} ms", annotation_position="top right",
-                  annotation_font={"size": 11})
-    fig.add_vline(x=p95, line={"color": COLORS["warning"], "dash": "dot", "width": 1.5},
-                  annotation_text=f"p95 {p95:.2f} ms", annotation_position="top left",
-                  annotation_font={"size": 11, "color": COLORS["warning"]})
+    # the labels point away from each other (median to the left of its line, p95 to the right) on two
+    # heights above the bars, so they never overlap however close the two lines are
+    for x, label, color, dash, anchor, y in ((median, f"median {median:.2f} ms", COLORS["text"], "dash", "right", 1.0),
+                                             (p95, f"p95 {p95:.2f} ms", COLORS["warning"], "dot", "left", 0.9)):
+        fig.add_vline(x=x, line={"color": color, "dash": dash, "width": 1.5})
+        fig.add_annotation(x=x, xref="x", y=y, yref="paper", text=label, showarrow=False, xanchor=anchor,
+                           yanchor="top", xshift=-4 if anchor == "right" else 4,
+                           font={"size": 11, "color": color}, bgcolor="rgba(255,255,255,0.85)")
+    fig.update_yaxes(range=[0, float(counts.max()) * 1.25])
     fig.update_xaxes(title_text="solve time (ms)")
     fig.update_yaxes(title_text="solves")
     fig.update_layout(showlegend=False)
@@ -189,31 +195,33 @@ def run_figures(result, *, max_points: int = MAX_POINTS) -> dict[str, go.Figure 
     Returns
     -------
     dict
-        Keys ``"scene"``, ``"positions"``, ``"clearance"``, ``"thrust"``, ``"solve"``.
+        Keys ``"scene"``, ``"top"`` (the x-y top view), ``"positions"``, ``"clearance"``, ``"thrust"``,
+        ``"solve"``; the scene and the top view draw the vehicle (hull and pods) at its closest approach.
     """
     df = result.trajectory
     scenario = result.scenario
     d_safe = _d_safe(scenario)
-    xyz = [_column(df, c) for c in ("x", "y", "z")]
-    positions = np.column_stack(xyz) if all(c is not None for c in xyz) else np.empty((0, 3))
-    highlight = {}
-    clearance = _column(df, "clearance_m")
-    if clearance is not None and positions.shape[0] and np.isfinite(finite_or_nan(clearance)).any():
-        i = int(np.nanargmin(finite_or_nan(clearance)))
-        highlight["minimum clearance"] = positions[i]
+    positions = _positions(df)
+    closest = _closest_approach(df)
+    pose = _vehicle_pose(df, scenario, closest)
+    highlight = {"minimum clearance": positions[closest]} if pose is not None else {}
     path_points = np.asarray(result.path_points if result.path_points is not None else np.empty((0, 3)), dtype=float)
+    obstacles = obstacles_of(scenario)
     scene = scene_figure(
         path_points,
         positions,
-        obstacles_of(scenario),
+        obstacles,
         hull_radius=HULL_RADIUS,
         d_safe=d_safe,
         highlight=highlight,
+        vehicle=pose,
         max_points=max_points,
         height=620,
     )
+    top = top_view_figure(path_points, positions, obstacles, vehicle=pose, max_points=max_points)
     return {
         "scene": scene,
+        "top": top,
         "positions": _positions_figure(df, max_points),
         "clearance": _clearance_figure(df, d_safe, max_points, required=required_clearance(result.metrics)),
         "thrust": _thrust_figure(df, thrust_limit(result.metrics, scenario), max_points),

@@ -220,7 +220,8 @@ def render_run_report(result, *, generated_at: _dt.datetime | None = None, max_p
     toml_text = scenario.to_toml() if hasattr(scenario, "to_toml") else ""
 
     stl = stl_rows(metrics, scenario)
-    nav = [("metrics", "Metrics"), ("view-3d", "3D view"), ("positions", "Positions"), ("clearance", "Clearance"),
+    nav = [("metrics", "Metrics"), ("view-3d", "3D view"), ("top-view", "Top view"), ("positions", "Positions"),
+           ("clearance", "Clearance"),
            ("thrust", "Thrusters"), ("solve-times", "Solve times"), ("events", "Events"), ("scenario", "Scenario")]
     if stl:
         nav.insert(0, ("stl", "STL"))

@@ -25,6 +25,7 @@ from odin_cosim.report.figures import (
     d_safe_of as _d_safe,
     positions as _positions,
     tracking_error as _tracking_error,
+    vehicle_pose as _vehicle_pose,
 )
 from odin_cosim.report.formatting import is_number as _is_number
 from odin_cosim.report.run_figures import thrust_limit
@@ -39,6 +40,7 @@ from odin_cosim.report.plots import (
     finite_or_nan,
     new_figure,
     scene_figure,
+    top_view_figure,
 )
 
 __all__ = ["property_figures", "DETAIL_CAPTIONS", "DETAIL_EMPTY"]
@@ -216,58 +218,30 @@ def _judged_against(scenario, requirements) -> Requirements:
     return chosen
 
 
-def _fit_scene(fig: go.Figure, path: np.ndarray, positions: np.ndarray, obstacles: list) -> None:
-    """Give a flat scene (a straight run along one axis) some depth: ``aspectmode="data"`` would squash it to a line.
-
-    Axes spanning less than a fifth of the largest extent are widened to
-    that fifth, around their centre; other scenes are left as they are.
-    """
-    boxes = [path, positions]
-    for o in obstacles:
-        c, r = np.asarray(o.center, dtype=float), float(o.radius)
-        boxes.append(np.vstack([c - r, c + r]))
-    pts = np.vstack([b for b in boxes if b.size]) if any(b.size for b in boxes) else np.empty((0, 3))
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if pts.shape[0] == 0:
-        return
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    extent = hi - lo
-    largest = max(float(extent.max()), 1.0)
-    if float(extent.min()) >= 0.2 * largest:
-        return
-    span = np.maximum(extent, 0.2 * largest) * 1.08
-    centre = 0.5 * (lo + hi)
-    ratio = span / span.max()
-    fig.update_layout(scene={
-        "aspectmode": "manual",
-        "aspectratio": {"x": float(ratio[0]), "y": float(ratio[1]), "z": float(ratio[2])},
-        "xaxis": {"range": [float(centre[0] - span[0] / 2), float(centre[0] + span[0] / 2)]},
-        "yaxis": {"range": [float(centre[1] - span[1] / 2), float(centre[1] + span[1] / 2)]},
-        "zaxis": {"range": [float(centre[2] - span[2] / 2), float(centre[2] + span[2] / 2)]},
-    })
-
-
-def _highlight(name: str, df: pd.DataFrame, positions: np.ndarray) -> dict[str, np.ndarray]:
-    """The labelled point of the 3D view that matters for property ``name``."""
+def _highlight(name: str, df: pd.DataFrame, positions: np.ndarray) -> tuple[str, int] | None:
+    """The labelled step of the run that matters for property ``name``: ``(what it is, its row)``."""
     if positions.shape[0] == 0:
-        return {}
-    if name == "safety":
+        return None
+    if name == "safety" or name.startswith("stl."):
         c = _column(df, "clearance_m")
         if c is not None and np.isfinite(finite_or_nan(c)).any():
-            return {"minimum clearance": positions[int(np.nanargmin(finite_or_nan(c)))]}
+            return "minimum clearance", int(np.nanargmin(finite_or_nan(c)))
     elif name == "tracking":
         err = _tracking_error(df)
         if err is not None and np.isfinite(err).any():
-            return {"largest position error": positions[int(np.nanargmax(err))]}
+            return "largest position error", int(np.nanargmax(err))
     elif name == "actuators":
         peaks = _thrust_peaks(df)
         if peaks is not None and np.isfinite(peaks[0]).any():
-            return {"peak thrust": positions[int(np.nanargmax(peaks[0]))]}
+            return "peak thrust", int(np.nanargmax(peaks[0]))
     elif name == "solver_health" and "solver_status" in df.columns:
         bad = np.flatnonzero(df["solver_status"].astype(str).to_numpy() != "ok")
         if bad.size:
-            return {"first failed solve": positions[int(bad[0])]}
-    return {}
+            return "first failed solve", int(bad[0])
+    c = _column(df, "clearance_m")  # otherwise: where the vehicle came closest to an obstacle
+    if c is not None and np.isfinite(finite_or_nan(c)).any():
+        return "minimum clearance", int(np.nanargmin(finite_or_nan(c)))
+    return None
 
 
 def property_figures(
@@ -294,7 +268,8 @@ def property_figures(
     details : mapping, optional
         The verdict's details (bounds drawn in the tracking plot).
     scene : bool, optional
-        Whether to make the 3D view.
+        Whether to make the 3D view and the top view (both draw the vehicle, hull and
+        pods with its attitude, at the step that matters for the property).
     max_points : int, optional
         Upper bound on the points per trace.
     height : int, optional
@@ -307,7 +282,7 @@ def property_figures(
     Returns
     -------
     dict
-        ``"scene"`` and ``"detail"``, None where there is nothing to plot.
+        ``"scene"``, ``"top"`` (x-y top view) and ``"detail"``, None where there is nothing to plot.
     """
     if not isinstance(name, str):
         raise TypeError(f"property name must be a str, got {type(name).__name__}")
@@ -318,23 +293,28 @@ def property_figures(
     details = dict(details or {})
     d_safe = _d_safe(scenario)
     req = _judged_against(scenario, requirements)
-    out: dict[str, go.Figure | None] = {"scene": None, "detail": None}
+    out: dict[str, go.Figure | None] = {"scene": None, "top": None, "detail": None}
     if scene:
         positions = _positions(df)
         path = np.asarray(getattr(result, "path_points", None) if getattr(result, "path_points", None) is not None
                           else np.empty((0, 3)), dtype=float).reshape(-1, 3)
         obstacles = list(getattr(scenario, "obstacles", None) or [])
+        point = _highlight(name, df, positions)
+        pose = _vehicle_pose(df, scenario, point[1], point[0]) if point is not None else None
+        highlight = {point[0]: positions[point[1]]} if point is not None else {}
         out["scene"] = scene_figure(
             path,
             positions,
             obstacles,
             hull_radius=HULL_RADIUS,
             d_safe=d_safe,
-            highlight=_highlight(name, df, positions),
+            highlight=highlight,
+            vehicle=pose,
             max_points=max_points,
             height=height,
         )
-        _fit_scene(out["scene"], path, positions, obstacles)
+        out["top"] = top_view_figure(path, positions, obstacles, vehicle=pose, highlight=highlight,
+                                     max_points=max_points)
     if name == "safety":
         out["detail"] = clearance_figure(df, d_safe, max_points, height, required=req.min_clearance_m)
     elif name == "tracking":

@@ -233,7 +233,7 @@ class _Shown(NamedTuple):
 
 
 _REQUIREMENT_LABELS = {
-    "min_clearance_m": _Shown("Hull clearance at least", "m"),
+    "min_clearance_m": _Shown("Vehicle clearance (hull and thrusters) at least", "m"),
     "tracking_rmse_m": _Shown("Tracking RMSE away from obstacles at most", "m"),
     "goal_tolerance_m": _Shown("Goal reached within", "m"),
     "influence_m": _Shown("Obstacle excuses tracking error within", "m"),
@@ -288,8 +288,8 @@ class _Blocks:
     def __init__(self) -> None:
         self.figures: list[Figure] = []
 
-    def add(self, fig_id: str, fig: go.Figure, stem: str) -> Figure:
-        block = Figure.from_plotly(fig_id, fig, {"toImageButtonOptions": {"filename": stem}})
+    def add(self, fig_id: str, fig: go.Figure, stem: str, *, deferred: bool = False) -> Figure:
+        block = Figure.from_plotly(fig_id, fig, {"toImageButtonOptions": {"filename": stem}}, deferred=deferred)
         self.figures.append(block)
         return block
 
@@ -329,7 +329,8 @@ def _verdict_row(i: int, name: str, outcome, examples_run) -> dict:
     }
 
 
-def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, requirements=None) -> dict:
+def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, requirements=None,
+                defer_scenes: bool = True) -> dict:
     """The worst-case card of one property: its verdict on the worst run the search saw, and that run's figures."""
     label, description = _info(name, requirements)
     margin, tone = _margin_text(outcome.worst_margin, _outcome_note(outcome))
@@ -338,7 +339,7 @@ def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, re
         "index": i, "name": name, "label": label, "description": description, "held": bool(outcome.held),
         "margin": margin, "margin_tone": tone, "unit": str(outcome.unit or ""),
         "scenario": _scenario_name(worst) if worst is not None else None,
-        "scene": None, "detail": None, "detail_caption": _caption(name),
+        "scene": None, "top": None, "detail": None, "detail_caption": _caption(name),
         "detail_empty": _DETAIL_EMPTY.get(name, "The run recorded no signal the formula reads."), "facts": [],
         "error": None, "known": name in PROPERTY_INFO or name.startswith("stl."),
     }
@@ -350,8 +351,10 @@ def _worst_case(i: int, name: str, outcome, blocks: _Blocks, max_points: int, re
     figs = property_figures(name, worst, verdict.raw if verdict is not None else {}, max_points=max_points,
                             requirements=requirements)
     stem = f"verification-{_file_stem(name)}-worst"
+    if figs["top"] is not None:
+        case["top"] = blocks.add(f"fig-worst-{i}-top", figs["top"], f"{stem}-top")
     if figs["scene"] is not None:
-        case["scene"] = blocks.add(f"fig-worst-{i}-scene", figs["scene"], f"{stem}-3d")
+        case["scene"] = blocks.add(f"fig-worst-{i}-scene", figs["scene"], f"{stem}-3d", deferred=defer_scenes)
     if figs["detail"] is not None:
         case["detail"] = blocks.add(f"fig-worst-{i}-detail", figs["detail"], stem)
     return case
@@ -439,6 +442,7 @@ def render_verification_report(
     *,
     generated_at: _dt.datetime | None = None,
     max_points: int = MAX_POINTS,
+    defer_scenes: bool = True,
 ) -> str:
     """The verification report as one self-contained HTML document.
 
@@ -453,6 +457,12 @@ def render_verification_report(
         Date shown on the page (default: now).
     max_points : int, optional
         At most this many points in each plotted trace.
+    defer_scenes : bool, optional
+        Draw each worst case's 3D view only when the reader opens it (the
+        default): a 3D view costs a WebGL context, which a browser without a
+        GPU (headless Chromium) renders in software, seconds each; the top
+        views and the property plots are drawn at once.  False draws them all
+        when the page loads, shown open.
 
     Returns
     -------
@@ -479,7 +489,7 @@ def render_verification_report(
     for i, (key, outcome) in enumerate(outcomes):
         name = str(getattr(outcome, "name", None) or key)
         verdicts.append(_verdict_row(i, name, outcome, report.examples_run))
-        worst_cases.append(_worst_case(i, name, outcome, blocks, max_points, requirements))
+        worst_cases.append(_worst_case(i, name, outcome, blocks, max_points, requirements, defer_scenes))
         cx = _counterexample(i, name, outcome, blocks, max_points, requirements)
         if cx is not None:
             counterexamples.append(cx)
@@ -539,6 +549,7 @@ def render_verification_report(
         d_safe=None if d_safe is None else _fmt_number(d_safe),
         vehicles=", ".join(getattr(report, "vehicles", ()) or ()),
         figures=blocks.figures,
+        scenes_open=not defer_scenes,
     )
 
 
