@@ -526,6 +526,7 @@ def test_linear_view_takes_any_json(data):
 # headless Chromium
 
 _PROBE = """JSON.stringify({
+  figures: document.documentElement.getAttribute('data-figures'),
   blocks: document.querySelectorAll('script[type="application/json"][data-figure]').length,
   plots: document.querySelectorAll('.js-plotly-plot').length,
   svgs: document.querySelectorAll('.main-svg').length,
@@ -558,11 +559,20 @@ def _open(page: Path, *, timeout: float = 90.0) -> tuple[dict, dict, list[str]]:
 
             deadline = time.monotonic() + timeout
             state = probe()
-            while state["plots"] < state["blocks"] and not _problems(browser.events) and time.monotonic() < deadline:
+            while state["figures"] is None and not _problems(browser.events) and time.monotonic() < deadline:
                 time.sleep(0.2)
                 state = probe()
             browser.pump(1.0)
             state = probe()
+            # the 3D views are drawn when their fold is opened
+            browser.send("Runtime.evaluate", {"expression": "document.querySelectorAll('details.fold--3d').forEach("
+                                                           "function (d) { d.open = true; })"}, session=session)
+            opened = probe()
+            while not all(opened["scenes"]) and not _problems(browser.events) and time.monotonic() < deadline:
+                time.sleep(0.2)
+                opened = probe()
+            state["scenes_at_load"], state["scenes"] = state["scenes"], opened["scenes"]
+            state["plots_opened"] = opened["plots"]
             browser.send("Runtime.evaluate", {"expression": "document.querySelector('button.copy').click()"}, session=session)
             browser.pump(0.5)
             return state, probe(), _problems(browser.events)
@@ -578,11 +588,14 @@ def test_report_renders_in_headless_chromium(tmp_path):
     state, after_click, problems = _open(path)
     assert problems == [], problems
     n_figures = len(_figure_specs(path.read_text(encoding="utf-8")))
-    assert state["blocks"] == n_figures == 11
-    assert state["plots"] == n_figures, state
-    assert state["svgs"] > n_figures
-    assert state["pending"] == 0 and state["failed"] == 0
-    assert len(state["scenes"]) == 4 and all(n > 0 for n in state["scenes"]), state  # each WebGL 3D view drew
+    assert state["blocks"] == n_figures == 15
+    assert state["figures"] == "11/0/11", state  # every figure but the four 3D views, drawn at load
+    assert state["plots"] == 11, state
+    assert state["svgs"] > 11
+    assert state["pending"] == 4 and state["failed"] == 0  # the 3D views wait for their fold
+    assert state["scenes_at_load"] == [0, 0, 0, 0], state
+    assert state["plots_opened"] == n_figures, state
+    assert len(state["scenes"]) == 4 and all(n > 0 for n in state["scenes"]), state  # each WebGL 3D view drew once opened
     assert state["h1"] == "Property verification"
     assert state["copy"] == "Copy" and after_click["copy"] in ("Copied", "Selected"), after_click
 
