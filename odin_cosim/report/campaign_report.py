@@ -61,8 +61,18 @@ def _rate_cell(rate, ci) -> dict:
     return {"rate": _g(rate), "ci": f"[{_g(ci[0])}, {_g(ci[1])}]"}
 
 
+def _titled_figure(title: str, *, lines: int = 1, **layout) -> go.Figure:
+    """A campaign figure whose title (``lines`` lines) sits above its legend, both above the plot, apart."""
+    top = 56 + 18 * lines
+    fig = new_figure(title=title, **layout)
+    fig.update_layout(margin={"t": top}, title={"y": 1.0 - 10 / layout.get("height", 380), "yanchor": "top",
+                                                "yref": "container"},
+                      legend={"y": 1.0, "yanchor": "bottom", "x": 0.0, "xanchor": "left"})
+    return fig
+
+
 def _rates_figure(configs: dict) -> go.Figure:
-    fig = new_figure(title="Rates per configuration with exact 95 % intervals", height=380,
+    fig = _titled_figure("Rates per configuration with exact 95 % intervals", height=380,
                      yaxis_title="rate", barmode="group", hovermode="closest")
     for j, (name, v) in enumerate(configs.items()):
         labels, rates, lo, hi = [], [], [], []
@@ -92,7 +102,8 @@ def _drawn(runs, configs: list[str]) -> dict:
 
 
 def _clearance_figure(drawn: dict, min_clearance: float, binned: bool) -> go.Figure:
-    fig = new_figure(title="Minimum vehicle clearance (hull and thrusters) of each run", height=380, barmode="overlay",
+    fig = _titled_figure("Minimum vehicle clearance (hull and thrusters)<br>of each run", lines=2, height=400,
+                         barmode="overlay",
                      xaxis_title="min vehicle clearance (m)", yaxis_title="runs", hovermode="closest")
     values = [v for _, v, _ in drawn.values() if v.size]
     edges = np.histogram_bin_edges(np.concatenate(values), bins=HISTOGRAM_BINS) if binned and values else None
@@ -110,7 +121,8 @@ def _clearance_figure(drawn: dict, min_clearance: float, binned: bool) -> go.Fig
 
 
 def _obstacles_figure(drawn: dict, min_clearance: float, step: int) -> go.Figure:
-    fig = new_figure(title="Minimum vehicle clearance (hull and thrusters) by obstacle count", height=380, boxmode="group",
+    fig = _titled_figure("Minimum vehicle clearance (hull and thrusters)<br>by obstacle count", lines=2, height=400,
+                         boxmode="group",
                      xaxis_title="obstacles in the field", yaxis_title="min vehicle clearance (m)", hovermode="closest")
     for j, (name, (idx, clearance, n_obstacles)) in enumerate(drawn.items()):
         keep = idx % step == 0
