@@ -116,6 +116,16 @@ def _tbb_library() -> str | None:
     return None
 
 
+def _ecos_library_or_skip() -> str | None:
+    tbb = _tbb_library()
+    if tbb is None:
+        try:
+            import ecospy.lib  # noqa: F401 - only whether it loads
+        except (ImportError, OSError) as exc:
+            pytest.skip(f"ecospy does not load ({exc}); pip install tbb")
+    return tbb
+
+
 def _run_engine(script: str, job: dict, tmp_path) -> tuple[dict, str]:
     job_file, result = tmp_path / "job.json", tmp_path / "result.json"
     job_file.write_text(json.dumps(job))
@@ -200,12 +210,7 @@ def test_libcosim_runs_the_ssp_from_the_off_path_start_with_its_defaults(exporte
 
 
 def test_ecos_runs_the_ssp_from_the_off_path_start_with_its_defaults(exported, master_positions, tmp_path):
-    tbb = _tbb_library()
-    if tbb is None:
-        try:
-            import ecospy.lib  # noqa: F401 - only whether it loads
-        except (ImportError, OSError) as exc:
-            pytest.skip(f"ecospy does not load ({exc}); pip install tbb")
+    tbb = _ecos_library_or_skip()
     job = {"path": str(exported / ssp.SSP_NAME), "step": _scenario().communication_step, "steps": _steps(),
            "states": list(STATE_NAMES), "currents": list(CURRENT_NAMES), "tbb": tbb}
     result, log = _run_engine(_ECOS, job, tmp_path)
@@ -215,7 +220,7 @@ def test_ecos_runs_the_ssp_from_the_off_path_start_with_its_defaults(exported, m
 
 
 @pytest.mark.slow
-def test_an_fmi3_export_writes_no_osp_file_libcosim_cannot_load(tmp_path, caplog):
+def test_an_fmi3_export_writes_no_osp_file_and_runs_in_ecos_with_its_defaults(tmp_path, caplog, master_positions):
     from odin_cosim.cli.controller import write_controller_outputs
 
     (tmp_path / ssp.OSP_NAME).write_text("<OspSystemStructure/>")  # left from an FMI 2 export into the folder
@@ -227,3 +232,11 @@ def test_an_fmi3_export_writes_no_osp_file_libcosim_cannot_load(tmp_path, caplog
     assert md.fmiVersion.startswith("3")
     starts = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
     assert [starts[n] for n in STATE_NAMES] == list(_scenario().start_state)
+    # the FMI 3 archive runs in Ecos with its defaults, from the off-path start
+    job = {"path": str(tmp_path / ssp.SSP_NAME), "step": _scenario().communication_step, "steps": _steps(),
+           "states": list(STATE_NAMES), "currents": list(CURRENT_NAMES), "tbb": _ecos_library_or_skip()}
+    (tmp_path / "ecos").mkdir()
+    result, log = _run_engine(_ECOS, job, tmp_path / "ecos")
+    assert "[error]" not in log and "[critical]" not in log, log
+    assert result["current"] == list(_scenario().current)
+    _assert_follows_master(np.array(result["positions"]), master_positions)
