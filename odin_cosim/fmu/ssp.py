@@ -130,7 +130,7 @@ class ClosedLoopFiles:
     fmus: tuple[Path, ...]
     """The FMU copies written next to the OSP file (an FMU already there is not copied)."""
     notes: tuple[str, ...] = field(default=())
-    """What a user should know about this system (e.g. a start state libcosim cannot apply)."""
+    """What a user should know about this system (e.g. no OSP file for FMI 3.0 FMUs)."""
 
 
 @dataclass(frozen=True)
