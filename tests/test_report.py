@@ -246,11 +246,16 @@ def test_figures_carry_the_data(result, report_html):
     for k, axis in enumerate(("xaxis", "yaxis", "zaxis")):
         lo, hi = layout[axis]["range"]
         assert lo < result.path_points[:, k].min() and result.path_points[:, k].max() < hi
-    # the top view draws the same vehicle: the hull and 8 pods as circles, at equal scales
+    # the top view draws the same vehicle: the hull and 8 pods as circles, at equal scales, and again in a close-up
     top = specs["fig-top"]["layout"]
-    circles = [s for s in top["shapes"] if s["type"] == "circle"]
-    assert len(circles) == len(result.scenario.obstacles) + 9
-    assert top["yaxis"]["scaleanchor"] == "x"
+    for xref in ("x", "x2"):
+        circles = [s for s in top["shapes"] if s["type"] == "circle" and s["xref"] == xref]
+        assert len(circles) == len(result.scenario.obstacles) + 9
+        hull = circles[len(result.scenario.obstacles)]
+        assert ((hull["x0"] + hull["x1"]) / 2, (hull["y0"] + hull["y1"]) / 2) == pytest.approx(tuple(at[:2]))
+    assert top["yaxis"]["scaleanchor"] == "x" and top["yaxis2"]["scaleanchor"] == "x2"
+    close = top["xaxis2"]["range"]
+    assert close[0] < at[0] - 0.408 and at[0] + 0.408 < close[1] and np.ptp(close) <= 6.0  # the vehicle, close
 
     clearance = specs["fig-clearance"]
     shapes_y = sorted(s["y0"] for s in clearance["layout"]["shapes"] if s["type"] == "line")

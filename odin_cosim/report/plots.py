@@ -685,6 +685,7 @@ def top_view_figure(
     max_points: int = MAX_POINTS,
     height: int | None = None,
     title: str | None = None,
+    closeup: bool = True,
 ) -> go.Figure:
     """Top view (x-y, equal scales): path, trajectory, obstacle outlines and the vehicle at a pose.
 
@@ -701,12 +702,16 @@ def top_view_figure(
     vehicle : VehiclePose, optional
         The vehicle drawn where it is.
     highlight : mapping of str to 3 floats, optional
-        Extra labelled markers.
+        Extra labelled markers, drawn when there is no ``vehicle`` (which marks its own step).
     max_points : int, optional
         Upper bound on the points per line.
     height : int, optional
         Height in pixels (default: what a plot about 640 px wide needs at equal scales, 300 to 640).
     title : str, optional
+    closeup : bool, optional
+        With ``vehicle``: a second panel on the right, the same seen close
+        around the vehicle (its hull, its pods and the obstacle surfaces near
+        it, at equal scales), where the judged clearance can be read.
 
     Returns
     -------
@@ -716,8 +721,10 @@ def top_view_figure(
     pos = np.asarray(positions, dtype=float).reshape(-1, 3)
     obstacles = list(obstacles)
     lo, hi = scene_box(path, pos, obstacles, vehicle, min_fraction=0.0)
+    closeup = bool(closeup) and vehicle is not None
+    main_width = 0.6 if closeup else 1.0
     if height is None:
-        height = int(np.clip(170 + 640 * (hi[1] - lo[1]) / (hi[0] - lo[0]), 300, 640))
+        height = int(np.clip(200 + 640 * main_width * (hi[1] - lo[1]) / (hi[0] - lo[0]), 320, 640))
     fig = new_figure(title=title, height=height, hovermode="closest")
     shapes = []
     if obstacles:
@@ -726,7 +733,7 @@ def top_view_figure(
                                   line=COLORS["obstacle"], opacity=0.38))
         fig.add_trace(go.Scatter(
             x=[float(o.center[0]) for o in obstacles], y=[float(o.center[1]) for o in obstacles], mode="markers",
-            name="obstacles", marker={"color": COLORS["obstacle"], "size": 5, "symbol": "circle"},
+            name="obstacles", showlegend=False, marker={"color": COLORS["obstacle"], "size": 5, "symbol": "circle"},
             text=[f"obstacle {i + 1}: r = {float(o.radius):.3g} m, z = {float(o.center[2]):.3g} m"
                   for i, o in enumerate(obstacles)],
             hovertemplate="%{text}<extra></extra>",
@@ -758,7 +765,7 @@ def top_view_figure(
         markers += [("start", path[0], COLORS["start"], "circle"), ("goal", path[-1], COLORS["goal"], "diamond")]
     elif pos.shape[0]:
         markers.append(("start", pos[0], COLORS["start"], "circle"))
-    for i, (label, point) in enumerate((highlight or {}).items()):
+    for i, (label, point) in enumerate((highlight or {}).items() if vehicle is None else ()):  # else: the vehicle marks it
         markers.append((label, np.asarray(point, dtype=float), PALETTE[(i + 1) % len(PALETTE)], "x"))
     for label, point, color, symbol in markers:
         fig.add_trace(go.Scatter(
@@ -766,11 +773,53 @@ def top_view_figure(
             marker={"size": 9, "color": color, "symbol": symbol, "line": {"color": "#ffffff", "width": 1}},
             hovertemplate="%{text}<br>x %{x:.2f} m<br>y %{y:.2f} m<extra></extra>",
         ))
-    fig.update_layout(shapes=shapes, legend={"font": {"size": 11}})
-    fig.update_xaxes(title_text="x (m)", range=[float(lo[0]), float(hi[0])], constrain="domain")
-    fig.update_yaxes(title_text="y (m)", range=[float(lo[1]), float(hi[1])], scaleanchor="x", scaleratio=1,
-                     constrain="domain")
+    layout = {
+        "xaxis": {"title": {"text": "x (m)"}, "range": [float(lo[0]), float(hi[0])], "constrain": "domain",
+                  "domain": [0.0, main_width]},
+        "yaxis": {"title": {"text": "y (m)"}, "range": [float(lo[1]), float(hi[1])], "scaleanchor": "x",
+                  "scaleratio": 1, "constrain": "domain"},
+    }
+    if closeup:
+        shapes += _closeup(fig, vehicle, obstacles, path, pos, max_points, layout)
+    fig.update_layout(shapes=shapes, legend={"font": {"size": 11}}, **layout)
     return fig
+
+
+def _closeup(fig: go.Figure, vehicle: VehiclePose, obstacles: list, path, pos, max_points: int, layout: dict) -> list:
+    """The close-up panel of :func:`top_view_figure` (axes x2, y2): its traces go into ``fig``, its axes into
+    ``layout``; returns its shapes."""
+    centre = vehicle.centres[0]
+    reach = float(np.max(np.linalg.norm(vehicle.centres - centre, axis=1) + vehicle.radii))
+    gaps = [float(np.linalg.norm(np.asarray(o.center, dtype=float) - centre)) - float(o.radius) - reach
+            for o in obstacles]
+    # wide enough for the vehicle, the gap to the nearest obstacle surface and some of that obstacle
+    half = float(np.clip(reach + max(min(gaps, default=0.5), 0.0) + 0.35, 2.0 * reach, 3.0))
+    shapes = []
+    for o in obstacles:
+        shapes.append({**_circle(float(o.center[0]), float(o.center[1]), float(o.radius), fill=COLORS["obstacle"],
+                                 line=COLORS["obstacle"], opacity=0.38), "xref": "x2", "yref": "y2"})
+    for k, (c, radius) in enumerate(zip(vehicle.centres, vehicle.radii)):
+        hull = k == 0
+        shapes.append({**_circle(float(c[0]), float(c[1]), float(radius), fill=COLORS["vehicle"] if hull else "#ffffff",
+                                 line=COLORS["vehicle"], opacity=0.55 if hull else 1.0, width=1.0 if hull else 1.5),
+                       "xref": "x2", "yref": "y2"})
+    for points, line in ((path, {"color": COLORS["reference"], "width": 1.5, "dash": "dash"}),
+                         (pos, {"color": COLORS["vehicle"], "width": 1.5})):
+        if points.shape[0]:
+            kept = points[stride_indices(points.shape[0], max_points)]
+            fig.add_trace(go.Scatter(x=compact(kept[:, 0]), y=compact(kept[:, 1]), mode="lines", line=line,
+                                     xaxis="x2", yaxis="y2", showlegend=False, hoverinfo="skip"))
+    labels = ["hull"] + [f"thruster {k} pod" for k in range(1, len(vehicle.centres))]
+    fig.add_trace(go.Scatter(
+        x=compact(vehicle.centres[:, 0]), y=compact(vehicle.centres[:, 1]), mode="markers", xaxis="x2", yaxis="y2",
+        marker={"color": COLORS["vehicle"], "size": 3}, showlegend=False, text=labels,
+        hovertemplate=f"{vehicle.label}<br>%{{text}}<extra></extra>",
+    ))
+    layout["xaxis2"] = {"title": {"text": "x (m), close-up"}, "range": [float(centre[0] - half), float(centre[0] + half)],
+                        "domain": [layout["xaxis"]["domain"][1] + 0.08, 1.0], "constrain": "domain", "anchor": "y2"}
+    layout["yaxis2"] = {"range": [float(centre[1] - half), float(centre[1] + half)], "scaleanchor": "x2",
+                        "scaleratio": 1, "constrain": "domain", "anchor": "x2"}
+    return shapes
 
 
 _JSON_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
