@@ -32,6 +32,9 @@ nav:
       - The command line: commands.md
       - Scenarios: scenarios.md
       - STL requirements: stl.md
+      - Navigation, estimator, drift: world.md
+      - Perception, faults, delay: perception-and-faults.md
+      - Reports: reports.md
       - The Python API: python-api.md
       - Results: results.md
   - Verifying:
@@ -57,6 +60,7 @@ nav:
       - Scenarios: api/scenario.md
       - One closed-loop run: api/cosim.md
       - Controllers: api/control.md
+      - The world of a run: api/world.md
       - Reading and driving FMUs: api/fmu.md
       - Verification and campaigns: api/verify.md
       - Exchange: api/exchange.md

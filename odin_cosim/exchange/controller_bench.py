@@ -81,9 +81,17 @@ def fmu_status_of(update: PythonUpdate) -> int | None:
 
 
 def record_python_updates(scenario, *, fmu_path=None) -> tuple[list[PythonUpdate], object]:
-    """(every control update, the run's result) of ``scenario`` run closed loop by the Python master."""
+    """(every control update, the run's result) of ``scenario`` run closed loop by the Python master.
+
+    The Python controller runs without offset-free control (``offset_free = false``), as the
+    exported FMU does (its disturbance estimate ``tau_d`` stays zero: ``docs/controller-fmu.md``),
+    so that the two are compared on the same algorithm.
+    """
     from odin_cosim.control.controller import NMPCController
     from odin_cosim.cosim.master import run_scenario
+
+    if scenario.controller.mode == "nmpc" and scenario.controller.offset_free is not False:
+        scenario = scenario.replace(controller=scenario.controller.replace(offset_free=False))
 
     updates: list[PythonUpdate] = []
     original = NMPCController.update
