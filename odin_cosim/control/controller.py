@@ -279,9 +279,9 @@ class NMPCController:
         """Plan from now on with the known thruster ``faults`` (each ``thruster``, ``effect``, ``value_n``, ``gain``).
 
         A dead thruster is bounded to 0 N, a stuck one to its force, a weak one
-        to ``gain`` times the limit, in the OCP (solved by IPOPT from then on:
-        it takes the bounds per solve, the compiled fast solver has them built
-        in) and in the allocation of the APF's term.
+        to ``gain`` times the limit, in the OCP (every solver takes the bounds of
+        the controls per solve: the fast one keeps its compiled code and speed)
+        and in the allocation of the APF's term.
         """
         lo, hi = np.full(8, -self.limit), np.full(8, self.limit)
         for fault in faults:
@@ -297,8 +297,6 @@ class NMPCController:
         lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
         ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
         self._u_lo, self._u_hi, self._bounds = lo, hi, (lbw, ubw)
-        self.solver = _shared_ipopt(*self._solver_key)
-        self._rescue = None
 
     def _allocate(self, tau: np.ndarray) -> np.ndarray:
         """Thrusts for ``tau`` within the limit, over the thrusters that work (the known faults fixed)."""
@@ -428,7 +426,10 @@ class NMPCController:
     def _call(self, solver, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> SolveOutput:
         start = time.perf_counter()
         try:
-            if self._bounds is not None:  # a known thruster fault: IPOPT with its bounds
+            if self._bounds is not None:  # a known thruster fault: its bounds, from a guess within them
+                w0 = np.clip(w0, *self._bounds)
+                if rows is not None:
+                    return solver.solve(p, w0, self._lam_x, self._lam_g, path_rows=rows, bounds=self._bounds)
                 return solver.solve(p, w0, self._lam_x, self._lam_g, bounds=self._bounds)
             if rows is not None:
                 return solver.solve(p, w0, self._lam_x, self._lam_g, path_rows=rows)

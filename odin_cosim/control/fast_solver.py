@@ -207,6 +207,8 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     library.odin_sqp_free.restype = None
     library.odin_sqp_solve.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 7
     library.odin_sqp_solve.restype = ctypes.c_int
+    library.odin_sqp_set_bounds.argtypes = [ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P]
+    library.odin_sqp_set_bounds.restype = ctypes.c_int
     return library
 
 
@@ -523,6 +525,7 @@ class FastSolver:
         self._lam_g = np.zeros(problem.lbg.size)
         self._info = np.zeros(_N_INFO)
         self._args = [self._handle] + [_pointer(a) for a in (self._w0, self._p, self._run, self._w, self._lam_x, self._lam_g, self._info)]
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None  # the runtime bounds the driver holds (None: compiled)
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
@@ -563,8 +566,45 @@ class FastSolver:
         self._last_info = value
         self._last_info_array = None
 
-    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None) -> SolveOutput:
+    def _set_bounds(self, bounds) -> None:
+        """Hand the driver ``bounds`` (``(lbw, ubw)`` or None: the compiled ones) where they differ from what it holds."""
+        if bounds is None:
+            if self._bounds is not None:
+                self._lib.odin_sqp_set_bounds(self._handle, None, None)
+                self._bounds = None
+            return
+        if self._bounds is not None and (bounds[0] is self._bounds[0] or np.array_equal(bounds[0], self._bounds[0])) \
+                and (bounds[1] is self._bounds[1] or np.array_equal(bounds[1], self._bounds[1])):
+            return
+        pr = self.problem
+        try:
+            lbw, ubw = (np.array(b, dtype=float).ravel() for b in bounds)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bounds must be a pair (lbw, ubw) of {pr.n_w} numbers each: {exc}") from exc
+        if lbw.size != pr.n_w or ubw.size != pr.n_w:
+            raise ValueError(f"bounds have {lbw.size} and {ubw.size} entries, the problem has {pr.n_w} variables")
+        for given, own, side in ((lbw, pr.lbw, "lower"), (ubw, pr.ubw, "upper")):
+            free = ~np.isfinite(own)
+            if not np.array_equal(given[free], own[free]):
+                raise ValueError(f"{side} bounds may change only where the problem has finite ones (the controls)")
+            if not np.all(np.isfinite(given[~free])):
+                raise ValueError(f"{side} bounds must stay finite where the problem's are")
+        if np.any(lbw > ubw):
+            raise ValueError(f"bounds have a lower bound above the upper one at variable {int(np.argmax(lbw > ubw))}")
+        code = self._lib.odin_sqp_set_bounds(self._handle, _pointer(lbw), _pointer(ubw))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver refused the bounds ({code})")
+        self._bounds = (lbw, ubw)
+
+    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None, bounds=None) -> SolveOutput:
         """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
+
+        ``bounds`` (optional): ``(lbw, ubw)`` of this solve instead of the
+        problem's, e.g. a thruster bounded to 0 N after a known fault.  They may
+        differ from the problem's only at its bounded variables (the controls),
+        where they must be finite.  The compiled code is the same: the driver
+        takes them at run time (and keeps them, unchanged, for the next solve
+        that passes the same; a solve without ``bounds`` has the compiled ones).
 
         ``path_rows`` (optional) gives HPIPM only the first ``path_rows`` path
         constraints of every stage (for the tracking OCP: the clearance rows of
@@ -587,6 +627,7 @@ class FastSolver:
             raise ValueError(f"lam_x0 has {np.size(lam_x0)} entries, expected {pr.n_w}")
         if lam_g0 is not None and np.size(lam_g0) != pr.lbg.size:
             raise ValueError(f"lam_g0 has {np.size(lam_g0)} entries, expected {pr.lbg.size}")
+        self._set_bounds(bounds)
         start = time.perf_counter()
         # one pass per vector: NaN fails the comparison too
         if not (np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
@@ -615,7 +656,7 @@ class FastSolver:
         iterations = int(info[1])
         if status_code == 2 and self._retry is not None:
             # a QP the fast mode could not solve: one cold attempt in the robust mode
-            again = self._retry.solve(p, w0)
+            again = self._retry.solve(p, w0, bounds=bounds)
             again.status = f"retried_{self.retry_mode}:{again.status}"
             again.solve_ms += solve_ms
             again.iterations += iterations

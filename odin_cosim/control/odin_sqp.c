@@ -20,6 +20,11 @@
  *   int    odin_sqp_dims(int *out)             out: NW, NP, NG, N_SETUP, N_RUN, N_INFO
  *   void  *odin_sqp_create(const double *setup)  NULL when out of memory
  *   void   odin_sqp_free(void *solver)
+ *   int    odin_sqp_set_bounds(void *solver, const double *lbw, const double *ubw)
+ *          the bounds of the controls for the following solves (NW each, the
+ *          problem's own at the other variables); NULL, NULL: the compiled ones
+ *          again.  Returns 0, 1 for a NULL solver or only one NULL vector, 2 when
+ *          the workspaces could not be re-created.
  *   int    odin_sqp_solve(void *solver, const double *w0, const double *p,
  *                         const double *run, double *w, double *lam_x,
  *                         double *lam_g, double *info)
@@ -69,6 +74,12 @@ typedef struct odin_solver {
   double *tmp;   /* 8 * ODIN_NZ + 64 scratch */
   double *lam;   /* ODIN_NG: multipliers of the current QP (penalty weight) */
   double merit[2]; /* cost and constraint violation at the current iterate (from odin_qp_data) */
+  /* runtime bounds of the controls (odin_sqp_set_bounds): NW each; used where have_bounds */
+  double *lbw, *ubw;
+  int have_bounds;
+  int nbue[ODIN_N + 1]; /* controls fixed by the runtime bounds (lbw == ubw): HPIPM's equality boxes */
+  int *idxbue;          /* their indices among each stage's bounded controls (odin_off_bu[k] onwards) */
+  const double *iterate; /* the current iterate while odin_set_qp runs (for the runtime bounds) */
 } odin_solver;
 
 static double odin_now(void) {
@@ -114,6 +125,7 @@ static int odin_create_hpipm(odin_solver *s) {
   d_ocp_qp_dim_create(ODIN_N, &s->dim, mem);
   d_ocp_qp_dim_set_all(s->nx, s->nu, s->nbx, s->nbu, s->ng, s->ns, &s->dim);
   d_ocp_qp_dim_set_nbxe(0, odin_nbx[0], &s->dim);
+  for (k = 0; k <= ODIN_N; ++k) if (s->nbue[k]) d_ocp_qp_dim_set_nbue(k, s->nbue[k], &s->dim);
   ODIN_NEED(mem = odin_block(s, d_ocp_qp_memsize(&s->dim)));
   d_ocp_qp_create(&s->dim, &s->qp, mem);
   ODIN_NEED(mem = odin_block(s, d_ocp_qp_sol_memsize(&s->dim)));
@@ -123,6 +135,7 @@ static int odin_create_hpipm(odin_solver *s) {
     if (odin_nbu[k]) d_ocp_qp_set_idxbu(k, (int *) (odin_idxbu + odin_off_bu[k]), &s->qp);
   }
   d_ocp_qp_set_idxbxe(0, (int *) odin_idxbx, &s->qp);
+  for (k = 0; k <= ODIN_N; ++k) if (s->nbue[k]) d_ocp_qp_set_idxbue(k, s->idxbue + odin_off_bu[k], &s->qp);
   {
     struct d_ocp_qp_dim *sdim = &s->dim;
     int mode = (int) s->setup[4];
@@ -182,6 +195,7 @@ CASADI_SYMBOL_EXPORT void odin_sqp_free(void *handle) {
   odin_free_hpipm(s);
   free((void *) s->argv); free(s->resv); free(s->iwk); free(s->wk);
   free(s->data); free(s->dz); free(s->trial); free(s->tmp); free(s->lam);
+  free(s->lbw); free(s->ubw); free(s->idxbue);
   free(s);
 }
 
@@ -206,12 +220,44 @@ CASADI_SYMBOL_EXPORT void *odin_sqp_create(const double *setup) {
   s->trial = (double *) odin_alloc(sizeof(double) * ODIN_NW);
   s->tmp = (double *) odin_alloc(sizeof(double) * (8 * ODIN_NZ + 64));
   s->lam = (double *) odin_alloc(sizeof(double) * (ODIN_NG + 1));
-  if (!s->argv || !s->resv || !s->iwk || !s->wk || !s->data || !s->dz || !s->trial || !s->tmp || !s->lam
-      || odin_create_hpipm(s)) {
+  s->lbw = (double *) odin_alloc(sizeof(double) * ODIN_NW);
+  s->ubw = (double *) odin_alloc(sizeof(double) * ODIN_NW);
+  s->idxbue = (int *) odin_alloc(sizeof(int) * (odin_off_bu[ODIN_N] + odin_nbu[ODIN_N] + 1));
+  s->have_bounds = 0;
+  if (!s->idxbue || !s->argv || !s->resv || !s->iwk || !s->wk || !s->data || !s->dz || !s->trial || !s->tmp || !s->lam
+      || !s->lbw || !s->ubw || odin_create_hpipm(s)) {
     odin_sqp_free(s);
     return 0;
   }
   return s;
+}
+
+/* a fixed control (lower bound == upper bound) is an equality box for HPIPM: an interior-point
+ * method has no interior in a box of width 0 (it returned NaN there).  The equality pattern is part
+ * of HPIPM's dimensions: its objects are re-created when the pattern changes (at a fault, once). */
+CASADI_SYMBOL_EXPORT int odin_sqp_set_bounds(void *handle, const double *lbw, const double *ubw) {
+  odin_solver *s = (odin_solver *) handle;
+  int k, i, changed = 0;
+  if (!s || (!lbw) != (!ubw)) return 1;
+  if (lbw) {
+    memcpy(s->lbw, lbw, sizeof(double) * ODIN_NW);
+    memcpy(s->ubw, ubw, sizeof(double) * ODIN_NW);
+  }
+  s->have_bounds = lbw != 0;
+  for (k = 0; k <= ODIN_N; ++k) {
+    int n = 0;
+    for (i = 0; lbw && i < odin_nbu[k]; ++i) {
+      int v = odin_bu_var[odin_off_bu[k] + i];
+      if (lbw[v] == ubw[v]) {
+        if (n >= s->nbue[k] || s->idxbue[odin_off_bu[k] + n] != i) changed = 1;
+        s->idxbue[odin_off_bu[k] + n++] = i;
+      }
+    }
+    if (n != s->nbue[k]) changed = 1;
+    s->nbue[k] = n;
+  }
+  if (changed && odin_create_hpipm(s)) return 2;
+  return 0;
 }
 
 /* cost and constraint violation at w */
@@ -274,10 +320,20 @@ static void odin_set_qp(odin_solver *s) {
     if (odin_nbu[k]) {
       int i;
       double *lo = s->tmp, *hi = s->tmp + ODIN_NZ;
-      for (i = 0; i < odin_nbu[k]; ++i) {
-        int z = odin_uoff[k] + odin_idxbu[odin_off_bu[k] + i];
-        lo[i] = d[ODIN_OFF_LBZ + z];
-        hi[i] = d[ODIN_OFF_UBZ + z];
+      if (s->have_bounds) {
+        /* the step's bounds from the runtime ones: the same subtraction as the generated code's,
+         * an infinite (masked) side as 0 there too */
+        for (i = 0; i < odin_nbu[k]; ++i) {
+          int v = odin_bu_var[odin_off_bu[k] + i];
+          lo[i] = (isfinite(s->lbw[v]) ? s->lbw[v] : 0.0) - s->iterate[v];
+          hi[i] = (isfinite(s->ubw[v]) ? s->ubw[v] : 0.0) - s->iterate[v];
+        }
+      } else {
+        for (i = 0; i < odin_nbu[k]; ++i) {
+          int z = odin_uoff[k] + odin_idxbu[odin_off_bu[k] + i];
+          lo[i] = d[ODIN_OFF_LBZ + z];
+          hi[i] = d[ODIN_OFF_UBZ + z];
+        }
       }
       d_ocp_qp_set_lbu(k, lo, &s->qp);
       d_ocp_qp_set_ubu(k, hi, &s->qp);
@@ -399,6 +455,7 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
     t_data += odin_now() - t0;
     if (!odin_all_finite(s->data, ODIN_NQP)) { status = 3; break; }
     t0 = odin_now();
+    s->iterate = x;
     odin_set_qp(s);
     qp_status = odin_solve_qp(s, &qp_iters);
     t_qp += odin_now() - t0;
