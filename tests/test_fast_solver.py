@@ -152,6 +152,61 @@ def test_path_rows_drop_rows_that_cannot_bind(setup):
         setup["solver"].solve(p, w0, path_rows=-1)
 
 
+def _thruster_bounds(pr, lo, hi):
+    lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
+    lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
+    ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
+    return lbw, ubw
+
+
+def test_bounds_of_the_controls_at_run_time_match_ipopt(setup):
+    """Thruster 1 dead (0 N: an equality box), thruster 3 weak (+-10 N): the same KKT point as IPOPT with those bounds."""
+    pr = setup["problem"]
+    lo, hi = np.full(8, -LIMIT), np.full(8, LIMIT)
+    lo[0] = hi[0] = 0.0
+    lo[2], hi[2] = -10.0, 10.0
+    bounds = _thruster_bounds(pr, lo, hi)
+    for name in ("moving", "obstacle_on_path"):
+        p, w0 = _case(setup, *CASES[name])
+        w0 = np.clip(w0, *bounds)
+        ref = setup["ipopt"].solve(p, w0, bounds=bounds)
+        out = setup["solver"].solve(p, w0, bounds=bounds)
+        assert ref.success, ref.status
+        # the full step stalls near 1e-7 (HPIPM's accuracy on the equality box), far below MOVE_TOL
+        assert out.success and out.status in ("converged", "iteration_limit"), out.status
+        u = pr.controls(out.w)
+        assert np.all(np.abs(u[:, 0]) <= 1e-9) and np.all(np.abs(u[:, 2]) <= 10.0 + 1e-9)
+        assert np.max(np.abs(u[0] - pr.controls(ref.w)[0])) <= MOVE_TOL
+        free = setup["solver"].solve(p, w0)  # the compiled bounds again: thruster 1 is used
+        assert free.success and np.max(np.abs(pr.controls(free.w)[:, 0])) > 1e-3
+
+
+def test_the_problems_own_bounds_at_run_time_change_nothing(setup):
+    """Passing the compiled bounds gives the same numbers, bit for bit (the same subtraction in C)."""
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["obstacle_on_path"])
+    plain = setup["solver"].solve(p, w0)
+    own = setup["solver"].solve(p, w0, bounds=(pr.lbw.copy(), pr.ubw.copy()))
+    np.testing.assert_array_equal(own.w, plain.w)
+    np.testing.assert_array_equal(own.lam_g, plain.lam_g)
+
+
+def test_bounds_may_change_only_at_bounded_variables(setup):
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["hover"])
+    lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
+    lbw[0] = -1.0  # a state
+    with pytest.raises(ValueError, match="lower bounds may change only where the problem has finite ones"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+    lbw, ubw = _thruster_bounds(pr, np.full(8, -LIMIT), np.full(8, LIMIT))
+    ubw[pr.layout["w"]["U"].start] = np.inf
+    with pytest.raises(ValueError, match="upper bounds must stay finite"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+    lbw, ubw = _thruster_bounds(pr, np.full(8, 1.0), np.full(8, -1.0))
+    with pytest.raises(ValueError, match="lower bound above the upper one"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+
+
 def test_cache_hit_does_not_recompile(setup, monkeypatch):
     before = codegen_cache.compile_count()
     again = FastSolver(setup["problem"], cache_dir=setup["cache"], qp_blocks=3, max_iter=2)

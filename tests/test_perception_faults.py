@@ -212,6 +212,15 @@ def test_a_dead_thruster_records_zero_from_at_s(fmu_path):
     assert any(e["kind"] == "thruster_fault" for e in result.events)
 
 
+def test_a_known_dead_thruster_keeps_the_fast_solver(fmu_path):
+    """The fast solver takes the fault's bounds at run time: no IPOPT, the dead thruster planned at 0 N."""
+    s = _short(faults=(ThrusterFault(1, 1.0, "dead", known_after_s=0.5),))
+    frame = run_scenario(s, fmu_path=fmu_path).trajectory
+    known = frame.loc[frame.time >= 1.5 - 1e-9]
+    assert len(known) > 10 and (known["solver_status"] == "ok").all(), known["solver_status"].unique()
+    assert (known["thrust_cmd_1"] == 0.0).all() and (known["thrust_1"] == 0.0).all()
+
+
 def test_perceived_run_counts_known_obstacles(fmu_path):
     s = _short(perception=PerceptionSpec(range_m=2.0, detection_probability=1.0))
     result = run_scenario(s, fmu_path=fmu_path)
