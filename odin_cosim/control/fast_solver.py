@@ -209,6 +209,10 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     library.odin_sqp_solve.restype = ctypes.c_int
     library.odin_sqp_set_bounds.argtypes = [ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P]
     library.odin_sqp_set_bounds.restype = ctypes.c_int
+    library.odin_sqp_prepare.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 4
+    library.odin_sqp_prepare.restype = ctypes.c_int
+    library.odin_sqp_feedback.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 5
+    library.odin_sqp_feedback.restype = ctypes.c_int
     return library
 
 
@@ -526,6 +530,12 @@ class FastSolver:
         self._info = np.zeros(_N_INFO)
         self._args = [self._handle] + [_pointer(a) for a in (self._w0, self._p, self._run, self._w, self._lam_x, self._lam_g, self._info)]
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None  # the runtime bounds the driver holds (None: compiled)
+        # real-time iteration: the predicted initial state of the prepared QP (None: nothing prepared)
+        self._x0_block = problem.layout["p"].get("x0")
+        self._x0_pred: np.ndarray | None = None
+        self._dx0 = np.zeros(0 if self._x0_block is None else self._x0_block.stop - self._x0_block.start)
+        self.prep_ms = 0.0
+        """Wall time of the last :meth:`prepare` (ms)."""
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
@@ -596,6 +606,98 @@ class FastSolver:
             raise SolverError(f"the compiled NMPC driver refused the bounds ({code})")
         self._bounds = (lbw, ubw)
 
+    @property
+    def prepared(self) -> bool:
+        """Whether a QP prepared by :meth:`prepare` waits for its :meth:`feedback`."""
+        return self._x0_pred is not None
+
+    def prepare(self, p, w, *, path_rows: int | None = None, bounds=None) -> bool:
+        """Real-time iteration, preparation phase: linearize at ``w`` for the parameters ``p`` before the state is known.
+
+        ``p`` holds the predicted initial state in its ``x0`` block and
+        everything else of the coming update; ``w`` is the linearization point
+        (the shifted previous solution, its ``X_0`` that predicted state).  The
+        QP data (the costly evaluation of the model and its sensitivities),
+        its loading into HPIPM and the partially condensed matrices are done
+        here; :meth:`feedback` then solves the QP with the measured state.
+        Returns False (nothing prepared) when the data are not finite or the
+        inputs are beyond :data:`MAX_MAGNITUDE`.  A :meth:`solve` in between
+        discards the prepared QP.  Its time is :attr:`prep_ms`.
+        """
+        pr = self.problem
+        if self._x0_block is None:
+            raise SolverError("the real-time iteration needs a problem with an 'x0' parameter block")
+        if path_rows is not None and (isinstance(path_rows, bool) or not isinstance(path_rows, (int, np.integer)) or path_rows < 0):
+            raise ValueError(f"path_rows={path_rows!r} must be None or an integer >= 0")
+        p = np.asarray(p, dtype=float).ravel()
+        w = np.asarray(w, dtype=float).ravel()
+        if p.size != pr.n_p or w.size != pr.n_w:
+            raise ValueError(f"p has {p.size} entries and w {w.size}, the problem has {pr.n_p} and {pr.n_w}")
+        self._set_bounds(bounds)
+        start = time.perf_counter()
+        self._x0_pred = None
+        if not (np.abs(w).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
+            self.prep_ms = (time.perf_counter() - start) * 1e3
+            return False
+        np.copyto(self._w0, w)
+        np.copyto(self._p, p)
+        self._run[8] = -1 if path_rows is None else int(path_rows)
+        code = self._lib.odin_sqp_prepare(self._handle, _pointer(self._w0), _pointer(self._p), _pointer(self._run),
+                                          _pointer(self._info))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver returned {code} in its preparation (out of memory)")
+        if int(self._info[0]) == 0:
+            self._x0_pred = p[self._x0_block].copy()
+        self.prep_ms = (time.perf_counter() - start) * 1e3
+        return self._x0_pred is not None
+
+    def feedback(self, x0) -> SolveOutput:
+        """Real-time iteration, feedback phase: the prepared QP with the measured initial state ``x0``, one full step.
+
+        The result is the one Gauss-Newton step (no line search) of a
+        :meth:`solve` with ``max_iter=1`` from the linearization point with
+        ``x0`` in the parameters.  ``solve_ms`` is this phase's wall time only
+        (the preparation's is :attr:`prep_ms`).  Status ``"iteration_limit"``
+        (one step taken; success), ``"qp_failed:..."`` or ``"non_finite"``.
+        The prepared QP is used once.
+
+        Raises
+        ------
+        SolverError
+            Nothing is prepared.
+        """
+        pr = self.problem
+        if self._x0_pred is None:
+            raise SolverError("feedback without a prepared QP (call prepare first)")
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.size != self._dx0.size:
+            raise ValueError(f"x0 has {x0.size} entries, the problem's initial state {self._dx0.size}")
+        start = time.perf_counter()
+        np.subtract(x0, self._x0_pred, out=self._dx0)
+        self._x0_pred = None
+        if not np.all(np.isfinite(self._dx0)):
+            self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite"}
+            return SolveOutput(self._w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
+        code = self._lib.odin_sqp_feedback(self._handle, _pointer(self._dx0), _pointer(self._w), _pointer(self._lam_x),
+                                           _pointer(self._lam_g), _pointer(self._info))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver returned {code} in its feedback")
+        solve_ms = (time.perf_counter() - start) * 1e3
+        info = self._info
+        status_code = int(info[0])
+        w = self._w.copy()
+        if status_code == 0:
+            success = bool(np.isfinite(w).all())
+            status = STATUS_MAX_ITER if success else STATUS_NON_FINITE
+        elif status_code == 2:
+            success, status = False, f"{STATUS_QP_FAILED}:{_HPIPM_STATUS.get(int(info[3]), int(info[3]))}"
+        else:
+            success, status = False, STATUS_NON_FINITE
+        self._last_info = {}
+        self._last_info_array = info.copy()
+        return SolveOutput(w=w, lam_x=self._lam_x.copy(), lam_g=self._lam_g.copy(), success=success, status=status,
+                           solve_ms=solve_ms, iterations=1)
+
     def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None, bounds=None) -> SolveOutput:
         """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
 
@@ -634,6 +736,7 @@ class FastSolver:
             finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
             self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
             return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
+        self._x0_pred = None  # the driver discards a prepared QP
         np.copyto(self._w0, w0)
         np.copyto(self._p, p)
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter

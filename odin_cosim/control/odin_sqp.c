@@ -30,6 +30,23 @@
  *                         double *lam_g, double *info)
  *          returns 0, or 1 for a NULL argument, 2 when a workspace could not
  *          be re-created (out of memory).
+ *   int    odin_sqp_prepare(void *solver, const double *w, const double *p,
+ *                          const double *run, double *info)
+ *          real-time iteration, preparation phase: the QP data at the
+ *          linearization point w (its X_0 the predicted initial state, which
+ *          p holds too), set into HPIPM, and the condensed matrices when
+ *          partially condensing; run[8] selects the path rows as in a solve.
+ *          info[0]: 0 prepared, 3 non-finite data; info[6] ms of QP data,
+ *          info[8] ms in all.  Returns 0, 1 for a NULL argument, 2 when a
+ *          workspace could not be re-created.
+ *   int    odin_sqp_feedback(void *solver, const double *dx0, double *w,
+ *                           double *lam_x, double *lam_g, double *info)
+ *          feedback phase: the prepared QP with the initial-state rows moved
+ *          by dx0 (the measured initial state minus the predicted one, in the
+ *          order of the initial-state rows), one full Gauss-Newton step from
+ *          the linearization point (no line search).  info as a solve's
+ *          (status 0 one step taken, 2 QP failed, 3 non-finite).  Returns 0,
+ *          1 for a NULL argument, 3 when nothing is prepared, 2 as above.
  * ---------------------------------------------------------------------- */
 #include <stdlib.h>
 #include <string.h>
@@ -80,6 +97,9 @@ typedef struct odin_solver {
   int nbue[ODIN_N + 1]; /* controls fixed by the runtime bounds (lbw == ubw): HPIPM's equality boxes */
   int *idxbue;          /* their indices among each stage's bounded controls (odin_off_bu[k] onwards) */
   const double *iterate; /* the current iterate while odin_set_qp runs (for the runtime bounds) */
+  /* real-time iteration (odin_sqp_prepare / odin_sqp_feedback) */
+  double *lin;   /* ODIN_NW: the linearization point of the prepared QP */
+  int prepared;  /* the QP in s->qp (and its condensed matrices) belongs to s->lin; a solve clears it */
 } odin_solver;
 
 static double odin_now(void) {
@@ -117,6 +137,7 @@ static int odin_create_hpipm(odin_solver *s) {
   int k, n2 = (int) s->setup[3];
   void *mem;
   odin_free_hpipm(s);
+  s->prepared = 0;
   for (k = 0; k <= ODIN_N; ++k) {
     s->nx[k] = odin_nx[k]; s->nu[k] = odin_nu[k]; s->nbx[k] = odin_nbx[k]; s->nbu[k] = odin_nbu[k];
     s->ng[k] = (s->rows >= 0 && s->rows < odin_ng[k]) ? s->rows : odin_ng[k]; s->ns[k] = 0;
@@ -195,7 +216,7 @@ CASADI_SYMBOL_EXPORT void odin_sqp_free(void *handle) {
   odin_free_hpipm(s);
   free((void *) s->argv); free(s->resv); free(s->iwk); free(s->wk);
   free(s->data); free(s->dz); free(s->trial); free(s->tmp); free(s->lam);
-  free(s->lbw); free(s->ubw); free(s->idxbue);
+  free(s->lbw); free(s->ubw); free(s->idxbue); free(s->lin);
   free(s);
 }
 
@@ -223,8 +244,9 @@ CASADI_SYMBOL_EXPORT void *odin_sqp_create(const double *setup) {
   s->lbw = (double *) odin_alloc(sizeof(double) * ODIN_NW);
   s->ubw = (double *) odin_alloc(sizeof(double) * ODIN_NW);
   s->idxbue = (int *) odin_alloc(sizeof(int) * (odin_off_bu[ODIN_N] + odin_nbu[ODIN_N] + 1));
+  s->lin = (double *) odin_alloc(sizeof(double) * ODIN_NW);
   s->have_bounds = 0;
-  if (!s->idxbue || !s->argv || !s->resv || !s->iwk || !s->wk || !s->data || !s->dz || !s->trial || !s->tmp || !s->lam
+  if (!s->lin || !s->idxbue || !s->argv || !s->resv || !s->iwk || !s->wk || !s->data || !s->dz || !s->trial || !s->tmp || !s->lam
       || !s->lbw || !s->ubw || odin_create_hpipm(s)) {
     odin_sqp_free(s);
     return 0;
@@ -443,6 +465,7 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
       if (odin_create_hpipm(s)) return 2;
     }
   }
+  s->prepared = 0;
   memcpy(x, w0, sizeof(double) * ODIN_NW);
   for (it = 0; it < max_iter; ++it) {
     double alpha = 1.0, dfd = 0.0, lam_max = 0.0;
@@ -534,5 +557,112 @@ CASADI_SYMBOL_EXPORT int odin_sqp_solve(void *handle, const double *w0, const do
   info[9] = backtracks;
   info[10] = alpha_min;
   info[11] = reset;
+  return 0;
+}
+
+/* the path rows of run[8]: HPIPM's objects for them when they changed */
+static int odin_select_rows(odin_solver *s, const double *run) {
+  int rows = (int) run[8];
+  if (rows < 0) rows = -1;
+  if (rows != s->rows) {
+    s->rows = rows;
+    if (odin_create_hpipm(s)) return 2;
+  }
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_sqp_prepare(void *handle, const double *w, const double *p, const double *run,
+                                          double *info) {
+  odin_solver *s = (odin_solver *) handle;
+  double t0, t_data, t_total = odin_now();
+  int i;
+  if (!s || !w || !p || !run || !info) return 1;
+  s->prepared = 0;
+  if (odin_select_rows(s, run)) return 2;
+  for (i = 0; i < ODIN_N_INFO; ++i) info[i] = 0;
+  memcpy(s->lin, w, sizeof(double) * ODIN_NW);
+  s->argv[0] = s->lin;
+  s->argv[1] = p;
+  s->resv[0] = s->data;
+  s->resv[1] = s->merit;
+  t0 = odin_now();
+  if (odin_qp_data(s->argv, s->resv, s->iwk, s->wk, 0) || !odin_all_finite(s->data, ODIN_NQP)) {
+    info[0] = 3;
+    info[8] = odin_now() - t_total;
+    return 0;
+  }
+  t_data = odin_now() - t0;
+  s->iterate = s->lin;
+  odin_set_qp(s);
+  if (s->n2) d_part_cond_qp_cond_lhs(&s->qp, &s->qp2, &s->pc_arg, &s->pc_ws);
+  s->prepared = 1;
+  info[6] = t_data;
+  info[8] = odin_now() - t_total;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int odin_sqp_feedback(void *handle, const double *dx0, double *x, double *lam_x,
+                                           double *lam_g, double *info) {
+  odin_solver *s = (odin_solver *) handle;
+  double t0, t_total = odin_now();
+  double *lo, *hi;
+  int i, k, status = 0, qp_status = 0, qp_iters = 0;
+  double step = 0.0;
+  if (!s || !dx0 || !x || !info) return 1;
+  if (!s->prepared) return 3;
+  s->prepared = 0; /* the prepared QP is used once */
+  for (i = 0; i < ODIN_N_INFO; ++i) info[i] = 0;
+  /* the initial-state rows: the bounds of the step on X_0, moved by the measured state's change */
+  lo = s->tmp;
+  hi = s->tmp + ODIN_NZ;
+  for (i = 0; i < odin_nbx[0]; ++i) {
+    int z = odin_xoff[0] + odin_idxbx[odin_off_bx[0] + i];
+    lo[i] = s->data[ODIN_OFF_LBZ + z] + dx0[i];
+    hi[i] = s->data[ODIN_OFF_UBZ + z] + dx0[i];
+  }
+  d_ocp_qp_set_lbx(0, lo, &s->qp);
+  d_ocp_qp_set_ubx(0, hi, &s->qp);
+  t0 = odin_now();
+  if (s->n2) {
+    d_part_cond_qp_cond_rhs(&s->qp, &s->qp2, &s->pc_arg, &s->pc_ws);
+    d_ocp_qp_ipm_solve(&s->qp2, &s->sol2, &s->arg, &s->ws);
+    d_part_cond_qp_expand_sol(&s->qp, &s->sol2, &s->sol, &s->pc_arg, &s->pc_ws);
+  } else {
+    d_ocp_qp_ipm_solve(&s->qp, &s->sol, &s->arg, &s->ws);
+  }
+  d_ocp_qp_ipm_get_status(&s->ws, &qp_status);
+  d_ocp_qp_ipm_get_iter(&s->ws, &qp_iters);
+  info[7] = odin_now() - t0;
+  if (qp_status != 0) {
+    status = 2;
+  } else {
+    for (k = 0; k <= ODIN_N; ++k) {
+      d_ocp_qp_sol_get_x(k, &s->sol, s->dz + odin_xoff[k]);
+      if (odin_nu[k]) d_ocp_qp_sol_get_u(k, &s->sol, s->dz + odin_uoff[k]);
+    }
+    if (!odin_all_finite(s->dz, ODIN_NZ)) status = 3;
+  }
+  if (status == 0) {
+    for (i = 0; i < ODIN_NW; ++i) x[i] = s->lin[i] + s->dz[odin_w_primary[i]];
+    for (i = 0; i < ODIN_NU0; ++i) {
+      double dw = fabs(s->dz[odin_w_primary[odin_u0_var[i]]]);
+      if (dw > step) step = dw;
+    }
+    odin_multipliers(s, lam_x, lam_g);
+  } else {
+    memcpy(x, s->lin, sizeof(double) * ODIN_NW);
+    if (lam_x) for (i = 0; i < ODIN_NW; ++i) lam_x[i] = 0;
+    if (lam_g) for (i = 0; i < ODIN_NG; ++i) lam_g[i] = 0;
+    if (odin_create_hpipm(s)) return 2;
+    info[11] = 1;
+  }
+  info[0] = status;
+  info[1] = 1;
+  info[2] = qp_iters;
+  info[3] = qp_status;
+  info[4] = step;
+  info[5] = qp_iters;
+  info[8] = odin_now() - t_total;
+  info[10] = 1.0;
   return 0;
 }
