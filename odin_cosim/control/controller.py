@@ -257,6 +257,8 @@ class NMPCController:
         self._obstacle_rows = bool(self.settings.obstacle_constraints)
         self._u_lo = self._u_hi = None  # the thruster bounds of a known fault (observe_thrusters); None: +-limit
         self._bounds = None
+        self._rti = cfg.solver == "rti"
+        self._prepared: tuple[float, np.ndarray] | None = None  # (time, reference) of the QP the RTI prepared
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
     def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
@@ -274,6 +276,7 @@ class NMPCController:
         self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
                     if cfg.apf and len(self.radii) > 0 else None)
         self._slot_order = None
+        self._prepared = None  # prepared for the obstacles known before
 
     def observe_thrusters(self, faults, t: float = 0.0) -> None:
         """Plan from now on with the known thruster ``faults`` (each ``thruster``, ``effect``, ``value_n``, ``gain``).
@@ -297,6 +300,7 @@ class NMPCController:
         lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
         ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
         self._u_lo, self._u_hi, self._bounds = lo, hi, (lbw, ubw)
+        self._prepared = None  # prepared with the bounds before
 
     def _allocate(self, tau: np.ndarray) -> np.ndarray:
         """Thrusts for ``tau`` within the limit, over the thrusters that work (the known faults fixed)."""
@@ -396,7 +400,7 @@ class NMPCController:
         warm start's largest predicted travel plus ``obstacle_reach``.
         ``position`` is ``x[0:3]`` with non-finite entries as 0 (made here when not given).
         """
-        if not (self._obstacle_rows and getattr(self.solver, "name", None) == "fast"):
+        if not (self._obstacle_rows and getattr(self.solver, "name", None) == "fast"):  # FastSolver (also "rti")
             return None
         pr, st = self.problem, self.settings
         centers = p[self._p_centers].reshape(-1, 3)
@@ -483,6 +487,9 @@ class NMPCController:
         """
         pr = self.problem
         x = np.asarray(x, dtype=float)
+        prepared, self._prepared = self._prepared, None
+        if prepared is not None and abs(prepared[0] - t) <= 1e-9 * max(1.0, abs(t)) and self.solver.prepared:
+            return self._rti_update(t, x, prepared[1])
         position = _finite_position(x)
         p, ref = self._parameters(t, x, position)
         if self._warm is not None:
@@ -517,7 +524,76 @@ class NMPCController:
                 solver_status = f"non_finite_fallback ({solver_status})"
                 thrust, u_applied = self.u_hover.copy(), self.u_hover.copy()
         self._u_prev = u_applied
-        return ControlDecision(thrust, ref[0].copy(), status, solver_status, out.solve_ms)
+        return ControlDecision(thrust, ref[0].copy(), status, solver_status, out.solve_ms, self._prepare_next(t))
+
+    def _rti_update(self, t: float, x: np.ndarray, ref: np.ndarray) -> ControlDecision:
+        """The real-time iteration's feedback at ``t``: the QP prepared for it, with the measured ``x``.
+
+        A failed feedback is rescued by IPOPT on the whole problem from ``x``
+        (as a failed solve of the fast solver is), else the fallback applies.
+        """
+        pr = self.problem
+        out = self.solver.feedback(x) if np.all(np.isfinite(x)) else None
+        status = STATUS_OK
+        if out is None or not out.success:
+            w_lin = pr.shifted(self._w) if self._w is not None else self._initial_guess(x)
+            w_lin[self._x0_rows] = x
+            p, ref = self._parameters(t, x)
+            failed = out.status if out is not None else "non_finite_state"
+            spent = out.solve_ms if out is not None else 0.0
+            if self._rescue is False:
+                self._rescue = _shared_ipopt(*self._solver_key)
+            out = self._call(self._rescue, p, w_lin)
+            out.solve_ms += spent
+            out.status = f"{failed}; ipopt:{out.status}"
+            status = STATUS_RESCUED
+        solver_status = out.status
+        thrust = None
+        if out.success:
+            plan = pr.controls(out.w)
+            thrust, u_applied = self._apply(x, plan[0])
+            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():
+                self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
+                self._plan, self._plan_age, self._hold_state = plan, 0, None
+            else:
+                thrust = None
+                solver_status = f"non_finite_control ({out.status})"
+        if thrust is None:
+            u_nmpc, status = self._fallback(x)
+            thrust, u_applied = self._apply(x, u_nmpc)
+            if not np.isfinite(thrust).all():
+                solver_status = f"non_finite_fallback ({solver_status})"
+                thrust, u_applied = self.u_hover.copy(), self.u_hover.copy()
+        self._u_prev = u_applied
+        return ControlDecision(thrust, ref[0].copy(), status, solver_status, out.solve_ms, self._prepare_next(t))
+
+    def _prepare_next(self, t: float) -> float:
+        """``solver = "rti"``: linearize for the update at ``t + sample_time`` now, before its state arrives.
+
+        The linearization point is the shifted plan, its initial state the
+        plan's prediction of the next state (``X_1``); the parameters are the
+        next update's (reference, the move applied now, the obstacles nearest
+        to the predicted position, the latest disturbance estimate).  Nothing
+        is prepared without a plan (the next update then solves in full).
+        Returns the preparation's wall time (ms).
+        """
+        if not self._rti or self._w is None or self._plan_age != 0:
+            return 0.0
+        t_next = t + self.sample_time
+        w_lin = self.problem.shifted(self._w)
+        x_pred = w_lin[self._x0_rows].copy()
+        p, ref = self._parameters(t_next, x_pred)
+        rows = self._rows_in_reach(x_pred, w_lin, p)
+        if self._bounds is not None:
+            w_lin = np.clip(w_lin, *self._bounds)
+        try:
+            ok = self.solver.prepare(p, w_lin, path_rows=rows, bounds=self._bounds)
+        except _SOLVER_ERRORS as exc:
+            LOG.warning("the real-time iteration's preparation raised %s: %s", type(exc).__name__, exc)
+            return 0.0
+        if ok:
+            self._prepared = (t_next, ref)
+        return self.solver.prep_ms
 
 
 PAPER_RATE_WEIGHT = 0.1

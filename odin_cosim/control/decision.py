@@ -31,7 +31,10 @@ class ControlDecision:
         not used (e.g. ``"qp_failed:min_step"``, ``"exception:..."``,
         ``"non_finite_control"``) and, after a rescue, IPOPT's status.
     solve_ms : float
-        Wall time of the solve (ms).
+        Wall time of the solve (ms); with ``solver = "rti"`` the feedback phase's only.
+    prep_ms : float
+        Wall time of the real-time iteration's preparation for the next update, done after this one's
+        feedback (ms; 0 without ``solver = "rti"``).
     """
 
     thrust: np.ndarray
@@ -39,3 +42,4 @@ class ControlDecision:
     status: str
     solver_status: str
     solve_ms: float
+    prep_ms: float = 0.0

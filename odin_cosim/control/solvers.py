@@ -82,7 +82,7 @@ class IpoptSolver:
         )
 
 
-SOLVERS = {"ipopt": IpoptSolver, "fast": FastSolver}
+SOLVERS = {"ipopt": IpoptSolver, "fast": FastSolver, "rti": FastSolver}
 """Solver classes by the scenario's ``solver`` name."""
 
 

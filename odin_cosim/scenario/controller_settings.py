@@ -79,7 +79,8 @@ class ControllerSettings:
     obstacle_constraints: bool = True
     """Whether the NMPC has the (soft) obstacle constraints of eq. 15."""
     solver: str = "fast"
-    """``"fast"`` (real-time) or ``"ipopt"`` (fully converged)."""
+    """``"fast"`` (real-time SQP), ``"ipopt"`` (fully converged) or ``"rti"`` (the fast solver's real-time
+    iteration: one QP per update, linearized before the state arrives; docs/real-time-iteration.md)."""
     model: str | None = None
     """Preset of the prediction model; None means the vehicle's preset (resolved on load)."""
     thrust_limit: float | None = None

@@ -80,8 +80,8 @@ START_KEYS = ("position", "attitude", "velocity")
 MODES = ("nmpc", "paper")
 """Controller modes a scenario may give: ours, and the published algorithm with its flaws (a user's
 controller has the mode of its key, :data:`~odin_cosim.scenario.user_controller.USER_MODES`)."""
-SOLVERS = ("fast", "ipopt")
-"""NMPC solvers: the fast real-time one and the fully converged IPOPT."""
+SOLVERS = ("fast", "ipopt", "rti")
+"""NMPC solvers: the fast real-time one, the fully converged IPOPT, and the fast one's real-time iteration."""
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 """What a scenario name may contain."""
 MULTIPLE_TOLERANCE = 1e-9
