@@ -207,6 +207,33 @@ def test_bounds_may_change_only_at_bounded_variables(setup):
         setup["solver"].solve(p, w0, bounds=(lbw, ubw))
 
 
+@pytest.mark.parametrize("name", ["moving", "obstacle_on_path"])
+def test_real_time_iteration_is_one_sqp_step_with_the_measured_state(setup, name):
+    """prepare (predicted x0) + feedback (measured x0) = one full Gauss-Newton step with the measured x0."""
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES[name])
+    prev = setup["ipopt"].solve(p, w0)
+    lin = pr.shifted(prev.w)
+    x0 = pr.layout["p"]["x0"]
+    p_pred, p_meas = p.copy(), p.copy()
+    p_pred[x0] = lin[:12]
+    p_meas[x0] = lin[:12] + 0.01 * np.linspace(-1.0, 1.0, 12)
+    one = FastSolver(pr, cache_dir=setup["cache"], max_iter=1, cold_max_iter=1, line_search=False)
+    rti = FastSolver(pr, cache_dir=setup["cache"])
+    for rows in (None, 1):
+        step = one.solve(p_meas, lin, path_rows=rows)
+        assert rti.prepare(p_pred, lin, path_rows=rows) and rti.prepared
+        out = rti.feedback(p_meas[x0])
+        assert out.success and out.status == "iteration_limit" and not rti.prepared
+        assert np.max(np.abs(out.w - step.w)) <= 1e-10
+        assert np.max(np.abs(out.lam_g - step.lam_g)) <= 1e-8 * (1.0 + np.max(np.abs(step.lam_g)))
+    with pytest.raises(fast_solver.SolverError, match="feedback without a prepared QP"):
+        rti.feedback(p_meas[x0])
+    assert rti.prepare(p_pred, lin)
+    rti.solve(p_meas, lin)  # a solve in between discards the prepared QP
+    assert not rti.prepared
+
+
 def test_cache_hit_does_not_recompile(setup, monkeypatch):
     before = codegen_cache.compile_count()
     again = FastSolver(setup["problem"], cache_dir=setup["cache"], qp_blocks=3, max_iter=2)
