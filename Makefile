@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick docs bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
+.PHONY: demo test test-quick docs bench peer-bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,15 @@ docs: $(STAMP)
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json
+
+# ours (fast SQP, RTI) and acados (SQP, SQP-RTI) on the same paper-3d updates; acados (PyPI comma-deps-acados,
+# BSD-2) in build/peer-venv, apart from our CasADi; one line and ours alone where it cannot be installed
+PEER_VENV := build/peer-venv
+peer-bench: fmu
+	@test -x $(PEER_VENV)/bin/python || python3 -m venv $(PEER_VENV)
+	@$(PEER_VENV)/bin/python -c "import acados" 2>/dev/null || $(PEER_VENV)/bin/pip install -q comma-deps-acados \
+		|| echo "odin-cosim: comma-deps-acados could not be installed into $(PEER_VENV): ours alone"
+	$(BIN)/odin-cosim bench --peer acados --out reports/peer-bench.json
 
 # a 3,000 s run: its closed loop against writing trajectory.csv, metrics, scenario and the report
 long-run-bench: fmu

@@ -1,4 +1,7 @@
-"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--campaign-rates] [--out FILE]``: the benchmark JSON, printed and written.
+"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--campaign-rates] [--peer acados] [--out FILE]``: the benchmark JSON, printed and written.
+
+``--peer acados`` runs instead :mod:`odin_cosim.cosim.peer_bench`: ours and
+acados on the same paper-3d updates, a table printed, the JSON to ``--out``.
 
 ``--falsification`` runs the falsification benchmark instead
 (:mod:`odin_cosim.verify.falsification_bench`): it prints the Markdown table
@@ -49,6 +52,11 @@ def add_bench_parser(sub) -> None:
         "--campaign-rates", action="store_true",
         help="instead: rows/s the campaign store writes and tasks/s the Dask scheduler completes (2 local workers)",
     )
+    bench.add_argument(
+        "--peer", choices=("acados",), default=None,
+        help="instead: ours (fast SQP, RTI) and acados (SQP, SQP-RTI, from build/peer-venv: make peer-bench) on the "
+        "same paper-3d updates, median / p99 / max per update side by side",
+    )
     bench.add_argument("--trials", type=positive_int, default=None, help="with --falsification: seeds per fault and method (10)")
     bench.add_argument("--budget", type=positive_int, default=None, help="with --falsification: closed-loop runs per trial (60)")
     bench.add_argument(
@@ -96,6 +104,14 @@ def bench_command(args: argparse.Namespace) -> int:
         return _falsification(args)
     if falsification_only:
         raise InputError(f"--{falsification_only[0]} needs --falsification")
+    if getattr(args, "peer", None) is not None:
+        from odin_cosim.cosim.peer_bench import format_table, peer_bench
+
+        document = peer_bench(peer=args.peer)
+        print(format_table(document))
+        if args.out is not None:
+            write_json_file(args.out, document)
+        return 0
     if getattr(args, "campaign_rates", False):
         from odin_cosim.verify.campaign.throughput import campaign_rates
 

@@ -117,13 +117,18 @@ def _run_peer(python: Path, document: dict) -> tuple[dict | None, str]:
     return json.loads(text[-1]), "ok"
 
 
-def peer_bench(scenario_name: str = "paper-3d", *, peer: str = "acados") -> dict:
-    """Ours (fast, RTI) and acados (SQP, SQP-RTI) on ``scenario_name``'s updates, in one run (see the module)."""
+def peer_bench(scenario_name: str = "paper-3d", *, peer: str = "acados", duration: float | None = None) -> dict:
+    """Ours (fast, RTI) and acados (SQP, SQP-RTI) on ``scenario_name``'s updates, in one run (see the module).
+
+    ``duration`` (s, optional) shortens the scenario (a quick check).
+    """
     from odin_cosim.scenario.definition import load_scenario
 
     if peer != "acados":
         raise ValueError(f"peer={peer!r}: only 'acados' is known")
     scenario = load_scenario(scenario_name)
+    if duration is not None:
+        scenario = scenario.replace(duration=float(duration))
     out = {"scenario": scenario_name, "load_before": os.getloadavg(), "solvers": {}, "peer": None}
     fast, updates = _recorded_loop(scenario, "fast")
     out["solvers"]["ours fast SQP"] = _stats(fast.trajectory["solve_ms"])
