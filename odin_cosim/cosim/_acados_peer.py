@@ -45,7 +45,7 @@ def _model(doc, ca, np, dynamics):
     model.cost_y_expr_e = ca.vertcat(x[0:6], x[:nx])
     pos = x[0:3]
     rows = [ca.sqrt(ca.sumsqr(pos - centers[:, j]) + 1e-9) - radii[j] for j in range(m)]
-    model.con_h_expr = ca.vertcat(*rows, u - x[nx:])
+    model.con_h_expr = ca.vertcat(*rows, u - x[nx:]) if doc["hold"] else ca.vertcat(*rows)
     model.con_h_expr_e = ca.vertcat(*rows)
     return model
 
@@ -70,8 +70,9 @@ def _solver(doc, ca, np, dynamics, kind: str, directory: str):
     ocp.constraints.x0 = np.zeros(nx + nu)
     big = 1e9
     clear = doc["vehicle_radius"] + doc["required"]
-    ocp.constraints.lh = np.r_[np.full(m, clear), np.full(nu, -big)]
-    ocp.constraints.uh = np.r_[np.full(m, big), np.full(nu, big)]
+    nh = nu if doc["hold"] else 0
+    ocp.constraints.lh = np.r_[np.full(m, clear), np.full(nh, -big)]
+    ocp.constraints.uh = np.r_[np.full(m, big), np.full(nh, big)]
     ocp.constraints.lh_e, ocp.constraints.uh_e = np.full(m, clear), np.full(m, big)
     ocp.constraints.idxsh, ocp.constraints.idxsh_e = np.arange(m), np.arange(m)
     for side in ("", "_e"):
@@ -86,6 +87,9 @@ def _solver(doc, ca, np, dynamics, kind: str, directory: str):
     opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
     opts.qp_solver_cond_N = int(doc["cond_n"])
     opts.nlp_solver_type = kind
+    # HPIPM as ours runs it: mode "speed", tolerance 1e-3 on every residual (odin_cosim.control.fast_solver)
+    opts.hpipm_mode = "SPEED"
+    opts.qp_tol = float(doc["qp_tol"])
     if kind == "SQP":
         opts.nlp_solver_max_iter = int(doc["sqp_max_iter"])
     ocp.code_export_directory = os.path.join(directory, kind.lower())
@@ -96,13 +100,14 @@ def _solver(doc, ca, np, dynamics, kind: str, directory: str):
 def _replay(doc, solver, np, n: int, m: int, n_c: int):
     nu, big = 8, 1e9
     clear = doc["vehicle_radius"] + doc["required"]
-    times, statuses = [], []
+    times, statuses, qp_iters, inner = [], [], [], []
     # the hold: u_k = u_{n_c - 1} from n_c on (xi_k is u_{k-1}); no clearance row on the fixed X_0
+    nh = nu if doc["hold"] else 0
     for k in range(n):
-        hold = np.zeros(nu) if k >= n_c else np.full(nu, -big)
+        hold = np.zeros(nh) if k >= n_c else np.full(nh, -big)
         first = np.full(m, -big) if k == 0 else np.full(m, clear)
         solver.constraints_set(k, "lh", np.r_[first, hold])
-        solver.constraints_set(k, "uh", np.r_[np.full(m, big), np.zeros(nu) if k >= n_c else np.full(nu, big)])
+        solver.constraints_set(k, "uh", np.r_[np.full(m, big), np.zeros(nh) if k >= n_c else np.full(nh, big)])
     for upd in doc["updates"]:
         x0 = np.r_[upd["x0"], upd["u_prev"]]
         solver.set(0, "lbx", x0)
@@ -118,7 +123,9 @@ def _replay(doc, solver, np, n: int, m: int, n_c: int):
         status = solver.solve()
         times.append((time.perf_counter() - start) * 1e3)
         statuses.append(int(status))
-    return times, statuses
+        qp_iters.append(int(np.sum(solver.get_stats("qp_iter"))))
+        inner.append(float(np.ravel(solver.get_stats("time_tot"))[0]) * 1e3)
+    return times, statuses, qp_iters, inner
 
 
 def main() -> int:
@@ -135,8 +142,9 @@ def main() -> int:
         start = time.perf_counter()
         solver = _solver(doc, ca, np, dynamics, kind, doc["build_dir"])
         build_s = time.perf_counter() - start
-        times, statuses = _replay(doc, solver, np, n, m, n_c)
-        out["solvers"][kind] = {"solve_ms": times, "status": statuses, "build_s": build_s,
+        times, statuses, qp_iters, inner = _replay(doc, solver, np, n, m, n_c)
+        out["solvers"][kind] = {"solve_ms": times, "status": statuses, "build_s": build_s, "qp_iter": qp_iters,
+                                "time_tot_ms": inner,
                                 "first_move": solver.get(0, "u").tolist()}
     json.dump(out, sys.stdout)
     return 0

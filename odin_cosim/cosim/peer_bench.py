@@ -16,9 +16,16 @@ How
 
 The table gives median / p99 / max per update of each.  Where the peer
 environment is missing or acados does not build, one line says why and the
-bench gives ours alone.  acados' problem is ours but for two points it cannot
-express: one slack per clearance row (ours share one per stage), and the
-control horizon's hold as equality rows ``u_k = xi_k`` on an augmented state.
+bench gives ours alone.  acados' problem is ours (the same RK4 model from
+:mod:`odin_cosim.model.dynamics`, weights, thrust limit, clearance rows of the
+vehicle's sphere, the input-rate penalty on a state augmented with the move
+before; HPIPM in mode "speed" with tolerance 1e-3 as ours, partial condensing
+to 5 blocks, SQP at most 6 iterations) but for two points: one slack per
+clearance row (ours share one per stage), and every stage's input free (ours
+holds the last of the 10-step control horizon over the 15-step prediction: as
+equality rows ``u_k = xi_k`` acados' HPIPM stalled at its iteration cap, so
+acados solves a slightly larger problem; ``hold=True`` in
+:func:`_problem_document` restores them).
 """
 
 from __future__ import annotations
@@ -79,7 +86,7 @@ def _recorded_loop(scenario, solver: str):
     return result, updates
 
 
-def _problem_document(scenario, updates) -> dict:
+def _problem_document(scenario, updates, hold: bool = False) -> dict:
     from odin_cosim.control.controller import make_controller
 
     controller = make_controller(scenario)
@@ -92,7 +99,7 @@ def _problem_document(scenario, updates) -> dict:
         "terminal_weight": np.asarray(st.terminal_weight).tolist(), "thrust_limit": st.thrust_limit,
         "slots": int(st.obstacle_slots), "vehicle_radius": st.vehicle_radius,
         "required": st.d_safe + st.clearance_margin, "slack_l1": st.slack_l1, "slack_l2": st.slack_l2,
-        "params": controller._param_vector.tolist(), "cond_n": 5, "sqp_max_iter": 6,
+        "params": controller._param_vector.tolist(), "cond_n": 5, "sqp_max_iter": 6, "hold": hold, "qp_tol": 1e-3,
         "updates": updates,
     }
 
@@ -141,8 +148,12 @@ def peer_bench(scenario_name: str = "paper-3d", *, peer: str = "acados", duratio
         if result is not None:
             for kind, name in (("SQP", "acados SQP"), ("SQP_RTI", "acados SQP-RTI")):
                 res = result["solvers"][kind]
-                out["solvers"][name] = dict(_stats(res["solve_ms"]), failed=int(np.count_nonzero(res["status"])),
-                                            build_s=res["build_s"])
+                status = np.asarray(res["status"])
+                # acados status 2 is its iteration budget used up (ours: "iteration_limit", a success)
+                out["solvers"][name] = dict(_stats(res["solve_ms"]), failed=int(np.count_nonzero((status != 0) & (status != 2))),
+                                            at_iteration_limit=int(np.count_nonzero(status == 2)),
+                                            build_s=res["build_s"], qp_iter_median=float(np.median(res["qp_iter"])),
+                                            acados_time_tot_median_ms=float(np.median(res["time_tot_ms"])))
     rti, _ = _recorded_loop(scenario, "rti")
     out["solvers"]["ours RTI (feedback)"] = _stats(rti.trajectory["solve_ms"])
     out["load_after"] = os.getloadavg()
