@@ -50,6 +50,7 @@ nav:
       - The model: model.md
       - The published method: published-method.md
       - Benchmarks: benchmarks.md
+      - Real-time iteration: real-time-iteration.md
       - File formats: file-formats.md
       - Architecture: architecture.md
   - API reference:

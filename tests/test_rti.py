@@ -44,6 +44,14 @@ def test_every_update_after_the_first_is_a_feedback_with_its_preparation_timed()
     assert all(np.isfinite(d.thrust).all() for d in decisions)
 
 
+def test_the_preparations_are_metrics_apart_from_the_solve_times(fmu_path):
+    rti = run_scenario(_rti("paper-3d", duration=1.0), fmu_path=fmu_path).metrics
+    assert 0.0 < rti["prep_ms_median"] <= rti["prep_ms_max"]
+    s = load_scenario("paper-3d").replace(duration=0.3)
+    fast = run_scenario(s, fmu_path=fmu_path).metrics
+    assert fast["prep_ms_median"] is None and fast["prep_ms_max"] is None
+
+
 def test_a_failed_feedback_falls_back_to_ipopt_as_a_failed_solve_does():
     controller = make_controller(_rti("paper-3d"))
     _stepped(controller, np.zeros(12), 2)

@@ -132,6 +132,8 @@ class _Recorder:
         """Distance (m) of the position the controller got from the true one, at the latest update."""
         self.refs = np.zeros((n, 6))
         self.solve_ms = np.full(n, np.nan)
+        self.prep_ms: list[float] = []
+        """The real-time iteration's preparation time of every control update (ms; 0 without one)."""
         self.status_index = np.zeros(n, dtype=np.int16)
         self.status_names = [first_status]
         self.statuses: list[str] = []
@@ -274,6 +276,7 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             u = u_new
             ref = decision.reference
             solve_ms[k] = decision.solve_ms
+            rec.prep_ms.append(float(getattr(decision, "prep_ms", 0.0)))
             code = rec.status_code(decision.status)
             if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
                 failed_in_row += 1
@@ -519,6 +522,10 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     metrics["warm_up_s"] = float(getattr(controller, "warm_up_ms", 0.0)) * 1e-3
     metrics["loop_s"] = timings["loop_s"]
     metrics["controller_s"] = timings["controller_s"]
+    prep = np.asarray(rec.prep_ms, dtype=float)
+    prep = prep[np.isfinite(prep) & (prep > 0.0)]  # solver = "rti": the preparations apart from solve_ms
+    metrics["prep_ms_median"] = float(np.median(prep)) if prep.size else None
+    metrics["prep_ms_max"] = float(prep.max()) if prep.size else None
     steps_run = max(rec.recorded, 1)
     metrics["master_overhead_us_per_step"] = (timings["loop_s"] - timings["controller_s"]) / steps_run * 1e6
     if scenario.controller.user is not None:  # which controller of the user's ran (ours: controller_mode, solver)

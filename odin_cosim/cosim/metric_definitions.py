@@ -223,6 +223,9 @@ _DEFINITIONS = (
     Metric("warm_up_s", "the controller's first solve, made before t = 0 during the set-up (s)", source="master"),
     Metric("loop_s", "wall time of the closed loop (s)", source="master"),
     Metric("controller_s", "wall time of the controller's updates in the loop (s)", source="master"),
+    Metric("prep_ms_median", "median preparation time of the real-time iteration (solver = \"rti\"), done after an "
+           "update's feedback and not in solve_ms (ms; null without it)", source="master"),
+    Metric("prep_ms_max", "longest preparation of the real-time iteration (ms; null without it)", source="master"),
     Metric("nav_error_rms_m", "root mean square distance of the position the controller got from the true one, "
            "at its updates (m); 0 without [navigation]", label="Navigation error (RMS)", unit="m", fmt=".3f",
            summary_label="navigation error rms", summary_unit="m", column="REAL"),
