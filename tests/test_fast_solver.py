@@ -478,3 +478,17 @@ def test_library_is_loaded_once_and_shared(setup):
     first = FastSolver(setup["problem"], cache_dir=setup["cache"])
     second = FastSolver(setup["problem"], cache_dir=setup["cache"])
     assert first._lib is second._lib is setup["solver"]._lib
+
+
+def test_a_cpu_blasfeo_is_taken_only_where_it_exists_and_the_cpu_can_run_it(tmp_path, monkeypatch, caplog):
+    monkeypatch.delenv(fast_solver.BLASFEO_ENV, raising=False)
+    assert fast_solver.cpu_blasfeo() is None
+    library = tmp_path / "libblasfeo.so"
+    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(tmp_path / "missing.so"))
+    assert fast_solver.cpu_blasfeo() is None and "is not a file" in caplog.text
+    library.write_bytes(b"")
+    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(library))
+    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"sse2", "avx"})
+    assert fast_solver.cpu_blasfeo() is None and "avx2, fma" in caplog.text
+    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"avx2", "fma", "sse2"})
+    assert fast_solver.cpu_blasfeo() == library

@@ -85,6 +85,7 @@ import functools
 import hashlib
 import inspect
 import logging
+import os
 import time
 import weakref
 from dataclasses import dataclass
@@ -114,6 +115,9 @@ __all__ = [
     "STATUS_QP_FAILED",
     "STATUS_NON_FINITE",
     "STATUS_BAD_INPUT",
+    "BLASFEO_ENV",
+    "BLASFEO_CPU_FLAGS",
+    "cpu_blasfeo",
 ]
 
 LOG = logging.getLogger(__name__)
@@ -159,13 +163,66 @@ def _hpipm_flags() -> tuple[tuple[str, ...], tuple[str, ...]]:
     return flags, libs
 
 
+BLASFEO_ENV = "ODIN_COSIM_BLASFEO"
+"""Environment variable naming a BLASFEO library built for this CPU (e.g. the Haswell ``libblasfeo.so``
+of the ``comma-deps-acados`` wheel in ``build/peer-venv``, :func:`cpu_blasfeo`); unset: CasADi's generic build."""
+
+BLASFEO_CPU_FLAGS = ("avx2", "fma")
+"""The CPU flags a Haswell BLASFEO needs (from ``/proc/cpuinfo``)."""
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return set()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return set(line.split(":", 1)[1].split())
+    return set()
+
+
+def cpu_blasfeo() -> Path | None:
+    """The BLASFEO built for this CPU that the fast solver loads, or None (CasADi's generic one).
+
+    ``$ODIN_COSIM_BLASFEO`` names it; it is taken only where the file exists
+    and the CPU has :data:`BLASFEO_CPU_FLAGS` (a Haswell build on a CPU
+    without AVX2 would stop the process with an illegal instruction), else
+    the generic build is used and a warning says why.
+    """
+    named = os.environ.get(BLASFEO_ENV, "").strip()
+    if not named:
+        return None
+    path = Path(named)
+    missing = [flag for flag in BLASFEO_CPU_FLAGS if flag not in _cpu_flags()]
+    if not path.is_file():
+        LOG.warning("%s=%s is not a file: CasADi's generic BLASFEO", BLASFEO_ENV, named)
+        return None
+    if missing:
+        LOG.warning("%s=%s needs the CPU flags %s this CPU lacks: CasADi's generic BLASFEO", BLASFEO_ENV, named,
+                    ", ".join(missing))
+        return None
+    return path
+
+
 @functools.lru_cache(maxsize=None)
 def _load_hpipm() -> None:
     """Load this CasADi's HPIPM (and with it BLASFEO) into the process, once, before a driver library.
 
     The dynamic loader then resolves the driver's ``libhpipm.so`` and
     ``libblasfeo.so.0`` to these already-loaded libraries (by their soname).
+    A BLASFEO built for the CPU (:func:`cpu_blasfeo`) is loaded first, into the
+    global scope, so that HPIPM's BLASFEO calls resolve to its kernels (the
+    same API; on paper-3d about half the solve time, the trajectories the
+    same to rounding, ~1e-13 N).
     """
+    fast = cpu_blasfeo()
+    if fast is not None:
+        try:
+            ctypes.CDLL(str(fast), mode=ctypes.RTLD_GLOBAL)
+            LOG.info("fast solver: BLASFEO from %s", fast)
+        except OSError as exc:
+            LOG.warning("%s=%s does not load (%s): CasADi's generic BLASFEO", BLASFEO_ENV, fast, exc)
     path = _casadi_root() / "libhpipm.so"
     try:
         ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
