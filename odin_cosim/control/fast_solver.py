@@ -76,6 +76,20 @@ and called through ctypes; every :class:`FastSolver` owns a driver instance
 (its HPIPM workspaces, created in C per instance), so solvers never share
 state, and a failed solve re-creates its instance's workspaces (a QP that went
 to NaN used to leave values behind that made every later solve fail).
+
+Run-time inputs beyond the parameters
+-------------------------------------
+* The bounds of the controls (``solve(..., bounds=(lbw, ubw))``, the driver's
+  ``odin_sqp_set_bounds``): a known thruster fault changes them without new
+  code.  A control bounded to one value is an HPIPM equality box (an interior
+  point has no interior in a box of width 0); the equality pattern is part of
+  HPIPM's dimensions, so its workspaces are re-created when it changes.
+* The real-time iteration (:meth:`FastSolver.prepare`, :meth:`FastSolver.feedback`,
+  ``odin_sqp_prepare`` / ``odin_sqp_feedback``): the QP data, their loading
+  and the condensed matrices before the state is known; the QP with the
+  measured initial state, one full step, after.  The initial-state rows are
+  ``X_0 - x0 = 0`` (checked by the structure analysis: ``X_0`` is the first
+  stage's state), so the measured state only moves their bounds.
 """
 
 from __future__ import annotations

@@ -78,6 +78,7 @@ def _recorded_loop(scenario, solver: str):
         return p, ref
 
     sc = scenario.replace(controller=scenario.controller.replace(solver=solver))
+    # the controller is made inside run_scenario: its class's parameter packing is wrapped for this run only
     control.NMPCController._parameters = recording
     try:
         result = run_scenario(sc)
