@@ -88,8 +88,10 @@ Run-time inputs beyond the parameters
   ``odin_sqp_prepare`` / ``odin_sqp_feedback``): the QP data, their loading
   and the condensed matrices before the state is known; the QP with the
   measured initial state, one full step, after.  The initial-state rows are
-  ``X_0 - x0 = 0`` (checked by the structure analysis: ``X_0`` is the first
-  stage's state), so the measured state only moves their bounds.
+  ``X_0 - x0 = 0`` as :func:`~odin_cosim.control.ocp.build_tracking_ocp`
+  writes them (the structure analysis checks that ``X_0`` is the first stage's
+  state; tests/test_fast_solver.py that a feedback equals a one-step solve), so
+  the measured state only moves their bounds.
 """
 
 from __future__ import annotations
