@@ -15,6 +15,7 @@ from odin_cosim.cli.common import write_json_file
 from odin_cosim.cosim import compare
 from odin_cosim.cosim.compare import DEFAULT_CURVES, comparison_rows, markdown_table, table_rows
 from odin_cosim.scenario.definition import builtin_names
+from odin_cosim.scenario.schema import SOLVERS
 
 __all__ = ["main"]
 
@@ -23,7 +24,7 @@ def main(argv=None) -> int:
     """Print the comparison table; ``--out`` also writes the rows as JSON."""
     parser = argparse.ArgumentParser(prog="python -m odin_cosim.cli.compare", description=compare.__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
-    parser.add_argument("--solver", choices=("fast", "ipopt"), default=None, help="solver of our controller")
+    parser.add_argument("--solver", choices=SOLVERS, default=None, help="solver of our controller")
     parser.add_argument("--curves", type=Path, default=DEFAULT_CURVES, help="the published curves (CSV)")
     parser.add_argument("scenarios", nargs="*", help="built-in names (default: all)")
     args = parser.parse_args(argv)
