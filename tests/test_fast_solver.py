@@ -152,6 +152,88 @@ def test_path_rows_drop_rows_that_cannot_bind(setup):
         setup["solver"].solve(p, w0, path_rows=-1)
 
 
+def _thruster_bounds(pr, lo, hi):
+    lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
+    lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
+    ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
+    return lbw, ubw
+
+
+def test_bounds_of_the_controls_at_run_time_match_ipopt(setup):
+    """Thruster 1 dead (0 N: an equality box), thruster 3 weak (+-10 N): the same KKT point as IPOPT with those bounds."""
+    pr = setup["problem"]
+    lo, hi = np.full(8, -LIMIT), np.full(8, LIMIT)
+    lo[0] = hi[0] = 0.0
+    lo[2], hi[2] = -10.0, 10.0
+    bounds = _thruster_bounds(pr, lo, hi)
+    for name in ("moving", "obstacle_on_path"):
+        p, w0 = _case(setup, *CASES[name])
+        w0 = np.clip(w0, *bounds)
+        ref = setup["ipopt"].solve(p, w0, bounds=bounds)
+        out = setup["solver"].solve(p, w0, bounds=bounds)
+        assert ref.success, ref.status
+        # the full step stalls near 1e-7 (HPIPM's accuracy on the equality box), far below MOVE_TOL
+        assert out.success and out.status in ("converged", "iteration_limit"), out.status
+        u = pr.controls(out.w)
+        assert np.all(np.abs(u[:, 0]) <= 1e-9) and np.all(np.abs(u[:, 2]) <= 10.0 + 1e-9)
+        assert np.max(np.abs(u[0] - pr.controls(ref.w)[0])) <= MOVE_TOL
+        free = setup["solver"].solve(p, w0)  # the compiled bounds again: thruster 1 is used
+        assert free.success and np.max(np.abs(pr.controls(free.w)[:, 0])) > 1e-3
+
+
+def test_the_problems_own_bounds_at_run_time_change_nothing(setup):
+    """Passing the compiled bounds gives the same numbers, bit for bit (the same subtraction in C)."""
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["obstacle_on_path"])
+    plain = setup["solver"].solve(p, w0)
+    own = setup["solver"].solve(p, w0, bounds=(pr.lbw.copy(), pr.ubw.copy()))
+    np.testing.assert_array_equal(own.w, plain.w)
+    np.testing.assert_array_equal(own.lam_g, plain.lam_g)
+
+
+def test_bounds_may_change_only_at_bounded_variables(setup):
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES["hover"])
+    lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
+    lbw[0] = -1.0  # a state
+    with pytest.raises(ValueError, match="lower bounds may change only where the problem has finite ones"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+    lbw, ubw = _thruster_bounds(pr, np.full(8, -LIMIT), np.full(8, LIMIT))
+    ubw[pr.layout["w"]["U"].start] = np.inf
+    with pytest.raises(ValueError, match="upper bounds must stay finite"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+    lbw, ubw = _thruster_bounds(pr, np.full(8, 1.0), np.full(8, -1.0))
+    with pytest.raises(ValueError, match="lower bound above the upper one"):
+        setup["solver"].solve(p, w0, bounds=(lbw, ubw))
+
+
+@pytest.mark.parametrize("name", ["moving", "obstacle_on_path"])
+def test_real_time_iteration_is_one_sqp_step_with_the_measured_state(setup, name):
+    """prepare (predicted x0) + feedback (measured x0) = one full Gauss-Newton step with the measured x0."""
+    pr = setup["problem"]
+    p, w0 = _case(setup, *CASES[name])
+    prev = setup["ipopt"].solve(p, w0)
+    lin = pr.shifted(prev.w)
+    x0 = pr.layout["p"]["x0"]
+    p_pred, p_meas = p.copy(), p.copy()
+    p_pred[x0] = lin[:12]
+    p_meas[x0] = lin[:12] + 0.01 * np.linspace(-1.0, 1.0, 12)
+    one = FastSolver(pr, cache_dir=setup["cache"], max_iter=1, cold_max_iter=1, line_search=False)
+    rti = FastSolver(pr, cache_dir=setup["cache"])
+    for rows in (None, 1):
+        step = one.solve(p_meas, lin, path_rows=rows)
+        assert rti.prepare(p_pred, lin, path_rows=rows) and rti.prepared
+        out = rti.feedback(p_meas[x0])
+        assert out.success and out.status == "iteration_limit" and not rti.prepared
+        assert np.max(np.abs(out.w - step.w)) <= 1e-10
+        assert np.max(np.abs(out.lam_g - step.lam_g)) <= 1e-8 * (1.0 + np.max(np.abs(step.lam_g)))
+    with pytest.raises(fast_solver.SolverError, match="feedback without a prepared QP"):
+        rti.feedback(p_meas[x0])
+    assert rti.prepare(p_pred, lin)
+    rti.solve(p_meas, lin)  # a solve in between discards the prepared QP
+    assert not rti.prepared
+
+
 def test_cache_hit_does_not_recompile(setup, monkeypatch):
     before = codegen_cache.compile_count()
     again = FastSolver(setup["problem"], cache_dir=setup["cache"], qp_blocks=3, max_iter=2)
@@ -396,3 +478,17 @@ def test_library_is_loaded_once_and_shared(setup):
     first = FastSolver(setup["problem"], cache_dir=setup["cache"])
     second = FastSolver(setup["problem"], cache_dir=setup["cache"])
     assert first._lib is second._lib is setup["solver"]._lib
+
+
+def test_a_cpu_blasfeo_is_taken_only_where_it_exists_and_the_cpu_can_run_it(tmp_path, monkeypatch, caplog):
+    monkeypatch.delenv(fast_solver.BLASFEO_ENV, raising=False)
+    assert fast_solver.cpu_blasfeo() is None
+    library = tmp_path / "libblasfeo.so"
+    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(tmp_path / "missing.so"))
+    assert fast_solver.cpu_blasfeo() is None and "is not a file" in caplog.text
+    library.write_bytes(b"")
+    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(library))
+    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"sse2", "avx"})
+    assert fast_solver.cpu_blasfeo() is None and "avx2, fma" in caplog.text
+    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"avx2", "fma", "sse2"})
+    assert fast_solver.cpu_blasfeo() == library

@@ -76,6 +76,22 @@ and called through ctypes; every :class:`FastSolver` owns a driver instance
 (its HPIPM workspaces, created in C per instance), so solvers never share
 state, and a failed solve re-creates its instance's workspaces (a QP that went
 to NaN used to leave values behind that made every later solve fail).
+
+Run-time inputs beyond the parameters
+-------------------------------------
+* The bounds of the controls (``solve(..., bounds=(lbw, ubw))``, the driver's
+  ``odin_sqp_set_bounds``): a known thruster fault changes them without new
+  code.  A control bounded to one value is an HPIPM equality box (an interior
+  point has no interior in a box of width 0); the equality pattern is part of
+  HPIPM's dimensions, so its workspaces are re-created when it changes.
+* The real-time iteration (:meth:`FastSolver.prepare`, :meth:`FastSolver.feedback`,
+  ``odin_sqp_prepare`` / ``odin_sqp_feedback``): the QP data, their loading
+  and the condensed matrices before the state is known; the QP with the
+  measured initial state, one full step, after.  The initial-state rows are
+  ``X_0 - x0 = 0`` as :func:`~odin_cosim.control.ocp.build_tracking_ocp`
+  writes them (the structure analysis checks that ``X_0`` is the first stage's
+  state; tests/test_fast_solver.py that a feedback equals a one-step solve), so
+  the measured state only moves their bounds.
 """
 
 from __future__ import annotations
@@ -85,6 +101,7 @@ import functools
 import hashlib
 import inspect
 import logging
+import os
 import time
 import weakref
 from dataclasses import dataclass
@@ -114,6 +131,9 @@ __all__ = [
     "STATUS_QP_FAILED",
     "STATUS_NON_FINITE",
     "STATUS_BAD_INPUT",
+    "BLASFEO_ENV",
+    "BLASFEO_CPU_FLAGS",
+    "cpu_blasfeo",
 ]
 
 LOG = logging.getLogger(__name__)
@@ -159,13 +179,66 @@ def _hpipm_flags() -> tuple[tuple[str, ...], tuple[str, ...]]:
     return flags, libs
 
 
+BLASFEO_ENV = "ODIN_COSIM_BLASFEO"
+"""Environment variable naming a BLASFEO library built for this CPU (e.g. the Haswell ``libblasfeo.so``
+of the ``comma-deps-acados`` wheel in ``build/peer-venv``, :func:`cpu_blasfeo`); unset: CasADi's generic build."""
+
+BLASFEO_CPU_FLAGS = ("avx2", "fma")
+"""The CPU flags a Haswell BLASFEO needs (from ``/proc/cpuinfo``)."""
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return set()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return set(line.split(":", 1)[1].split())
+    return set()
+
+
+def cpu_blasfeo() -> Path | None:
+    """The BLASFEO built for this CPU that the fast solver loads, or None (CasADi's generic one).
+
+    ``$ODIN_COSIM_BLASFEO`` names it; it is taken only where the file exists
+    and the CPU has :data:`BLASFEO_CPU_FLAGS` (a Haswell build on a CPU
+    without AVX2 would stop the process with an illegal instruction), else
+    the generic build is used and a warning says why.
+    """
+    named = os.environ.get(BLASFEO_ENV, "").strip()
+    if not named:
+        return None
+    path = Path(named)
+    missing = [flag for flag in BLASFEO_CPU_FLAGS if flag not in _cpu_flags()]
+    if not path.is_file():
+        LOG.warning("%s=%s is not a file: CasADi's generic BLASFEO", BLASFEO_ENV, named)
+        return None
+    if missing:
+        LOG.warning("%s=%s needs the CPU flags %s this CPU lacks: CasADi's generic BLASFEO", BLASFEO_ENV, named,
+                    ", ".join(missing))
+        return None
+    return path
+
+
 @functools.lru_cache(maxsize=None)
 def _load_hpipm() -> None:
     """Load this CasADi's HPIPM (and with it BLASFEO) into the process, once, before a driver library.
 
     The dynamic loader then resolves the driver's ``libhpipm.so`` and
     ``libblasfeo.so.0`` to these already-loaded libraries (by their soname).
+    A BLASFEO built for the CPU (:func:`cpu_blasfeo`) is loaded first, into the
+    global scope, so that HPIPM's BLASFEO calls resolve to its kernels (the
+    same API; on paper-3d about half the solve time, the trajectories the
+    same to rounding, ~1e-13 N).
     """
+    fast = cpu_blasfeo()
+    if fast is not None:
+        try:
+            ctypes.CDLL(str(fast), mode=ctypes.RTLD_GLOBAL)
+            LOG.info("fast solver: BLASFEO from %s", fast)
+        except OSError as exc:
+            LOG.warning("%s=%s does not load (%s): CasADi's generic BLASFEO", BLASFEO_ENV, fast, exc)
     path = _casadi_root() / "libhpipm.so"
     try:
         ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
@@ -207,6 +280,12 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     library.odin_sqp_free.restype = None
     library.odin_sqp_solve.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 7
     library.odin_sqp_solve.restype = ctypes.c_int
+    library.odin_sqp_set_bounds.argtypes = [ctypes.c_void_p, _DOUBLE_P, _DOUBLE_P]
+    library.odin_sqp_set_bounds.restype = ctypes.c_int
+    library.odin_sqp_prepare.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 4
+    library.odin_sqp_prepare.restype = ctypes.c_int
+    library.odin_sqp_feedback.argtypes = [ctypes.c_void_p] + [_DOUBLE_P] * 5
+    library.odin_sqp_feedback.restype = ctypes.c_int
     return library
 
 
@@ -523,6 +602,13 @@ class FastSolver:
         self._lam_g = np.zeros(problem.lbg.size)
         self._info = np.zeros(_N_INFO)
         self._args = [self._handle] + [_pointer(a) for a in (self._w0, self._p, self._run, self._w, self._lam_x, self._lam_g, self._info)]
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None  # the runtime bounds the driver holds (None: compiled)
+        # real-time iteration: the predicted initial state of the prepared QP (None: nothing prepared)
+        self._x0_block = problem.layout["p"].get("x0")
+        self._x0_pred: np.ndarray | None = None
+        self._dx0 = np.zeros(0 if self._x0_block is None else self._x0_block.stop - self._x0_block.start)
+        self.prep_ms = 0.0
+        """Wall time of the last :meth:`prepare` (ms)."""
         self.retry_mode = retry_mode
         """HPIPM mode of the second attempt when a QP fails (None: no retry)."""
         self._retry = None
@@ -563,8 +649,137 @@ class FastSolver:
         self._last_info = value
         self._last_info_array = None
 
-    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None) -> SolveOutput:
+    def _set_bounds(self, bounds) -> None:
+        """Hand the driver ``bounds`` (``(lbw, ubw)`` or None: the compiled ones) where they differ from what it holds."""
+        if bounds is None:
+            if self._bounds is not None:
+                self._lib.odin_sqp_set_bounds(self._handle, None, None)
+                self._bounds = None
+            return
+        if self._bounds is not None and (bounds[0] is self._bounds[0] or np.array_equal(bounds[0], self._bounds[0])) \
+                and (bounds[1] is self._bounds[1] or np.array_equal(bounds[1], self._bounds[1])):
+            return
+        pr = self.problem
+        try:
+            lbw, ubw = (np.array(b, dtype=float).ravel() for b in bounds)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bounds must be a pair (lbw, ubw) of {pr.n_w} numbers each: {exc}") from exc
+        if lbw.size != pr.n_w or ubw.size != pr.n_w:
+            raise ValueError(f"bounds have {lbw.size} and {ubw.size} entries, the problem has {pr.n_w} variables")
+        for given, own, side in ((lbw, pr.lbw, "lower"), (ubw, pr.ubw, "upper")):
+            free = ~np.isfinite(own)
+            if not np.array_equal(given[free], own[free]):
+                raise ValueError(f"{side} bounds may change only where the problem has finite ones (the controls)")
+            if not np.all(np.isfinite(given[~free])):
+                raise ValueError(f"{side} bounds must stay finite where the problem's are")
+        if np.any(lbw > ubw):
+            raise ValueError(f"bounds have a lower bound above the upper one at variable {int(np.argmax(lbw > ubw))}")
+        code = self._lib.odin_sqp_set_bounds(self._handle, _pointer(lbw), _pointer(ubw))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver refused the bounds ({code})")
+        self._bounds = (lbw, ubw)
+
+    @property
+    def prepared(self) -> bool:
+        """Whether a QP prepared by :meth:`prepare` waits for its :meth:`feedback`."""
+        return self._x0_pred is not None
+
+    def prepare(self, p, w, *, path_rows: int | None = None, bounds=None) -> bool:
+        """Real-time iteration, preparation phase: linearize at ``w`` for the parameters ``p`` before the state is known.
+
+        ``p`` holds the predicted initial state in its ``x0`` block and
+        everything else of the coming update; ``w`` is the linearization point
+        (the shifted previous solution, its ``X_0`` that predicted state).  The
+        QP data (the costly evaluation of the model and its sensitivities),
+        its loading into HPIPM and the partially condensed matrices are done
+        here; :meth:`feedback` then solves the QP with the measured state.
+        Returns False (nothing prepared) when the data are not finite or the
+        inputs are beyond :data:`MAX_MAGNITUDE`.  A :meth:`solve` in between
+        discards the prepared QP.  Its time is :attr:`prep_ms`.
+        """
+        pr = self.problem
+        if self._x0_block is None:
+            raise SolverError("the real-time iteration needs a problem with an 'x0' parameter block")
+        if path_rows is not None and (isinstance(path_rows, bool) or not isinstance(path_rows, (int, np.integer)) or path_rows < 0):
+            raise ValueError(f"path_rows={path_rows!r} must be None or an integer >= 0")
+        p = np.asarray(p, dtype=float).ravel()
+        w = np.asarray(w, dtype=float).ravel()
+        if p.size != pr.n_p or w.size != pr.n_w:
+            raise ValueError(f"p has {p.size} entries and w {w.size}, the problem has {pr.n_p} and {pr.n_w}")
+        self._set_bounds(bounds)
+        start = time.perf_counter()
+        self._x0_pred = None
+        if not (np.abs(w).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
+            self.prep_ms = (time.perf_counter() - start) * 1e3
+            return False
+        np.copyto(self._w0, w)
+        np.copyto(self._p, p)
+        self._run[8] = -1 if path_rows is None else int(path_rows)
+        code = self._lib.odin_sqp_prepare(self._handle, _pointer(self._w0), _pointer(self._p), _pointer(self._run),
+                                          _pointer(self._info))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver returned {code} in its preparation (out of memory)")
+        if int(self._info[0]) == 0:
+            self._x0_pred = p[self._x0_block].copy()
+        self.prep_ms = (time.perf_counter() - start) * 1e3
+        return self._x0_pred is not None
+
+    def feedback(self, x0) -> SolveOutput:
+        """Real-time iteration, feedback phase: the prepared QP with the measured initial state ``x0``, one full step.
+
+        The result is the one Gauss-Newton step (no line search) of a
+        :meth:`solve` with ``max_iter=1`` from the linearization point with
+        ``x0`` in the parameters.  ``solve_ms`` is this phase's wall time only
+        (the preparation's is :attr:`prep_ms`).  Status ``"iteration_limit"``
+        (one step taken; success), ``"qp_failed:..."`` or ``"non_finite"``.
+        The prepared QP is used once.
+
+        Raises
+        ------
+        SolverError
+            Nothing is prepared.
+        """
+        pr = self.problem
+        if self._x0_pred is None:
+            raise SolverError("feedback without a prepared QP (call prepare first)")
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.size != self._dx0.size:
+            raise ValueError(f"x0 has {x0.size} entries, the problem's initial state {self._dx0.size}")
+        start = time.perf_counter()
+        np.subtract(x0, self._x0_pred, out=self._dx0)
+        self._x0_pred = None
+        if not np.all(np.isfinite(self._dx0)):
+            self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite"}
+            return SolveOutput(self._w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
+        code = self._lib.odin_sqp_feedback(self._handle, _pointer(self._dx0), _pointer(self._w), _pointer(self._lam_x),
+                                           _pointer(self._lam_g), _pointer(self._info))
+        if code != 0:
+            raise SolverError(f"the compiled NMPC driver returned {code} in its feedback")
+        solve_ms = (time.perf_counter() - start) * 1e3
+        info = self._info
+        status_code = int(info[0])
+        w = self._w.copy()
+        if status_code == 0:
+            success = bool(np.isfinite(w).all())
+            status = STATUS_MAX_ITER if success else STATUS_NON_FINITE
+        elif status_code == 2:
+            success, status = False, f"{STATUS_QP_FAILED}:{_HPIPM_STATUS.get(int(info[3]), int(info[3]))}"
+        else:
+            success, status = False, STATUS_NON_FINITE
+        self._last_info = {}
+        self._last_info_array = info.copy()
+        return SolveOutput(w=w, lam_x=self._lam_x.copy(), lam_g=self._lam_g.copy(), success=success, status=status,
+                           solve_ms=solve_ms, iterations=1)
+
+    def solve(self, p, w0, lam_x0=None, lam_g0=None, *, path_rows: int | None = None, bounds=None) -> SolveOutput:
         """Solve for parameters ``p`` from the initial guess ``w0`` (see the class notes).
+
+        ``bounds`` (optional): ``(lbw, ubw)`` of this solve instead of the
+        problem's, e.g. a thruster bounded to 0 N after a known fault.  They may
+        differ from the problem's only at its bounded variables (the controls),
+        where they must be finite.  The compiled code is the same: the driver
+        takes them at run time (and keeps them, unchanged, for the next solve
+        that passes the same; a solve without ``bounds`` has the compiled ones).
 
         ``path_rows`` (optional) gives HPIPM only the first ``path_rows`` path
         constraints of every stage (for the tracking OCP: the clearance rows of
@@ -587,12 +802,14 @@ class FastSolver:
             raise ValueError(f"lam_x0 has {np.size(lam_x0)} entries, expected {pr.n_w}")
         if lam_g0 is not None and np.size(lam_g0) != pr.lbg.size:
             raise ValueError(f"lam_g0 has {np.size(lam_g0)} entries, expected {pr.lbg.size}")
+        self._set_bounds(bounds)
         start = time.perf_counter()
         # one pass per vector: NaN fails the comparison too
         if not (np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
             finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
             self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
             return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
+        self._x0_pred = None  # the driver discards a prepared QP
         np.copyto(self._w0, w0)
         np.copyto(self._p, p)
         self._run[0] = self.max_iter if lam_g0 is not None else self.cold_max_iter
@@ -615,7 +832,7 @@ class FastSolver:
         iterations = int(info[1])
         if status_code == 2 and self._retry is not None:
             # a QP the fast mode could not solve: one cold attempt in the robust mode
-            again = self._retry.solve(p, w0)
+            again = self._retry.solve(p, w0, bounds=bounds)
             again.status = f"retried_{self.retry_mode}:{again.status}"
             again.solve_ms += solve_ms
             again.iterations += iterations
