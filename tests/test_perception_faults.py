@@ -282,8 +282,8 @@ def test_the_search_space_draws_navigation_and_drift_with_the_same_seed():
     world = world_from_table({"navigation.preset": "poor", "navigation.fix_sigma_m": [0.2, 1.0],
                               "disturbance.current_sigma_mps": [0.0, 0.1]}, "w.toml")
     space = ScenarioSpace(vehicle="paper", settings=FieldSettings(world=world))
-    a = space.scenario(np.full(space.dimension, 0.3))
-    b = space.scenario(np.full(space.dimension, 0.7))
+    a = space.scenario(np.linspace(0.2, 0.8, space.dimension))
+    b = space.scenario(np.linspace(0.7, 0.3, space.dimension))
     assert a.navigation.preset == "poor" and 0.2 <= a.navigation.fix_sigma_m <= 1.0
     assert a.navigation.seed is not None and a.navigation.seed == a.disturbance.seed
     assert 0.0 <= a.disturbance.current_sigma_mps <= 0.1 and a.perception is None and not a.faults
