@@ -506,11 +506,11 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
         reference_end_s=reference_end,
         plant_thrust_max=thrust_max,
     )
+    # without [perception] every obstacle is known from t = 0; the hooks' figures replace what they observed
+    metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
+                   obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0)
     if hooks is not None:
         metrics.update(hooks.metrics(end_s))
-    else:
-        metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
-                       obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0)
     error = log.error
     fmu_error = error["message"] if error is not None and error["kind"] == "fmu_error" else None
     metrics["error"] = error

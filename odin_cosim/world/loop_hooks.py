@@ -84,12 +84,18 @@ class WorldHooks:
         return self.actuation.advance(plant, k, m, command, h, after, self.applied)
 
     def metrics(self, end_s: float) -> dict:
-        """``first_detection_s`` and ``faults`` of the run."""
-        first = {} if self.sonar is None else {str(i): s for i, s in enumerate(self.sonar.first_detection_s)}
-        faults = [] if self.actuation is None else self.actuation.summary(end_s)
-        seen = int(self.known_now)
-        perceived = [] if self.sonar is None else [
-            {"index": o.index, "center": list(o.center), "radius": o.radius, "detections": o.detections,
-             "known_since_s": self.sonar.known_since_s[o.index]} for o in self.sonar.known]
-        return {"first_detection_s": first, "obstacles_seen": seen, "perceived_obstacles": perceived, "faults": faults,
-                "faults_applied": sum(f["applied_from_s"] is not None for f in faults)}
+        """The run's figures of what the hooks observe: the sonar's (``first_detection_s``, ``obstacles_seen``,
+        ``perceived_obstacles``) with ``[perception]``, the faults' (``faults``, ``faults_applied``) with an
+        actuation path; without one, the master's defaults stand (every obstacle known from t = 0, no fault)."""
+        out: dict = {}
+        if self.sonar is not None:
+            out["first_detection_s"] = {str(i): s for i, s in enumerate(self.sonar.first_detection_s)}
+            out["obstacles_seen"] = int(self.known_now)
+            out["perceived_obstacles"] = [
+                {"index": o.index, "center": list(o.center), "radius": o.radius, "detections": o.detections,
+                 "known_since_s": self.sonar.known_since_s[o.index]} for o in self.sonar.known]
+        if self.actuation is not None:
+            faults = self.actuation.summary(end_s)
+            out["faults"] = faults
+            out["faults_applied"] = sum(f["applied_from_s"] is not None for f in faults)
+        return out
