@@ -503,28 +503,7 @@ class NMPCController:
             w0 = pr.shifted(self._w)
         w0[self._x0_rows] = x
         out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p, position))
-        solver_status = out.status
-        thrust = None
-        if out.success:
-            plan = pr.controls(out.w)
-            thrust, u_applied = self._apply(x, plan[0])
-            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():  # (clipping would hide an inf)
-                self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
-                self._plan = plan
-                self._plan_age = 0
-                self._hold_state = None
-            else:
-                thrust = None
-                solver_status = f"non_finite_control ({out.status})"
-        if thrust is None:
-            u_nmpc, status = self._fallback(x)
-            thrust, u_applied = self._apply(x, u_nmpc)
-            if not np.isfinite(thrust).all():
-                # the state itself is not finite: nothing sensible to compute, hover thrust
-                solver_status = f"non_finite_fallback ({solver_status})"
-                thrust, u_applied = self.u_hover.copy(), self.u_hover.copy()
-        self._u_prev = u_applied
-        return ControlDecision(thrust, ref[0].copy(), status, solver_status, out.solve_ms, self._prepare_next(t))
+        return self._decide(t, x, ref, out, status)
 
     def _rti_update(self, t: float, x: np.ndarray, ref: np.ndarray) -> ControlDecision:
         """The real-time iteration's feedback at ``t``: the QP prepared for it, with the measured ``x``.
@@ -547,12 +526,21 @@ class NMPCController:
             out.solve_ms += spent
             out.status = f"{failed}; ipopt:{out.status}"
             status = STATUS_RESCUED
+        return self._decide(t, x, ref, out, status)
+
+    def _decide(self, t: float, x: np.ndarray, ref: np.ndarray, out: SolveOutput, status: str) -> ControlDecision:
+        """The update's decision from the solve ``out``: its first move when usable, else the fallback.
+
+        A usable solve (successful, with a finite first move, APF and allocation included) becomes the
+        plan the next update warm-starts from; otherwise :meth:`_fallback` applies, and a state that is
+        itself not finite gets the hover thrust.
+        """
         solver_status = out.status
         thrust = None
         if out.success:
-            plan = pr.controls(out.w)
+            plan = self.problem.controls(out.w)
             thrust, u_applied = self._apply(x, plan[0])
-            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():
+            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():  # (clipping would hide an inf)
                 self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
                 self._plan, self._plan_age, self._hold_state = plan, 0, None
             else:
@@ -562,6 +550,7 @@ class NMPCController:
             u_nmpc, status = self._fallback(x)
             thrust, u_applied = self._apply(x, u_nmpc)
             if not np.isfinite(thrust).all():
+                # the state itself is not finite: nothing sensible to compute, hover thrust
                 solver_status = f"non_finite_fallback ({solver_status})"
                 thrust, u_applied = self.u_hover.copy(), self.u_hover.copy()
         self._u_prev = u_applied
