@@ -226,6 +226,7 @@ def test_perceived_run_counts_known_obstacles(fmu_path):
     result = run_scenario(s, fmu_path=fmu_path)
     known = result.trajectory["known_obstacles"].to_numpy()
     assert known[0] == 0 and known.max() == 1  # only the first obstacle comes within 2 m in 3 s
+    assert known[-1] == known[-2] == 1  # the last row (the state after the final step) keeps the count
     assert result.metrics["first_detection_s"]["1"] is None and result.metrics["first_detection_s"]["0"] is not None
     from odin_cosim.report.run_report import render_run_report
     from odin_cosim.report.world_figures import world_figures

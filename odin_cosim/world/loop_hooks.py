@@ -70,8 +70,9 @@ class WorldHooks:
                     observe(faults, t)
 
     def hold(self, k: int, m: int) -> None:
-        """The period's rows ``k .. k + m - 1``: the known count of its update."""
-        self.known[k: k + m] = self.known_now
+        """The period's rows ``k .. k + m - 1``: the known count of its update; also row ``k + m`` (the state
+        after the period), until the next update holds its own, so that a run's last row has a count too."""
+        self.known[k: k + m + 1] = self.known_now
 
     def advance(self, plant, k: int, m: int, command: np.ndarray, h: float, after: np.ndarray):
         """The period's plant steps through the delay and the faults (see :meth:`Actuation.advance`)."""
