@@ -26,6 +26,20 @@ def _bump(u):
     return w * w, -4.0 * u * w
 
 
+def _defined_tangent(tan: np.ndarray, k: int) -> np.ndarray:
+    """The unit tangent at grid index ``k``, or, where the path has none there (a cusp, e.g. a path that doubles
+    back exactly onto itself: the tangent is 0), the nearest grid point's that is defined (the earlier one on a
+    tie); the x axis where none is."""
+    norms = np.linalg.norm(tan, axis=1)
+    if norms[k] > 0.5:
+        return tan[k]
+    defined = np.flatnonzero(norms > 0.5)
+    if defined.size == 0:
+        return np.array([1.0, 0.0, 0.0])
+    nearest = defined[np.argmin(np.abs(defined - k))]
+    return tan[nearest] / norms[nearest]
+
+
 def _runs(mask: np.ndarray) -> list[np.ndarray]:
     """Index arrays of the contiguous True runs of ``mask``."""
     idx = np.flatnonzero(mask)
@@ -169,7 +183,7 @@ class Detour:
     def _add_cluster(self, cluster, sg, pts, tan, owners) -> None:
         """One side for the whole cluster; a bump per member lifting it out of its keep-out sphere."""
         rows = [k for _, k in cluster]
-        t_first = tan[cluster[0][1]]
+        t_first = _defined_tangent(tan, cluster[0][1])
         offsets = []
         for j, k in cluster:
             e = pts[k] - self.centers[j]
