@@ -14,6 +14,14 @@ disturbance alone is estimated, by :class:`DisturbanceObserver`: the model
 predicts the body velocity over a period, and a fraction of the mismatch,
 turned into a force through the mass matrix, corrects the estimate.
 
+With :attr:`EstimatorSettings.estimate_current` the filter also carries the
+current's deviation from its assumed mean (3 inertial components, a
+Gauss-Markov process of the filter's own tuning), added to the mean in the
+position kinematics.  The DVL reads the velocity through the water, so without
+these states a current that drifts moves the vehicle with nothing but the
+position fixes showing it, and the filter, trusting its dead reckoning, held
+errors of several of its own standard deviations.
+
 Measurements are any subset of the states (the navigation sensors, or the
 whole exact state), each with its own standard deviation; angle innovations
 are wrapped to (-pi, pi].  The offset-free NMPC predicts with ``tau_d``'s
@@ -29,6 +37,7 @@ Example
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -85,32 +94,74 @@ class EstimatorSettings:
     """RK4 steps per controller period in the filter's model."""
     observer_gain: float = 0.3
     """Exact state (:class:`DisturbanceObserver`): the fraction of the disturbance's error corrected per period, in (0, 1]."""
+    estimate_current: bool = False
+    """Carry the current's deviation from its mean (3 inertial components, m/s) as filter states.
 
-    def process_noise(self) -> np.ndarray:
-        """The 18x18 diagonal process noise covariance per controller period."""
+    The DVL reads the body velocity through the water (the model's ``nu``), so a
+    current that differs from the assumed mean moves the vehicle over ground
+    without any reading but the position fixes showing it, and ``tau_d`` (a
+    force) cannot take it up.  With this on, the filter models the deviation as
+    a first-order Gauss-Markov process (:attr:`current_sigma_mps`,
+    :attr:`current_time_constant_s`: the filter's belief, not the scenario's
+    ``[disturbance]``) that adds to the mean in the position kinematics.
+    """
+    current_sigma_mps: float = 0.1
+    """The filter's stationary standard deviation of each current component's deviation (m/s, 1 sigma)."""
+    current_time_constant_s: float = 20.0
+    """The filter's time constant of the current's deviation (s), > 0."""
+
+    @property
+    def n_states(self) -> int:
+        """The filter's state size: 12 vehicle states, 6 disturbance components, 3 current components if estimated."""
+        return N_STATES + N_DISTURBANCE + (N_CURRENT if self.estimate_current else 0)
+
+    def current_decay(self, period: float) -> float:
+        """The current deviation's factor over one period, ``exp(-period / current_time_constant_s)``."""
+        return math.exp(-float(period) / float(self.current_time_constant_s))
+
+    def process_noise(self, period: float | None = None) -> np.ndarray:
+        """The diagonal process noise covariance per controller period (18x18, or 21x21 with the current).
+
+        ``period`` (s) is needed only with :attr:`estimate_current`: the current's
+        exact Gauss-Markov discretization, ``sigma^2 (1 - a^2)``.
+        """
         sig = ([self.position_noise_m] * 3 + [self.angle_noise_rad] * 3 + [self.velocity_noise_mps] * 3
                + [self.rate_noise_rad_s] * 3 + [self.force_walk_n] * 3 + [self.moment_walk_nm] * 3)
+        if self.estimate_current:
+            a = self.current_decay(period)
+            sig += [self.current_sigma_mps * math.sqrt(1.0 - a * a)] * 3
         return np.diag(np.square(sig))
 
     def initial_covariance(self) -> np.ndarray:
-        """The 18x18 diagonal covariance of the prior."""
+        """The diagonal covariance of the prior (18x18, or 21x21 with the current: its stationary sigma)."""
         sig = ([self.initial_position_m] * 3 + [self.initial_angle_rad] * 3 + [self.initial_velocity_mps] * 6
                + [self.initial_force_n] * 3 + [self.initial_moment_nm] * 3)
+        if self.estimate_current:
+            sig += [self.current_sigma_mps] * 3
         return np.diag(np.square(sig))
 
+    def check(self) -> None:
+        """Refuse settings the filter cannot use (:class:`ValueError` naming the field)."""
+        if self.estimate_current:
+            if not (math.isfinite(self.current_sigma_mps) and self.current_sigma_mps > 0):
+                raise ValueError(f"current_sigma_mps={self.current_sigma_mps!r} must be > 0")
+            if not (math.isfinite(self.current_time_constant_s) and self.current_time_constant_s > 0):
+                raise ValueError(f"current_time_constant_s={self.current_time_constant_s!r} must be > 0")
 
-@lru_cache(maxsize=4)
-def _compiled_transition(substeps: int) -> ca.Function:
-    """:func:`_transition` compiled to C once per machine (the solver cache, :mod:`~odin_cosim.control.codegen_cache`).
+
+@lru_cache(maxsize=8)
+def _compiled_transition(substeps: int, current: bool = False) -> ca.Function:
+    """:func:`_transition` (or :func:`_transition_current`) compiled to C once per machine (the solver cache,
+    :mod:`~odin_cosim.control.codegen_cache`).
 
     About 4x faster per call than CasADi's virtual machine; where no C compiler
     works, the SX function itself (the same numbers up to rounding).
     """
     from odin_cosim.control.codegen_cache import CompileError, load_or_build
 
-    fn = _transition(substeps)
+    fn = _transition_current(substeps) if current else _transition(substeps)
     try:
-        return load_or_build([fn], name="odin_ekf").functions[fn.name()]
+        return load_or_build([fn], name="odin_ekf_current" if current else "odin_ekf").functions[fn.name()]
     except CompileError:
         return fn
 
@@ -142,7 +193,36 @@ def _transition(substeps: int) -> ca.Function:
     return ca.Function("odin_ekf_transition", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpT"], ["z_next", "F"])
 
 
-_IS_ANGLE = np.isin(np.arange(N_STATES + N_DISTURBANCE), ANGLE_STATES)
+@lru_cache(maxsize=4)
+def _transition_current(substeps: int) -> ca.Function:
+    """``F([z (21); u (8); v_c (3); p; T; a]) -> (z_next[21], dz_next/dz[21x21])``: :func:`_transition` with the
+    current's deviation ``c`` (the last 3 states) added to the mean ``v_c`` in the kinematics and decaying by ``a``.
+    """
+    n = N_STATES + N_DISTURBANCE + N_CURRENT
+    z = ca.SX.sym("z", n)
+    u = ca.SX.sym("u", N_THRUSTERS)
+    v_c = ca.SX.sym("v_c", N_CURRENT)
+    p = ca.SX.sym("p", N_PARAMS)
+    period = ca.SX.sym("T")
+    decay = ca.SX.sym("a")
+    ode = ode_disturbed_function(saturate=True)
+    x, d, c = z[0:N_STATES], z[N_STATES : N_STATES + N_DISTURBANCE], z[N_STATES + N_DISTURBANCE :]
+    w = ca.vertcat(u, d)
+    water = v_c + c  # held over the period: the deviation moves slowly against it
+    h = period / substeps
+    for _ in range(substeps):
+        k1 = ode(x, w, water, p)
+        k2 = ode(x + h / 2 * k1, w, water, p)
+        k3 = ode(x + h / 2 * k2, w, water, p)
+        k4 = ode(x + h * k3, w, water, p)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    z_next = ca.vertcat(x, d, decay * c)
+    packed = ca.vertcat(z, u, v_c, p, period, decay)
+    return ca.Function("odin_ekf_transition_current", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpTa"],
+                       ["z_next", "F"])
+
+
+_IS_ANGLE = np.isin(np.arange(N_STATES + N_DISTURBANCE + N_CURRENT), ANGLE_STATES)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -150,7 +230,7 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 class ExtendedKalmanFilter:
-    """The EKF of the vehicle's state and a constant generalized-force disturbance.
+    """The EKF of the vehicle's state, a constant generalized-force disturbance and (optionally) the current's drift.
 
     Parameters
     ----------
@@ -168,17 +248,23 @@ class ExtendedKalmanFilter:
 
     def __init__(self, model, sample_time: float, x0, current=(0.0, 0.0, 0.0), settings: EstimatorSettings | None = None):
         self.settings = settings or EstimatorSettings()
+        self.settings.check()
         self._params = np.asarray(model.to_vector(), dtype=float)
         self._current = np.asarray(current, dtype=float)
         self._period = float(sample_time)
-        self._f = _compiled_transition(int(self.settings.rk4_substeps))
-        self._q = self.settings.process_noise()
-        self.z = np.concatenate([np.asarray(x0, dtype=float), np.zeros(N_DISTURBANCE)])
-        """The estimate: 12 states, then the 6 disturbance components."""
+        with_current = bool(self.settings.estimate_current)
+        self._f = _compiled_transition(int(self.settings.rk4_substeps), with_current)
+        self._q = self.settings.process_noise(self._period)
+        self.z = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.settings.n_states - N_STATES)])
+        """The estimate: 12 states, the 6 disturbance components, then (:attr:`EstimatorSettings.estimate_current`)
+        the current's 3 deviation components."""
         self.p = self.settings.initial_covariance()
-        """Its covariance (18 x 18)."""
+        """Its covariance (18 x 18, or 21 x 21)."""
         self._u = None
-        self._tail = np.concatenate((self._current, self._params, [self._period]))
+        tail = [self._current, self._params, [self._period]]
+        if with_current:
+            tail.append([self.settings.current_decay(self._period)])
+        self._tail = np.concatenate(tail)
 
     @property
     def state(self) -> np.ndarray:
@@ -188,7 +274,14 @@ class ExtendedKalmanFilter:
     @property
     def disturbance(self) -> np.ndarray:
         """The estimated generalized body force disturbance (6: N, N m; a copy)."""
-        return self.z[N_STATES:].copy()
+        return self.z[N_STATES : N_STATES + N_DISTURBANCE].copy()
+
+    @property
+    def current_deviation(self) -> np.ndarray:
+        """The estimated deviation of the current from its assumed mean (m/s, inertial; zeros when not estimated)."""
+        if not self.settings.estimate_current:
+            return np.zeros(N_CURRENT)
+        return self.z[N_STATES + N_DISTURBANCE :].copy()
 
     def commanded(self, thrust) -> None:
         """The thrusts commanded for the coming period: the input of the next :meth:`predict`."""

@@ -21,11 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from odin_cosim.scenario.seeds import content_seed
-from odin_cosim.control.estimator import DisturbanceObserver, ExtendedKalmanFilter
+from odin_cosim.control.estimator import DisturbanceObserver, EstimatorSettings, ExtendedKalmanFilter
 from odin_cosim.world.drift import CurrentDrift
 from odin_cosim.world.sensors import sensors_for
 
-__all__ = ["World", "build_world", "scenario_seed"]
+__all__ = ["World", "build_world", "scenario_seed", "estimator_settings"]
 
 
 def scenario_seed(scenario) -> int:
@@ -89,11 +89,23 @@ class World:
         return None if self.drift is None else self.drift.next()
 
 
+def estimator_settings(scenario) -> EstimatorSettings:
+    """The filter's tuning for ``scenario``: :class:`EstimatorSettings`' defaults, with the current's deviation
+    estimated (:attr:`~EstimatorSettings.estimate_current`) where the scenario has a ``[disturbance]`` table.
+
+    The scenario says only that the water drifts; how much and how fast is the
+    filter's own belief (``current_sigma_mps``, ``current_time_constant_s``), never
+    the ``[disturbance]`` figures.  Without ``[disturbance]`` the filter is the one
+    of before (18 states: the same numbers).
+    """
+    return EstimatorSettings(estimate_current=scenario.disturbance is not None)
+
+
 def build_world(scenario, controller) -> World | None:
     """The :class:`World` of ``scenario`` for ``controller``; None when the run needs none.
 
     A world is made for ``[navigation]`` (an EKF on the prediction model fuses the
-    sensors; ``perfect`` figures give the true state), ``[disturbance]`` (the
+    sensors, tuned by :func:`estimator_settings`; ``perfect`` figures give the true state), ``[disturbance]`` (the
     current drifts) and for our offset-free NMPC (the disturbance estimate: the
     filter's, or without navigation a :class:`DisturbanceObserver` on the true state).
     """
@@ -108,7 +120,8 @@ def build_world(scenario, controller) -> World | None:
     if nav is not None and not nav.exact:
         seed = nav.seed if nav.seed is not None else scenario_seed(scenario)
         sensors = sensors_for(nav, seed)
-        estimator = ExtendedKalmanFilter(model, period, scenario.start_state, scenario.current)
+        estimator = ExtendedKalmanFilter(model, period, scenario.start_state, scenario.current,
+                                         settings=estimator_settings(scenario))
     elif offset_free:
         estimator = DisturbanceObserver(model, period, scenario.current)
     drift = None
