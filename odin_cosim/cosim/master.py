@@ -508,7 +508,8 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     )
     # without [perception] every obstacle is known from t = 0; the hooks' figures replace what they observed
     metrics.update(first_detection_s={str(i): 0.0 for i in range(len(scenario.obstacles))},
-                   obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0)
+                   obstacles_seen=len(scenario.obstacles), perceived_obstacles=[], faults=[], faults_applied=0,
+                   events=[])
     if hooks is not None:
         metrics.update(hooks.metrics(end_s))
     error = log.error

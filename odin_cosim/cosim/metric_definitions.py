@@ -219,6 +219,9 @@ _DEFINITIONS = (
            "(null: not within the run)", kind=list, label="Thruster faults", source="master"),
     Metric("faults_applied", "thruster faults that acted within the run", kind=int, fmt="d", unit="",
            column="INTEGER", source="master"),
+    Metric("events", "the fault and delay events within the run, in time order: t_s, kind (command_delay, "
+           "thruster_fault, fault_known), thruster (null for the delay), detail", kind=list, label="World events",
+           source="master"),
     Metric("setup_s", "wall time of the set-up: controller, reference path and plant (s)", source="master"),
     Metric("warm_up_s", "the controller's first solve, made before t = 0 during the set-up (s)", source="master"),
     Metric("loop_s", "wall time of the closed loop (s)", source="master"),

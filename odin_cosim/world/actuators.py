@@ -51,11 +51,11 @@ class Actuation:
             return None
         return cls(scenario.faults, scenario.controller.delay_s, scenario.communication_step)
 
-    def events(self) -> list[dict]:
-        """The run's delay and fault events known before it starts (time, kind, message)."""
+    def _events(self) -> list[dict]:
+        """Every delay and fault event of the run, in time order (``time``, ``kind``, ``thruster``, ``message``)."""
         out = []
         if self.delay_steps:
-            out.append({"time": 0.0, "kind": "command_delay",
+            out.append({"time": 0.0, "kind": "command_delay", "thruster": None,
                         "message": f"every command reaches the plant {self.delay_steps * self.h:g} s after its measurement"})
         for fault, step in zip(self.faults, self._fault_steps):
             if fault.effect == "dead":
@@ -64,11 +64,22 @@ class Actuation:
                 what = f"stuck at {fault.value_n:g} N"
             else:
                 what = f"weak (gain {fault.gain:g})"
-            out.append({"time": step * self.h, "kind": "thruster_fault", "message": f"thruster {fault.thruster} {what}"})
+            out.append({"time": step * self.h, "kind": "thruster_fault", "thruster": fault.thruster,
+                        "message": f"thruster {fault.thruster} {what}"})
             if fault.told_at_s is not None:
-                out.append({"time": fault.told_at_s, "kind": "fault_known",
+                out.append({"time": fault.told_at_s, "kind": "fault_known", "thruster": fault.thruster,
                             "message": f"the controller is told that thruster {fault.thruster} is {fault.effect}"})
         return sorted(out, key=lambda e: e["time"])
+
+    def events(self) -> list[dict]:
+        """The run's delay and fault events known before it starts (time, kind, message): the report's timeline."""
+        return [{"time": e["time"], "kind": e["kind"], "message": e["message"]} for e in self._events()]
+
+    def metric_events(self, end_s: float) -> list[dict]:
+        """The ``events`` metric: the delay and fault events within the run, ``{"t_s", "kind", "thruster",
+        "detail"}`` (``thruster`` None for the delay), in time order."""
+        return [{"t_s": e["time"], "kind": e["kind"], "thruster": e["thruster"], "detail": e["message"]}
+                for e in self._events() if e["time"] <= end_s + 1e-9]
 
     def newly_known(self, t: float) -> tuple | None:
         """Every fault the controller knows at ``t``, when one became known since the last call; else None."""

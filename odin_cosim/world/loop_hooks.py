@@ -86,7 +86,7 @@ class WorldHooks:
 
     def metrics(self, end_s: float) -> dict:
         """The run's figures of what the hooks observe: the sonar's (``first_detection_s``, ``obstacles_seen``,
-        ``perceived_obstacles``) with ``[perception]``, the faults' (``faults``, ``faults_applied``) with an
+        ``perceived_obstacles``) with ``[perception]``, the faults' (``faults``, ``faults_applied``, ``events``) with an
         actuation path; without one, the master's defaults stand (every obstacle known from t = 0, no fault)."""
         out: dict = {}
         if self.sonar is not None:
@@ -99,4 +99,5 @@ class WorldHooks:
             faults = self.actuation.summary(end_s)
             out["faults"] = faults
             out["faults_applied"] = sum(f["applied_from_s"] is not None for f in faults)
+            out["events"] = self.actuation.metric_events(end_s)
         return out
