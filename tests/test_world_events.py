@@ -22,3 +22,21 @@ def test_fault_and_delay_events_are_metrics(fmu_path):
 
 def test_a_run_without_faults_or_delay_has_no_events(fmu_path):
     assert run_scenario(load_scenario("paper-3d").replace(duration=0.3), fmu_path=fmu_path).metrics["events"] == []
+
+
+def test_the_summary_has_no_navigation_error_without_navigation():
+    from odin_cosim.cli.run import format_summary
+
+    metrics = {"nav_error_rms_m": 0.0, "nav_error_max_m": 0.0}
+    assert "navigation error" not in format_summary(metrics, navigation=False)
+    assert "navigation error rms" in format_summary({**metrics, "nav_error_rms_m": 0.1})
+
+
+def test_run_without_navigation_prints_no_navigation_error(tmp_path, capsys, fmu_path):
+    from odin_cosim.cli import main
+
+    scenario = tmp_path / "short.toml"
+    scenario.write_text('name = "short"\nduration = 0.3\n[path]\nwaypoints = [[0, 0, 0], [2, 0, 0]]\n')
+    assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "navigation error" not in out and "goal reached" in out

@@ -42,12 +42,23 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def format_summary(metrics: dict) -> str:
-    """A short two-column table of the headline metrics, the STL formulas' verdicts (if any), then the notes."""
+_NAVIGATION_ROWS = ("nav_error_rms_m", "nav_error_max_m")
+"""Summary rows of a run with ``[navigation]`` only (without it the controller gets the true state)."""
+
+
+def format_summary(metrics: dict, *, navigation: bool = True) -> str:
+    """A short two-column table of the headline metrics, the STL formulas' verdicts (if any), then the notes.
+
+    ``navigation=False`` (a scenario without ``[navigation]``) leaves out the
+    navigation error rows: the controller got the true state, there is no
+    error to speak of (metrics.json keeps them, at 0).
+    """
     from odin_cosim.cosim.metrics import summary_notes
 
     lines = []
     for key, label, unit in _SUMMARY_ROWS:
+        if not navigation and key in _NAVIGATION_ROWS:
+            continue
         text = _fmt(metrics.get(key))
         lines.append(f"  {label:<22} {text:>10} {unit}")
     lines += _stl_lines(metrics.get("stl") or {})
@@ -98,7 +109,7 @@ def run_command(args: argparse.Namespace) -> int:
     user = scenario.controller.user
     named = "" if user is None else f" {user.name}"  # a user's controller: which one
     print(f"{scenario.name}: {scenario.controller.mode} controller{named}, {m['simulated_s']:g} s simulated")
-    print(format_summary(m))
+    print(format_summary(m, navigation=scenario.navigation is not None))
     print(
         f"  timing: imports {import_s:.2f} s, set-up {m['setup_s']:.2f} s, "
         f"closed loop {m['loop_s']:.2f} s, writing {write_s:.2f} s"
