@@ -287,18 +287,36 @@ class ExtendedKalmanFilter:
         """The thrusts commanded for the coming period: the input of the next :meth:`predict`."""
         self._u = np.asarray(thrust, dtype=float).copy()
 
-    def predict(self) -> None:
-        """Propagate the estimate over one controller period with the last command (none yet: nothing)."""
+    def predict(self, duration: float | None = None) -> None:
+        """Propagate the estimate with the last command (none yet: nothing) over one controller period, or over
+        ``duration`` (s, a part of it: a reading between two updates), with the process noise scaled to it."""
         if self._u is None:
             return
-        z_next, jac = self._f(np.concatenate((self.z, self._u, self._tail)))
+        if duration is None:
+            tail, q = self._tail, self._q
+        else:
+            tail, q = self._tail.copy(), self._part_noise(float(duration))
+            if self.settings.estimate_current:
+                tail[-2], tail[-1] = duration, self.settings.current_decay(duration)
+            else:
+                tail[-1] = duration
+        z_next, jac = self._f(np.concatenate((self.z, self._u, tail)))
         z_next = np.asarray(z_next, dtype=float).ravel()
         if not np.all(np.isfinite(z_next)):  # a diverged model step: keep the estimate, widen it
-            self.p = self.p + self._q
+            self.p = self.p + q
             return
         jac = np.asarray(jac, dtype=float)
         self.z = z_next
-        self.p = jac @ self.p @ jac.T + self._q
+        self.p = jac @ self.p @ jac.T + q
+
+    def _part_noise(self, duration: float) -> np.ndarray:
+        """The process noise over ``duration`` (s): the period's, scaled by ``duration / period`` (a random walk),
+        the current's from its exact Gauss-Markov discretization."""
+        q = self._q * (duration / self._period)
+        if self.settings.estimate_current:
+            n = N_STATES + N_DISTURBANCE
+            q[n:, n:] = self.settings.process_noise(duration)[n:, n:]
+        return q
 
     def update(self, indices, values, sigmas) -> None:
         """Fuse readings of the states ``indices`` (``values``, white noise ``sigmas``)."""

@@ -323,6 +323,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             stepping = False
             if made:
                 states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]
+                if world is not None:  # a sensor faster than the controller reads between the updates
+                    world.plant_steps(t, h, after[:made])
             if error is not None:  # the ODIN FMU reports a non-finite state here
                 recorded = k + made
                 fault("fmu_error", recorded, str(error))

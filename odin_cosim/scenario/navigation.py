@@ -54,7 +54,7 @@ class NavigationSettings:
     dvl_bias_mps: float = 0.002
     """DVL: constant bias per axis, drawn once per run (m/s, 1 sigma)."""
     dvl_rate_hz: float = 10.0
-    """DVL ping rate (Hz); at most one reading per controller period is used."""
+    """DVL ping rate (Hz); faster than the controller, it is read between the updates too (at the plant's steps)."""
     attitude_sigma_rad: float = 0.005
     """AHRS roll, pitch, yaw: white noise per angle (rad, 1 sigma)."""
     attitude_bias_rad: float = 0.002

@@ -3,9 +3,9 @@
 A :class:`Sensor` reads some of the 12 states (the DVL ``u, v, w``, the AHRS
 ``phi, theta, psi``, the gyro ``p, q, r``, the depth ``z``, the position fixes
 ``x, y, z``), adds a constant bias (drawn once per run) and white noise, and is
-due every ``period_s`` from t = 0.  The master offers it the true state at every
-controller update, so a sensor faster than the controller gives one reading
-per controller period.
+due every ``period_s`` from t = 0.  The world offers it the true state at every
+controller update and, where it is faster than the controller, at the plant's
+steps between the updates (:meth:`odin_cosim.world.World.plant_steps`).
 
 Each sensor draws from its own stream: ``SeedSequence(seed, spawn_key=(k,))``
 with ``k`` the sensor's fixed index in :data:`SENSOR_INDEX`, so that adding or

@@ -11,7 +11,10 @@ before).  The master calls, at every controller update at ``t``:
 2. ``world.commanded(u)`` after the update: the command is the estimator's input
    for the coming period;
 3. ``world.current()``: the current the plant meets over the coming period
-   (None: unchanged, without ``[disturbance]``).
+   (None: unchanged, without ``[disturbance]``);
+4. ``world.plant_steps(t, h, states)`` after the period's plant steps: a sensor
+   faster than the controller reads the states between the updates (the filter
+   predicts from reading to reading).
 
 Other parts of the world (the sonar, the actuator path) fit beside these calls.
 """
@@ -26,6 +29,9 @@ from odin_cosim.world.drift import CurrentDrift
 from odin_cosim.world.sensors import sensors_for
 
 __all__ = ["World", "build_world", "scenario_seed", "estimator_settings"]
+
+_FAST_TOLERANCE = 1e-9
+"""Relative slack of "a sensor's period is shorter than the controller's" (a sensor at the controller's rate is not)."""
 
 
 def scenario_seed(scenario) -> int:
@@ -47,14 +53,21 @@ class World:
         The current's drift.
     feed : callable or None
         ``feed(tau_d)``: hands the disturbance estimate to an offset-free controller.
+    period_s : float, optional
+        The controller period (s): a sensor with a shorter period also reads the plant's states between two
+        updates (:meth:`plant_steps`); None: every sensor is read at the updates only.
     """
 
-    def __init__(self, sensors, estimator, drift, feed) -> None:
+    def __init__(self, sensors, estimator, drift, feed, period_s: float | None = None) -> None:
         self.sensors = list(sensors)
         self.estimator = estimator
         self.drift = drift
         self.feed = feed
         self._filters = isinstance(estimator, ExtendedKalmanFilter)
+        self._fast = [] if period_s is None or not self._filters else [
+            s for s in self.sensors if s.period_s is not None and s.period_s < period_s * (1.0 - _FAST_TOLERANCE)]
+        self._between: list[tuple[float, np.ndarray]] = []
+        self._period_start = 0.0
 
     @property
     def estimates(self) -> bool:
@@ -65,11 +78,10 @@ class World:
         """What the controller gets at ``t`` of the true state ``x_true``."""
         est = self.estimator
         if self._filters:
-            est.predict()
+            self._predict_through_period(t)
             readings = [sensor.read(t, x_true) for sensor in self.sensors if sensor.due(t)]
             if readings:  # fused at once: one gain for every reading of the update
-                est.update(np.concatenate([r.indices for r in readings]), np.concatenate([r.values for r in readings]),
-                           np.concatenate([np.full(len(r.indices), r.sigma) for r in readings]))
+                self._fuse(readings)
             x_c = est.state
         else:
             x_c = x_true
@@ -78,6 +90,38 @@ class World:
         if self.feed is not None:
             self.feed(est.disturbance)
         return x_c
+
+    def plant_steps(self, t0: float, h: float, states: np.ndarray) -> None:
+        """The plant's states after each step ``h`` of the period that began at ``t0`` (the last one is the
+        next update's, which :meth:`observe` reads): where a sensor is faster than the controller, they are
+        kept for its readings between the updates."""
+        self._period_start = float(t0)
+        if self._fast:
+            self._between = [(t0 + (i + 1) * h, np.array(states[i], dtype=float)) for i in range(len(states) - 1)]
+
+    def _predict_through_period(self, t: float) -> None:
+        """The filter's prediction up to ``t``: over the whole period in one step, or from reading to reading
+        where a sensor faster than the controller read the plant between the updates."""
+        est = self.estimator
+        pending, self._between = self._between, []
+        start = self._period_start
+        fused = False
+        for t_s, x_s in pending:
+            readings = [sensor.read(t_s, x_s) for sensor in self._fast if sensor.due(t_s)]
+            if not readings:
+                continue
+            est.predict(t_s - start)
+            self._fuse(readings)
+            start, fused = t_s, True
+        if fused:
+            est.predict(t - start)
+        else:
+            est.predict()
+
+    def _fuse(self, readings) -> None:
+        """One update of the filter with every reading of one instant."""
+        self.estimator.update(np.concatenate([r.indices for r in readings]), np.concatenate([r.values for r in readings]),
+                              np.concatenate([np.full(len(r.indices), r.sigma) for r in readings]))
 
     def commanded(self, thrust: np.ndarray) -> None:
         """The command of the update just made (the estimator's input over the coming period)."""
@@ -129,4 +173,4 @@ def build_world(scenario, controller) -> World | None:
         drift_seed = dist.seed if dist.seed is not None else (seed if seed is not None else scenario_seed(scenario))
         drift = CurrentDrift(scenario.current, dist, period, drift_seed)
     feed = getattr(controller, "set_disturbance", None) if offset_free and estimator is not None else None
-    return World(sensors, estimator, drift, feed)
+    return World(sensors, estimator, drift, feed, period)
