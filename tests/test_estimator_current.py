@@ -76,3 +76,39 @@ def test_poor_navigation_under_a_drifting_current_stays_within_bounds(seed):
     # the old filter: rms / max 0.61 / 1.07, 1.04 / 1.91, 0.44 / 0.83 m; this one 0.61 / 0.79, 0.63 / 1.14, 0.36 / 0.72
     assert metrics["nav_error_max_m"] < 1.3
     assert metrics["nav_error_rms_m"] < 0.7
+
+
+def test_a_bottom_tracking_dvl_reads_the_velocity_over_ground():
+    from odin_cosim.world.sensors import Sensor
+
+    dvl = Sensor("dvl", (6, 7, 8), 0.0, 0.0, 0.1, 1, ground=True)
+    x = np.zeros(12)
+    x[5], x[6] = np.pi / 2, 0.2  # heading north (+y), 0.2 m/s through the water
+    reading = dvl.read(0.0, x, current=[0.1, 0.0, 0.0])  # the water moves east: to the vehicle's right
+    assert reading.ground and np.allclose(reading.values, [0.2, -0.1, 0.0])
+    water = Sensor("dvl", (6, 7, 8), 0.0, 0.0, 0.1, 1)
+    assert np.allclose(water.read(0.0, x, current=[0.1, 0.0, 0.0]).values, [0.2, 0.0, 0.0])
+
+
+def test_dvl_reference_is_checked_and_its_default_changes_no_file_or_seed():
+    from odin_cosim.errors import ScenarioError
+    from odin_cosim.world import scenario_seed
+
+    calm = _drifting(1)
+    del calm["navigation"]["seed"]
+    explicit = {**calm, "navigation": {**calm["navigation"], "dvl_reference": "water"}}
+    assert scenario_seed(load_scenario(calm)) == scenario_seed(load_scenario(explicit))
+    assert "dvl_reference" not in load_scenario(explicit).navigation.to_table()
+    ground = {**calm, "navigation": {**calm["navigation"], "dvl_reference": "ground"}}
+    assert load_scenario(ground).navigation.to_table()["dvl_reference"] == "ground"
+    with pytest.raises(ScenarioError, match="navigation.dvl_reference"):
+        load_scenario({**calm, "navigation": {"dvl_reference": "bottom"}})
+
+
+@pytest.mark.slow
+def test_a_bottom_tracking_dvl_sees_the_drift():
+    water = run_scenario(load_scenario(_drifting(2))).metrics
+    data = _drifting(2)
+    data["navigation"]["dvl_reference"] = "ground"
+    ground = run_scenario(load_scenario(data)).metrics
+    assert ground["nav_error_max_m"] < 0.6 < water["nav_error_max_m"]

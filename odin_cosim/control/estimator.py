@@ -52,6 +52,7 @@ from odin_cosim.model.dynamics import (
     mass_matrix_value,
     ode_disturbed_function,
     rk4_function,
+    rotation_linear,
 )
 
 __all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES"]
@@ -222,6 +223,18 @@ def _transition_current(substeps: int) -> ca.Function:
                        ["z_next", "F"])
 
 
+@lru_cache(maxsize=4)
+def _ground_velocity(current: bool) -> ca.Function:
+    """``G([z; v_c]) -> (h[3], dh/dz[3 x n])``: the body velocity over ground a bottom-tracking DVL reads,
+    ``nu + R(eta)^T (v_c + c)`` (``c`` the estimated deviation, with ``current``)."""
+    n = N_STATES + N_DISTURBANCE + (N_CURRENT if current else 0)
+    z = ca.SX.sym("z", n)
+    v_c = ca.SX.sym("v_c", N_CURRENT)
+    water = v_c + z[N_STATES + N_DISTURBANCE :] if current else v_c
+    h = z[6:9] + rotation_linear(z[3], z[4], z[5]).T @ water
+    return ca.Function("odin_ekf_ground_velocity", [ca.vertcat(z, v_c)], [h, ca.jacobian(h, z)], ["zv"], ["h", "H"])
+
+
 _IS_ANGLE = np.isin(np.arange(N_STATES + N_DISTURBANCE + N_CURRENT), ANGLE_STATES)
 
 
@@ -337,6 +350,20 @@ class ExtendedKalmanFilter:
         i_kh = np.eye(n)
         i_kh[:, idx] -= gain
         self.p = i_kh @ self.p @ i_kh.T + gain @ r @ gain.T  # Joseph form: stays symmetric positive
+        self.p = 0.5 * (self.p + self.p.T)
+
+
+    def update_ground_velocity(self, values, sigma: float) -> None:
+        """Fuse a bottom-tracking DVL reading ``values`` (body velocity over ground, white noise ``sigma``):
+        ``nu + R(eta)^T (mean current + estimated deviation)``, linearized at the estimate."""
+        h, jac = _ground_velocity(bool(self.settings.estimate_current))(np.concatenate((self.z, self._current)))
+        h, jac = np.asarray(h, dtype=float).ravel(), np.asarray(jac, dtype=float)
+        r = np.eye(3) * max(float(sigma), self.settings.measurement_floor) ** 2
+        p_h = self.p @ jac.T
+        gain = np.linalg.solve(jac @ p_h + r, p_h.T).T
+        self.z = self.z + gain @ (np.asarray(values, dtype=float) - h)
+        i_kh = np.eye(self.z.size) - gain @ jac
+        self.p = i_kh @ self.p @ i_kh.T + gain @ r @ gain.T
         self.p = 0.5 * (self.p + self.p.T)
 
 

@@ -71,6 +71,10 @@ class NavigationSettings:
     """Position fixes x, y, z (acoustic, e.g. USBL/LBL): white noise per axis (m, 1 sigma)."""
     fix_period_s: float = 1.0
     """Time between position fixes (s), > 0; the first at t = 0."""
+    dvl_reference: str = "water"
+    """What the DVL's velocity is relative to: ``"water"`` (water track: the body velocity through the water,
+    the model's ``u, v, w``) or ``"ground"`` (bottom track: over ground, ``nu + R^T current``; the filter then
+    sees the current in every ping)."""
 
     def replace(self, **changes) -> "NavigationSettings":
         """A copy with some fields changed."""
@@ -87,12 +91,17 @@ class NavigationSettings:
         if self.seed is not None:
             out["seed"] = self.seed
         out.update({name: getattr(self, name) for name in NAVIGATION_FIGURES})
+        if self.dvl_reference != "water":  # the default is left out: the files (and default seeds) of before
+            out["dvl_reference"] = self.dvl_reference
         return out
 
 
-NAVIGATION_FIGURES = tuple(f.name for f in dataclasses.fields(NavigationSettings) if f.name not in ("preset", "seed"))
+_CHOICES = {"dvl_reference": ("water", "ground")}
+"""The table's keys that are a choice, not a figure, and their values (the first: the default of every preset)."""
+NAVIGATION_FIGURES = tuple(f.name for f in dataclasses.fields(NavigationSettings)
+                           if f.name not in ("preset", "seed") and f.name not in _CHOICES)
 """The figures of the table (each overrides its preset's)."""
-NAVIGATION_KEYS = ("preset", "seed") + NAVIGATION_FIGURES
+NAVIGATION_KEYS = ("preset", "seed") + NAVIGATION_FIGURES + tuple(_CHOICES)
 """Every key of the ``[navigation]`` table."""
 _NOISE_FIGURES = tuple(n for n in NAVIGATION_FIGURES if "_sigma_" in n or "_bias_" in n)
 _RATES = ("dvl_rate_hz", "fix_period_s")
@@ -144,6 +153,11 @@ def check_navigation(settings: NavigationSettings, source: str, prefix: str = "n
         _number(source, f"{prefix}{name}", getattr(settings, name), ge=0)
     for name in _RATES:
         _number(source, f"{prefix}{name}", getattr(settings, name), gt=0)
+    for name, choices in _CHOICES.items():
+        value = getattr(settings, name)
+        if not isinstance(value, str) or value not in choices:
+            raise ScenarioError(source, f"{prefix}{name}", f"= {_fmt(value)} must be one of "
+                                f"{', '.join(map(repr, choices))}")
 
 
 def navigation_from_table(table, source: str, prefix: str = "navigation.") -> NavigationSettings:

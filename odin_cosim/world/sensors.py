@@ -16,9 +16,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
-__all__ = ["Sensor", "SENSOR_INDEX", "sensors_for", "Reading"]
+from odin_cosim.model.dynamics import rotation_linear
+
+__all__ = ["Sensor", "SENSOR_INDEX", "sensors_for", "Reading", "ground_offset"]
 
 SENSOR_INDEX = {"dvl": 0, "ahrs": 1, "gyro": 2, "depth": 3, "fix": 4}
 """The fixed stream index of each sensor (never reorder: it would change every run's noise)."""
@@ -36,6 +39,8 @@ class Reading:
     """The measured values (true + bias + noise)."""
     sigma: float
     """The white noise's standard deviation (what the estimator weighs the reading with)."""
+    ground: bool = False
+    """A DVL reading over ground (bottom track): ``nu + R^T current``, not the states ``indices`` themselves."""
 
 
 @dataclass
@@ -56,6 +61,8 @@ class Sensor:
     """The run's noise seed."""
     wrap: bool = False
     """Angles: the reading is wrapped to (-pi, pi]."""
+    ground: bool = False
+    """The DVL in bottom track: it reads the velocity over ground, ``nu + R(eta)^T current`` (body frame)."""
     bias: np.ndarray = field(init=False)
     """The drawn bias (per axis)."""
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -73,24 +80,35 @@ class Sensor:
             return True
         return t >= self._next * self.period_s * (1.0 - _DUE_TOLERANCE) - _DUE_TOLERANCE
 
-    def read(self, t: float, x_true: np.ndarray) -> Reading:
-        """The reading of the true state ``x_true`` at ``t`` (advances its schedule and its stream)."""
+    def read(self, t: float, x_true: np.ndarray, current=None) -> Reading:
+        """The reading of the true state ``x_true`` at ``t`` (advances its schedule and its stream); ``current``
+        (m/s, inertial): the water's velocity then, which a bottom-tracking DVL adds (None: still water)."""
         if self.period_s is not None:
             self._next = int(np.floor(t / self.period_s * (1.0 + _DUE_TOLERANCE) + _DUE_TOLERANCE)) + 1
         idx = self.indices
         values = np.asarray(x_true, dtype=float)[list(idx)] + self.bias
+        if self.ground and current is not None:
+            values = values + ground_offset(x_true, current)
         if self.sigma > 0:
             values = values + self.sigma * self._rng.standard_normal(len(idx))
         if self.wrap:
             values = (values + np.pi) % (2.0 * np.pi) - np.pi
-        return Reading(idx, values, self.sigma)
+        return Reading(idx, values, self.sigma, self.ground)
+
+
+def ground_offset(x, current) -> np.ndarray:
+    """``R(eta)^T current``: what the water's motion adds to the body velocity over ground (body frame, m/s)."""
+    x = np.asarray(x, dtype=float)
+    rotation = np.asarray(ca.DM(rotation_linear(float(x[3]), float(x[4]), float(x[5]))), dtype=float)
+    return rotation.T @ np.asarray(current, dtype=float)
 
 
 def sensors_for(navigation, seed: int) -> list[Sensor]:
     """The five sensors of a :class:`~odin_cosim.scenario.navigation.NavigationSettings`, seeded with ``seed``."""
     nav = navigation
     return [
-        Sensor("dvl", (6, 7, 8), nav.dvl_sigma_mps, nav.dvl_bias_mps, 1.0 / nav.dvl_rate_hz, seed),
+        Sensor("dvl", (6, 7, 8), nav.dvl_sigma_mps, nav.dvl_bias_mps, 1.0 / nav.dvl_rate_hz, seed,
+               ground=nav.dvl_reference == "ground"),
         Sensor("ahrs", (3, 4, 5), nav.attitude_sigma_rad, nav.attitude_bias_rad, None, seed, wrap=True),
         Sensor("gyro", (9, 10, 11), nav.gyro_sigma_rad_s, nav.gyro_bias_rad_s, None, seed),
         Sensor("depth", (2,), nav.depth_sigma_m, nav.depth_bias_m, None, seed),

@@ -56,9 +56,11 @@ class World:
     period_s : float, optional
         The controller period (s): a sensor with a shorter period also reads the plant's states between two
         updates (:meth:`plant_steps`); None: every sensor is read at the updates only.
+    water : array_like, optional
+        The current at t = 0 (m/s, inertial; the ``[current]`` mean): a bottom-tracking DVL reads it.
     """
 
-    def __init__(self, sensors, estimator, drift, feed, period_s: float | None = None) -> None:
+    def __init__(self, sensors, estimator, drift, feed, period_s: float | None = None, water=None) -> None:
         self.sensors = list(sensors)
         self.estimator = estimator
         self.drift = drift
@@ -67,6 +69,8 @@ class World:
         self._fast = [] if period_s is None or not self._filters else [
             s for s in self.sensors if s.period_s is not None and s.period_s < period_s * (1.0 - _FAST_TOLERANCE)]
         self._between: list[tuple[float, np.ndarray]] = []
+        self._water = None if water is None else np.asarray(water, dtype=float)
+        """The current the plant meets now (m/s, inertial): what a bottom-tracking DVL adds."""
         self._period_start = 0.0
 
     @property
@@ -79,7 +83,7 @@ class World:
         est = self.estimator
         if self._filters:
             self._predict_through_period(t)
-            readings = [sensor.read(t, x_true) for sensor in self.sensors if sensor.due(t)]
+            readings = [sensor.read(t, x_true, self._water) for sensor in self.sensors if sensor.due(t)]
             if readings:  # fused at once: one gain for every reading of the update
                 self._fuse(readings)
             x_c = est.state
@@ -107,7 +111,7 @@ class World:
         start = self._period_start
         fused = False
         for t_s, x_s in pending:
-            readings = [sensor.read(t_s, x_s) for sensor in self._fast if sensor.due(t_s)]
+            readings = [sensor.read(t_s, x_s, self._water) for sensor in self._fast if sensor.due(t_s)]
             if not readings:
                 continue
             est.predict(t_s - start)
@@ -119,7 +123,21 @@ class World:
             est.predict()
 
     def _fuse(self, readings) -> None:
-        """One update of the filter with every reading of one instant."""
+        """One update of the filter with every reading of one instant (a bottom-track DVL's after the rest)."""
+        for r in readings:
+            if r.ground:
+                break
+        else:
+            self._fuse_states(readings)
+            return
+        states = [r for r in readings if not r.ground]
+        if states:
+            self._fuse_states(states)
+        for r in readings:
+            if r.ground:
+                self.estimator.update_ground_velocity(r.values, r.sigma)
+
+    def _fuse_states(self, readings) -> None:
         self.estimator.update(np.concatenate([r.indices for r in readings]), np.concatenate([r.values for r in readings]),
                               np.concatenate([np.full(len(r.indices), r.sigma) for r in readings]))
 
@@ -130,7 +148,10 @@ class World:
 
     def current(self) -> np.ndarray | None:
         """The current (m/s, inertial) the plant meets over the coming period; None: unchanged."""
-        return None if self.drift is None else self.drift.next()
+        if self.drift is None:
+            return None
+        self._water = self.drift.next()
+        return self._water
 
 
 def estimator_settings(scenario) -> EstimatorSettings:
@@ -173,4 +194,4 @@ def build_world(scenario, controller) -> World | None:
         drift_seed = dist.seed if dist.seed is not None else (seed if seed is not None else scenario_seed(scenario))
         drift = CurrentDrift(scenario.current, dist, period, drift_seed)
     feed = getattr(controller, "set_disturbance", None) if offset_free and estimator is not None else None
-    return World(sensors, estimator, drift, feed, period)
+    return World(sensors, estimator, drift, feed, period, scenario.current)
