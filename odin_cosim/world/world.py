@@ -124,12 +124,6 @@ class World:
 
     def _fuse(self, readings) -> None:
         """One update of the filter with every reading of one instant (a bottom-track DVL's after the rest)."""
-        for r in readings:
-            if r.ground:
-                break
-        else:
-            self._fuse_states(readings)
-            return
         states = [r for r in readings if not r.ground]
         if states:
             self._fuse_states(states)
@@ -138,6 +132,7 @@ class World:
                 self.estimator.update_ground_velocity(r.values, r.sigma)
 
     def _fuse_states(self, readings) -> None:
+        """One update with readings of the states themselves (``indices``)."""
         self.estimator.update(np.concatenate([r.indices for r in readings]), np.concatenate([r.values for r in readings]),
                               np.concatenate([np.full(len(r.indices), r.sigma) for r in readings]))
 
