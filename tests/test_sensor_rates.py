@@ -23,12 +23,13 @@ def _count_reads(monkeypatch, scenario):
     counts: dict[str, list[float]] = {}
     read = sensors.Sensor.read
 
-    def counting(self, t, x):
+    def counting(self, t, x, current=None):
         counts.setdefault(self.name, []).append(round(t, 6))
-        return read(self, t, x)
+        return read(self, t, x, current)
 
     monkeypatch.setattr(sensors.Sensor, "read", counting)
     result = run_scenario(scenario)
+    assert result.error is None
     return counts, result
 
 
