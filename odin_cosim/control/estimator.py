@@ -17,10 +17,12 @@ turned into a force through the mass matrix, corrects the estimate.
 With :attr:`EstimatorSettings.estimate_current` the filter also carries the
 current's deviation from its assumed mean (3 inertial components, a
 Gauss-Markov process of the filter's own tuning), added to the mean in the
-position kinematics.  The DVL reads the velocity through the water, so without
-these states a current that drifts moves the vehicle with nothing but the
-position fixes showing it, and the filter, trusting its dead reckoning, held
-errors of several of its own standard deviations.
+position kinematics.  A water-track DVL reads the velocity through the water,
+so without these states a current that drifts moves the vehicle with nothing
+but the position fixes showing it, and the filter, trusting its dead reckoning,
+held errors of several of its own standard deviations.  A bottom-tracking DVL's
+reading (over ground, ``nu + R^T current``) is fused through that model by
+:meth:`ExtendedKalmanFilter.update_ground_velocity`.
 
 Measurements are any subset of the states (the navigation sensors, or the
 whole exact state), each with its own standard deviation; angle innovations
@@ -98,7 +100,7 @@ class EstimatorSettings:
     estimate_current: bool = False
     """Carry the current's deviation from its mean (3 inertial components, m/s) as filter states.
 
-    The DVL reads the body velocity through the water (the model's ``nu``), so a
+    A water-track DVL reads the body velocity through the water (the model's ``nu``), so a
     current that differs from the assumed mean moves the vehicle over ground
     without any reading but the position fixes showing it, and ``tau_d`` (a
     force) cannot take it up.  With this on, the filter models the deviation as
