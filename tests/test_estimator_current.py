@@ -69,6 +69,28 @@ def test_the_filter_knows_that_the_water_drifts_but_not_how_much():
     assert world.estimator.z.shape == (21,)
 
 
+def test_estimate_current_said_outright_overrides_the_disturbance_table():
+    drifting = _drifting(1)
+    drifting["navigation"]["estimate_current"] = False
+    assert estimator_settings(load_scenario(drifting)) == EstimatorSettings(estimate_current=False)
+    calm = _drifting(1)
+    del calm["disturbance"]
+    calm["navigation"]["estimate_current"] = True
+    scenario = load_scenario(calm)
+    assert estimator_settings(scenario) == EstimatorSettings(estimate_current=True)
+    assert scenario.navigation.to_table()["estimate_current"] is True
+    assert "estimate_current" not in load_scenario(_drifting(1)).navigation.to_table()
+
+
+def test_estimate_current_must_be_a_boolean():
+    from odin_cosim.errors import ScenarioError
+
+    bad = _drifting(1)
+    bad["navigation"]["estimate_current"] = "yes"
+    with pytest.raises(ScenarioError, match=r"navigation\.estimate_current.*true or false"):
+        load_scenario(bad)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_poor_navigation_under_a_drifting_current_stays_within_bounds(seed):

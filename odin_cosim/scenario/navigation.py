@@ -75,6 +75,11 @@ class NavigationSettings:
     """What the DVL's velocity is relative to: ``"water"`` (water track: the body velocity through the water,
     the model's ``u, v, w``) or ``"ground"`` (bottom track: over ground, ``nu + R^T current``; the filter then
     sees the current in every ping)."""
+    estimate_current: bool | None = None
+    """Whether the filter estimates the current's deviation from its mean (3 more states, its own belief of how
+    much and how fast the water drifts: :class:`~odin_cosim.control.estimator.EstimatorSettings`).  None (the
+    key left out): where the scenario declares a drifting current (``[disturbance]``); ``true``/``false``: always,
+    never (in still water the extra states cost accuracy: see docs/world.md)."""
 
     def replace(self, **changes) -> "NavigationSettings":
         """A copy with some fields changed."""
@@ -93,15 +98,17 @@ class NavigationSettings:
         out.update({name: getattr(self, name) for name in NAVIGATION_FIGURES})
         if self.dvl_reference != "water":  # the default is left out: the files (and default seeds) of before
             out["dvl_reference"] = self.dvl_reference
+        if self.estimate_current is not None:
+            out["estimate_current"] = self.estimate_current
         return out
 
 
 _CHOICES = {"dvl_reference": ("water", "ground")}
 """The table's keys that are a choice, not a figure, and their values (the first: the default of every preset)."""
 NAVIGATION_FIGURES = tuple(f.name for f in dataclasses.fields(NavigationSettings)
-                           if f.name not in ("preset", "seed") and f.name not in _CHOICES)
+                           if f.name not in ("preset", "seed", "estimate_current") and f.name not in _CHOICES)
 """The figures of the table (each overrides its preset's)."""
-NAVIGATION_KEYS = ("preset", "seed") + NAVIGATION_FIGURES + tuple(_CHOICES)
+NAVIGATION_KEYS = ("preset", "seed") + NAVIGATION_FIGURES + tuple(_CHOICES) + ("estimate_current",)
 """Every key of the ``[navigation]`` table."""
 _NOISE_FIGURES = tuple(n for n in NAVIGATION_FIGURES if "_sigma_" in n or "_bias_" in n)
 _RATES = ("dvl_rate_hz", "fix_period_s")
@@ -153,6 +160,9 @@ def check_navigation(settings: NavigationSettings, source: str, prefix: str = "n
         _number(source, f"{prefix}{name}", getattr(settings, name), ge=0)
     for name in _RATES:
         _number(source, f"{prefix}{name}", getattr(settings, name), gt=0)
+    if settings.estimate_current is not None and not isinstance(settings.estimate_current, bool):
+        raise ScenarioError(source, f"{prefix}estimate_current",
+                            f"= {_fmt(settings.estimate_current)} must be true or false (or left out)")
     for name, choices in _CHOICES.items():
         value = getattr(settings, name)
         if not isinstance(value, str) or value not in choices:

@@ -151,14 +151,16 @@ class World:
 
 def estimator_settings(scenario) -> EstimatorSettings:
     """The filter's tuning for ``scenario``: :class:`EstimatorSettings`' defaults, with the current's deviation
-    estimated (:attr:`~EstimatorSettings.estimate_current`) where the scenario has a ``[disturbance]`` table.
+    estimated (:attr:`~EstimatorSettings.estimate_current`) as ``[navigation] estimate_current`` says, and where
+    it is left out, where the scenario has a ``[disturbance]`` table.
 
     The scenario says only that the water drifts; how much and how fast is the
     filter's own belief (``current_sigma_mps``, ``current_time_constant_s``), never
     the ``[disturbance]`` figures.  Without ``[disturbance]`` the filter is the one
     of before (18 states: the same numbers).
     """
-    return EstimatorSettings(estimate_current=scenario.disturbance is not None)
+    chosen = scenario.navigation.estimate_current if scenario.navigation is not None else None
+    return EstimatorSettings(estimate_current=scenario.disturbance is not None if chosen is None else chosen)
 
 
 def build_world(scenario, controller) -> World | None:
