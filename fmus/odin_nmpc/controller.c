@@ -63,6 +63,10 @@ struct NmpcController {
     double hold_state[NX];
     int have_warm;
     double warm_w[NMPC_NW];
+    /* the real-time iteration (NMPC_RTI): the QP prepared for the update at prepared_t, linearized at the
+       predicted state x_pred with the current prepared_current */
+    int prepared;
+    double prepared_t, x_pred[NX], prepared_current[3], dx0[NX];
 };
 
 static double now_s(void) {
@@ -110,6 +114,7 @@ static void free_solvers(NmpcController *c) {
 static void clear_state(NmpcController *c) {
     c->updates = 0;
     c->have_w = c->have_lam = c->have_plan = c->have_hold = c->have_warm = 0;
+    c->prepared = 0;
     c->plan_age = 0;
     memcpy(c->u_prev, nmpc_u_hover, sizeof(c->u_prev));
 }
@@ -367,6 +372,62 @@ static double warm_up(NmpcController *c, double t, const double x[NX], const dou
 }
 
 /* ---------------------------------------------------------------------------
+ * The real-time iteration (NMPCController._prepare_next and _rti_update, with no IPOPT rescue)
+ * ------------------------------------------------------------------------- */
+
+/* _prepare_next: after an update whose solve became the plan, linearize for the update at t + sample_time at the
+   shifted plan, its X_0 the plan's prediction of the next state, with the next update's parameters; the
+   preparation's wall time (s) */
+static double prepare_next(NmpcController *c, double t, const double current[3]) {
+    const double start = now_s();
+    double *w_lin = c->w0;
+    c->prepared = 0;
+    if (!NMPC_RTI || !c->have_w || c->plan_age != 0) return 0.0;
+    shifted(c->w_last, w_lin);
+    memcpy(c->x_pred, w_lin + NMPC_W_X, sizeof(c->x_pred));
+    parameters(c, t + NMPC_SAMPLE_TIME, c->x_pred, current);
+    if (!within_magnitude(w_lin, NMPC_NW) || !within_magnitude(c->p, NMPC_NP)) return now_s() - start;
+    memcpy(c->run, nmpc_run, sizeof(c->run));
+    c->run[8] = rows_in_reach(c, c->x_pred, w_lin);
+    if (odin_sqp_prepare(c->solver, w_lin, c->p, c->run, c->info) == 0 && (int)c->info[0] == 0) {
+        c->prepared = 1;
+        c->prepared_t = t + NMPC_SAMPLE_TIME;
+        memcpy(c->prepared_current, current, sizeof(c->prepared_current));
+    }
+    return now_s() - start;
+}
+
+/* whether the update at t from this current takes the prepared QP (used once either way) */
+static int take_prepared(NmpcController *c, double t, const double current[3]) {
+    const int ready = c->prepared && fabs(c->prepared_t - t) <= 1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0)
+                      && memcmp(c->prepared_current, current, sizeof(c->prepared_current)) == 0;
+    c->prepared = 0;
+    return ready;
+}
+
+/* FastSolver.feedback: the prepared QP with the measured x, one full Gauss-Newton step, into c->w */
+static Solve feedback(NmpcController *c, const double x[NX]) {
+    Solve s = {0, NMPC_FAILURE_NONE, 0, 0, 0, 1};
+    int i, status;
+    for (i = 0; i < NX; i++) c->dx0[i] = x[i] - c->x_pred[i];
+    if (!all_finite(c->dx0, NX)) {
+        s.failure = NMPC_FAILURE_BAD_INPUT;
+        s.hpipm_status = -1;
+        s.iterations = 0;
+        return s;
+    }
+    if (odin_sqp_feedback(c->solver, c->dx0, c->w, c->lam_x, c->lam_g, c->info) != 0) {
+        s.failure = NMPC_FAILURE_OUT_OF_MEMORY;
+        return s;
+    }
+    status = (int)c->info[0];
+    s.hpipm_status = (int)c->info[3];
+    s.success = status == 0 && all_finite(c->w, NMPC_NW);
+    if (!s.success) s.failure = status == 2 ? NMPC_FAILURE_QP : NMPC_FAILURE_NON_FINITE;
+    return s; /* one step taken: the iteration limit's status, as FastSolver.feedback's "iteration_limit" */
+}
+
+/* ---------------------------------------------------------------------------
  * The command (_apply, _fallback, update)
  * ------------------------------------------------------------------------- */
 
@@ -435,18 +496,23 @@ void nmpc_controller_update(NmpcController *c, double t, const double x[NX], con
     memset(d, 0, sizeof(*d));
     if (c->updates++ == 0) d->warm_up_time = warm_up(c, t, x, current);
     start = now_s();
-    parameters(c, t, x, current);
-    if (c->have_warm) { /* the first update: the warm-up's solution (same time, no shift) and its multipliers */
-        memcpy(c->w0, c->warm_w, sizeof(c->w0));
-        c->have_warm = 0;
-        warm = 1;
-    } else if (!c->have_w) {
-        initial_guess(x, c->w0);
+    if (take_prepared(c, t, current)) {
+        s = feedback(c, x);
+        d->feedback = 1;
     } else {
-        shifted(c->w_last, c->w0);
+        parameters(c, t, x, current);
+        if (c->have_warm) { /* the first update: the warm-up's solution (same time, no shift) and its multipliers */
+            memcpy(c->w0, c->warm_w, sizeof(c->w0));
+            c->have_warm = 0;
+            warm = 1;
+        } else if (!c->have_w) {
+            initial_guess(x, c->w0);
+        } else {
+            shifted(c->w_last, c->w0);
+        }
+        memcpy(c->w0 + NMPC_W_X, x, NX * sizeof(double));
+        s = solve(c, warm, rows_in_reach(c, x, c->w0));
     }
-    memcpy(c->w0 + NMPC_W_X, x, NX * sizeof(double));
-    s = solve(c, warm, rows_in_reach(c, x, c->w0));
     d->sqp_iterations = s.iterations;
     d->hpipm_status = s.hpipm_status;
     d->failure = s.failure;
@@ -470,4 +536,6 @@ void nmpc_controller_update(NmpcController *c, double t, const double x[NX], con
     }
     memcpy(c->u_prev, u_applied, sizeof(c->u_prev));
     d->solve_time = now_s() - start;
+    /* the command is known: the real-time iteration prepares the next update now, off the critical path */
+    d->prepare_time = prepare_next(c, t, current);
 }

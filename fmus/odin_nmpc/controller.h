@@ -62,7 +62,12 @@ typedef struct {
     int hpipm_status;                /* HPIPM's status of the last QP (0 success, 1 max_iter, 2 min_step, 3 nan,
                                         4 inconsistent) */
     int sqp_iterations;              /* SQP iterations of the update (the retry's included) */
-    double solve_time;               /* wall time of the update (s), the first update's warm-up not included */
+    double solve_time;               /* wall time of the update (s), the first update's warm-up not included; with
+                                        the real-time iteration (NMPC_RTI) the feedback's update, its preparation
+                                        of the next one not included */
+    double prepare_time;             /* wall time of the real-time iteration's preparation of the next update
+                                        after this one (s); 0 when nothing was prepared or without NMPC_RTI */
+    int feedback;                    /* 1: the command is the real-time iteration's feedback on a prepared QP */
     double warm_up_time;             /* wall time of the warm-up solve (s); 0 but at the first update */
 } NmpcDecision;
 

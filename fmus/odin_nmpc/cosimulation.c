@@ -475,8 +475,10 @@ static void update(NmpcInstance *comp, double t, double index) {
     comp->have_update = 1;
     comp->last_update = index;
     log_category(comp, NMPC_LOG_UPDATES, NmpcOK, "logUpdates", "update at t = %.17g: solver_status %d (%s), "
-                 "failure_reason %d, %d SQP iterations, HPIPM status %d, solve_time %.3g s", t, d->status,
-                 status_text(d->status), d->failure, d->sqp_iterations, d->hpipm_status, d->solve_time);
+                 "failure_reason %d, %d SQP iterations%s, HPIPM status %d, solve_time %.3g s, next update prepared "
+                 "in %.3g s", t, d->status, status_text(d->status), d->failure, d->sqp_iterations,
+                 d->feedback ? " (real-time iteration feedback)" : "", d->hpipm_status, d->solve_time,
+                 d->prepare_time);
 }
 
 NmpcStatus nmpc_do_step(NmpcInstance *comp, const char *function, double currentCommunicationPoint,

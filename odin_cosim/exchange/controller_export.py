@@ -55,13 +55,16 @@ from odin_cosim.fmu import _description
 from odin_cosim.fmu.build import FMI_VERSIONS, _check_platform
 from odin_cosim.provenance import VERSION
 
-__all__ = ["FMU_NAME", "MODEL_IDENTIFIER", "LICENSE_ATTRIBUTE", "ExportResult", "export_controller",
-           "export_controller_result", "controller_sources_dir", "check_exportable"]
+__all__ = ["FMU_NAME", "MODEL_IDENTIFIER", "LICENSE_ATTRIBUTE", "EXPORTABLE_SOLVERS", "ExportResult",
+           "export_controller", "export_controller_result", "controller_sources_dir", "check_exportable"]
 
 MODEL_IDENTIFIER = design_mod.MODEL_IDENTIFIER
 """Model identifier of the controller FMU."""
 FMU_NAME = f"{MODEL_IDENTIFIER}.fmu"
 """File name of the exported FMU in the output folder."""
+EXPORTABLE_SOLVERS = ("fast", "rti")
+"""The ``[controller] solver`` values the FMU runs: the fast SQP in full at every update, or its real-time
+iteration (``NMPC_RTI``: the preparation after an update's command, the feedback at the next update)."""
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _CHECKOUT_SOURCES = _PACKAGE_DIR.parent / "fmus" / "odin_nmpc"
@@ -132,7 +135,7 @@ def check_exportable(scenario) -> None:
     Raises
     ------
     ScenarioError
-        ``[controller] mode`` is not ``"nmpc"``, ``solver`` is not ``"fast"``, the controller is a user's
+        ``[controller] mode`` is not ``"nmpc"``, ``solver`` is not ``"fast"`` or ``"rti"``, the controller is a user's
         (``python`` / ``fmu``), or the scenario has a user ``[plant]``.
     """
     src, cfg = scenario.source, scenario.controller
@@ -144,9 +147,10 @@ def check_exportable(scenario) -> None:
     if cfg.mode != "nmpc":
         raise ScenarioError(src, "controller.mode", f"= {cfg.mode!r}: only mode = \"nmpc\" (our controller) can be "
                                                     "exported; the published algorithm needs IPOPT")
-    if cfg.solver != "fast":
+    if cfg.solver not in EXPORTABLE_SOLVERS:
         raise ScenarioError(src, "controller.solver", f"= {cfg.solver!r}: the controller FMU runs the fast "
-                                                      "solver (SQP/HPIPM in C); set solver = \"fast\"")
+                                                      "solver (SQP/HPIPM in C), in full or as the real-time "
+                                                      "iteration; set solver = \"fast\" or \"rti\"")
     if scenario.plant is not None:
         raise ScenarioError(src, "plant", "is a user's plant FMU; the exported controller is paired with the ODIN "
                                           "plant (ODIN.fmu) and its closed loop; remove [plant]")
