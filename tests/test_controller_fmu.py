@@ -331,3 +331,21 @@ def test_the_interface_table_of_the_docs_lists_every_variable_in_order():
     rows = [line.split("|")[1].strip().strip("`") for line in text.splitlines() if line.startswith("| `")]
     table = [r for r in rows if r in {v.name for v in VARIABLES}]
     assert table == [v.name for v in VARIABLES]
+
+
+# --------------------------------------------------------------------------- the real-time iteration
+
+
+def test_the_real_time_iteration_fmu_gives_the_python_controllers_commands(scenario, tmp_path):
+    """solver = "rti": the FMU prepares after each command and feeds back at the next update, as Python does."""
+    rti = scenario.replace(duration=20.0, controller=scenario.controller.replace(solver="rti"))
+    updates, result = record_python_updates(rti)
+    assert result.error is None
+    fmu = replay_in_fmu(export_controller(rti, tmp_path), updates, current=rti.current)
+    cmp = compare_updates(updates, fmu)
+    assert cmp.rescues == [] and cmp.compared == len(updates)
+    assert cmp.status_mismatches == []
+    assert cmp.max_thrust_difference <= THRUST_TOLERANCE_N
+    # the first update solves in full (converged), the feedbacks take one step each (the iteration limit's status)
+    assert fmu[0].status == 0
+    assert sum(u.status == 1 for u in fmu) >= len(fmu) - 5

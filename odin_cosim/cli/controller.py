@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -26,7 +27,7 @@ def add_controller_parser(sub) -> None:
     controller_sub = controller.add_subparsers(dest="controller_command", required=True)
     export = controller_sub.add_parser(
         "export", help="write DIR/ODIN_NMPC.fmu: the scenario's controller as a Co-Simulation FMU (native C)")
-    export.add_argument("scenario", help="a built-in scenario name or a .toml file (mode nmpc, solver fast)")
+    export.add_argument("scenario", help="a built-in scenario name or a .toml file (mode nmpc, solver fast or rti)")
     export.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
     export.add_argument("--out", type=Path, required=True, help="the folder to write into")
     export.add_argument("--obstacle-slots", type=_slots, default=None, metavar="N",
@@ -34,8 +35,9 @@ def add_controller_parser(sub) -> None:
                              "more to add obstacles to resources/obstacles.csv later)")
     bench = controller_sub.add_parser(
         "bench", help="the exported FMU against the Python controller on a scenario's updates: sizes, export "
-                      "times, agreement, time per update")
-    bench.add_argument("scenario", help="a built-in scenario name or a .toml file (mode nmpc, solver fast)")
+                      "times, agreement, time per update, for the full SQP (fast) and the real-time "
+                      "iteration (rti) side by side")
+    bench.add_argument("scenario", help="a built-in scenario name or a .toml file (mode nmpc, solver fast or rti)")
     bench.add_argument("--cached", action="store_true",
                        help="take the compiled library from the cache when it is there (default: compile, to time it)")
 
@@ -71,20 +73,35 @@ def write_controller_outputs(scenario, out_dir: Path, *, fmi_version: int, obsta
     return [controller_fmu, loop.ssp, *([loop.osp] if loop.osp is not None else []), *loop.fmus]
 
 
-def format_bench(name: str, exports: list, bench: dict) -> str:
-    """The bench's lines: sizes and export times, the agreement, the time per update (median, p99, max)."""
-    lines = [f"{name}: {bench['updates']} control updates"]
+_BENCH_ROWS = (("fmu_solve", "FMU solve_time"), ("fmu_do_step", "FMU fmi2DoStep through fmpy"),
+               ("python_solve", "Python solver (solve_ms)"), ("python_update", "Python update()"),
+               ("python_prepare", "Python RTI preparation (prep_ms)"))
+
+
+def format_bench(name: str, exports: list, benches: dict) -> str:
+    """The bench's lines: sizes and export times, the agreement and the time per update of each solver, side by side.
+
+    ``benches`` maps a solver (``fast``, ``rti``) to its :func:`~odin_cosim.exchange.controller_bench.bench_controller`.
+    """
+    first = next(iter(benches.values()))
+    lines = [f"{name}: {first['updates']} control updates"]
     for r in exports:
         how = "compiled" if r.compiled else "library from the cache"
-        lines.append(f"  ODIN_NMPC.fmu FMI {r.fmi_version}.0: {r.size} bytes, exported in {r.seconds:.1f} s ({how})")
-    lines.append(f"  FMU against the Python controller: {bench['compared']} updates compared, largest thrust "
-                 f"difference {bench['max_thrust_difference_N']:.2g} N, {len(bench['status_mismatches'])} status "
-                 f"mismatches, {len(bench['rescues'])} IPOPT rescues in Python")
-    lines.append(f"  {'time per update (ms)':<36}{'median':>8}{'p99':>8}{'max':>8}")
-    for key, label in (("fmu_solve", "FMU solve_time"), ("fmu_do_step", "FMU fmi2DoStep through fmpy"),
-                       ("python_solve", "Python fast solver (solve_ms)"), ("python_update", "Python update()")):
-        t = bench[key]
-        lines.append(f"  {label:<36}{t['median_ms']:>8.3f}{t['p99_ms']:>8.3f}{t['max_ms']:>8.3f}")
+        lines.append(f"  ODIN_NMPC.fmu FMI {r.fmi_version}.0, solver {r.solver}: {r.size} bytes, exported in "
+                     f"{r.seconds:.1f} s ({how})")
+    for solver, bench in benches.items():
+        lines.append(f"  {solver}: FMU against the Python controller: {bench['compared']} updates compared, largest "
+                     f"thrust difference {bench['max_thrust_difference_N']:.2g} N, {len(bench['status_mismatches'])} "
+                     f"status mismatches, {len(bench['rescues'])} IPOPT rescues in Python")
+    head = "".join(f"{f'{solver} median':>13}{'p99':>8}{'max':>8}" for solver in benches)
+    lines.append(f"  {'time per update (ms)':<36}{head}")
+    for key, label in _BENCH_ROWS:
+        if not any(key in bench for bench in benches.values()):
+            continue
+        cells = "".join(f"{b[key]['median_ms']:>13.3f}{b[key]['p99_ms']:>8.3f}{b[key]['max_ms']:>8.3f}" if key in b
+                        else f"{'-':>13}{'-':>8}{'-':>8}" for b in benches.values())
+        lines.append(f"  {label:<36}{cells}")
+    lines.append("  load average at the end (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     return "\n".join(lines)
 
 
@@ -92,16 +109,20 @@ def _bench(args: argparse.Namespace) -> int:
     import tempfile
 
     from odin_cosim.exchange.controller_bench import bench_controller
-    from odin_cosim.exchange.controller_export import check_exportable, export_controller_result
+    from odin_cosim.exchange.controller_export import EXPORTABLE_SOLVERS, check_exportable, export_controller_result
     from odin_cosim.cosim.loading import load_scenario
 
     scenario = load_scenario(args.scenario)
     check_exportable(scenario)
+    variants = {s: scenario.replace(controller=scenario.controller.replace(solver=s)) for s in EXPORTABLE_SOLVERS}
     with tempfile.TemporaryDirectory(prefix="odin-nmpc-bench-") as tmp:
-        exports = [export_controller_result(scenario, Path(tmp) / f"fmi{v}", fmi_version=v, use_cache=args.cached)
-                   for v in (2, 3)]
-        bench = bench_controller(scenario, exports[0].path)
-    print(format_bench(scenario.name, exports, bench))
+        exports = [export_controller_result(variants["fast"], Path(tmp) / f"fmi{v}", fmi_version=v,
+                                            use_cache=args.cached) for v in (2, 3)]
+        exports.append(export_controller_result(variants["rti"], Path(tmp) / "rti", fmi_version=2,
+                                                use_cache=args.cached))
+        benches = {"fast": bench_controller(variants["fast"], exports[0].path),
+                   "rti": bench_controller(variants["rti"], exports[2].path)}
+    print(format_bench(scenario.name, exports, benches))
     return 0
 
 

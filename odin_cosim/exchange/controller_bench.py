@@ -49,6 +49,8 @@ class PythonUpdate:
     """``ControlDecision.solve_ms``: the fast solver's wall time (ms)."""
     wall_s: float
     """Wall time of the whole ``update`` call (s)."""
+    prep_ms: float = 0.0
+    """``ControlDecision.prep_ms``: the real-time iteration's preparation of the next update (ms; 0 with ``fast``)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,8 @@ def fmu_status_of(update: PythonUpdate) -> int | None:
 def record_python_updates(scenario, *, fmu_path=None) -> tuple[list[PythonUpdate], object]:
     """(every control update, the run's result) of ``scenario`` run closed loop by the Python master.
 
+    The controller runs with the scenario's solver (``fast`` or ``rti``, as the FMU exported from it).
+
     The Python controller runs without offset-free control (``offset_free = false``), as the
     exported FMU does (its disturbance estimate ``tau_d`` stays zero: ``docs/controller-fmu.md``),
     so that the two are compared on the same algorithm.
@@ -101,7 +105,8 @@ def record_python_updates(scenario, *, fmu_path=None) -> tuple[list[PythonUpdate
         decision = original(self, t, x)
         wall = time.perf_counter() - tick
         updates.append(PythonUpdate(float(t), np.array(x, dtype=float), np.array(decision.thrust, dtype=float),
-                                    decision.status, decision.solver_status, float(decision.solve_ms), wall))
+                                    decision.status, decision.solver_status, float(decision.solve_ms), wall,
+                                    float(decision.prep_ms)))
         return decision
 
     NMPCController.update = recording
@@ -210,19 +215,25 @@ def _percentiles(values) -> dict:
 def bench_controller(scenario, fmu_path) -> dict:
     """The FMU and the Python controller on the updates of ``scenario``'s closed loop: agreement and timings.
 
-    Returns a dict: ``updates``, ``compared``, ``max_thrust_difference_N``, ``status_mismatches``,
-    ``rescues`` (times), and the time per update (median, p99, max in ms) of the Python controller's
-    ``update`` (``python_update``), its fast solver (``python_solve``), the FMU's ``solve_time``
-    (``fmu_solve``) and its ``doStep`` through fmpy (``fmu_do_step``).
+    Returns a dict: ``solver`` (the scenario's, ``fast`` or ``rti``), ``updates``, ``compared``,
+    ``max_thrust_difference_N``, ``status_mismatches``, ``rescues`` (times), and the time per update
+    (median, p99, max in ms) of the Python controller's ``update`` (``python_update``, with ``rti`` its
+    preparation of the next update included), its fast solver (``python_solve``: ``solve_ms``, with ``rti``
+    the feedback's or a full solve's), the FMU's ``solve_time`` (``fmu_solve``: the update in C, with
+    ``rti`` its preparation of the next not included) and its ``doStep`` through fmpy (``fmu_do_step``,
+    everything included); with ``rti`` also Python's preparation (``python_prepare``, ``prep_ms``).
     """
     python, _ = record_python_updates(scenario)
     fmu = replay_in_fmu(fmu_path, python, current=scenario.current)
     cmp = compare_updates(python, fmu)
-    return {
-        "updates": cmp.updates, "compared": cmp.compared, "max_thrust_difference_N": cmp.max_thrust_difference,
+    out = {
+        "solver": scenario.controller.solver, "updates": cmp.updates, "compared": cmp.compared, "max_thrust_difference_N": cmp.max_thrust_difference,
         "status_mismatches": cmp.status_mismatches, "rescues": cmp.rescues,
         "python_update": _percentiles([p.wall_s for p in python]),
         "python_solve": _percentiles([p.solve_ms * 1e-3 for p in python]),
         "fmu_solve": _percentiles([f.solve_time for f in fmu]),
         "fmu_do_step": _percentiles([f.step_s for f in fmu]),
     }
+    if scenario.controller.solver == "rti":
+        out["python_prepare"] = _percentiles([p.prep_ms * 1e-3 for p in python])
+    return out

@@ -107,6 +107,8 @@ class ExportResult:
     """Wall time of the export (s)."""
     size: int
     """Size of the FMU (bytes)."""
+    solver: str = "fast"
+    """The solver it runs: ``"fast"`` (the SQP in full) or ``"rti"`` (the real-time iteration)."""
 
 
 def controller_sources_dir() -> Path:
@@ -422,4 +424,5 @@ def export_controller_result(scenario, out_dir, *, fmi_version: int = 2, obstacl
     finally:
         archive.unlink(missing_ok=True)
         shutil.rmtree(work, ignore_errors=True)
-    return ExportResult(target, int(fmi_version), compiled, time.perf_counter() - start, target.stat().st_size)
+    return ExportResult(target, int(fmi_version), compiled, time.perf_counter() - start, target.stat().st_size,
+                        scenario.controller.solver)
