@@ -29,6 +29,7 @@ into a :class:`_Recorder` and reports faults and solver failures to an
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass
@@ -461,8 +462,14 @@ def run_scenario(
             plan = _LoopPlan(n_steps, ratio, h, *_state_bounds(scenario, x0, divergence), divergence, stop_at_goal,
                              np.asarray(scenario.path.waypoints[-1], dtype=float), scenario.goal_tolerance,
                              reference_end)
-            controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, build_world(scenario, controller),
-                                        hooks)
+            world = build_world(scenario, controller)
+            # the set-up's objects (modules, CasADi, the problem, earlier runs' results) out of the cyclic GC's
+            # reach during the loop: a full collection over them took 40-110 ms inside an update (issue 29's tail)
+            gc.freeze()
+            try:
+                controller_s = _closed_loop(plan, controller, plant, x, rec, log, bar, world, hooks)
+            finally:
+                gc.unfreeze()
             if hooks is not None and hooks.sonar is not None:  # the reference it ended with (perceived detours)
                 reference_end, path_points = float(controller.reference.end_time), controller.reference.points(800)
         loop_s = time.perf_counter() - loop_start

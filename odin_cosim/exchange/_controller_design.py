@@ -95,7 +95,8 @@ def _variables() -> tuple[CVariable, ...]:
     add("solver_status", "status", "output", "discrete", "exact", "Integer", None, _STATUS_DESCRIPTION)
     add("failure_reason", "failure", "output", "discrete", "exact", "Integer", None, _FAILURE_DESCRIPTION)
     add("solve_time", "solve_time", "output", "discrete", "exact", "Real", "s",
-        "Wall time of the last control update (the first update's warm-up solve not included)")
+        "Wall time of the last control update (the first update's warm-up solve not included; with solver rti "
+        "the preparation of the next update not included)")
     for name, unit, text in _COMPILED:
         add(name, "compiled", "parameter", "fixed", "exact", "Real", unit, text)
     for name, unit, text in _TUNABLE:
