@@ -141,11 +141,13 @@ def test_commands_equal_the_python_controllers(fmu2, python_updates, scenario):
 
 
 @pytest.mark.slow
-def test_commands_equal_the_python_controllers_on_a_random_field(tmp_path):
+@pytest.mark.parametrize("solver", ["fast", "rti"])
+def test_commands_equal_the_python_controllers_on_a_random_field(tmp_path, solver):
     from odin_cosim.scenario.definition import scenario_from_dict
     from odin_cosim.verify.campaign.fields import random_field
 
     field = scenario_from_dict(random_field(7, 0, name="field-00"))  # hydro, 6 obstacles, a current
+    field = field.replace(controller=field.controller.replace(solver=solver))
     assert len(field.obstacles) >= 5
     updates, result = record_python_updates(field)
     assert result.error is None
