@@ -141,11 +141,13 @@ def test_commands_equal_the_python_controllers(fmu2, python_updates, scenario):
 
 
 @pytest.mark.slow
-def test_commands_equal_the_python_controllers_on_a_random_field(tmp_path):
+@pytest.mark.parametrize("solver", ["fast", "rti"])
+def test_commands_equal_the_python_controllers_on_a_random_field(tmp_path, solver):
     from odin_cosim.scenario.definition import scenario_from_dict
     from odin_cosim.verify.campaign.fields import random_field
 
     field = scenario_from_dict(random_field(7, 0, name="field-00"))  # hydro, 6 obstacles, a current
+    field = field.replace(controller=field.controller.replace(solver=solver))
     assert len(field.obstacles) >= 5
     updates, result = record_python_updates(field)
     assert result.error is None
@@ -331,3 +333,21 @@ def test_the_interface_table_of_the_docs_lists_every_variable_in_order():
     rows = [line.split("|")[1].strip().strip("`") for line in text.splitlines() if line.startswith("| `")]
     table = [r for r in rows if r in {v.name for v in VARIABLES}]
     assert table == [v.name for v in VARIABLES]
+
+
+# --------------------------------------------------------------------------- the real-time iteration
+
+
+def test_the_real_time_iteration_fmu_gives_the_python_controllers_commands(scenario, tmp_path):
+    """solver = "rti": the FMU prepares after each command and feeds back at the next update, as Python does."""
+    rti = scenario.replace(duration=20.0, controller=scenario.controller.replace(solver="rti"))
+    updates, result = record_python_updates(rti)
+    assert result.error is None
+    fmu = replay_in_fmu(export_controller(rti, tmp_path), updates, current=rti.current)
+    cmp = compare_updates(updates, fmu)
+    assert cmp.rescues == [] and cmp.compared == len(updates)
+    assert cmp.status_mismatches == []
+    assert cmp.max_thrust_difference <= THRUST_TOLERANCE_N
+    # the first update solves in full (converged), the feedbacks take one step each (the iteration limit's status)
+    assert fmu[0].status == 0
+    assert sum(u.status == 1 for u in fmu) >= len(fmu) - 5

@@ -95,7 +95,8 @@ def _variables() -> tuple[CVariable, ...]:
     add("solver_status", "status", "output", "discrete", "exact", "Integer", None, _STATUS_DESCRIPTION)
     add("failure_reason", "failure", "output", "discrete", "exact", "Integer", None, _FAILURE_DESCRIPTION)
     add("solve_time", "solve_time", "output", "discrete", "exact", "Real", "s",
-        "Wall time of the last control update (the first update's warm-up solve not included)")
+        "Wall time of the last control update (the first update's warm-up solve not included; with solver rti "
+        "the preparation of the next update not included)")
     for name, unit, text in _COMPILED:
         add(name, "compiled", "parameter", "fixed", "exact", "Real", unit, text)
     for name, unit, text in _TUNABLE:
@@ -233,11 +234,13 @@ def design_header(design: ControllerDesign, token: str) -> str:
         "/* offsets of the blocks of w (X, U, S) and p (NLPProblem.layout) */",
         *_macros([(f"NMPC_W_{name}", sl.start) for name, sl in w.items()]),
         *_macros([(f"NMPC_P_{name.upper()}", sl.start) for name, sl in p.items()]),
-        "/* what is on: constraints compiled in, asked for, the APF, the reference's detour, the retry */",
+        "/* what is on: constraints compiled in, asked for, the APF, the reference's detour, the retry, the "
+        "real-time iteration */",
         *_macros([("NMPC_CONSTRAINTS", int(bool(st.obstacle_constraints))),
                   ("NMPC_OBSTACLE_CONSTRAINTS_ASKED", int(bool(cfg.obstacle_constraints))),
                   ("NMPC_APF", int(bool(cfg.apf))), ("NMPC_AVOIDS", int(bool(cfg.apf) or bool(cfg.obstacle_constraints))),
                   ("NMPC_HAS_RETRY", int(design.retry_setup is not None)),
+                  ("NMPC_RTI", int(cfg.solver == "rti")),
                   ("NMPC_MAX_ITER", design.max_iter), ("NMPC_COLD_MAX_ITER", design.cold_max_iter),
                   ("NMPC_SAMPLES_PER_SEGMENT", design.samples_per_segment)]),
         "/* settings (m, s, N, J) */",
