@@ -50,16 +50,28 @@ def test_a_users_module_is_checked_when_the_scenario_loads(user_scenario):
     assert str(user_scenario) in message and "no module 'no_such_module'" in message
 
 
-def test_the_scenario_layer_alone_refuses_a_users_file_it_cannot_check(user_scenario):
-    code = ("from odin_cosim.scenario.definition import load_scenario\n"
-            "from odin_cosim.scenario.user_files import CheckNotRegistered\n"
+def test_the_scenario_layer_alone_finds_the_check_by_its_module(user_scenario):
+    code = ("import sys\n"
+            "from odin_cosim.scenario.definition import load_scenario\n"
+            "assert 'odin_cosim.control.user_module' not in sys.modules\n"
             "try:\n"
             f"    load_scenario({str(user_scenario)!r})\n"
-            "except CheckNotRegistered as exc:\n"
-            "    print(exc)\n")
+            "except Exception as exc:\n"
+            "    print(type(exc).__name__, '|', getattr(exc, 'field', ''), '|', exc)\n")
     done = _fresh(code)
     assert done.returncode == 0, done.stderr
-    assert "odin_cosim.control.user_module" in done.stdout and "odin_cosim.load_scenario" in done.stdout
+    kind, field, message = done.stdout.split("|", 2)
+    assert kind.strip() == "ScenarioError" and field.strip() == "controller.python"
+    assert "no module 'no_such_module'" in message
+
+
+def test_a_check_that_its_module_does_not_register_is_refused(monkeypatch):
+    from odin_cosim.scenario import user_files
+
+    monkeypatch.setitem(user_files._GIVERS, "python controller", "odin_cosim.errors")
+    monkeypatch.delitem(user_files._CHECKS, "python controller", raising=False)
+    with pytest.raises(user_files.CheckNotRegistered, match="odin_cosim.errors"):
+        user_files.checker("python controller")
 
 
 def test_an_unknown_kind_of_users_file_is_refused():

@@ -12,12 +12,15 @@ the key (exit code 2), before any work.
 
 The entry points load scenarios through :mod:`odin_cosim.cosim.loading`, which imports the three:
 :func:`odin_cosim.load_scenario`, every command, :func:`odin_cosim.cosim.master.run_scenario`, the
-searches and the campaigns.  A scenario that names a user's file, loaded while its check is not
-registered, is refused with a message that names the module to import: never taken unchecked.
+searches and the campaigns.  A loader that comes here first (``odin_cosim.scenario.load_scenario``
+itself) finds the check by the name of the module that gives it (:data:`_GIVERS`, imported on first
+need, as a plug-in is found by its entry point); a check that still is not registered then is
+refused with a message that names the module: a user's file is never taken unchecked.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 
 from odin_cosim.errors import OdinCosimError
@@ -60,13 +63,15 @@ def register(kind: str, check: Callable) -> None:
 
 
 def checker(kind: str) -> Callable:
-    """The registered check of ``kind``.
+    """The registered check of ``kind``, importing the module that gives it if no one has yet.
 
     Raises
     ------
     CheckNotRegistered
-        When no imported module registered it: the message names the module to import.
+        When that module, once imported, registered none: the message names it.
     """
+    if kind not in _CHECKS and kind in _GIVERS:
+        importlib.import_module(_GIVERS[kind])
     try:
         return _CHECKS[kind]
     except KeyError:
