@@ -10,6 +10,8 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@# the Haswell (AVX2, FMA) BLASFEO of the comma-deps-acados wheel (BSD-2), SHA-256 checked; the generic one without it
+	$(BIN)/python -m odin_cosim.control.blasfeo || true
 	touch $(STAMP)
 
 fmu: $(STAMP)

@@ -480,15 +480,41 @@ def test_library_is_loaded_once_and_shared(setup):
     assert first._lib is second._lib is setup["solver"]._lib
 
 
-def test_a_cpu_blasfeo_is_taken_only_where_it_exists_and_the_cpu_can_run_it(tmp_path, monkeypatch, caplog):
-    monkeypatch.delenv(fast_solver.BLASFEO_ENV, raising=False)
-    assert fast_solver.cpu_blasfeo() is None
-    library = tmp_path / "libblasfeo.so"
-    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(tmp_path / "missing.so"))
-    assert fast_solver.cpu_blasfeo() is None and "is not a file" in caplog.text
-    library.write_bytes(b"")
-    monkeypatch.setenv(fast_solver.BLASFEO_ENV, str(library))
-    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"sse2", "avx"})
-    assert fast_solver.cpu_blasfeo() is None and "avx2, fma" in caplog.text
-    monkeypatch.setattr(fast_solver, "_cpu_flags", lambda: {"avx2", "fma", "sse2"})
-    assert fast_solver.cpu_blasfeo() == library
+def test_a_cpu_blasfeo_is_taken_only_where_it_exists_and_the_cpu_can_run_it(tmp_path, caplog):
+    """The automatic choice: the installed Haswell build where the CPU has avx2 and fma and its SHA-256 is the
+    pinned one; ``generic`` forces CasADi's; a named file only where it exists and the CPU can run it."""
+    from odin_cosim.control import blasfeo
+
+    haswell = {"sse2", "avx", "avx2", "fma"}
+    installed = tmp_path / "libblasfeo-haswell.so"
+    assert blasfeo._decide("", haswell, installed).kernel == blasfeo.GENERIC  # not installed
+    installed.write_bytes(b"not the pinned library")
+    wrong = blasfeo._decide("auto", haswell, installed)
+    assert wrong.kernel == blasfeo.GENERIC and "SHA-256" in wrong.reason
+    named = tmp_path / "libblasfeo.so"
+    assert blasfeo._decide(str(tmp_path / "missing.so"), haswell, installed).kernel == blasfeo.GENERIC
+    assert "is not a file" in caplog.text
+    named.write_bytes(b"")
+    lacking = blasfeo._decide(str(named), {"sse2", "avx"}, installed)
+    assert lacking.kernel == blasfeo.GENERIC and "avx2, fma" in lacking.reason
+    chosen = blasfeo._decide(str(named), haswell, installed)
+    assert chosen.kernel == blasfeo.NAMED and chosen.path == str(named)
+    assert blasfeo._decide("generic", haswell, installed).path is None
+    pinned = blasfeo._decide("", haswell, installed)
+    assert pinned.kernel == blasfeo.GENERIC
+    # the pinned digest: accepted where the CPU has the flags, never without them
+    import hashlib
+
+    real = blasfeo.installed_path()
+    if real.is_file() and hashlib.sha256(real.read_bytes()).hexdigest() == blasfeo.HASWELL_SHA256:
+        assert blasfeo._decide("", haswell, real).kernel == blasfeo.HASWELL
+        assert blasfeo._decide("", {"sse2", "avx"}, real).kernel == blasfeo.GENERIC
+
+
+def test_the_loaded_blasfeo_is_named_in_the_run_metrics(setup):
+    """Which BLASFEO the process's HPIPM runs on is known once a fast solver loaded it, and is a kernel name."""
+    from odin_cosim.control import blasfeo
+
+    loaded = fast_solver.loaded_blasfeo()
+    assert loaded is not None and loaded.kernel in (blasfeo.GENERIC, blasfeo.HASWELL, blasfeo.NAMED)
+    assert loaded == blasfeo.blasfeo_choice() or loaded.kernel == blasfeo.GENERIC

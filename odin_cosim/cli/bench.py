@@ -1,4 +1,4 @@
-"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--campaign-rates] [--peer acados] [--out FILE]``: the benchmark JSON, printed and written.
+"""``odin-cosim bench [--short] [--repeat N] [--long-run SECONDS] [--falsification] [--campaign-rates] [--peer acados] [--blasfeo] [--out FILE]``: the benchmark JSON, printed and written.
 
 ``--peer acados`` runs instead :mod:`odin_cosim.cosim.peer_bench`: ours and
 acados on the same paper-3d updates, a table printed, the JSON to ``--out``.
@@ -57,6 +57,11 @@ def add_bench_parser(sub) -> None:
         help="instead: ours (fast SQP, RTI) and acados (SQP, SQP-RTI, from build/peer-venv: make peer-bench) on the "
         "same paper-3d updates, median / p99 / max per update side by side",
     )
+    bench.add_argument(
+        "--blasfeo", action="store_true",
+        help="instead: the fast solver on CasADi's generic BLASFEO and on the one built for this CPU (AVX2, FMA), each "
+        "in a child process: paper-3d and the 20 fields, median / p99 / max, and how far the trajectories differ",
+    )
     bench.add_argument("--trials", type=positive_int, default=None, help="with --falsification: seeds per fault and method (10)")
     bench.add_argument("--budget", type=positive_int, default=None, help="with --falsification: closed-loop runs per trial (60)")
     bench.add_argument(
@@ -109,6 +114,14 @@ def bench_command(args: argparse.Namespace) -> int:
 
         document = peer_bench(peer=args.peer)
         print(format_table(document))
+        if args.out is not None:
+            write_json_file(args.out, document)
+        return 0
+    if getattr(args, "blasfeo", False):
+        from odin_cosim.cosim.blasfeo_bench import blasfeo_bench, format_blasfeo_table
+
+        document = blasfeo_bench(short=args.short)
+        print(format_blasfeo_table(document))
         if args.out is not None:
             write_json_file(args.out, document)
         return 0

@@ -110,7 +110,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from odin_cosim.control import _hpipm_driver, _ocp_structure
+from odin_cosim.control import _hpipm_driver, _ocp_structure, blasfeo
 from odin_cosim.control._hpipm_driver import driver_source, problem_tables
 from odin_cosim.control._ocp_structure import _analyse, _build_functions
 from odin_cosim.control.codegen_cache import CacheResult, load_or_build
@@ -134,6 +134,7 @@ __all__ = [
     "BLASFEO_ENV",
     "BLASFEO_CPU_FLAGS",
     "cpu_blasfeo",
+    "loaded_blasfeo",
 ]
 
 LOG = logging.getLogger(__name__)
@@ -179,46 +180,30 @@ def _hpipm_flags() -> tuple[tuple[str, ...], tuple[str, ...]]:
     return flags, libs
 
 
-BLASFEO_ENV = "ODIN_COSIM_BLASFEO"
-"""Environment variable naming a BLASFEO library built for this CPU (e.g. the Haswell ``libblasfeo.so``
-of the ``comma-deps-acados`` wheel in ``build/peer-venv``, :func:`cpu_blasfeo`); unset: CasADi's generic build."""
+BLASFEO_ENV = blasfeo.BLASFEO_ENV
+"""Environment variable choosing the BLASFEO (:mod:`odin_cosim.control.blasfeo`): unset/``auto``, ``generic``, a path."""
 
-BLASFEO_CPU_FLAGS = ("avx2", "fma")
+BLASFEO_CPU_FLAGS = blasfeo.BLASFEO_CPU_FLAGS
 """The CPU flags a Haswell BLASFEO needs (from ``/proc/cpuinfo``)."""
 
-
-def _cpu_flags() -> set[str]:
-    try:
-        text = Path("/proc/cpuinfo").read_text(encoding="ascii", errors="replace")
-    except OSError:
-        return set()
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            return set(line.split(":", 1)[1].split())
-    return set()
+_LOADED_BLASFEO: list = []
 
 
 def cpu_blasfeo() -> Path | None:
     """The BLASFEO built for this CPU that the fast solver loads, or None (CasADi's generic one).
 
-    ``$ODIN_COSIM_BLASFEO`` names it; it is taken only where the file exists
-    and the CPU has :data:`BLASFEO_CPU_FLAGS` (a Haswell build on a CPU
-    without AVX2 would stop the process with an illegal instruction), else
-    the generic build is used and a warning says why.
+    :func:`odin_cosim.control.blasfeo.blasfeo_choice` decides: the installed
+    Haswell build where the CPU has :data:`BLASFEO_CPU_FLAGS` (a Haswell build
+    on a CPU without AVX2 would stop the process with an illegal instruction),
+    the library ``$ODIN_COSIM_BLASFEO`` names, or none (``generic``, or nothing fits).
     """
-    named = os.environ.get(BLASFEO_ENV, "").strip()
-    if not named:
-        return None
-    path = Path(named)
-    missing = [flag for flag in BLASFEO_CPU_FLAGS if flag not in _cpu_flags()]
-    if not path.is_file():
-        LOG.warning("%s=%s is not a file: CasADi's generic BLASFEO", BLASFEO_ENV, named)
-        return None
-    if missing:
-        LOG.warning("%s=%s needs the CPU flags %s this CPU lacks: CasADi's generic BLASFEO", BLASFEO_ENV, named,
-                    ", ".join(missing))
-        return None
-    return path
+    choice = blasfeo.blasfeo_choice()
+    return Path(choice.path) if choice.path is not None else None
+
+
+def loaded_blasfeo() -> blasfeo.BlasfeoChoice | None:
+    """The BLASFEO this process's HPIPM runs on, once a fast solver has loaded it; None before."""
+    return _LOADED_BLASFEO[0] if _LOADED_BLASFEO else None
 
 
 @functools.lru_cache(maxsize=None)
@@ -230,20 +215,22 @@ def _load_hpipm() -> None:
     A BLASFEO built for the CPU (:func:`cpu_blasfeo`) is loaded first, into the
     global scope, so that HPIPM's BLASFEO calls resolve to its kernels (the
     same API; on paper-3d about half the solve time, the trajectories the
-    same to rounding, ~1e-13 N).
+    same to rounding, ~1e-13 N).  :func:`loaded_blasfeo` says which one it was.
     """
-    fast = cpu_blasfeo()
-    if fast is not None:
+    choice = blasfeo.blasfeo_choice()
+    if choice.path is not None:
         try:
-            ctypes.CDLL(str(fast), mode=ctypes.RTLD_GLOBAL)
-            LOG.info("fast solver: BLASFEO from %s", fast)
+            ctypes.CDLL(choice.path, mode=ctypes.RTLD_GLOBAL)
+            LOG.info("fast solver: BLASFEO %s from %s", choice.kernel, choice.path)
         except OSError as exc:
-            LOG.warning("%s=%s does not load (%s): CasADi's generic BLASFEO", BLASFEO_ENV, fast, exc)
+            LOG.warning("BLASFEO %s does not load (%s): CasADi's generic BLASFEO", choice.path, exc)
+            choice = blasfeo.BlasfeoChoice(blasfeo.GENERIC, None, None, f"{choice.path} does not load")
     path = _casadi_root() / "libhpipm.so"
     try:
         ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
     except OSError as exc:
         raise SolverError(f"CasADi's HPIPM library {path} does not load: {exc}") from exc
+    _LOADED_BLASFEO[:] = [choice]
 
 
 def _generator_digest() -> str:

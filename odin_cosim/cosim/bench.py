@@ -36,6 +36,7 @@ import time
 
 import numpy as np
 
+from odin_cosim.control.blasfeo import blasfeo_choice
 from odin_cosim.cosim.metric_definitions import BENCH_KEYS
 from odin_cosim.scenario.definition import load_scenario, scenario_from_dict
 from odin_cosim.scenario.fields import NumpyDraws, admissible, current_velocity
@@ -245,6 +246,7 @@ def bench(*, short: bool = False, repeat: int = FAST_REPEATS) -> dict:
             "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(),
+            "blasfeo": blasfeo_choice().as_dict(),  # the kernels the fast solver runs on (odin-cosim bench --blasfeo: both)
         },
         "short": short,
         "fast_repeats": repeat,

@@ -481,6 +481,16 @@ def run_scenario(
     return _run_result(scenario, rec, log, controller, reference_end, path_points, plant_params, timings, hooks)
 
 
+def _blasfeo_kernel(scenario) -> str | None:
+    """The BLASFEO kernels our fast solver ran on (metrics' ``blasfeo``); None without it (IPOPT, a user's)."""
+    if scenario.controller.user is not None or scenario.controller.mode != "nmpc" or scenario.controller.solver == "ipopt":
+        return None
+    from odin_cosim.control.fast_solver import loaded_blasfeo
+
+    loaded = loaded_blasfeo()
+    return loaded.kernel if loaded is not None else None
+
+
 def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_end, path_points, plant_params,
                 timings: dict, hooks=None) -> RunResult:
     """The :class:`RunResult` of a run: the trajectory table, the metrics (timings included) and the events."""
@@ -526,6 +536,7 @@ def _run_result(scenario, rec: _Recorder, log: _EventLog, controller, reference_
     prep = prep[np.isfinite(prep) & (prep > 0.0)]  # solver = "rti": the preparations apart from solve_ms
     metrics["prep_ms_median"] = float(np.median(prep)) if prep.size else None
     metrics["prep_ms_max"] = float(prep.max()) if prep.size else None
+    metrics["blasfeo"] = _blasfeo_kernel(scenario)
     steps_run = max(rec.recorded, 1)
     metrics["master_overhead_us_per_step"] = (timings["loop_s"] - timings["controller_s"]) / steps_run * 1e6
     if scenario.controller.user is not None:  # which controller of the user's ran (ours: controller_mode, solver)

@@ -226,6 +226,9 @@ _DEFINITIONS = (
     Metric("prep_ms_median", "median preparation time of the real-time iteration (solver = \"rti\"), done after an "
            "update's feedback and not in solve_ms (ms; null without it)", source="master"),
     Metric("prep_ms_max", "longest preparation of the real-time iteration (ms; null without it)", source="master"),
+    Metric("blasfeo", "the BLASFEO kernels the fast solver's HPIPM ran on: haswell (AVX2, FMA), generic (CasADi's) "
+           "or named ($ODIN_COSIM_BLASFEO); they round differently (odin_cosim.control.blasfeo); null without the "
+           "fast solver", kind=str, source="master"),
     Metric("nav_error_rms_m", "root mean square distance of the position the controller got from the true one, "
            "at its updates (m); 0 without [navigation]", label="Navigation error (RMS)", unit="m", fmt=".3f",
            summary_label="navigation error rms", summary_unit="m", column="REAL"),

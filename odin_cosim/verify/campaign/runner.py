@@ -41,7 +41,8 @@ from odin_cosim.verify.campaign.store import (
 )
 from odin_cosim.verify.campaign.verdicts import columns_campaign_verdicts
 
-__all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "iter_tasks", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES"]
+__all__ = ["CampaignResult", "FAILING_DIR", "run_campaign", "iter_tasks", "build_tasks", "failing_runs", "git_revision", "versions", "VERSION_PACKAGES",
+           "blasfeo_kernel"]
 
 VERSION_PACKAGES = ("casadi", "fmpy", "numpy", "scipy", "dask", "distributed")
 """Distributions whose versions campaign.json and the report list."""
@@ -98,6 +99,7 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> DoneRuns:
             tables = {r[0] for r in probe.execute("SELECT name FROM sqlite_master WHERE type='table'")}
             done = read_done(probe) if "runs" in tables else DoneRuns()
             fp = probe.execute("SELECT value FROM meta WHERE key='fingerprint'").fetchone() if "meta" in tables else None
+            kernel = probe.execute("SELECT value FROM meta WHERE key='blasfeo'").fetchone() if "meta" in tables else None
             have = {r[1] for r in probe.execute("PRAGMA table_info(runs)")} if "runs" in tables else None
         finally:
             probe.close()
@@ -114,6 +116,12 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> DoneRuns:
             f"{db}: holds another campaign (its name, seed, scenario source, configurations or requirements "
             f"differ from {spec.source}); choose another --out/--db"
         )
+    if done and kernel is not None and json.loads(kernel[0]) != blasfeo_kernel():
+        raise InputError(
+            f"{db}: its runs ran on BLASFEO {json.loads(kernel[0])}, this machine's fast solver would run on "
+            f"{blasfeo_kernel()} (they round differently, so the rows would not be one campaign's); resume with "
+            f"ODIN_COSIM_BLASFEO set to match, or choose another --out/--db"
+        )
     if done and spec.requirements.stl and "stl" not in tables:
         raise InputError(f"{db}: holds {len(done)} runs of this campaign but no table of STL results "
                          "(stl); run the campaign into a new --out or --db")
@@ -121,6 +129,14 @@ def _inspect_store(db: Path, spec: CampaignSpec, resume: bool) -> DoneRuns:
         raise InputError(f"{db}: holds {len(done)} runs of this campaign already; pass --resume to continue it, "
                          "or choose another --out/--db")
     return done
+
+
+def blasfeo_kernel() -> str:
+    """The BLASFEO kernels this machine's fast solver runs on (:mod:`odin_cosim.control.blasfeo`): a local cluster's
+    workers choose as the client does; the store and ``campaign.json`` name it, and a resume on others is refused."""
+    from odin_cosim.control.blasfeo import blasfeo_choice
+
+    return blasfeo_choice().kernel
 
 
 def versions() -> dict[str, str]:
@@ -219,6 +235,7 @@ def _execute(spec: CampaignSpec, skip: DoneRuns, db: Path, *, n_workers, schedul
             holder.append(RunStore(db, commit_rows=CAMPAIGN_COMMIT_ROWS, commit_s=CAMPAIGN_COMMIT_S))
             holder[0].set_meta("fingerprint", spec.fingerprint())
             holder[0].set_meta("campaign", spec.summary())
+            holder[0].set_meta("blasfeo", blasfeo_kernel())
             if spec.requirements.stl:
                 holder[0].ensure_stl_table()
         return holder[0]
@@ -298,6 +315,7 @@ def _document(spec: CampaignSpec, session: _Session, *, scheduler, db: Path) -> 
         "campaign": spec.summary(),
         "git_revision": git_revision(),
         "versions": versions(),
+        "blasfeo": blasfeo_kernel(),
         "host": platform.node(),
         "db": str(db),
     }
