@@ -37,7 +37,7 @@ runs = {runs}
 min_clearance_m = 0.2
 [[configs]]
 name = "ours"
-"""
+{solver}"""
 TIMING_COLUMNS = {"worker", "wall_s", "loop_s", "overhead_ms", "solve_ms_median", "solve_ms_max"}
 """Columns of a stored row that differ between starts (who ran it and how long it took)."""
 
@@ -94,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=60, help="fields (default 60)")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts (default 1 2)")
     parser.add_argument("--repeat", type=int, default=1, help="starts per worker count (default 1)")
+    parser.add_argument("--solver", choices=("fast", "rti"), default="fast",
+                        help="our controller's solver: the full SQP (default) or the real-time iteration")
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.repeat < 1 or min(args.workers) < 1:
@@ -102,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     with tempfile.TemporaryDirectory(prefix="odin-throughput-") as tmp:
         campaign = Path(tmp) / "throughput.toml"
-        campaign.write_text(CAMPAIGN.format(runs=args.runs))
+        campaign.write_text(CAMPAIGN.format(runs=args.runs, solver="" if args.solver == "fast" else f'solver = "{args.solver}"\n'))
         reference = None
         probe_before = _speed_probe()
         for repeat in range(args.repeat):
@@ -127,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"median --workers {w}: {rate:.1f} runs/min{scale}")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"runs": args.runs, "results": results, "median_runs_per_min": by_workers,
+        args.out.write_text(json.dumps({"runs": args.runs, "solver": args.solver, "results": results, "median_runs_per_min": by_workers,
                                         "speed_probe_s": [probe_before, probe_after]}, indent=2))
     return 0 if all(r["rows_identical"] for r in results) else 1
 
