@@ -336,6 +336,26 @@ def test_a_filled_database_needs_resume(reference, tmp_path, capsys):
     assert _table(out / "campaign.db") == reference["table"]
 
 
+
+def test_a_resume_on_the_other_blasfeo_is_refused(reference, tmp_path, capsys, monkeypatch):
+    """The store names the BLASFEO its runs ran on (they round differently): a resume that would run on the other
+    kernel exits 2 before any run, and campaign.json names the kernel."""
+    from odin_cosim.verify.campaign import runner
+
+    stored = reference["doc"]["blasfeo"]
+    assert stored in ("generic", "haswell", "named")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "campaign.db").write_bytes(reference["db"].read_bytes())
+    other = "generic" if stored != "generic" else "haswell"
+    monkeypatch.setattr(runner, "blasfeo_kernel", lambda: other)
+    rc = main(["campaign", str(reference["campaign"]), "--out", str(out), "--workers", "1", "--resume"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert f"ran on BLASFEO {stored}" in err and other in err
+    assert _table(out / "campaign.db") == reference["table"]
+
+
 # ---------------------------------------------------------------- bad campaign files
 _BAD = [
     ("runs = 0", "runs = 3", "runs"),
