@@ -68,7 +68,8 @@ constraint Jacobians, residuals and bounds, stage by stage, and the merit
 terms at the iterate) and the merit function ``odin_merit`` of the line
 search's trial points are generated to C with CasADi's
 CodeGenerator, compiled together with the driver by ``$CC -O2`` against the
-HPIPM/BLASFEO shipped with CasADi and cached on disk
+HPIPM/BLASFEO shipped with CasADi (at run time BLASFEO's Haswell build where the CPU
+has AVX2 and FMA, :mod:`odin_cosim.control.blasfeo`) and cached on disk
 (:mod:`odin_cosim.control.codegen_cache`) under a key computed from the
 problem's fingerprint and the generator's own source, so a cache hit neither
 analyses the NLP nor generates code.  The library is loaded once per process
