@@ -785,8 +785,11 @@ def prepare_solvers(scenarios) -> int:
     this for the built-in scenarios so that their first run does not wait
     for the compiler.
     """
+    from odin_cosim.control.estimator import prepare_observer
+
     count = 0
     for scenario in scenarios:
         make_controller(scenario)
         count += 1
+    prepare_observer()  # the disturbance observer every run without [navigation] steps, compiled once too
     return count

@@ -46,7 +46,7 @@ from odin_cosim.model.dynamics import (
     rk4_function,
 )
 
-__all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES"]
+__all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES", "prepare_observer"]
 
 N_DISTURBANCE = 6
 """Generalized body force disturbance components (3 forces N, 3 moments N m)."""
@@ -230,10 +230,15 @@ class ExtendedKalmanFilter:
         self.p = 0.5 * (self.p + self.p.T)
 
 
+_OBSERVER_FLAGS = ("-O0", "-fPIC", "-shared")
+"""Compiler flags of the observer's step: unoptimized C compiles in about a third of ``-O2``'s time (a first run
+waits less) and runs 25 us a call against 14 us, against 300 us in CasADi's virtual machine."""
+
+
 class _CStep:
-    """:func:`_step`'s generated C called through :mod:`ctypes`: about 14 us a call against 300 us in CasADi's
-    virtual machine (3,200 instructions) and 180 us through :func:`casadi.external`, the same numbers bit for
-    bit (the generated C does the same double operations in the same order)."""
+    """:func:`_step`'s generated C called through :mod:`ctypes`: 14-25 us a call (``-O2``, ``-O0``) against 300 us
+    in CasADi's virtual machine (3,200 instructions) and 180 us through :func:`casadi.external`, the same numbers
+    bit for bit (the generated C does the same double operations in the same order)."""
 
     def __init__(self, library, name: str) -> None:
         self._fn = getattr(library, name)
@@ -267,9 +272,15 @@ def _step_library():
     from odin_cosim.control.codegen_cache import CompileError, load_or_build
 
     try:
-        return load_or_build([_step()], name="odin_observer").library
+        return load_or_build([_step()], name="odin_observer", flags=_OBSERVER_FLAGS).library
     except CompileError:
         return None
+
+
+def prepare_observer() -> bool:
+    """Compile (or find in the cache) the disturbance observer's step, as ``odin-cosim fmu build`` does for the
+    solvers, so that a first run does not wait for the compiler; False where no C compiler works."""
+    return _step_library() is not None
 
 
 def _observer_step():
