@@ -87,3 +87,28 @@ def test_bench_repeat_must_be_positive(capsys):
         main(["bench", "--repeat", "0"])
     assert exc.value.code == 2
     assert "0 must be >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_blasfeo_runs_both_builds_and_measures_their_difference(tmp_path, capsys, fmu_path):
+    """``bench --blasfeo --short``: the generic build and this machine's automatic choice, each in its own
+    process; the trajectories agree to rounding (they are not asserted bit-identical: FMA rounds otherwise)."""
+    from odin_cosim.control.blasfeo import blasfeo_choice
+
+    out = tmp_path / "blasfeo.json"
+    assert main(["bench", "--blasfeo", "--short", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert "generic" in doc["builds"] and len(doc["builds"]) == 2
+    auto = next(name for name in doc["builds"] if name != "generic")
+    assert doc["builds"]["generic"]["blasfeo"]["kernel"] == "generic"
+    assert doc["builds"][auto]["blasfeo"]["kernel"] == blasfeo_choice().kernel
+    cases = {"paper-3d", "paper-3d rti", "field-00", "field-01", "field-02"}
+    assert set(doc["difference"]) == cases
+    for name, diff in doc["difference"].items():
+        assert diff["steps_equal"], name
+        assert diff["position_max_m"] < 1e-6 and diff["thrust_max_n"] < 1e-3, (name, diff)
+        for build in doc["builds"].values():
+            times = build["cases"][name]
+            assert 0 < times["median"] <= times["p99"] <= times["max"], (name, times)
+    assert "fields pooled" in printed and auto in printed
