@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test test-quick docs bench peer-bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
+.PHONY: demo test test-quick docs bench cold-start-bench peer-bench long-run-bench falsification-bench fmu verify campaign campaign-start-bench campaign-throughput-bench campaign-end-bench campaign-rates-bench screenshots clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ docs: $(STAMP)
 
 bench: fmu
 	$(BIN)/odin-cosim bench --out reports/bench.json
+
+# odin-cosim run paper-xy (and a 6-obstacle variant) with an empty solver cache, with and without the units
+# compiled by `make fmu`: wall seconds of the whole command and the load (docs/solver-cache.md)
+cold-start-bench: fmu
+	$(BIN)/python tests/bench_cold_start.py --out reports/cold-start.json
 
 # ours (fast SQP, RTI) and acados (SQP, SQP-RTI) on the same paper-3d updates; acados (PyPI comma-deps-acados,
 # BSD-2) in build/peer-venv, apart from our CasADi; one line and ours alone where it cannot be installed

@@ -42,7 +42,11 @@ def fmu_command(args: argparse.Namespace) -> int:
             from odin_cosim.control.controller import prepare_solvers
             from odin_cosim.scenario import builtin_names, load_scenario
 
+            from odin_cosim.control.codegen_cache import install_objects, prebuilt_objects_dir
+
             prepare_solvers(load_scenario(name) for name in builtin_names())
+            if install_objects():  # their compiled units beside the FMU: a first run with an empty cache links them
+                print(prebuilt_objects_dir())
         return 0
     if args.fmu_command == "export":
         from odin_cosim.exchange.export import export_fmu

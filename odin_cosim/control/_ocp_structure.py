@@ -407,10 +407,18 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
     return ca.Function("stage", ins, outs, [f"in{i}" for i in range(len(ins))], names)
 
 
-def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict]:
-    """(the dynamics function of every interval, shared when identical; their residual-only and full cores).
+def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict, dict]:
+    """(the dynamics function of every interval, shared when identical; their residual-only and full cores;
+    the parameters each core reads).
 
-    A core is ``(core, pre)`` of :func:`_hoisted_core`, keyed by the id of the shared dynamics function.
+    A core is ``(core, pre)`` of :func:`_hoisted_core`, keyed by the id of the
+    shared dynamics function.  Its parameter input holds only the entries of
+    ``p`` the dynamics read (``p[params[id]]``: the current and the model's
+    parameters), so that its code does not depend on where the other blocks
+    (the obstacles) sit in ``p``: another obstacle count compiles to the same
+    core (:mod:`~odin_cosim.control.codegen_split`).  The intervals are
+    compared before their Jacobians are formed, so the Jacobian is built once
+    per distinct dynamics.
     """
     nlp = problem.nlp
     w, p, g = nlp["x"], nlp["p"], nlp["g"]
@@ -424,27 +432,28 @@ def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list,
             ca.vertcat(w[st.dyn_vars[k].tolist()], w[st.next_vars[k].tolist()]),
             ca.vertcat(v, xn),
         )
+        dyn.append(ca.Function("dyn", [v, xn, p], [expr], ["v", "xn", "p"], ["r"]))
+    dyn = _dedupe(dyn)
+    residuals: dict[int, tuple] = {}
+    cores: dict[int, tuple] = {}
+    params: dict[int, np.ndarray] = {}
+    for k, fn in enumerate(dyn):
+        if id(fn) in cores:
+            continue
+        v, xn, _ = fn.sx_in()
+        expr = fn.call(fn.sx_in())[0]
         jn = ca.jacobian(expr, xn)
         if not (jn.is_constant() and np.allclose(np.array(ca.DM(jn)), np.eye(nx))):
             raise _unsupported(f"the dynamics of interval {k} are not explicit in X_{k + 1}")
+        used = np.unique(np.concatenate([np.zeros(0, dtype=int), *_dependencies(expr, p)])).astype(int)
+        pd = ca.SX.sym("pd", len(used))
+        expr = ca.substitute(expr, p[used.tolist()], pd)
         jac = ca.jacobian(expr, v, {"allow_forward": False})
-        dyn.append(ca.Function("dyn", [v, xn, p], [expr, jac], ["v", "xn", "p"], ["r", "j"]))
-    dyn = _dedupe(dyn)
-    residuals: dict[int, tuple] = {}
-    for fn in dyn:
-        if id(fn) not in residuals:
-            sx_in = fn.sx_in()
-            residuals[id(fn)] = _hoisted_core(
-                f"odin_res_{len(residuals)}", sx_in[:2], [fn.call(sx_in)[0]], sx_in[2], ["v", "xn"], ["r"]
-            )
-    cores: dict[int, tuple] = {}
-    for fn in dyn:
-        if id(fn) not in cores:
-            sx_in = fn.sx_in()
-            cores[id(fn)] = _hoisted_core(
-                f"odin_dyn_{len(cores)}", sx_in[:2], fn.call(sx_in), sx_in[2], ["v", "xn"], ["r", "j"]
-            )
-    return dyn, residuals, cores
+        index = len(cores)
+        params[id(fn)] = used
+        residuals[id(fn)] = _hoisted_core(f"odin_res_{index}", [v, xn], [expr], pd, ["v", "xn"], ["r"])
+        cores[id(fn)] = _hoisted_core(f"odin_dyn_{index}", [v, xn], [expr, jac], pd, ["v", "xn"], ["r", "j"])
+    return dyn, residuals, cores, params
 
 
 def _path_functions(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict]:
@@ -515,7 +524,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     """The CasADi functions of the QP data and the merit, for the compiled driver, from the structure ``st``."""
     n = st.n
     nx = len(st.next_vars[0])
-    dyn, residuals, cores = _dynamics_cores(problem, st, nx)
+    dyn, residuals, cores, core_params = _dynamics_cores(problem, st, nx)
     path, path_h_fns = _path_functions(problem, st, nx)
     hess, cost_grad, cost_value = _lifted_cost(problem, st)
     init_rows, init_vars, init_fn = _init_function(problem, st, nx)
@@ -524,7 +533,8 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     W = ca.MX.sym("w", problem.n_w)
     P = ca.MX.sym("p", problem.n_p)
     Z = W[st.z_src.tolist()]
-    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in cores.items()}
+    core_p = {key: P[used.tolist()] for key, used in core_params.items()}
+    pre_vals = {key: (pre(core_p[key]) if pre is not None else None) for key, (_, pre) in cores.items()}
     pieces, size = [], 0
     lay = {name: [None] * (n + 1) for name in ("A", "B", "b", "C", "D", "lg", "ug")}
 
@@ -547,7 +557,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
             xn = W[st.next_vars[k].tolist()]
             core, _ = cores[id(dyn[k])]
             extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
-            r, jv = core(W[st.dyn_vars[k].tolist()], xn, P, *extra)
+            r, jv = core(W[st.dyn_vars[k].tolist()], xn, core_p[id(dyn[k])], *extra)
             dyn_res[k] = r
             args += [(r, core.sparsity_out(0)), (jv, core.sparsity_out(1))]
         if path[k] is not None:
@@ -576,7 +586,8 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     # the merit function's value at w comes with the QP data, from the residuals computed above
     merit_at_w = ca.vertcat(cost_value(Z, P), _violation(problem, st, g0, init_rows, dyn_res, path_h))
     qp_data = ca.Function("odin_qp_data", [W, P], [ca.vertcat(*pieces), merit_at_w], ["w", "p"], ["qp", "merit"])
-    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows)
+    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, core_params, dyn, path, path_h_fns, g0,
+                            init_rows)
     layout = _Layout(q=q_off, lbz=lbz_off, ubz=ubz_off, gx=gx_off, size=size, **lay)
     instr = sum(c.n_instructions() for c, _ in cores.values())
     return _Functions(qp_data=qp_data, merit=merit, layout=layout, hessian=hess, core_instructions=instr)
@@ -607,7 +618,8 @@ def _violation(problem, st, g0, init_rows, dyn_res, path_h):
     return viol
 
 
-def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows) -> ca.Function:
+def _merit_function(problem, st, W, P, Z, cost_value, residuals, core_params, dyn, path, path_h_fns, g0,
+                    init_rows) -> ca.Function:
     """``odin_merit(w, p) -> (f, v)``: the NLP's cost and the l1 norm of its constraint violation.
 
     Built from residual-only variants of the per-stage functions (their
@@ -615,12 +627,13 @@ def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path
     code stays small; the same formula as the ``merit`` output of the QP data.
     """
     n = st.n
-    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in residuals.items()}
+    core_p = {key: P[used.tolist()] for key, used in core_params.items()}
+    pre_vals = {key: (pre(core_p[key]) if pre is not None else None) for key, (_, pre) in residuals.items()}
     dyn_res = []
     for k in range(n):
         core, _ = residuals[id(dyn[k])]
         extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
-        dyn_res.append(core(W[st.dyn_vars[k].tolist()], W[st.next_vars[k].tolist()], P, *extra))
+        dyn_res.append(core(W[st.dyn_vars[k].tolist()], W[st.next_vars[k].tolist()], core_p[id(dyn[k])], *extra))
     path_h = [None] * (n + 1)
     for k in range(n + 1):
         if path[k] is None:

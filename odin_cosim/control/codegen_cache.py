@@ -37,8 +37,10 @@ file serializes concurrent builds of one entry.
 
 from __future__ import annotations
 
+import concurrent.futures
 import ctypes
 import fcntl
+import functools
 import hashlib
 import json
 import logging
@@ -53,6 +55,7 @@ import casadi as ca
 import numpy as np
 
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
+from odin_cosim.control import codegen_split
 from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
 
 __all__ = [
@@ -60,10 +63,14 @@ __all__ = [
     "CacheResult",
     "CompiledFunctions",
     "DEFAULT_FLAGS",
+    "OBJECTS_DIR",
+    "PREBUILT_ENV",
     "cache_root",
     "compile_count",
     "compiler_command",
+    "install_objects",
     "load_or_build",
+    "prebuilt_objects_dir",
 ]
 
 LOG = logging.getLogger(__name__)
@@ -72,12 +79,19 @@ NOTICE = logging.getLogger("odin_cosim.notice")
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 """Compiler flags of every build (part of the cache key)."""
+OBJECTS_DIR = "objects"
+"""The folder of the compiled units (:mod:`~odin_cosim.control.codegen_split`) in the cache root, by content."""
+PREBUILT_ENV = "ODIN_COSIM_PREBUILT"
+"""Environment variable naming the folder of the units compiled when the package was set up
+(default :func:`prebuilt_objects_dir`); ``"none"``: no such folder."""
 _KEY_FUNCTION = "cache_key_tag"
 _LIB = "lib.so"
 _SOURCE = "source.c"
 _MANIFEST = "manifest.json"
 _BUILDS = 0
 _LOADED: dict[tuple[str, str], "CompiledFunctions"] = {}  # (entry, lib SHA-256) -> loaded once per process
+_USED_OBJECTS: dict[str, Path] = {}
+"""The object files of the units this process linked, by file name (for :func:`install_objects`)."""
 _HASHED: dict[str, tuple[int, int, int, str]] = {}
 """SHA-256 of library files this process has read, by path, with the (inode, size, mtime) they had then."""
 
@@ -230,11 +244,77 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, CompiledFuncti
     expected = manifest.get("lib_sha256")
     if not lib.is_file() or _library_sha256(lib) != expected:
         return "corrupt", None
+    for name in manifest.get("objects", []):  # what install_objects copies
+        _USED_OBJECTS[name] = entry.parent / OBJECTS_DIR / name
     try:
         return "hit", _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))
     except (RuntimeError, ValueError) as exc:
         LOG.warning("cache entry %s does not load (%s); rebuilding", entry, exc)
         return "unloadable", None
+
+
+def prebuilt_objects_dir() -> Path | None:
+    """The folder of the units compiled when the package was set up, or None (``$ODIN_COSIM_PREBUILT=none``).
+
+    ``$ODIN_COSIM_PREBUILT`` when set, else ``solver-objects`` beside the
+    plant FMU (``build/fmu/`` in a source checkout, ``~/.cache/odin-cosim/``
+    when installed: :func:`odin_cosim.fmu.build.default_fmu_path`), where
+    ``odin-cosim fmu build`` (``make fmu``) puts the units of the built-in
+    scenarios' solvers (:func:`install_objects`).
+    """
+    named = os.environ.get(PREBUILT_ENV, "").strip()
+    if named:
+        return None if named == "none" else Path(named)
+    from odin_cosim.fmu.build import default_fmu_path
+
+    return default_fmu_path().parent / "solver-objects"
+
+
+def install_objects(directory=None) -> int:
+    """Copy the object files of the units this process linked into ``directory`` (default :func:`prebuilt_objects_dir`).
+
+    Returns how many files were copied (those already there are kept).  The
+    files are content-addressed (the unit's text, the compiler and its
+    flags), so a later build that needs one of them links it instead of
+    compiling it, whatever cache root it uses.
+    """
+    target = prebuilt_objects_dir() if directory is None else Path(directory)
+    if target is None:
+        return 0
+    target.mkdir(parents=True, exist_ok=True)
+    copied = 0
+    prebuilt = prebuilt_objects_dir()
+    for name, path in sorted(_USED_OBJECTS.items()):
+        if not path.is_file() and prebuilt is not None:
+            path = prebuilt / name
+        if not (target / name).is_file() and path.is_file():
+            atomic_write_bytes(target / name, path.read_bytes())
+            copied += 1
+    return copied
+
+
+def _workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) -> tuple[str, Path | None]:
+    """The object file name of ``unit`` and where it is already compiled (the cache's folder, then the prebuilt one)."""
+    digest = hashlib.sha256(f"{unit.text}\0{build_key}".encode()).hexdigest()
+    name = f"{unit.symbol}-{digest[:16]}.o"
+    prebuilt = prebuilt_objects_dir()
+    for folder in (objects, prebuilt):
+        if folder is not None and (folder / name).is_file():
+            return name, folder / name
+    return name, None
+
+
+@functools.lru_cache(maxsize=1)
+def _split_digest() -> str:
+    """SHA-256 of :mod:`~odin_cosim.control.codegen_split` (how a library is cut into units: part of every key)."""
+    return hashlib.sha256(Path(codegen_split.__file__).read_bytes()).hexdigest()
 
 
 def _build(
@@ -245,20 +325,60 @@ def _build(
     flags: tuple[str, ...],
     libraries: tuple[str, ...],
     names: list[str],
+    object_key: str,
 ) -> str:
+    """Compile ``source`` into the entry's library: its straight-line units from the object store or in parallel.
+
+    The units of :func:`codegen_split.split_source` already compiled (in the
+    cache's ``objects/`` or the prebuilt folder) are linked as they are;
+    the others and the first unit are compiled at once, one compiler per
+    core, then everything is linked with ``flags`` and ``libraries``.
+    """
     global _BUILDS
     entry.mkdir(parents=True, exist_ok=True)
     (entry / _MANIFEST).unlink(missing_ok=True)  # invalidate first: the entry is rebuilt
     atomic_write_bytes(entry / _SOURCE, source.encode())
+    first, units = codegen_split.split_source(source)
+    objects = entry.parent / OBJECTS_DIR
+    compile_flags = tuple(f for f in flags if f != "-shared")
+    jobs, linked = [], []
+    for unit in units:
+        name, found = _object_path(unit, object_key, objects)
+        if found is None:
+            objects.mkdir(parents=True, exist_ok=True)
+            found = objects / name
+            jobs.append((unit.text, found))
+        linked.append(found)
+        _USED_OBJECTS[name] = found
+    work = Path(tempfile.mkdtemp(prefix=".build-", dir=entry))
     tmp_lib = temporary_name(entry / _LIB)  # the compiler writes it; moved into place when complete
-    args = [*flags, str(entry / _SOURCE), "-o", str(tmp_lib), *libraries, "-lm"]
-    LOG.info("compiling %s", " ".join([*compiler, *args]))
-    _BUILDS += 1
     try:
-        run_compiler(args, compiler=compiler, what=f"compiling {entry.name}")
+        main_object = work / "first.o"
+        sources = [(first, main_object)] + jobs
+        LOG.info("compiling %s: %d of %d units (%d from the object store)", entry.name, len(sources),
+                 len(units) + 1, len(units) + 1 - len(sources))
+
+        def compile_unit(index: int) -> None:
+            text, target = sources[index]
+            source_path = work / f"unit{index}.c"
+            source_path.write_text(text)
+            tmp_object = work / f"unit{index}.o"
+            run_compiler([*compile_flags, "-c", str(source_path), "-o", str(tmp_object)], compiler=compiler,
+                         what=f"compiling {entry.name} (unit {index} of {len(sources)})")
+            os.replace(tmp_object, target)  # the work folder is in the cache root: an atomic rename
+
+        _BUILDS += 1
+        order = sorted(range(len(sources)), key=lambda i: -len(sources[i][0]))  # longest first
+        with concurrent.futures.ThreadPoolExecutor(max_workers=min(_workers(), len(sources))) as pool:
+            for done in [pool.submit(compile_unit, i) for i in order]:
+                done.result()
+        args = [*flags, str(main_object), *(str(p) for p in linked), "-o", str(tmp_lib), *libraries, "-lm"]
+        LOG.info("linking %s", " ".join([*compiler, *args]))
+        run_compiler(args, compiler=compiler, what=f"linking {entry.name}")
         os.replace(tmp_lib, entry / _LIB)
     finally:
         tmp_lib.unlink(missing_ok=True)
+        shutil.rmtree(work, ignore_errors=True)
     manifest = {
         "key": key,
         "lib_sha256": _sha256_file(entry / _LIB),
@@ -268,6 +388,7 @@ def _build(
         "compiler_command": list(compiler),
         "flags": list(flags),
         "libraries": list(libraries),
+        "objects": [p.name for p in linked],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     atomic_write_bytes(entry / _MANIFEST, json.dumps(manifest, indent=1).encode())
@@ -370,7 +491,10 @@ def load_or_build(
     build_args = " ".join(flags) + "\0" + " ".join(libraries)
     for directory, alias in key_aliases:
         build_args = build_args.replace(directory, f"<{alias}>")
-    key = hashlib.sha256("\0".join([body, ca.__version__, version, " ".join(compiler), build_args]).encode()).hexdigest()
+    key = hashlib.sha256(
+        "\0".join([body, ca.__version__, version, " ".join(compiler), build_args, _split_digest()]).encode()
+    ).hexdigest()
+    object_key = "\0".join([version, " ".join(compiler), build_args.split("\0")[0]])
     entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
     entry.mkdir(parents=True, exist_ok=True)
     with open(entry / ".lock", "w") as lock:
@@ -386,7 +510,7 @@ def load_or_build(
             if [f.name() for f in functions] != list(function_names):
                 raise ValueError(f"the generated functions {[f.name() for f in functions]} are not {function_names}")
         source = _generate([*functions, _key_function(key)], name) + extra_source
-        lib_sha256 = _build(entry, source, key, compiler, flags, libraries, names)
+        lib_sha256 = _build(entry, source, key, compiler, flags, libraries, names, object_key)
         result = CacheResult(entry, key, True, reason, time.perf_counter() - start)
         try:
             return _load(entry, names, key, lib_sha256, result)
