@@ -154,20 +154,31 @@ def _classify_rows(problem: NLPProblem, b: _Blocks, loc: list, deps: list) -> tu
     nlp = problem.nlp
     w, g = nlp["x"], nlp["g"]
     eq = problem.lbg == problem.ubg
-    jac = ca.jacobian(g, w)
     x_of = {int(v): (k, i) for k in range(b.n + 1) for i, v in enumerate(b.X(k))}
 
+    deps = [[int(v) for v in d] for d in deps]
+    tops = [max((x_of[v][0] for v in d if v in x_of), default=-1) for d in deps]
+    blocks: dict[int, tuple[dict, ca.SX]] = {}
+
     def unit(row: int, var: int) -> bool:
-        entry = jac[row, var]
+        """Whether d g[row] / d w[var] is the constant 1, for ``var`` in the state of the row's last stage.
+
+        The Jacobian of the rows of one last stage in that stage's state, once
+        per stage (the whole Jacobian would differentiate every interval's dynamics).
+        """
+        top = tops[row]
+        if top not in blocks:
+            rows = [r for r, t in enumerate(tops) if t == top]
+            blocks[top] = ({r: i for i, r in enumerate(rows)}, ca.jacobian(g[rows], w[b.X(top).tolist()]))
+        position, jac = blocks[top]
+        entry = jac[position[row], var - int(b.X(top)[0])]
         return entry.is_constant() and float(ca.DM(entry)) == 1.0
 
     init_rows, init_vars = [], []
     dyn = [dict() for _ in range(b.n)]
     others = []
     for r, d in enumerate(deps):
-        d = [int(v) for v in d]
-        xs = [x_of[v] for v in d if v in x_of]
-        top = max((k for k, _ in xs), default=-1)
+        top = tops[r]
         if eq[r] and len(d) == 1 and top == 0 and unit(r, d[0]):
             init_rows.append(r)
             init_vars.append(d[0])

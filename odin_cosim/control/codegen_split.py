@@ -49,13 +49,12 @@ _HEADER = re.compile(
     r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
     r"casadi_real\* w, int mem\) \{$"
 )
-_DECLARATION = re.compile(r"^  casadi_real a\d+(, a\d+)*;$")
-_ASSIGN = re.compile(r"^  (a\d+)=(.*);$")
-_OUTPUT = re.compile(r"^  if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=(a\d+);$")
-_ARG_READ = re.compile(r"arg\[\d+\]\? arg\[\d+\]\[\d+\] : 0")
-_VARIABLE = re.compile(r"\ba\d+\b")
+_DECLARATION = re.compile(r"  casadi_real a\d+(?:, a\d+)*;")
+_STATEMENT = re.compile(
+    r"  (?:a\d+=(?:[\w .+\-*/(),<>=!?:&|]|arg\[\d+\]\? arg\[\d+\]\[\d+\] : 0)*"
+    r"|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=a\d+);"
+)
 _CALLED = re.compile(r"\b([A-Za-z_]\w*)\(")
-_SAFE_RHS = re.compile(r"^[\w\s.+\-*/(),<>=!?:&|]*$")
 _HELPER = re.compile(r"^(casadi_real|void|casadi_int) (casadi_\w+)\(")
 _MATH = frozenset({
     "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh",
@@ -66,51 +65,44 @@ _MATH = frozenset({
 
 @dataclass
 class _Straight:
-    """One straight-line function of the text: where it is and its statements."""
+    """One straight-line function of the text: where it is, its length and the helpers it calls."""
 
     name: str
     start: int  # line index of the header
     stop: int  # line index after the closing brace
-    statements: list[str]
-    writes: list[str | None]  # variable written by each statement
-    reads: list[tuple[str, ...]]  # variables read by each statement
+    statements: int
     helpers: set[str]
 
 
 def _straight(lines: list[str], start: int) -> _Straight | None:
-    """The function whose header is ``lines[start]``, if it is straight-line code of the scalar form."""
+    """The function whose header is ``lines[start]``, if it is straight-line code of the scalar form.
+
+    Its body: declarations of scalars ``aNNNN``, then statements that assign
+    one of them from the others, from constants, from an input entry
+    (``arg[i]? arg[i][j] : 0``) through arithmetic, comparisons and calls of
+    ``<math.h>`` or CasADi's scalar helpers, or that write one to an output
+    entry, then ``return 0;``.
+    """
     match = _HEADER.match(lines[start])
     if match is None:
         return None
     i = start + 1
-    while i < len(lines) and _DECLARATION.match(lines[i]):
+    while i < len(lines) and _DECLARATION.fullmatch(lines[i]):
         i += 1
-    statements, writes, reads, helpers = [], [], [], set()
+    first = i
     while i < len(lines) and lines[i] != "  return 0;":
-        line = lines[i]
-        assign = _ASSIGN.match(line)
-        if assign is not None:
-            rhs = _ARG_READ.sub("0", assign.group(2))
-            if "[" in rhs or not _SAFE_RHS.match(rhs):
-                return None
-            for called in _CALLED.findall(rhs):
-                if called.startswith("casadi_"):
-                    helpers.add(called)
-                elif called not in _MATH:
-                    return None
-            statements.append(line)
-            writes.append(assign.group(1))
-            reads.append(tuple(_VARIABLE.findall(rhs)))
-        elif _OUTPUT.match(line):
-            statements.append(line)
-            writes.append(None)
-            reads.append((_OUTPUT.match(line).group(1),))
-        else:
+        if not _STATEMENT.fullmatch(lines[i]):
             return None
         i += 1
     if i + 1 >= len(lines) or lines[i + 1] != "}":
         return None
-    return _Straight(match.group(1), start, i + 2, statements, writes, reads, helpers)
+    helpers = set()
+    for called in set(_CALLED.findall("\n".join(lines[first:i]))):
+        if called.startswith("casadi_"):
+            helpers.add(called)
+        elif called not in _MATH:
+            return None
+    return _Straight(match.group(1), start, i + 2, i - first, helpers)
 
 
 def _helper_definitions(lines: list[str]) -> dict[str, str]:
@@ -175,7 +167,7 @@ def split_source(source: str) -> tuple[str, list[ObjectUnit]]:
     i = 0
     while i < len(lines):
         fn = _straight(lines, i) if lines[i].startswith("static int casadi_f") else None
-        if fn is not None and len(fn.statements) >= MIN_STATEMENTS:
+        if fn is not None and fn.statements >= MIN_STATEMENTS:
             functions.append(fn)
             i = fn.stop
         else:
