@@ -54,6 +54,7 @@ nav:
       - The published method: published-method.md
       - Benchmarks: benchmarks.md
       - Real-time iteration: real-time-iteration.md
+      - The compiled solver and its cache: solver-cache.md
       - File formats: file-formats.md
       - Architecture: architecture.md
   - API reference:

@@ -24,7 +24,21 @@ Layout of the cache (default ``~/.cache/odin-cosim/nmpc/``, overridden by
     <root>/<name>-<key[:20]>/
         lib.so          the compiled library
         source.c        the generated C text (kept for inspection)
-        manifest.json   key, SHA-256 of lib.so, CasADi version, flags
+        manifest.json   key, SHA-256 of lib.so, CasADi version, flags, the units linked
+    <root>/objects/
+        odin_fn_<text hash>-<build hash>.o   compiled units, by content
+
+The C text is cut into units (:mod:`~odin_cosim.control.codegen_split`): each
+long straight-line function in a unit of its own, named by the SHA-256 of its
+text, and the rest.  A unit's object file is named by that text and by the
+compiler, its version and the flags, so it is the same file for every library
+that has the same function (another obstacle count has the same dynamics
+cores, the same cost): a build looks for each unit in ``objects/``, then in
+the folder of units compiled when the package was set up
+(:func:`prebuilt_objects_dir`, filled by ``odin-cosim fmu build``), compiles
+the missing ones and the rest at once, one compiler per core, and links them.
+Every object is compiled under a temporary name in the cache root and renamed
+into place, so a crash leaves no half-written object under a valid name.
 
 An entry is used only when its manifest names the same key, the library's
 checksum matches the manifest, the library loads, and the key embedded in the

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 __all__ = ["MIN_STATEMENTS", "ObjectUnit", "split_source"]
 
-MIN_STATEMENTS = 50
-"""Straight-line functions with fewer statements stay in the first unit (not worth an object of their own)."""
+MIN_STATEMENTS = 200
+"""Straight-line functions with fewer statements stay in the first unit (not worth an object of their own:
+the library's key tag, the clearance rows)."""
 
 
 @dataclass(frozen=True)
