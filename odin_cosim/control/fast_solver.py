@@ -544,8 +544,9 @@ class FastSolver:
     in every scenario.  0.02 N (tried earlier) made most hydro updates take
     a second QP only to confirm the first.
 
-    Construction compiles the problem's code once (~6 s with gcc -O2, cached
-    on disk), otherwise it loads it from the cache (the first time in a
+    Construction compiles the problem's code once (cached on disk; the units
+    it shares with a shape built before are linked, not compiled:
+    docs/solver-cache.md), otherwise it loads it from the cache (the first time in a
     process) or reuses the loaded library, and creates this instance's
     workspaces (well under a millisecond).  Instances share no state; an
     instance is not thread-safe.
