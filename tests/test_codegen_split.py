@@ -100,7 +100,8 @@ def test_prebuilt_objects_are_installed_and_found(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("line", ["  a0=w[3];", "  for (i=0; i<3; ++i) a0+=a1;", "  a0=casadi_unknown_thing(a1);"])
 def test_split_refuses_what_is_not_straight_line(line):
-    body = ["static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {",
+    header = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {"
+    body = [header,
             "  casadi_real a0, a1;"] + ["  a1=(a0*a0);"] * 250 + [line, "  return 0;", "}"]
     source = "casadi_real casadi_sq(casadi_real x) { return x*x;}\n" + "\n".join(body) + "\n"
     assert codegen_split.split_source(source) == (source, [])

@@ -331,6 +331,18 @@ def _split_digest() -> str:
     return hashlib.sha256(Path(codegen_split.__file__).read_bytes()).hexdigest()
 
 
+def _extra_unit(function_names: list[str], extra_source: str) -> str:
+    """``extra_source`` as a translation unit of its own: CasADi's types, the export macro, the prototypes."""
+    head = ["/* hand-written C compiled apart from the generated code (odin_cosim.control.codegen_cache) */",
+            "#ifndef casadi_real", "#define casadi_real double", "#endif",
+            "#ifndef casadi_int", "#define casadi_int long long int", "#endif",
+            "#ifndef CASADI_SYMBOL_EXPORT", "#define CASADI_SYMBOL_EXPORT", "#endif"]
+    for fn in function_names:
+        head.append(f"int {fn}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);")
+        head.append(f"int {fn}_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);")
+    return "\n".join(head) + "\n" + extra_source
+
+
 def _build(
     entry: Path,
     source: str,
@@ -340,18 +352,20 @@ def _build(
     libraries: tuple[str, ...],
     names: list[str],
     object_key: str,
+    extra: str | None = None,
 ) -> str:
     """Compile ``source`` into the entry's library: its straight-line units from the object store or in parallel.
 
     The units of :func:`codegen_split.split_source` already compiled (in the
     cache's ``objects/`` or the prebuilt folder) are linked as they are;
-    the others and the first unit are compiled at once, one compiler per
-    core, then everything is linked with ``flags`` and ``libraries``.
+    the others, the first unit and ``extra`` (a unit of its own, if given)
+    are compiled at once, one compiler per core, then everything is linked
+    with ``flags`` and ``libraries``.
     """
     global _BUILDS
     entry.mkdir(parents=True, exist_ok=True)
     (entry / _MANIFEST).unlink(missing_ok=True)  # invalidate first: the entry is rebuilt
-    atomic_write_bytes(entry / _SOURCE, source.encode())
+    atomic_write_bytes(entry / _SOURCE, (source + ("" if extra is None else "\n" + extra)).encode())
     first, units = codegen_split.split_source(source)
     objects = entry.parent / OBJECTS_DIR
     compile_flags = tuple(f for f in flags if f != "-shared")
@@ -369,8 +383,10 @@ def _build(
     try:
         main_object = work / "first.o"
         sources = [(first, main_object)] + jobs
-        LOG.info("compiling %s: %d of %d units (%d from the object store)", entry.name, len(sources),
-                 len(units) + 1, len(units) + 1 - len(sources))
+        if extra is not None:
+            sources.append((extra, work / "extra.o"))
+        LOG.info("compiling %s: %d units at once, %d linked from the object store", entry.name, len(sources),
+                 len(units) - len(jobs))
 
         def compile_unit(index: int) -> None:
             text, target = sources[index]
@@ -386,7 +402,8 @@ def _build(
         with concurrent.futures.ThreadPoolExecutor(max_workers=min(_workers(), len(sources))) as pool:
             for done in [pool.submit(compile_unit, i) for i in order]:
                 done.result()
-        args = [*flags, str(main_object), *(str(p) for p in linked), "-o", str(tmp_lib), *libraries, "-lm"]
+        own = [main_object] + ([] if extra is None else [work / "extra.o"])
+        args = [*flags, *(str(p) for p in own + linked), "-o", str(tmp_lib), *libraries, "-lm"]
         LOG.info("linking %s", " ".join([*compiler, *args]))
         run_compiler(args, compiler=compiler, what=f"linking {entry.name}")
         os.replace(tmp_lib, entry / _LIB)
@@ -416,6 +433,7 @@ def load_or_build(
     cache_dir=None,
     flags: tuple[str, ...] = DEFAULT_FLAGS,
     extra_source: str = "",
+    extra_unit: bool = False,
     extra_functions: tuple[str, ...] = (),
     libraries: tuple[str, ...] = (),
     key_material: str | None = None,
@@ -440,6 +458,11 @@ def load_or_build(
         Hand-written C appended to the generated code (part of the key); it
         may call the generated functions and define further functions with
         CasADi's external calling convention or a plain C interface.
+    extra_unit : bool
+        Compile ``extra_source`` as a translation unit of its own, in parallel
+        with the rest (part of the key).  It then sees only ``casadi_real``,
+        ``casadi_int``, ``CASADI_SYMBOL_EXPORT`` and the prototypes of the
+        generated functions and of their ``_work`` functions.
     extra_functions : tuple of str
         Names of functions defined in ``extra_source`` to load with
         :func:`casadi.external` as well.
@@ -506,7 +529,8 @@ def load_or_build(
     for directory, alias in key_aliases:
         build_args = build_args.replace(directory, f"<{alias}>")
     key = hashlib.sha256(
-        "\0".join([body, ca.__version__, version, " ".join(compiler), build_args, _split_digest()]).encode()
+        "\0".join([body, ca.__version__, version, " ".join(compiler), build_args, _split_digest(),
+                   f"extra unit {bool(extra_unit)}"]).encode()
     ).hexdigest()
     object_key = "\0".join([version, " ".join(compiler), build_args.split("\0")[0]])
     entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
@@ -523,8 +547,10 @@ def load_or_build(
             functions = list(functions)
             if [f.name() for f in functions] != list(function_names):
                 raise ValueError(f"the generated functions {[f.name() for f in functions]} are not {function_names}")
-        source = _generate([*functions, _key_function(key)], name) + extra_source
-        lib_sha256 = _build(entry, source, key, compiler, flags, libraries, names, object_key)
+        generated = _generate([*functions, _key_function(key)], name)
+        alone = _extra_unit([f.name() for f in functions], extra_source) if extra_unit and extra_source else None
+        source = generated + ("" if alone is not None else extra_source)
+        lib_sha256 = _build(entry, source, key, compiler, flags, libraries, names, object_key, alone)
         result = CacheResult(entry, key, True, reason, time.perf_counter() - start)
         try:
             return _load(entry, names, key, lib_sha256, result)

@@ -346,6 +346,7 @@ def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
         cache_dir=cache_dir,
         flags=flags,
         libraries=libs,
+        extra_unit=True,
         key_material=f"odin_nmpc fast solver\0{problem.fingerprint()}\0{_GENERATOR_DIGEST}",
         function_names=_FUNCTIONS,
         key_aliases=((str(_casadi_root()), "casadi"),),
