@@ -56,7 +56,7 @@ _STATEMENT = re.compile(
     r"|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=a\d+);"
 )
 _BODY = re.compile(f"(?:{_STATEMENT.pattern}\n)*{_STATEMENT.pattern}")
-_CALLED = re.compile(r"([A-Za-z_]\w*)\(")  # leftmost matches are whole identifiers (no \\b: 3x faster)
+_CALLED = re.compile(r"([A-Za-z_]\w*)\(")  # leftmost matches are whole identifiers (a word boundary: 3x slower)
 _HELPER = re.compile(r"^(casadi_real|void|casadi_int) (casadi_\w+)\(")
 _MATH = frozenset({
     "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh",
