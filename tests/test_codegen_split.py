@@ -105,3 +105,20 @@ def test_split_refuses_what_is_not_straight_line(line):
             "  casadi_real a0, a1;"] + ["  a1=(a0*a0);"] * 250 + [line, "  return 0;", "}"]
     source = "casadi_real casadi_sq(casadi_real x) { return x*x;}\n" + "\n".join(body) + "\n"
     assert codegen_split.split_source(source) == (source, [])
+
+
+@pytest.mark.slow
+def test_obstacle_count_shares_the_dynamics_and_cost_units():
+    from odin_cosim.control.codegen_cache import _generate
+    from odin_cosim.control.fast_solver import generate_code
+    from odin_cosim.control.ocp import build_tracking_ocp
+    from odin_cosim.control.ocp_settings import OCPSettings
+
+    symbols = []
+    for slots in (2, 4):
+        code = generate_code(build_tracking_ocp(OCPSettings(obstacle_slots=slots)))
+        symbols.append({u.symbol for u in codegen_split.split_source(_generate(list(code.functions), "t"))[1]})
+    shared, only = symbols[0] & symbols[1], symbols[0] ^ symbols[1]
+    # shared: the dynamics core and its hoisted terms, the residual core and its terms, the cost and its gradient
+    assert len(shared) >= 6
+    assert only  # the stage blocks hold the clearance rows: they differ
