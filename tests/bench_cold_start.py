@@ -8,8 +8,10 @@ Runs, each in a fresh process with its own empty ``$ODIN_COSIM_CACHE``:
 * the same two without them (``ODIN_COSIM_PREBUILT=none``: everything compiled);
 * ``paper-xy`` again with the cache the first run left (a warm start).
 
-Prints one line per run (wall seconds, the run's own timing line) and the
-machine's load average before and after, and writes the JSON to ``--out``.
+Prints one line per run (wall seconds, the CPU seconds of the run and its
+compilers, the run's own set-up time) and the machine's load average before
+and after, and writes the JSON to ``--out``.  On a loaded machine the wall
+time grows with the load; the CPU time much less.
 No assertion: the numbers are for the docs (docs/solver-cache.md).
 
 Usage: ``python tests/bench_cold_start.py [--out FILE] [--repeat N]`` (``make cold-start-bench``).
@@ -21,6 +23,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -49,13 +52,17 @@ def timed_run(scenario: str, cache: Path, out: Path, prebuilt: bool) -> dict:
     env = dict(os.environ, ODIN_COSIM_CACHE=str(cache))
     if not prebuilt:
         env["ODIN_COSIM_PREBUILT"] = "none"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "odin_cosim.cli", "run", scenario, "--out", str(out)],
                           cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     match = _TIMING.search(done.stdout)
     split = dict(zip(("imports_s", "setup_s", "loop_s", "writing_s"), map(float, match.groups()))) if match else {}
-    return {"scenario": Path(scenario).stem, "prebuilt": prebuilt, "wall_s": round(wall, 2), "exit": done.returncode,
+    return {"scenario": Path(scenario).stem, "prebuilt": prebuilt, "wall_s": round(wall, 2),
+            "cpu_s": round(cpu, 2), "exit": done.returncode,
             **split}
 
 
@@ -77,13 +84,15 @@ def main(argv=None) -> int:
                     run = timed_run(scenario, cache, folder / "out", prebuilt)
                     runs.append(run)
                     print(f"{run['scenario']:<11} {'prebuilt units' if prebuilt else 'nothing prebuilt':<16} "
-                          f"{run['wall_s']:6.2f} s wall (set-up {run.get('setup_s', float('nan')):.2f} s)", flush=True)
+                          f"{run['wall_s']:6.2f} s wall, {run['cpu_s']:6.2f} s CPU "
+                          f"(set-up {run.get('setup_s', float('nan')):.2f} s)", flush=True)
                     if scenario == "paper-xy" and prebuilt:
                         warm = timed_run(scenario, cache, folder / "out", prebuilt)
                         warm["warm"] = True
                         runs.append(warm)
-                        print(f"{'paper-xy':<11} {'warm cache':<16} {warm['wall_s']:6.2f} s wall "
-                              f"(set-up {warm.get('setup_s', float('nan')):.2f} s)", flush=True)
+                        print(f"{'paper-xy':<11} {'warm cache':<16} {warm['wall_s']:6.2f} s wall, "
+                              f"{warm['cpu_s']:6.2f} s CPU (set-up {warm.get('setup_s', float('nan')):.2f} s)",
+                              flush=True)
     load_after = os.getloadavg()
     print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1 min), {os.cpu_count()} cores")
     document = {"runs": runs, "load_before": load_before, "load_after": load_after, "cores": os.cpu_count()}
