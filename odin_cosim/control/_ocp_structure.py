@@ -367,8 +367,13 @@ class _Functions:
     core_instructions: int
 
 
-def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsities: list) -> ca.Function:
-    """The dense QP blocks of stage ``k`` from its core outputs, as straight-line SX code.
+_STAGE_PARTS = {"dynamics": ("A", "B", "b"), "path": ("C", "D", "lg", "ug", "gx")}
+"""The outputs of each part of a stage's blocks (see :func:`_stage_function`)."""
+
+
+def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsities: list,
+                    part: str) -> ca.Function | None:
+    """One part of the dense QP blocks of stage ``k`` from its core outputs, as straight-line SX code.
 
     Inputs: the dynamics residual and Jacobian (``k < N``), then the path
     functions' values and Jacobians (where stage ``k`` has path rows), with the
@@ -379,6 +384,13 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
     Jacobian ``gx`` in ``X_{k+1}`` (for the multipliers).  Selecting the
     variables, negating and densifying here, instead of in the MX graph,
     leaves no sparse products or copies between the core calls.
+
+    ``part`` ``"dynamics"`` gives ``A, B, b`` (inputs: the dynamics residual
+    and Jacobian only), ``"path"`` the path rows' blocks (every input); None
+    where the stage has no such blocks.  The dynamics part does not depend on
+    the obstacle count, so its code is shared between problem shapes
+    (:mod:`~odin_cosim.control.codegen_split`); the blocks are the same
+    expressions as those of one function of both parts.
     """
     ins = [ca.SX.sym(f"in{i}", sp) for i, sp in enumerate(sparsities)]
     ncol = st.nxs[k] + st.nus[k]
@@ -414,8 +426,12 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
         if st.path_subst[k]:
             outs.append(gx)
             names.append("gx")
-    outs = [ca.vec(ca.densify(o)) for o in outs]
-    return ca.Function("stage", ins, outs, [f"in{i}" for i in range(len(ins))], names)
+    kept = [(ca.vec(ca.densify(o)), name) for o, name in zip(outs, names) if name in _STAGE_PARTS[part]]
+    if not kept:
+        return None
+    inputs = ins[:2] if part == "dynamics" else ins
+    return ca.Function(f"stage_{part}", inputs, [o for o, _ in kept], [f"in{i}" for i in range(len(inputs))],
+                       [name for _, name in kept])
 
 
 def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict, dict]:
@@ -575,16 +591,22 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
             outs = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
             path_h[k] = outs[0]
             args += [(o, path[k].sparsity_out(i)) for i, o in enumerate(outs)]
-        stage_fns.append(_stage_function(problem, st, k, nx, [sp for _, sp in args]))
+        stage_fns.append([_stage_function(problem, st, k, nx, [sp for _, sp in args], part) for part in _STAGE_PARTS])
         stage_args.append([a for a, _ in args])
-    stage_fns = _renamed(_dedupe(stage_fns), "odin_stage")
+    for i, part in enumerate(_STAGE_PARTS):  # each part's distinct functions, named odin_stage_<part>_<j>
+        present = iter(_renamed(_dedupe([f[i] for f in stage_fns if f[i] is not None]), f"odin_stage_{part}"))
+        for fns in stage_fns:
+            fns[i] = next(present) if fns[i] is not None else None
     for k in range(n + 1):
-        blocks = stage_fns[k](*stage_args[k])
-        for name, block in zip(stage_fns[k].name_out(), blocks):
-            if name == "gx":
-                gx_parts.append(block)
-            else:
-                put(name, k, block)
+        for fn in stage_fns[k]:
+            if fn is None:
+                continue
+            blocks = fn(*stage_args[k][: fn.n_in()])
+            for name, block in zip(fn.name_out(), blocks):
+                if name == "gx":
+                    gx_parts.append(block)
+                else:
+                    put(name, k, block)
     lb_const = np.full(st.n_z, 0.0)
     ub_const = np.full(st.n_z, 0.0)
     for v, zi in enumerate(st.w_primary):
