@@ -327,8 +327,12 @@ def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) 
 
 @functools.lru_cache(maxsize=1)
 def _split_digest() -> str:
-    """SHA-256 of :mod:`~odin_cosim.control.codegen_split` (how a library is cut into units: part of every key)."""
-    return hashlib.sha256(Path(codegen_split.__file__).read_bytes()).hexdigest()
+    """SHA-256 of :mod:`~odin_cosim.control.codegen_split` and of this module: how a library is cut into units
+    and built (part of every key)."""
+    h = hashlib.sha256()
+    for path in (Path(codegen_split.__file__), Path(__file__)):
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def _extra_unit(function_names: list[str], extra_source: str) -> str:
