@@ -379,24 +379,24 @@ def _build(
         if found is None:
             objects.mkdir(parents=True, exist_ok=True)
             found = objects / name
-            jobs.append((unit.text, found))
+            jobs.append((unit.text, found, unit.symbol))
         linked.append(found)
         _USED_OBJECTS[name] = found
     work = Path(tempfile.mkdtemp(prefix=".build-", dir=entry))
     tmp_lib = temporary_name(entry / _LIB)  # the compiler writes it; moved into place when complete
     try:
         main_object = work / "first.o"
-        sources = [(first, main_object)] + jobs
+        sources = [(first, main_object, "first")] + jobs
         if extra is not None:
-            sources.append((extra, work / "extra.o"))
+            sources.append((extra, work / "extra.o", "extra"))
         LOG.info("compiling %s: %d units at once, %d linked from the object store", entry.name, len(sources),
                  len(units) - len(jobs))
 
         def compile_unit(index: int) -> None:
-            text, target = sources[index]
-            source_path = work / f"unit{index}.c"
+            text, target, stem = sources[index]
+            source_path = work / f"{stem}.c"  # its name is in the object: the same for every build of it
             source_path.write_text(text)
-            tmp_object = work / f"unit{index}.o"
+            tmp_object = work / f"{stem}.tmp.o"
             run_compiler([*compile_flags, "-c", str(source_path), "-o", str(tmp_object)], compiler=compiler,
                          what=f"compiling {entry.name} (unit {index} of {len(sources)})")
             os.replace(tmp_object, target)  # the work folder is in the cache root: an atomic rename
@@ -536,7 +536,7 @@ def load_or_build(
         "\0".join([body, ca.__version__, version, " ".join(compiler), build_args, _split_digest(),
                    f"extra unit {bool(extra_unit)}"]).encode()
     ).hexdigest()
-    object_key = "\0".join([version, " ".join(compiler), build_args.split("\0")[0]])
+    object_key = "\0".join([version, " ".join(compiler), build_args.split("\0")[0], "compiled from <symbol>.c"])
     entry = cache_root(cache_dir) / f"{name}-{key[:20]}"
     entry.mkdir(parents=True, exist_ok=True)
     with open(entry / ".lock", "w") as lock:
