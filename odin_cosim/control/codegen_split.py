@@ -33,7 +33,7 @@ __all__ = ["MIN_STATEMENTS", "ObjectUnit", "split_source"]
 
 MIN_STATEMENTS = 200
 """Straight-line functions with fewer statements stay in the first unit (not worth an object of their own:
-the library's key tag, the clearance rows)."""
+the library's key tag, the clearance rows of a few obstacles)."""
 
 
 @dataclass(frozen=True)
