@@ -154,20 +154,31 @@ def _classify_rows(problem: NLPProblem, b: _Blocks, loc: list, deps: list) -> tu
     nlp = problem.nlp
     w, g = nlp["x"], nlp["g"]
     eq = problem.lbg == problem.ubg
-    jac = ca.jacobian(g, w)
     x_of = {int(v): (k, i) for k in range(b.n + 1) for i, v in enumerate(b.X(k))}
 
+    deps = [[int(v) for v in d] for d in deps]
+    tops = [max((x_of[v][0] for v in d if v in x_of), default=-1) for d in deps]
+    blocks: dict[int, tuple[dict, ca.SX]] = {}
+
     def unit(row: int, var: int) -> bool:
-        entry = jac[row, var]
+        """Whether d g[row] / d w[var] is the constant 1, for ``var`` in the state of the row's last stage.
+
+        The Jacobian of the rows of one last stage in that stage's state, once
+        per stage (the whole Jacobian would differentiate every interval's dynamics).
+        """
+        top = tops[row]
+        if top not in blocks:
+            rows = [r for r, t in enumerate(tops) if t == top]
+            blocks[top] = ({r: i for i, r in enumerate(rows)}, ca.jacobian(g[rows], w[b.X(top).tolist()]))
+        position, jac = blocks[top]
+        entry = jac[position[row], var - int(b.X(top)[0])]
         return entry.is_constant() and float(ca.DM(entry)) == 1.0
 
     init_rows, init_vars = [], []
     dyn = [dict() for _ in range(b.n)]
     others = []
     for r, d in enumerate(deps):
-        d = [int(v) for v in d]
-        xs = [x_of[v] for v in d if v in x_of]
-        top = max((k for k, _ in xs), default=-1)
+        top = tops[r]
         if eq[r] and len(d) == 1 and top == 0 and unit(r, d[0]):
             init_rows.append(r)
             init_vars.append(d[0])
@@ -356,8 +367,13 @@ class _Functions:
     core_instructions: int
 
 
-def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsities: list) -> ca.Function:
-    """The dense QP blocks of stage ``k`` from its core outputs, as straight-line SX code.
+_STAGE_PARTS = {"dynamics": ("A", "B", "b"), "path": ("C", "D", "lg", "ug", "gx")}
+"""The outputs of each part of a stage's blocks (see :func:`_stage_function`)."""
+
+
+def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsities: list,
+                    part: str) -> ca.Function | None:
+    """One part of the dense QP blocks of stage ``k`` from its core outputs, as straight-line SX code.
 
     Inputs: the dynamics residual and Jacobian (``k < N``), then the path
     functions' values and Jacobians (where stage ``k`` has path rows), with the
@@ -368,6 +384,13 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
     Jacobian ``gx`` in ``X_{k+1}`` (for the multipliers).  Selecting the
     variables, negating and densifying here, instead of in the MX graph,
     leaves no sparse products or copies between the core calls.
+
+    ``part`` ``"dynamics"`` gives ``A, B, b`` (inputs: the dynamics residual
+    and Jacobian only), ``"path"`` the path rows' blocks (every input); None
+    where the stage has no such blocks.  The dynamics part does not depend on
+    the obstacle count, so its code is shared between problem shapes
+    (:mod:`~odin_cosim.control.codegen_split`); the blocks are the same
+    expressions as those of one function of both parts.
     """
     ins = [ca.SX.sym(f"in{i}", sp) for i, sp in enumerate(sparsities)]
     ncol = st.nxs[k] + st.nus[k]
@@ -403,14 +426,26 @@ def _stage_function(problem: NLPProblem, st: _Structure, k: int, nx: int, sparsi
         if st.path_subst[k]:
             outs.append(gx)
             names.append("gx")
-    outs = [ca.vec(ca.densify(o)) for o in outs]
-    return ca.Function("stage", ins, outs, [f"in{i}" for i in range(len(ins))], names)
+    kept = [(ca.vec(ca.densify(o)), name) for o, name in zip(outs, names) if name in _STAGE_PARTS[part]]
+    if not kept:
+        return None
+    inputs = ins[:2] if part == "dynamics" else ins
+    return ca.Function(f"stage_{part}", inputs, [o for o, _ in kept], [f"in{i}" for i in range(len(inputs))],
+                       [name for _, name in kept])
 
 
-def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict]:
-    """(the dynamics function of every interval, shared when identical; their residual-only and full cores).
+def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict, dict, dict]:
+    """(the dynamics function of every interval, shared when identical; their residual-only and full cores;
+    the parameters each core reads).
 
-    A core is ``(core, pre)`` of :func:`_hoisted_core`, keyed by the id of the shared dynamics function.
+    A core is ``(core, pre)`` of :func:`_hoisted_core`, keyed by the id of the
+    shared dynamics function.  Its parameter input holds only the entries of
+    ``p`` the dynamics read (``p[params[id]]``: the current and the model's
+    parameters), so that its code does not depend on where the other blocks
+    (the obstacles) sit in ``p``: another obstacle count compiles to the same
+    core (:mod:`~odin_cosim.control.codegen_split`).  The intervals are
+    compared before their Jacobians are formed, so the Jacobian is built once
+    per distinct dynamics.
     """
     nlp = problem.nlp
     w, p, g = nlp["x"], nlp["p"], nlp["g"]
@@ -424,27 +459,28 @@ def _dynamics_cores(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list,
             ca.vertcat(w[st.dyn_vars[k].tolist()], w[st.next_vars[k].tolist()]),
             ca.vertcat(v, xn),
         )
+        dyn.append(ca.Function("dyn", [v, xn, p], [expr], ["v", "xn", "p"], ["r"]))
+    dyn = _dedupe(dyn)
+    residuals: dict[int, tuple] = {}
+    cores: dict[int, tuple] = {}
+    params: dict[int, np.ndarray] = {}
+    for k, fn in enumerate(dyn):
+        if id(fn) in cores:
+            continue
+        v, xn, _ = fn.sx_in()
+        expr = fn.call(fn.sx_in())[0]
         jn = ca.jacobian(expr, xn)
         if not (jn.is_constant() and np.allclose(np.array(ca.DM(jn)), np.eye(nx))):
             raise _unsupported(f"the dynamics of interval {k} are not explicit in X_{k + 1}")
+        used = np.unique(np.concatenate([np.zeros(0, dtype=int), *_dependencies(expr, p)])).astype(int)
+        pd = ca.SX.sym("pd", len(used))
+        expr = ca.substitute(expr, p[used.tolist()], pd)
         jac = ca.jacobian(expr, v, {"allow_forward": False})
-        dyn.append(ca.Function("dyn", [v, xn, p], [expr, jac], ["v", "xn", "p"], ["r", "j"]))
-    dyn = _dedupe(dyn)
-    residuals: dict[int, tuple] = {}
-    for fn in dyn:
-        if id(fn) not in residuals:
-            sx_in = fn.sx_in()
-            residuals[id(fn)] = _hoisted_core(
-                f"odin_res_{len(residuals)}", sx_in[:2], [fn.call(sx_in)[0]], sx_in[2], ["v", "xn"], ["r"]
-            )
-    cores: dict[int, tuple] = {}
-    for fn in dyn:
-        if id(fn) not in cores:
-            sx_in = fn.sx_in()
-            cores[id(fn)] = _hoisted_core(
-                f"odin_dyn_{len(cores)}", sx_in[:2], fn.call(sx_in), sx_in[2], ["v", "xn"], ["r", "j"]
-            )
-    return dyn, residuals, cores
+        index = len(cores)
+        params[id(fn)] = used
+        residuals[id(fn)] = _hoisted_core(f"odin_res_{index}", [v, xn], [expr], pd, ["v", "xn"], ["r"])
+        cores[id(fn)] = _hoisted_core(f"odin_dyn_{index}", [v, xn], [expr, jac], pd, ["v", "xn"], ["r", "j"])
+    return dyn, residuals, cores, params
 
 
 def _path_functions(problem: NLPProblem, st: _Structure, nx: int) -> tuple[list, dict]:
@@ -515,7 +551,7 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     """The CasADi functions of the QP data and the merit, for the compiled driver, from the structure ``st``."""
     n = st.n
     nx = len(st.next_vars[0])
-    dyn, residuals, cores = _dynamics_cores(problem, st, nx)
+    dyn, residuals, cores, core_params = _dynamics_cores(problem, st, nx)
     path, path_h_fns = _path_functions(problem, st, nx)
     hess, cost_grad, cost_value = _lifted_cost(problem, st)
     init_rows, init_vars, init_fn = _init_function(problem, st, nx)
@@ -524,7 +560,8 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     W = ca.MX.sym("w", problem.n_w)
     P = ca.MX.sym("p", problem.n_p)
     Z = W[st.z_src.tolist()]
-    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in cores.items()}
+    core_p = {key: P[used.tolist()] for key, used in core_params.items()}
+    pre_vals = {key: (pre(core_p[key]) if pre is not None else None) for key, (_, pre) in cores.items()}
     pieces, size = [], 0
     lay = {name: [None] * (n + 1) for name in ("A", "B", "b", "C", "D", "lg", "ug")}
 
@@ -547,23 +584,29 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
             xn = W[st.next_vars[k].tolist()]
             core, _ = cores[id(dyn[k])]
             extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
-            r, jv = core(W[st.dyn_vars[k].tolist()], xn, P, *extra)
+            r, jv = core(W[st.dyn_vars[k].tolist()], xn, core_p[id(dyn[k])], *extra)
             dyn_res[k] = r
             args += [(r, core.sparsity_out(0)), (jv, core.sparsity_out(1))]
         if path[k] is not None:
             outs = path[k](W[st.path_vars[k].tolist()], xn if st.path_subst[k] else ca.MX(0, 1), P)
             path_h[k] = outs[0]
             args += [(o, path[k].sparsity_out(i)) for i, o in enumerate(outs)]
-        stage_fns.append(_stage_function(problem, st, k, nx, [sp for _, sp in args]))
+        stage_fns.append([_stage_function(problem, st, k, nx, [sp for _, sp in args], part) for part in _STAGE_PARTS])
         stage_args.append([a for a, _ in args])
-    stage_fns = _renamed(_dedupe(stage_fns), "odin_stage")
+    for i, part in enumerate(_STAGE_PARTS):  # each part's distinct functions, named odin_stage_<part>_<j>
+        present = iter(_renamed(_dedupe([f[i] for f in stage_fns if f[i] is not None]), f"odin_stage_{part}"))
+        for fns in stage_fns:
+            fns[i] = next(present) if fns[i] is not None else None
     for k in range(n + 1):
-        blocks = stage_fns[k](*stage_args[k])
-        for name, block in zip(stage_fns[k].name_out(), blocks):
-            if name == "gx":
-                gx_parts.append(block)
-            else:
-                put(name, k, block)
+        for fn in stage_fns[k]:
+            if fn is None:
+                continue
+            blocks = fn(*stage_args[k][: fn.n_in()])
+            for name, block in zip(fn.name_out(), blocks):
+                if name == "gx":
+                    gx_parts.append(block)
+                else:
+                    put(name, k, block)
     lb_const = np.full(st.n_z, 0.0)
     ub_const = np.full(st.n_z, 0.0)
     for v, zi in enumerate(st.w_primary):
@@ -576,7 +619,8 @@ def _build_functions(problem: NLPProblem, st: _Structure) -> _Functions:
     # the merit function's value at w comes with the QP data, from the residuals computed above
     merit_at_w = ca.vertcat(cost_value(Z, P), _violation(problem, st, g0, init_rows, dyn_res, path_h))
     qp_data = ca.Function("odin_qp_data", [W, P], [ca.vertcat(*pieces), merit_at_w], ["w", "p"], ["qp", "merit"])
-    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows)
+    merit = _merit_function(problem, st, W, P, Z, cost_value, residuals, core_params, dyn, path, path_h_fns, g0,
+                            init_rows)
     layout = _Layout(q=q_off, lbz=lbz_off, ubz=ubz_off, gx=gx_off, size=size, **lay)
     instr = sum(c.n_instructions() for c, _ in cores.values())
     return _Functions(qp_data=qp_data, merit=merit, layout=layout, hessian=hess, core_instructions=instr)
@@ -607,7 +651,8 @@ def _violation(problem, st, g0, init_rows, dyn_res, path_h):
     return viol
 
 
-def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path_h_fns, g0, init_rows) -> ca.Function:
+def _merit_function(problem, st, W, P, Z, cost_value, residuals, core_params, dyn, path, path_h_fns, g0,
+                    init_rows) -> ca.Function:
     """``odin_merit(w, p) -> (f, v)``: the NLP's cost and the l1 norm of its constraint violation.
 
     Built from residual-only variants of the per-stage functions (their
@@ -615,12 +660,13 @@ def _merit_function(problem, st, W, P, Z, cost_value, residuals, dyn, path, path
     code stays small; the same formula as the ``merit`` output of the QP data.
     """
     n = st.n
-    pre_vals = {key: (pre(P) if pre is not None else None) for key, (_, pre) in residuals.items()}
+    core_p = {key: P[used.tolist()] for key, used in core_params.items()}
+    pre_vals = {key: (pre(core_p[key]) if pre is not None else None) for key, (_, pre) in residuals.items()}
     dyn_res = []
     for k in range(n):
         core, _ = residuals[id(dyn[k])]
         extra = [] if pre_vals[id(dyn[k])] is None else [pre_vals[id(dyn[k])]]
-        dyn_res.append(core(W[st.dyn_vars[k].tolist()], W[st.next_vars[k].tolist()], P, *extra))
+        dyn_res.append(core(W[st.dyn_vars[k].tolist()], W[st.next_vars[k].tolist()], core_p[id(dyn[k])], *extra))
     path_h = [None] * (n + 1)
     for k in range(n + 1):
         if path[k] is None:

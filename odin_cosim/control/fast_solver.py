@@ -334,6 +334,7 @@ def _compile(problem: NLPProblem, cache_dir) -> _Compiled:
         cache_dir=cache_dir,
         flags=flags,
         libraries=libs,
+        extra_unit=True,
         key_material=f"odin_nmpc fast solver\0{problem.fingerprint()}\0{_GENERATOR_DIGEST}",
         function_names=_FUNCTIONS,
         key_aliases=((str(_casadi_root()), "casadi"),),
@@ -532,8 +533,9 @@ class FastSolver:
     in every scenario.  0.02 N (tried earlier) made most hydro updates take
     a second QP only to confirm the first.
 
-    Construction compiles the problem's code once (~6 s with gcc -O2, cached
-    on disk), otherwise it loads it from the cache (the first time in a
+    Construction compiles the problem's code once (cached on disk; the units
+    it shares with a shape built before are linked, not compiled:
+    docs/solver-cache.md), otherwise it loads it from the cache (the first time in a
     process) or reuses the loaded library, and creates this instance's
     workspaces (well under a millisecond).  Instances share no state; an
     instance is not thread-safe.
