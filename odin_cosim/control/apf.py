@@ -101,6 +101,10 @@ def force_magnitude(clearance: float, influence: float, k_rep: float = 1.0) -> f
 
 
 
+_QUIET_MARGIN = 1e-6
+"""Distance (m) added to where an obstacle could act, against rounding, in :meth:`RepulsiveField.body_force`'s skip."""
+
+
 def rotation_body_to_inertial(phi: float, theta: float, psi: float) -> np.ndarray:
     """R1(eta): the body-to-inertial rotation of paper eq. 3 (Z-Y-X Euler angles).
 
@@ -211,6 +215,9 @@ class RepulsiveField:
         self.d = 0.5 * self.influence**2
         """Influence distance in rho units (m^2)."""
         self._offset = self.radii + self.hull_radius
+        # beyond these centre distances (m) an obstacle is certainly not active: rho > d or out of sensor range
+        self._inactive_beyond = np.minimum(self._offset + self.influence, self.sensor_range) + _QUIET_MARGIN
+        self._quiet: tuple[list, float] | None = None  # (position, radius): no obstacle active within it
 
     @classmethod
     def for_obstacles(cls, obstacles, settings, *, hull_radius: float = HULL_RADIUS) -> "RepulsiveField":
@@ -288,21 +295,31 @@ class RepulsiveField:
         The controller calls this at every update: it is :meth:`force` and
         :meth:`_terms` inlined (the same operations, so the same numbers), and
         without an obstacle in reach it returns ``force``'s ``-0.0`` at once.
+        An evaluation without an active obstacle also keeps the radius around
+        its position within which none can become active (the smallest margin
+        of a centre distance over where its obstacle could act, less
+        :data:`_QUIET_MARGIN`); a later call within it returns ``-0.0`` without
+        computing the distances.
         """
         eta = np.asarray(eta, dtype=float).ravel()
         if eta.size < 6:
             raise ValueError(f"eta of size {eta.size} must have at least 6 entries")
+        quiet = self._quiet
+        if quiet is not None and math.dist(quiet[0], eta[:3].tolist()) < quiet[1]:
+            return -np.zeros(3)  # every obstacle is still farther than where it could act (triangle inequality)
         diff = eta[:3] - self.centers
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         clearance = np.maximum(dist - self._offset, self.min_clearance)
         rho = 0.5 * clearance**2
         active = (rho <= self.d) & (dist <= self.sensor_range)
         if not active.any():
+            slack = float(np.min(dist - self._inactive_beyond))
+            self._quiet = (eta[:3].tolist(), slack) if slack > 0 else None
             return -np.zeros(3)  # what force() returns without an active obstacle
         r = rho[active]
         du_drho = -self.k_rep * self.d * (self.d - r) / r**3
         dist_a = dist[active]
-        if (dist_a > 0).all():  # _unit_vectors without its masks (no centre at the vehicle's position)
+        if dist_a.all():  # dist >= 0, not NaN where active: all > 0  # _unit_vectors without its masks (no centre at the vehicle's position)
             unit = diff[active] / dist_a[:, None]
         else:
             unit = _unit_vectors(diff[active], dist_a)

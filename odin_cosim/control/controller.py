@@ -64,6 +64,9 @@ STATUS_HOLD = "fallback_hold"
 SUCCESS_STATUSES = (STATUS_OK, STATUS_RESCUED)
 """Statuses of an update whose control came from a successful solve."""
 
+_SLOT_ORDER_MARGIN = 1e-9
+"""Distance (m) kept from a gap between two ranked clearances, against rounding, in the obstacle slots' skip."""
+
 _SOLVER_ERRORS = (SolverError, RuntimeError, ValueError, ArithmeticError, OSError)
 """What a solver call may raise that the controller turns into a failed solve (recorded, never raised)."""
 
@@ -243,6 +246,7 @@ class NMPCController:
         self._no_obstacles = (np.full((self._slots, 3), FAR_AWAY), np.zeros(self._slots))
         self._slot_order: bytes | None = None
         self._slot_arrays = self._no_obstacles
+        self._slot_quiet: tuple[list, float] | None = None  # (position, radius): the slots hold within it
         self._w_states = lay["w"]["X"]
         self._x0_rows = slice(lay["w"]["X"].start, lay["w"]["X"].start + N_STATES)
         self._p_centers = lay["p"].get("centers")
@@ -276,6 +280,7 @@ class NMPCController:
         self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
                     if cfg.apf and len(self.radii) > 0 else None)
         self._slot_order = None
+        self._slot_quiet = None
         self._prepared = None  # prepared for the obstacles known before
 
     def observe_thrusters(self, faults, t: float = 0.0) -> None:
@@ -365,9 +370,18 @@ class NMPCController:
         """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
         if not self.radii.size:
             return self._no_obstacles
+        quiet = self._slot_quiet
+        if quiet is not None and math.dist(quiet[0], position.tolist()) < quiet[1]:
+            return self._slot_arrays  # no clearance can have changed enough to reorder the slots
         d = self.centers - position
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
-        order = np.argsort(clearance, kind="stable")[: self._slots]
+        ranked = np.argsort(clearance, kind="stable")
+        order = ranked[: self._slots]
+        # a clearance moves by at most the distance moved: the order of the slots (and which obstacles fill them)
+        # holds while the distance moved is below half the smallest gap between consecutive ranked clearances
+        gaps = np.diff(clearance[ranked[: self._slots + 1]])
+        slack = 0.5 * float(gaps.min()) - _SLOT_ORDER_MARGIN if gaps.size else math.inf
+        self._slot_quiet = (position.tolist(), slack) if slack > 0 else None
         key = order.tobytes()
         if key != self._slot_order:  # the slots change only when the nearest obstacles change order
             centers = np.full((self._slots, 3), FAR_AWAY)

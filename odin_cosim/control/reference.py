@@ -324,6 +324,7 @@ class ReferencePath:
         stretch = np.maximum(np.linalg.norm(ref_tangents, axis=1), 1e-12)
         self._s_of_time = CubicHermiteSpline(self._time_grid, sg, self.speed / stretch)
         self._s_of_time_fast = _HermiteEvaluator(self._s_of_time)
+        self._horizon_offsets: tuple | None = None  # ((type(dt), dt, n), dt * arange(n)) of the last horizon
         self._reference_of_s_fast = _HermiteEvaluator(self._reference_of_s)
 
     @classmethod
@@ -520,8 +521,11 @@ class ReferencePath:
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"n={n!r} must be an integer >= 1")
-        _check_number("dt", dt, low=0.0)
-        t = t0 + dt * np.arange(int(n))
+        offsets = self._horizon_offsets
+        if offsets is None or offsets[0] != (type(dt), dt, n):  # dt * arange(n), made once for the controller's (dt, n)
+            _check_number("dt", dt, low=0.0)
+            offsets = self._horizon_offsets = ((type(dt), dt, n), dt * np.arange(int(n)))
+        t = t0 + offsets[1]
         # pose_at(t) step by step: s_at clips t and s, reference_point and reference_yaw clip s again (a no-op)
         s = _clip(self._s_of_time_fast(_clip(t, 0.0, self.end_time)).reshape(-1), 0.0, self.length)
         out = np.zeros((s.size, 6))
