@@ -312,7 +312,7 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
             refs[k : k + m] = ref
             estimates[k : k + m] = x_c
             if world is not None:
-                error_c = math.dist(x_c[0:3], x[0:3])
+                error_c = math.dist(x_c[0:3].tolist(), x[0:3].tolist())  # the same floats, without iterating arrays
                 nav_error[k : k + m] = error_c
             status_index[k : k + m] = code
             if hooks is not None:
