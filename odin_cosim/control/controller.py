@@ -361,7 +361,7 @@ class NMPCController:
         if not self._offset_free:
             return
         tau_d = np.asarray(tau_d, dtype=float)
-        if tau_d.shape != (6,) or not np.all(np.isfinite(tau_d)):
+        if tau_d.shape != (6,) or not np.isfinite(tau_d).all():
             return
         self._tau_d = tau_d.copy()
         self._u_ref = self.u_hover - self.allocator.minimum_norm(tau_d)
@@ -421,9 +421,9 @@ class NMPCController:
         radii = p[self._p_radii]
         pos = _finite_position(x) if position is None else position
         moves = w0[self._w_states].reshape(-1, N_STATES)[:, 0:3] - pos
-        travel = np.sqrt(np.add.reduce(moves * moves, axis=1)).max()  # np.linalg.norm(axis=1), its own ops
+        travel = np.maximum.reduce(np.sqrt(np.add.reduce(moves * moves, axis=1)))  # np.linalg.norm(axis=1).max()
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
-        if not np.isfinite(reach):
+        if not math.isfinite(reach):
             return None
         d = centers - pos
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - radii - st.vehicle_radius
@@ -526,7 +526,7 @@ class NMPCController:
         (as a failed solve of the fast solver is), else the fallback applies.
         """
         pr = self.problem
-        out = self.solver.feedback(x) if np.all(np.isfinite(x)) else None
+        out = self.solver.feedback(x) if np.isfinite(x).all() else None
         status = STATUS_OK
         if out is None or not out.success:
             w_lin = pr.shifted(self._w) if self._w is not None else self._initial_guess(x)

@@ -136,9 +136,8 @@ class NLPProblem:
             block = lay.get(name)
             if block is None:
                 continue
-            # rows 1.. moved up one row, the last row repeated (copies: the same numbers)
+            # rows 1.. moved up one row; the last row, repeated, is already the copy's
             out[block.start : block.stop - width] = w[block.start + width : block.stop]
-            out[block.stop - width : block.stop] = w[block.stop - width : block.stop]
         return out
 
 
