@@ -150,6 +150,21 @@ def test_body_force_is_rotated(phi, theta, psi):
     np.testing.assert_allclose(FIELD.body_force(np.r_[eta, np.zeros(6)]), FIELD.body_force(eta))  # 12 states
 
 
+def test_body_force_skip_is_the_full_evaluation():
+    """Along a path in and out of the obstacles' reach, the field that skips where none can act gives the
+    numbers (signs of zero included) of a fresh field at every position; the skip is taken far away."""
+    walker = RepulsiveField(CENTERS, RADII, k_rep=0.01, influence=1.0, sensor_range=5.0)
+    skipped = 0
+    for s in np.linspace(0.0, 1.0, 400):
+        eta = np.array([9.0 - 12.0 * s, 0.2 + 0.5 * s, -0.1, 0.1, -0.2, 3.0 * s])
+        skipped += walker._quiet is not None and walker._quiet[1] > 0.05
+        got = walker.body_force(eta)
+        fresh = RepulsiveField(CENTERS, RADII, k_rep=0.01, influence=1.0, sensor_range=5.0).body_force(eta)
+        assert got.tobytes() == fresh.tobytes(), eta
+    assert skipped > 50
+    assert walker.body_force(np.r_[np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]).tobytes() == (-np.zeros(3)).tobytes()
+
+
 def test_body_force_at_identity_attitude():
     p = np.array([0.6, 0.3, 0.1])
     np.testing.assert_allclose(FIELD.body_force(np.r_[p, 0, 0, 0]), FIELD.force(p))

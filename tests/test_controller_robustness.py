@@ -182,6 +182,12 @@ def test_obstacle_slots_follow_the_scenario():
     assert c.problem.obstacle_slots == 2
     centers, radii = c._nearest_obstacles(np.array([2.5, 0.6, 0.9]))
     assert radii.tolist() == [0.2, 0.3] and centers[0].tolist() == [2.5, 0.6, 0.5]
+    for s in np.linspace(0.0, 1.0, 300):  # kept slots (while no clearance can reorder them) = ranked afresh
+        position = np.array([3.0 - 3.2 * s, 0.6 + 0.1 * s, 0.9 - 0.8 * s])
+        centers, radii = c._nearest_obstacles(position)
+        clearance = np.linalg.norm(c.centers - position, axis=1) - c.radii
+        order = np.argsort(clearance, kind="stable")[:2]
+        assert centers.tolist() == c.centers[order].tolist() and radii.tolist() == c.radii[order].tolist(), position
     with pytest.raises(ValueError, match="obstacle_slots=0"):
         build_tracking_ocp(OCPSettings(obstacle_slots=0))
 
