@@ -64,6 +64,9 @@ STATUS_HOLD = "fallback_hold"
 SUCCESS_STATUSES = (STATUS_OK, STATUS_RESCUED)
 """Statuses of an update whose control came from a successful solve."""
 
+_SLOT_ORDER_MARGIN = 1e-9
+"""Distance (m) kept from a gap between two ranked clearances, against rounding, in the obstacle slots' skip."""
+
 _SOLVER_ERRORS = (SolverError, RuntimeError, ValueError, ArithmeticError, OSError)
 """What a solver call may raise that the controller turns into a failed solve (recorded, never raised)."""
 
@@ -243,6 +246,7 @@ class NMPCController:
         self._no_obstacles = (np.full((self._slots, 3), FAR_AWAY), np.zeros(self._slots))
         self._slot_order: bytes | None = None
         self._slot_arrays = self._no_obstacles
+        self._slot_quiet: tuple[list, float] | None = None  # (position, radius): the slots hold within it
         self._w_states = lay["w"]["X"]
         self._x0_rows = slice(lay["w"]["X"].start, lay["w"]["X"].start + N_STATES)
         self._p_centers = lay["p"].get("centers")
@@ -276,6 +280,7 @@ class NMPCController:
         self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
                     if cfg.apf and len(self.radii) > 0 else None)
         self._slot_order = None
+        self._slot_quiet = None
         self._prepared = None  # prepared for the obstacles known before
 
     def observe_thrusters(self, faults, t: float = 0.0) -> None:
@@ -356,7 +361,7 @@ class NMPCController:
         if not self._offset_free:
             return
         tau_d = np.asarray(tau_d, dtype=float)
-        if tau_d.shape != (6,) or not np.all(np.isfinite(tau_d)):
+        if tau_d.shape != (6,) or not np.isfinite(tau_d).all():
             return
         self._tau_d = tau_d.copy()
         self._u_ref = self.u_hover - self.allocator.minimum_norm(tau_d)
@@ -365,9 +370,18 @@ class NMPCController:
         """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
         if not self.radii.size:
             return self._no_obstacles
+        quiet = self._slot_quiet
+        if quiet is not None and math.dist(quiet[0], position.tolist()) < quiet[1]:
+            return self._slot_arrays  # no clearance can have changed enough to reorder the slots
         d = self.centers - position
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - self.radii  # np.linalg.norm(d, axis=1), its own ops
-        order = np.argsort(clearance, kind="stable")[: self._slots]
+        ranked = np.argsort(clearance, kind="stable")
+        order = ranked[: self._slots]
+        # a clearance moves by at most the distance moved: the order of the slots (and which obstacles fill them)
+        # holds while the distance moved is below half the smallest gap between consecutive ranked clearances
+        gaps = np.diff(clearance[ranked[: self._slots + 1]])
+        slack = 0.5 * float(gaps.min()) - _SLOT_ORDER_MARGIN if gaps.size else math.inf
+        self._slot_quiet = (position.tolist(), slack) if slack > 0 else None
         key = order.tobytes()
         if key != self._slot_order:  # the slots change only when the nearest obstacles change order
             centers = np.full((self._slots, 3), FAR_AWAY)
@@ -407,9 +421,9 @@ class NMPCController:
         radii = p[self._p_radii]
         pos = _finite_position(x) if position is None else position
         moves = w0[self._w_states].reshape(-1, N_STATES)[:, 0:3] - pos
-        travel = np.sqrt(np.add.reduce(moves * moves, axis=1)).max()  # np.linalg.norm(axis=1), its own ops
+        travel = np.maximum.reduce(np.sqrt(np.add.reduce(moves * moves, axis=1)))  # np.linalg.norm(axis=1).max()
         reach = st.d_safe + st.clearance_margin + travel + st.obstacle_reach
-        if not np.isfinite(reach):
+        if not math.isfinite(reach):
             return None
         d = centers - pos
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - radii - st.vehicle_radius
@@ -512,7 +526,7 @@ class NMPCController:
         (as a failed solve of the fast solver is), else the fallback applies.
         """
         pr = self.problem
-        out = self.solver.feedback(x) if np.all(np.isfinite(x)) else None
+        out = self.solver.feedback(x) if np.isfinite(x).all() else None
         status = STATUS_OK
         if out is None or not out.success:
             w_lin = pr.shifted(self._w) if self._w is not None else self._initial_guess(x)
