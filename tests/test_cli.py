@@ -468,3 +468,19 @@ def test_a_non_finite_state_ends_the_run(tmp_path, fmu_path, monkeypatch):
     assert code == 1 and {p.name for p in out.iterdir()} == FOUR_FILES
     error = _metrics(out)["error"]
     assert error["kind"] == "divergence" and "non-finite" in error["message"] and error["step"] == 20
+
+
+def test_notices_go_to_the_stderr_of_the_moment(monkeypatch):
+    import io
+    import logging
+
+    from odin_cosim.cli import _show_notices
+
+    _show_notices()
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr("sys.stderr", first)
+    logging.getLogger("odin_cosim.notice").info("one")
+    first.close()  # as a test's capture closes the stderr it swapped in
+    monkeypatch.setattr("sys.stderr", second)
+    logging.getLogger("odin_cosim.notice").info("two")
+    assert second.getvalue() == "odin-cosim: two\n"

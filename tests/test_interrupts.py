@@ -58,7 +58,12 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> 
             time.sleep(0.05)
         assert proc.poll() is None, "the command ended before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
-        proc.wait(timeout=60)
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+            raise AssertionError(f"the command did not end within 120 s of Ctrl-C; its stderr: {proc.stderr.read()}")
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

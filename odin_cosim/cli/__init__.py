@@ -73,11 +73,27 @@ def _dispatch(args: argparse.Namespace) -> int:
     return command(args)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A handler that writes to the ``sys.stderr`` of the moment, not the one of when it was made (a caller
+    that swaps stderr, as a test's capture or a notebook does, and closes the old one gets the lines)."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:  # logging.StreamHandler.__init__ sets it; the property wins
+        pass
+
+
 def _show_notices() -> None:
     """Lines of the ``odin_cosim.notice`` logger (e.g. "compiling the NMPC solver ...") go to stderr."""
     notice = logging.getLogger("odin_cosim.notice")
     if not notice.handlers:
-        handler = logging.StreamHandler(sys.stderr)
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("odin-cosim: %(message)s"))
         notice.addHandler(handler)
         notice.setLevel(logging.INFO)
