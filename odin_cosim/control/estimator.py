@@ -185,16 +185,22 @@ def _transition(substeps: int) -> ca.Function:
     ode = ode_disturbed_function(saturate=True)
     x, d = z[0:N_STATES], z[N_STATES:]
     w = ca.vertcat(u, d)
-    h = period / substeps
-    for _ in range(substeps):
-        k1 = ode(x, w, v_c, p)
-        k2 = ode(x + h / 2 * k1, w, v_c, p)
-        k3 = ode(x + h / 2 * k2, w, v_c, p)
-        k4 = ode(x + h * k3, w, v_c, p)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = _rk4_steps(ode, x, w, v_c, p, period, substeps)
     z_next = ca.vertcat(x, d)
     packed = ca.vertcat(z, u, v_c, p, period)
     return ca.Function("odin_ekf_transition", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpT"], ["z_next", "F"])
+
+
+def _rk4_steps(ode: ca.Function, x, w, water, p, period, substeps: int):
+    """``x`` after ``substeps`` classical RK4 steps of ``ode(x, w, water, p)`` over ``period`` (symbolic)."""
+    h = period / substeps
+    for _ in range(substeps):
+        k1 = ode(x, w, water, p)
+        k2 = ode(x + h / 2 * k1, w, water, p)
+        k3 = ode(x + h / 2 * k2, w, water, p)
+        k4 = ode(x + h * k3, w, water, p)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
 
 
 @lru_cache(maxsize=4)
@@ -213,13 +219,7 @@ def _transition_current(substeps: int) -> ca.Function:
     x, d, c = z[0:N_STATES], z[N_STATES : N_STATES + N_DISTURBANCE], z[N_STATES + N_DISTURBANCE :]
     w = ca.vertcat(u, d)
     water = v_c + c  # held over the period: the deviation moves slowly against it
-    h = period / substeps
-    for _ in range(substeps):
-        k1 = ode(x, w, water, p)
-        k2 = ode(x + h / 2 * k1, w, water, p)
-        k3 = ode(x + h / 2 * k2, w, water, p)
-        k4 = ode(x + h * k3, w, water, p)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = _rk4_steps(ode, x, w, water, p, period, substeps)
     z_next = ca.vertcat(x, d, decay * c)
     packed = ca.vertcat(z, u, v_c, p, period, decay)
     return ca.Function("odin_ekf_transition_current", [packed], [z_next, ca.jacobian(z_next, z)], ["zuvpTa"],
