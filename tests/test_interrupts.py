@@ -14,7 +14,9 @@ from pathlib import Path
 from campaign_helpers import HOLD, write_holding
 
 REPO = Path(__file__).resolve().parent.parent
-CODE = "import sys; from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))"
+CODE = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1, all_threads=True); "
+        "print('SIGINT handler:', signal.getsignal(signal.SIGINT), file=sys.stderr, flush=True); "
+        "from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))")
 
 # The campaign's controller (campaign_helpers.HOLDING, written next to it) lets the first run go and holds the second
 # from its start until the test's Ctrl-C lands, having said so in a file: the interrupt is sent once the
@@ -61,6 +63,8 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout_s: float = 240.0) -> 
         try:
             proc.wait(timeout=120)
         except subprocess.TimeoutExpired:
+            os.kill(proc.pid, signal.SIGUSR1)  # CODE's faulthandler: every thread's stack to stderr
+            time.sleep(2.0)
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=30)
             raise AssertionError(f"the command did not end within 120 s of Ctrl-C; its stderr: {proc.stderr.read()}")
