@@ -15,8 +15,12 @@ from campaign_helpers import HOLD, write_holding
 
 REPO = Path(__file__).resolve().parent.parent
 CODE = ("import faulthandler, signal, sys; faulthandler.register(signal.SIGUSR1, all_threads=True); "
-        "print('SIGINT handler:', signal.getsignal(signal.SIGINT), file=sys.stderr, flush=True); "
+        "signal.signal(signal.SIGINT, signal.default_int_handler); "
         "from odin_cosim.cli import main; sys.exit(main(sys.argv[1:]))")
+"""The command as a terminal's foreground job starts it: Ctrl-C raises KeyboardInterrupt.  A suite started in the
+background of a non-interactive shell (``nohup make test &``) hands its children SIGINT ignored, as POSIX says
+for background jobs, and the command would then rightly not see the test's Ctrl-C; on SIGUSR1 the command
+prints every thread's stack (a command that does not end after the interrupt shows where it stands)."""
 
 # The campaign's controller (campaign_helpers.HOLDING, written next to it) lets the first run go and holds the second
 # from its start until the test's Ctrl-C lands, having said so in a file: the interrupt is sent once the
