@@ -98,6 +98,14 @@ def _falsification(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_table(document: dict, format_table, out) -> int:
+    """Print a side-by-side bench's table of ``document`` (and write it as JSON to ``out`` when given); exit 0."""
+    print(format_table(document))
+    if out is not None:
+        write_json_file(out, document)
+    return 0
+
+
 def bench_command(args: argparse.Namespace) -> int:
     """Print the benchmark JSON (and write it to ``--out``)."""
     from odin_cosim.cosim.bench import FAST_REPEATS, bench, long_run
@@ -112,19 +120,11 @@ def bench_command(args: argparse.Namespace) -> int:
     if getattr(args, "peer", None) is not None:
         from odin_cosim.cosim.peer_bench import format_table, peer_bench
 
-        document = peer_bench(peer=args.peer)
-        print(format_table(document))
-        if args.out is not None:
-            write_json_file(args.out, document)
-        return 0
+        return _print_table(peer_bench(peer=args.peer), format_table, args.out)
     if getattr(args, "blasfeo", False):
         from odin_cosim.cosim.blasfeo_bench import blasfeo_bench, format_blasfeo_table
 
-        document = blasfeo_bench(short=args.short)
-        print(format_blasfeo_table(document))
-        if args.out is not None:
-            write_json_file(args.out, document)
-        return 0
+        return _print_table(blasfeo_bench(short=args.short), format_blasfeo_table, args.out)
     if getattr(args, "campaign_rates", False):
         from odin_cosim.verify.campaign.throughput import campaign_rates
 
