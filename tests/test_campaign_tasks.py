@@ -246,6 +246,38 @@ def test_dask_keeps_a_few_tasks_per_worker_in_flight(small, fmu_path):
     assert max(ahead) <= 4 * 2  # TASKS_IN_FLIGHT_PER_WORKER x workers submitted ahead, never the whole campaign
 
 
+def _process_row(task):
+    """A task function that runs nothing and reports its worker process: the start and the BLAS threads."""
+    from threadpoolctl import threadpool_info
+
+    row = failed_row(task, "not run", scenario_toml="# not run\n")
+    row["inherited_pytest"] = "pytest" in sys.modules  # a spawned worker never imports pytest; a forked one has it
+    row["blas_threads"] = sorted({pool["num_threads"] for pool in threadpool_info()})
+    return row
+
+
+@pytest.mark.slow  # a local cluster
+def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path):
+    """Issue 29: the LocalCluster's workers are forked from the campaign's process on Linux (no second import of
+    NumPy, Dask and odin-cosim before the first task) and limit the pools they inherit to one thread each."""
+    import cloudpickle
+    from odin_cosim.verify.campaign.executor import LOCAL_START_METHOD
+
+    spec = load_campaign(small["file"])
+    rows = []
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        run_dask(iter_tasks(spec), rows.append, fmu_bytes=Path(fmu_path).read_bytes(), workers=2,
+                 task_function=_process_row, total=4)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert len(rows) == 4
+    assert all(row["blas_threads"] == [1] for row in rows), [row["blas_threads"] for row in rows]
+    assert all(row["inherited_pytest"] == (LOCAL_START_METHOD == "fork") for row in rows)
+    if sys.platform == "linux":
+        assert LOCAL_START_METHOD == "fork"
+
+
 def test_grid_and_folder_tasks_make_the_scenarios_the_client_would(tmp_path):
     """A grid task carries the grid; a folder task its file's text and name, and its parcel no file list."""
     grid = tmp_path / "grid.toml"

@@ -30,8 +30,10 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import multiprocessing
 import os
 import socket
+import sys
 import tempfile
 import time
 import tomllib
@@ -59,6 +61,8 @@ __all__ = [
     "run_serial",
     "run_dask",
     "DASK_CONFIG",
+    "LOCAL_START_METHOD",
+    "SingleThreadPlugin",
     "SLOW_WORKER_ENVIRON",
     "TASKS_IN_FLIGHT_PER_WORKER",
     "INVALID_SCENARIO",
@@ -119,6 +123,24 @@ omits ``MALLOC_TRIM_THRESHOLD_``) and with the four process settings
 ``DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s``,
 ``DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL=5s``,
 ``DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL=1s``) for the same speed per run.
+"""
+
+
+LOCAL_START_METHOD = "fork" if "fork" in multiprocessing.get_all_start_methods() and sys.platform == "linux" else "spawn"
+"""How the LocalCluster's nannies start their worker processes (Dask's ``distributed.worker.multiprocessing-method``).
+
+On Linux the workers are forked from the campaign's own process, which has
+imported Python, NumPy, Dask and most of odin-cosim already; spawned, each
+worker imports them again before its first task.  Measured on this project's
+2-core machine (``tests/bench_campaign_throughput.py``, 40 default fields, 2
+workers, three starts each): the cluster was up in 0.16-0.17 s instead of
+1.9-2.7 s, and what a campaign costs beyond its runs' own time went from
+3.2-4.6 s to 1.0-1.5 s; the rows are the same.  Forked workers inherit the
+libraries' thread pools as configured in this process, so each one limits
+them to one thread itself (:class:`SingleThreadPlugin`).  Elsewhere (macOS,
+Windows), where forking a process with threads is not safe or not possible,
+the workers are spawned.  Workers of a ``--scheduler`` cluster are whatever
+``dask worker`` starts.
 """
 
 
@@ -238,6 +260,27 @@ class FMUPlugin(_WorkerPluginBase):
     def teardown(self, worker=None) -> None:
         """Close the worker's plant."""
         _WorkerState.drop_plant()
+
+
+class SingleThreadPlugin(_WorkerPluginBase):
+    """Limits the BLAS and OpenMP thread pools of every Dask worker process to one thread.
+
+    A worker runs one task at a time and the campaign has a worker per core,
+    so a library's pool of threads only competes with the other workers.
+    Dask's nanny asks for one thread through the environment it spawns a
+    worker with (``OMP_NUM_THREADS`` and the like), which a library reads when
+    it is loaded; a forked worker (:data:`LOCAL_START_METHOD`) inherits
+    libraries loaded already (NumPy's OpenBLAS started a thread per core), so
+    the limit is set again here, with threadpoolctl, in each worker process.
+    """
+
+    name = "odin-cosim-single-thread"
+
+    def setup(self, worker=None) -> None:
+        """Set every loaded BLAS and OpenMP library to one thread (for the rest of the process)."""
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)
 
 
 class UserFilesPlugin(_WorkerPluginBase):
@@ -542,7 +585,9 @@ def run_dask(
         tasks = list(tasks)
         total = len(tasks)
     cluster = None
-    with dask.config.set({**DASK_CONFIG, "distributed.nanny.pre-spawn-environ": _worker_environ()}):
+    local = {"distributed.nanny.pre-spawn-environ": _worker_environ(),
+             "distributed.worker.multiprocessing-method": LOCAL_START_METHOD}
+    with dask.config.set({**DASK_CONFIG, **local}):
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout=connect_timeout_s, security=security)
@@ -552,6 +597,9 @@ def run_dask(
             with warnings.catch_warnings():
                 # no dashboard is asked for; Dask still warns when another process holds its port 8787
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+                # Python 3.12+ warns at every fork of a process with threads (the client's event loop); the
+                # workers are forked before any task, and run single-threaded (LOCAL_START_METHOD)
+                warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks", category=DeprecationWarning)
                 cluster = LocalCluster(
                     n_workers=workers,
                     threads_per_worker=1,
@@ -561,6 +609,7 @@ def run_dask(
                 )
             client = Client(cluster)
         try:
+            client.register_plugin(SingleThreadPlugin())
             client.register_plugin(FMUPlugin(fmu_bytes))
             if scheduler is not None and user_files:
                 client.register_plugin(UserFilesPlugin(user_files))
