@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import tempfile
 import textwrap
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -194,7 +195,7 @@ def test_a_window_within_the_run_and_one_reaching_past_its_end_are_accepted(tmp_
     assert load_scenario(path).requirements.formulas()["a"] == "eventually[0:60] (x >= 0)"
 
 
-def test_bad_formulas_in_a_requirements_file_and_a_campaign_exit_2(tmp_path, capsys):
+def test_bad_formulas_in_a_requirements_file_and_a_campaign_exit_2(tmp_path, capsys, monkeypatch):
     req = tmp_path / "needs.toml"
     req.write_text('[requirements.stl]\nlate = "eventually[30:20] (goal_distance <= 0.3)"\n', encoding="utf-8")
     assert _cli("verify", "--requirements", req, "--out", tmp_path / "v") == 2
@@ -217,8 +218,12 @@ def test_bad_formulas_in_a_requirements_file_and_a_campaign_exit_2(tmp_path, cap
     assert "camp.toml: requirements.stl.late" in err and "starts at t = 5 s, after the end of the run (duration 3 s)" in err
     import odin_cosim
 
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     with pytest.raises(InputError, match="is not a condition"):
         odin_cosim.verify(requirements={"stl": {"f": "clearance"}})
+    assert not any(scratch.iterdir())  # refused before a folder was made: nothing left behind
 
 
 def test_a_division_by_a_signal_that_is_zero_does_not_hold_and_raises_nothing(users, fmu_path):

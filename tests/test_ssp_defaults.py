@@ -116,7 +116,8 @@ def _run_engine(script: str, job: dict, tmp_path) -> tuple[dict, str]:
     job_file, result = tmp_path / "job.json", tmp_path / "result.json"
     job_file.write_text(json.dumps(job))
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script), str(job_file), str(result)],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path, env=CHILD_ENV)
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                          env={**CHILD_ENV, "TMPDIR": str(tmp_path)})  # Ecos unpacks each SSP into TMPDIR and keeps it
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
     return json.loads(result.read_text()), log

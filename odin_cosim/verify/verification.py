@@ -377,8 +377,21 @@ def verify(
         drawn = world if isinstance(world, WorldDraws) else world_from_table(dict(world), "<world>")
     elif controller is not None and not isinstance(controller, Mapping):
         drawn = load_world(Path(controller))  # a --config file's [world]
-    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
-    return run_verification(
-        controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
-        out_dir=out_dir, progress=progress, requirements=_requirements(requirements), method=method, world=drawn,
-    )
+    judged = _requirements(requirements)  # checked before a folder is made: bad input leaves nothing behind
+    if out is not None:
+        return run_verification(
+            controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
+            out_dir=Path(out), progress=progress, requirements=judged, method=method, world=drawn,
+        )
+    out_dir = Path(tempfile.mkdtemp(prefix="odin-cosim-verify-"))
+    finished = False
+    try:
+        result = run_verification(
+            controller=table, vehicle=vehicle or pinned, profile=profile, max_examples=max_examples, seed=seed,
+            out_dir=out_dir, progress=progress, requirements=judged, method=method, world=drawn,
+        )
+        finished = True
+        return result
+    finally:
+        if not finished and not any(out_dir.iterdir()):  # refused (or stopped) before anything was written
+            out_dir.rmdir()
