@@ -228,7 +228,11 @@ def _wait_for(path: Path, timeout: float) -> None:
 
 
 @pytest.mark.slow
-def test_a_real_scheduler_and_two_workers_run_the_campaign(reference, tmp_path):
+def test_a_real_scheduler_and_two_workers_run_the_campaign(reference, tmp_path, capsys, monkeypatch):
+    """Two `dask worker`s, one of them started on the other BLASFEO: the workers follow the client's kernel, so
+    the rows are the serial ones bit for bit; a client whose kernel the workers cannot load is refused (exit 2)."""
+    from odin_cosim.control import blasfeo
+
     dask = str(Path(PYTHON).parent / "dask")
     env = _env()
     env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = "0"
@@ -245,9 +249,11 @@ def test_a_real_scheduler_and_two_workers_run_the_campaign(reference, tmp_path):
         for k in range(2):
             local = tmp_path / f"worker-{k}"
             local.mkdir()
+            other = "generic" if reference["doc"]["blasfeo"] != "generic" else "auto"  # worker 0 on the other kernel
             procs.append(subprocess.Popen(
                 [dask, "worker", address, "--nthreads", "1", "--no-dashboard", "--local-directory", str(local)],
-                env=env, cwd=local, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+                env={**env, blasfeo.BLASFEO_ENV: other} if k == 0 else env, cwd=local,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
         out = tmp_path / "out"
         rc = main(["campaign", str(reference["campaign"]), "--scheduler", address, "--out", str(out), "--no-progress"])
         assert rc in (0, 1)
@@ -256,6 +262,17 @@ def test_a_real_scheduler_and_two_workers_run_the_campaign(reference, tmp_path):
         assert doc["scheduler"] == address and doc["workers"] >= 1
         shipped = [p for k in range(2) for p in (tmp_path / f"worker-{k}").rglob("ODIN.fmu")]
         assert shipped, "the FMU did not reach the workers' local directories"
+        # a BLASFEO the workers do not have (they loaded theirs in the campaign above): refused before any run
+        absent = blasfeo.BlasfeoChoice(blasfeo.NAMED, str(tmp_path / "absent.so"), "0" * 64, "a test's library")
+        monkeypatch.setattr(blasfeo, "blasfeo_choice", lambda: absent)
+        capsys.readouterr()
+        rc = main(["campaign", str(reference["campaign"]), "--scheduler", address, "--out", str(tmp_path / "refused"),
+                   "--no-progress"])
+        assert rc == 2
+        err = capsys.readouterr().err
+        assert f"--scheduler {address}: 2 worker(s) cannot run this campaign's BLASFEO" in err
+        assert "the campaign's rows are BLASFEO named (SHA-256 000000000000)'s" in err and "Traceback" not in err
+        assert not (tmp_path / "refused" / "campaign.db").exists()
     finally:
         for p in reversed(procs):
             if p.poll() is None:

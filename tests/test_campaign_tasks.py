@@ -278,6 +278,19 @@ def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path):
         assert LOCAL_START_METHOD == "fork"
 
 
+def test_a_worker_on_another_blasfeo_runs_no_task(small, monkeypatch):
+    """A worker that joins a --scheduler cluster on another BLASFEO than the campaign's (one loaded before, no AVX2)
+    stores each of its runs failed, saying why, and runs none: its rows would round differently."""
+    from odin_cosim.verify.campaign.executor import BLASFEO_MISMATCH, execute_task
+
+    monkeypatch.setattr(_WorkerState, "blasfeo", ("named", "f" * 64))
+    task = next(iter(iter_tasks(load_campaign(small["file"]))))
+    row = execute_task(task)
+    assert row["status"] == "failed" and row["error"].startswith(f"{BLASFEO_MISMATCH}: this worker's fast solver runs BLASFEO ")
+    assert "the campaign's rows are BLASFEO named (SHA-256 ffffffffffff)'s" in row["error"]
+    assert row["scenario_toml"] == task.scenario_toml  # the run can be replayed elsewhere from its row
+
+
 def test_grid_and_folder_tasks_make_the_scenarios_the_client_would(tmp_path):
     """A grid task carries the grid; a folder task its file's text and name, and its parcel no file list."""
     grid = tmp_path / "grid.toml"

@@ -63,6 +63,8 @@ __all__ = [
     "DASK_CONFIG",
     "LOCAL_START_METHOD",
     "SingleThreadPlugin",
+    "BlasfeoPlugin",
+    "BLASFEO_MISMATCH",
     "SLOW_WORKER_ENVIRON",
     "TASKS_IN_FLIGHT_PER_WORKER",
     "INVALID_SCENARIO",
@@ -148,6 +150,8 @@ TASKS_IN_FLIGHT_PER_WORKER = 4
 """Tasks submitted ahead per worker: enough that no worker waits for the client, few enough that the
 client holds a handful of futures whatever the campaign's size."""
 INVALID_SCENARIO = "ScenarioError"
+BLASFEO_MISMATCH = "BlasfeoMismatch"
+"""How the ``error`` of a run begins that a worker refused because its BLASFEO is not the campaign's."""
 """How the ``error`` of a run whose scenario failed validation on the worker begins."""
 _WORKER_RECOUNT_EVERY = 50
 """Rows between two counts of a ``--scheduler`` cluster's workers (workers may join while it runs)."""
@@ -184,6 +188,7 @@ class _WorkerState:
     fmu_path: Path | None = None
     plant = None
     base_tables: OrderedDict = OrderedDict()
+    blasfeo: tuple[str, str | None] | None = None  # the campaign's (kernel, SHA-256), set by BlasfeoPlugin
 
     @classmethod
     def use_fmu(cls, path: Path) -> None:
@@ -281,6 +286,68 @@ class SingleThreadPlugin(_WorkerPluginBase):
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(limits=1)
+
+
+def _kernel_of(kernel: str, sha256: str | None) -> str:
+    return kernel if sha256 is None else f"{kernel} (SHA-256 {sha256[:12]})"
+
+
+class BlasfeoPlugin(_WorkerPluginBase):
+    """Runs every worker's fast solver on the campaign's BLASFEO, the one the client chose.
+
+    The builds round differently (:mod:`odin_cosim.control.blasfeo`), so the
+    rows of one campaign come from one kernel: the one its store and
+    ``campaign.json`` name.  A worker whose process has not loaded a BLASFEO
+    yet decides again as the client did (``generic``; the Haswell build where
+    its CPU and installation allow; the library the client's
+    ``$ODIN_COSIM_BLASFEO`` names).  A worker that ends up on another kernel
+    (no AVX2, no installed library, one loaded before) runs no task: each of
+    its rows is failed with an error that starts with :data:`BLASFEO_MISMATCH`,
+    and :func:`run_dask` refuses a ``--scheduler`` cluster whose workers at the
+    start are on another kernel.
+
+    Parameters
+    ----------
+    choice : odin_cosim.control.blasfeo.BlasfeoChoice
+        The client's choice.
+    """
+
+    name = "odin-cosim-blasfeo"
+
+    def __init__(self, choice) -> None:
+        self.kernel, self.sha256, self.path = choice.kernel, choice.sha256, choice.path
+
+    def setup(self, worker=None) -> None:
+        """Decide this worker's BLASFEO as the client did, unless its fast solver has loaded one already."""
+        from odin_cosim.control import blasfeo
+
+        solver = sys.modules.get("odin_cosim.control.fast_solver")
+        if solver is None or solver.loaded_blasfeo() is None:
+            named = {blasfeo.GENERIC: blasfeo.GENERIC, blasfeo.HASWELL: "auto"}.get(self.kernel, self.path or "")
+            os.environ[blasfeo.BLASFEO_ENV] = named
+            blasfeo.blasfeo_choice.cache_clear()
+        _WorkerState.blasfeo = (self.kernel, self.sha256)
+
+
+def blasfeo_mismatch() -> str | None:
+    """Why this process may not run the campaign's tasks (its BLASFEO is another), or None."""
+    if _WorkerState.blasfeo is None:
+        return None
+    from odin_cosim.control.blasfeo import blasfeo_choice
+
+    choice = blasfeo_choice()
+    solver = sys.modules.get("odin_cosim.control.fast_solver")
+    loaded = solver.loaded_blasfeo() if solver is not None else None
+    mine = loaded if loaded is not None else choice
+    if (mine.kernel, mine.sha256) == _WorkerState.blasfeo:
+        return None
+    return (f"this worker's fast solver runs BLASFEO {_kernel_of(mine.kernel, mine.sha256)} ({mine.reason}), "
+            f"the campaign's rows are BLASFEO {_kernel_of(*_WorkerState.blasfeo)}'s (the builds round differently)")
+
+
+def _worker_blasfeo() -> str | None:
+    """What :func:`blasfeo_mismatch` says on a worker (run there by :func:`run_dask` through ``client.run``)."""
+    return blasfeo_mismatch()
 
 
 class UserFilesPlugin(_WorkerPluginBase):
@@ -450,6 +517,9 @@ def execute_task(task: RunTask) -> dict:
     worker = _worker_id()
     text = None
     try:
+        refused = blasfeo_mismatch()
+        if refused is not None:
+            return failed_row(task, f"{BLASFEO_MISMATCH}: {refused}", worker=worker, wall_s=time.perf_counter() - start)
         text, problem = task_scenario(task)
         if problem is not None:
             LOG.warning("campaign run %s/%s: invalid scenario: %s", task.config, task.idx, problem)
@@ -575,6 +645,7 @@ def run_dask(
     """
     import dask
     from distributed import Client, LocalCluster, as_completed
+    from odin_cosim.control.blasfeo import blasfeo_choice
     from odin_cosim.errors import InputError
 
     if (workers is None) == (scheduler is None):
@@ -610,6 +681,7 @@ def run_dask(
             client = Client(cluster)
         try:
             client.register_plugin(SingleThreadPlugin())
+            client.register_plugin(BlasfeoPlugin(blasfeo_choice()))
             client.register_plugin(FMUPlugin(fmu_bytes))
             if scheduler is not None and user_files:
                 client.register_plugin(UserFilesPlugin(user_files))
@@ -618,6 +690,15 @@ def run_dask(
                     client.wait_for_workers(1, timeout=connect_timeout_s)
                 except TimeoutError:
                     raise InputError(f"--scheduler {scheduler}: no worker joined within {connect_timeout_s:g} s") from None
+            if scheduler is not None:  # workers of another machine may not have this one's BLASFEO
+                refused = {address: why for address, why in client.run(_worker_blasfeo).items() if why is not None}
+                if refused:
+                    address, why = sorted(refused.items())[0]
+                    raise InputError(
+                        f"--scheduler {scheduler}: {len(refused)} worker(s) cannot run this campaign's BLASFEO; "
+                        f"worker {address}: {why}. Give every worker the same (e.g. ODIN_COSIM_BLASFEO=generic "
+                        "for this command and the workers)"
+                    )
             seen = len(client.scheduler_info(n_workers=-1).get("workers", {}))
             token = hashlib.sha256(f"{time.time_ns()}-{os.getpid()}".encode()).hexdigest()[:10]
             pending = iter(tasks)
