@@ -75,12 +75,94 @@ def test_the_library_needs_no_python(fmu2, tmp_path):
     needed = [line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line]
     assert not [n for n in needed if "python" in n.lower()]
     assert not [n for n in needed if "casadi" in n.lower()]
-    assert set(needed) <= {"libhpipm.so", "libblasfeo.so.0", "libm.so.6", "libc.so.6"}
-    assert "$ORIGIN" in next(line for line in dynamic.splitlines() if "RUNPATH" in line)
+    # no HPIPM: the FMU loads its solver library at instantiation, after the BLASFEO for the CPU (solver_loader.h)
+    assert set(needed) <= {"libdl.so.2", "libpthread.so.0", "libm.so.6", "libc.so.6"}
     symbols = subprocess.run(["nm", "-D", str(library)], capture_output=True, text=True, check=True).stdout
     assert not [s for s in symbols.split() if s.startswith("Py")]
     exported = [line.split()[-1] for line in symbols.splitlines() if " T " in line]
     assert exported and all(name.startswith("fmi2") for name in exported)
+    solver = library.with_name("libodin_nmpc_solver.so")
+    dynamic = subprocess.run(["readelf", "-d", str(solver)], capture_output=True, text=True, check=True).stdout
+    needed = [line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line]
+    assert "libhpipm.so" in needed and set(needed) <= {"libhpipm.so", "libm.so.6", "libc.so.6"}
+    assert "$ORIGIN" in next(line for line in dynamic.splitlines() if "RUNPATH" in line)
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(solver)], capture_output=True, text=True, check=True)
+    exported = [line.split()[-1] for line in symbols.stdout.splitlines() if " T " in line]
+    assert "odin_sqp_solve" in exported and all(name.startswith("odin_sqp_") for name in exported)
+
+
+_STANDALONE = """
+import json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description(sys.argv[1])
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier="ODIN_NMPC", instanceName="c")
+fmu.instantiate(loggingOn=True)
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+vr = {v.name: v.valueReference for v in md.modelVariables}
+fmu.setReal([vr[n] for n in json.loads(sys.argv[2])], json.loads(sys.argv[3]))
+thrusts = []
+for k in range(30):
+    fmu.doStep(currentCommunicationPoint=0.1 * k, communicationStepSize=0.1)
+    thrusts.append(fmu.getReal([vr[f"thrust_{i}"] for i in range(1, 9)]))
+maps = open("/proc/self/maps").read()
+print("RESULT " + json.dumps({"haswell_mapped": "libblasfeo-haswell.so" in maps, "casadi": "casadi" in sys.modules,
+                              "thrusts": thrusts}))
+"""
+
+
+def test_the_fmu_runs_on_the_blasfeo_for_the_cpu_in_a_process_of_its_own(fmu2, scenario, tmp_path):
+    """Issue 29: in a process with no CasADi, the FMU loads the Haswell BLASFEO it ships where the CPU has AVX2 and
+    FMA (and says so in its log), CasADi's generic one with ODIN_COSIM_BLASFEO=generic; the commands agree."""
+    import json
+    import os
+    import sys
+    from odin_cosim.control import blasfeo
+
+    with zipfile.ZipFile(fmu2) as zf:
+        shipped = any(name.endswith("/libblasfeo-haswell.so") for name in zf.namelist())
+    state = json.dumps([float(v) for v in scenario.start_state])
+    runs = {}
+    for choice in ("auto", "generic"):
+        env = {**os.environ, blasfeo.BLASFEO_ENV: choice}
+        done = subprocess.run([sys.executable, "-c", _STANDALONE, str(fmu2), json.dumps(list(STATE_NAMES)), state],
+                              env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+        line = next(line for line in done.stdout.splitlines() if line.startswith("RESULT "))
+        runs[choice] = (json.loads(line[len("RESULT "):]), done.stdout)
+    auto, auto_log = runs["auto"]
+    generic, generic_log = runs["generic"]
+    assert not auto["casadi"] and not generic["casadi"]
+    assert "BLASFEO generic: ODIN_COSIM_BLASFEO=generic" in generic_log and not generic["haswell_mapped"]
+    cpu = all(flag in blasfeo.cpu_flags() for flag in blasfeo.BLASFEO_CPU_FLAGS)
+    if shipped and cpu:
+        assert "BLASFEO haswell: the CPU has avx2 and fma" in auto_log and auto["haswell_mapped"]
+    else:
+        assert "BLASFEO generic: " in auto_log and not auto["haswell_mapped"]
+    # the two builds round differently: the commands agree to rounding
+    assert np.max(np.abs(np.array(auto["thrusts"]) - np.array(generic["thrusts"]))) <= THRUST_TOLERANCE_N
+
+
+def test_the_sources_build_into_one_library_that_gives_the_same_commands(fmu2, scenario, tmp_path):
+    """What an importer compiles from sources/ (buildDescription.xml's files and options, one library, linked
+    against the shipped HPIPM) has the solver linked in and gives the binary's commands."""
+    import xml.etree.ElementTree as ET
+    from odin_cosim.compiler import run_compiler
+
+    root = _unpacked(fmu2, tmp_path / "rebuilt")
+    binaries = next((root / "binaries").iterdir())
+    for name in ("ODIN_NMPC.so", "libodin_nmpc_solver.so", "libblasfeo-haswell.so"):
+        (binaries / name).unlink(missing_ok=True)
+    files = ET.parse(root / "sources" / "buildDescription.xml").getroot().find("BuildConfiguration/SourceFileSet")
+    options = files.get("compilerOptions").split()
+    sources = [str(root / "sources" / f.get("name")) for f in files.findall("SourceFile")]
+    run_compiler([*options, "-fPIC", "-shared", "-I", str(root / "sources"), "-o", str(binaries / "ODIN_NMPC.so"),
+                  *sources, "-L", str(binaries), "-lhpipm", "-Wl,-rpath,$ORIGIN", "-lm"], what="building from sources")
+    rebuilt = zip_fmu(root, tmp_path / "rebuilt.fmu")
+    x = scenario.start_state
+    assert np.max(np.abs(_first_command(rebuilt, x) - _first_command(fmu2, x))) <= THRUST_TOLERANCE_N
 
 
 def test_the_library_loads_in_a_clean_environment(fmu2, tmp_path):

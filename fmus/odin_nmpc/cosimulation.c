@@ -11,6 +11,7 @@
 #include "cosimulation.h"
 #include "odin_nmpc_design.h"
 #include "resources.h"
+#include "solver_loader.h"
 
 /* ---------------------------------------------------------------------------
  * Logging and state checks
@@ -247,7 +248,9 @@ NmpcInstance *nmpc_new_instance(const NmpcFMI *fmi, const NmpcLogger *logger, co
     comp->logCategories = loggingOn ? NMPC_ALL_CATEGORIES : 0u;
     comp->resource_dir = resource_dir;
     set_start_values(comp);
-    if (nmpc_read_obstacles(resource_dir, &centers, &radii, &n_obstacles, error, sizeof(error)) == 0 &&
+    char kernel[512] = "";
+    if (nmpc_solver_load(kernel, sizeof(kernel), error, sizeof(error)) == 0 &&
+        nmpc_read_obstacles(resource_dir, &centers, &radii, &n_obstacles, error, sizeof(error)) == 0 &&
         nmpc_read_path(resource_dir, &waypoints, &n_waypoints, error, sizeof(error)) == 0) {
         comp->controller = nmpc_controller_create(centers, radii, n_obstacles, waypoints, n_waypoints,
                                                   &comp->tunables, error, sizeof(error));
@@ -264,7 +267,8 @@ NmpcInstance *nmpc_new_instance(const NmpcFMI *fmi, const NmpcLogger *logger, co
     }
     warn_about_obstacles(comp, function, n_obstacles);
     comp->state = fmi->states.instantiated;
-    nmpc_log_calls(comp, "%s: %d obstacles, %d waypoints from %s", function, n_obstacles, n_waypoints, resource_dir);
+    nmpc_log_calls(comp, "%s: %d obstacles, %d waypoints from %s; BLASFEO %s", function, n_obstacles, n_waypoints,
+                   resource_dir, kernel);
     return comp;
 }
 

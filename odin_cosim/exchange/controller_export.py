@@ -10,7 +10,8 @@ C, no Python inside.  The FMU is made from
   ``actuation.c`` (APF, allocation), ``resources.c`` (the CSV files),
   ``reference.c`` (the reference path and its detours), the
   version-neutral FMI core ``cosimulation.c`` and the adapters ``fmi2.c`` /
-  ``fmi3.c``, ``solver.c`` (the driver's translation unit);
+  ``fmi3.c``, ``solver.c`` (the driver's translation unit), ``solver_loader.c``
+  (the BLASFEO for the CPU, then the solver library);
 * the fast solver's code exactly as :class:`~odin_cosim.control.fast_solver.FastSolver`
   compiles it: the CasADi-generated OCP functions (``odin_nmpc_casadi.c``),
   the problem tables (``odin_nmpc_tables.h``), both from
@@ -20,12 +21,17 @@ C, no Python inside.  The FMU is made from
   dimensions, layouts, settings, tables, the variables;
 * CasADi's HPIPM and BLASFEO: their headers in ``sources/``, the shared
   libraries ``libhpipm.so`` and ``libblasfeo.so.0`` in ``binaries/<platform>/``
-  beside ``ODIN_NMPC.so``, found through its run path ``$ORIGIN``;
+  beside ``ODIN_NMPC.so`` and the solver library ``libodin_nmpc_solver.so``
+  (found through its run path ``$ORIGIN``), and the installed Haswell BLASFEO
+  (:mod:`odin_cosim.control.blasfeo`) as ``libblasfeo-haswell.so`` where there
+  is one: ``ODIN_NMPC.so`` links no HPIPM, and at its first instantiation loads
+  the BLASFEO for the CPU into the global scope, then the solver library
+  (``solver_loader.h``), so the FMU runs on AVX2 kernels in any importer;
 * ``resources/obstacles.csv`` and ``resources/path.csv`` (read at
   instantiation, so a user edits them without exporting again) and the
   licenses in ``documentation/licenses/``.
 
-The compiled library is cached (``$XDG_CACHE_HOME/odin-cosim/controller-fmu/``)
+The compiled libraries are cached (``$XDG_CACHE_HOME/odin-cosim/controller-fmu/``)
 under the SHA-256 of its sources, flags and compiler, so a second export of
 the same design only zips.  Everything is built in a temporary folder and the
 archive moved into place: a failed export leaves nothing behind.
@@ -46,6 +52,7 @@ from pathlib import Path
 import casadi as ca
 
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
+from odin_cosim.control import blasfeo
 from odin_cosim.control._hpipm_driver import driver_source
 from odin_cosim.control.fast_solver import generate_code
 from odin_cosim.errors import FMUError, InputError, ScenarioError
@@ -72,9 +79,19 @@ _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc_nmpc"
 _CHECKOUT_INCLUDE = _PACKAGE_DIR.parent / "fmus" / "odin" / "include"
 _INSTALLED_INCLUDE = _PACKAGE_DIR / "fmu" / "csrc" / "include"
 _HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "resources.h", "resources.c",
-                 "reference.h", "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c")
-_C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver.c",
-              "odin_nmpc_casadi.c")
+                 "reference.h", "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c",
+                 "solver_loader.h", "solver_loader.c")
+_C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c",
+              "solver.c", "odin_nmpc_casadi.c")
+"""What a build from ``sources/`` compiles into the one library (``buildDescription.xml``), after ``fmiN.c``."""
+_GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c")
+"""What the binary's ``ODIN_NMPC.so`` is compiled from, after ``fmiN.c`` (with ``NMPC_SPLIT_SOLVER``)."""
+_SOLVER_SOURCES = ("solver.c", "odin_nmpc_casadi.c")
+"""What the binary's ``libodin_nmpc_solver.so`` is compiled from (with ``NMPC_SOLVER_LIBRARY``)."""
+SOLVER_LIBRARY = "libodin_nmpc_solver.so"
+"""The binary's solver library (``solver_loader.h``'s ``NMPC_SOLVER_LIBRARY_FILE``)."""
+HASWELL_BLASFEO = "libblasfeo-haswell.so"
+"""The Haswell BLASFEO in the binaries folder (``solver_loader.h``'s ``NMPC_HASWELL_BLASFEO_FILE``)."""
 _PLATFORMS = {2: "linux64", 3: "x86_64-linux"}
 _FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                 3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
@@ -84,8 +101,10 @@ _SHIPPED_LIBRARIES = ("libhpipm.so", "libblasfeo.so.0")
 _COMPILE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fvisibility=hidden")
 _LINK = ("-lhpipm", "-Wl,--no-undefined", "-Wl,-rpath,$ORIGIN", "-lm")
 """Link arguments after ``-L <binaries>`` (the shipped libhpipm.so; it finds libblasfeo.so.0 by its own run path)."""
+_GLUE_LINK = ("-Wl,--no-undefined", "-ldl", "-lpthread", "-lm")
+"""Link arguments of the binary's ``ODIN_NMPC.so``: no HPIPM (it loads the solver library, solver_loader.c)."""
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-_CACHE_FORMAT = "odin-nmpc-fmu-1"
+_CACHE_FORMAT = "odin-nmpc-fmu-2"
 _UNITS = {**_description.UNIT_DEFINITIONS, "1/m2": {"m": -2}, "1/rad2": {"rad": -2},
           "1/N2": {"kg": -2, "m": -2, "s": 4}, "J": {"kg": 1, "m": 2, "s": -2}}
 LICENSE_ATTRIBUTE = ("MIT (odin-cosim) AND BSD-2-Clause (HPIPM, BLASFEO, FMI headers); the CasADi-generated code "
@@ -109,6 +128,8 @@ class ExportResult:
     """Size of the FMU (bytes)."""
     solver: str = "fast"
     """The solver it runs: ``"fast"`` (the SQP in full) or ``"rti"`` (the real-time iteration)."""
+    haswell_blasfeo: bool = False
+    """True when the binaries carry the Haswell BLASFEO beside the generic one (chosen at load by the CPU)."""
 
 
 def controller_sources_dir() -> Path:
@@ -204,7 +225,7 @@ def _token(sources: Path, fmi_version: int, design) -> str:
 
 def _build_key(sources: Path, compiler: tuple[str, ...]) -> str:
     h = hashlib.sha256(f"{_CACHE_FORMAT}\0{' '.join(compiler)}\0{compiler_version(compiler)}\0".encode())
-    h.update(" ".join((*_COMPILE_FLAGS, *_LINK, *_C_SOURCES)).encode())
+    h.update(" ".join((*_COMPILE_FLAGS, *_LINK, *_GLUE_LINK, *_GLUE_SOURCES, *_SOLVER_SOURCES)).encode())
     for path in sorted(sources.iterdir()):
         h.update(path.name.encode() + b"\0" + path.read_bytes())
     for name in _SHIPPED_LIBRARIES:
@@ -213,25 +234,50 @@ def _build_key(sources: Path, compiler: tuple[str, ...]) -> str:
 
 
 def _compile(sources: Path, binaries: Path, fmi_version: int, use_cache: bool) -> bool:
-    """Compile ``ODIN_NMPC.so`` into ``binaries`` (or take it from the cache); True when compiled."""
+    """Compile ``ODIN_NMPC.so`` and ``libodin_nmpc_solver.so`` into ``binaries`` (or take them from the cache);
+    True when compiled.
+
+    The FMI functions and the controller go into ``ODIN_NMPC.so``, which links no HPIPM; the solver (the driver
+    and the generated code) into ``libodin_nmpc_solver.so``, linked against the shipped ``libhpipm.so``.  At its
+    first instantiation the FMU loads the BLASFEO for the CPU, then the solver (``solver_loader.h``).
+    """
     compiler = compiler_command()
     key = _build_key(sources, compiler)
-    cached = cache_home() / "controller-fmu" / key[:32] / f"{MODEL_IDENTIFIER}.so"
-    library = binaries / f"{MODEL_IDENTIFIER}.so"
-    if use_cache and cached.is_file():
-        shutil.copyfile(cached, library)
+    folder = cache_home() / "controller-fmu" / key[:32]
+    names = (f"{MODEL_IDENTIFIER}.so", SOLVER_LIBRARY)
+    if use_cache and all((folder / name).is_file() for name in names):
+        for name in names:
+            shutil.copyfile(folder / name, binaries / name)
         return False
-    c_files = [str(sources / name) for name in (f"fmi{fmi_version}.c", *_C_SOURCES)]
-    args = [*_COMPILE_FLAGS, "-I", str(sources), "-o", str(library), *c_files, "-L", str(binaries), *_LINK]
+    glue = [str(sources / name) for name in (f"fmi{fmi_version}.c", *_GLUE_SOURCES)]
+    solver = [str(sources / name) for name in _SOLVER_SOURCES]
+    builds = (
+        ([*_COMPILE_FLAGS, "-DNMPC_SPLIT_SOLVER", "-I", str(sources), "-o", str(binaries / names[0]), *glue,
+          *_GLUE_LINK], "compiling the controller FMU"),
+        ([*_COMPILE_FLAGS, "-DNMPC_SOLVER_LIBRARY", "-I", str(sources), "-o", str(binaries / names[1]), *solver,
+          "-L", str(binaries), *_LINK], "compiling the controller FMU's solver"),
+    )
+    for args, what in builds:
+        try:
+            run_compiler(args, compiler=compiler, what=what, timeout=900)
+        except CompilerError as exc:
+            raise FMUError(str(exc)) from exc
     try:
-        run_compiler(args, compiler=compiler, what="compiling the controller FMU", timeout=900)
-    except CompilerError as exc:
-        raise FMUError(str(exc)) from exc
-    try:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(cached, library.read_bytes())
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            atomic_write_bytes(folder / name, (binaries / name).read_bytes())
     except OSError:
         pass  # a cache that cannot be written costs a compile next time, nothing else
+    return True
+
+
+def _ship_haswell_blasfeo(binaries: Path) -> bool:
+    """Copy the installed Haswell BLASFEO (:mod:`odin_cosim.control.blasfeo`, SHA-256 checked) beside the solver;
+    False when this installation has none (the FMU then runs on the generic one everywhere)."""
+    installed = blasfeo.installed_path()
+    if not installed.is_file() or hashlib.sha256(installed.read_bytes()).hexdigest() != blasfeo.HASWELL_SHA256:
+        return False
+    shutil.copyfile(installed, binaries / HASWELL_BLASFEO)
     return True
 
 
@@ -289,7 +335,7 @@ def _build_description(fmi_version: int) -> str:
     )
 
 
-def _write_documentation(root: Path) -> None:
+def _write_documentation(root: Path, haswell: bool) -> None:
     licenses = root / "documentation" / "licenses"
     licenses.mkdir(parents=True)
     repo_license = _PACKAGE_DIR.parent / "LICENSE"
@@ -298,7 +344,8 @@ def _write_documentation(root: Path) -> None:
     casadi_licenses = _casadi_root() / "include" / "licenses"
     for name, folder in (("HPIPM-LICENSE.txt", "hpipm-external"), ("BLASFEO-LICENSE.txt", "blasfeo-external")):
         shutil.copyfile(casadi_licenses / folder / "LICENSE.txt", licenses / name)
-    (licenses / "license.txt").write_text(_LICENSE_SUMMARY, encoding="utf-8")
+    summary = _LICENSE_SUMMARY + (_HASWELL_LICENSE if haswell else "")
+    (licenses / "license.txt").write_text(summary, encoding="utf-8")
 
 
 def _installed_license() -> str:
@@ -315,7 +362,8 @@ _LICENSE_SUMMARY = """\
 ODIN_NMPC.fmu -- what it bundles and under which terms
 
 * The controller's hand-written C (sources/controller.c, actuation.c, resources.c,
-  reference.c, cosimulation.c, fmi2.c/fmi3.c, solver.c and their headers), the
+  reference.c, cosimulation.c, fmi2.c/fmi3.c, solver.c, solver_loader.c and their
+  headers; the binaries' ODIN_NMPC.so and libodin_nmpc_solver.so are built from them), the
   fast solver's driver sources/odin_sqp.c and the generated odin_nmpc_design.h and
   odin_nmpc_tables.h: odin-cosim, MIT License (odin-cosim-LICENSE.txt).
 * sources/odin_nmpc_casadi.c/.h: generated by CasADi.  As their header says, the
@@ -328,6 +376,13 @@ ODIN_NMPC.fmu -- what it bundles and under which terms
   Both libraries are the builds shipped with CasADi.
 * The FMI headers (sources/fmi*.h): BSD-2-Clause, Modelica Association.
 """
+_HASWELL_LICENSE = f"""\
+* BLASFEO built for x86-64 Haswell (AVX2, FMA), binaries/<platform>/{HASWELL_BLASFEO}:
+  BSD-2-Clause, Copyright (C) 2019 Gianluca Frison (BLASFEO-LICENSE.txt), the acados
+  project's build from the PyPI wheel {blasfeo.HASWELL_WHEEL} (SHA-256 of the file
+  {blasfeo.HASWELL_SHA256}).  Loaded instead of the generic one where the CPU has
+  AVX2 and FMA (sources/solver_loader.h).
+"""
 
 
 def _zip(root: Path, archive: Path) -> None:
@@ -339,8 +394,8 @@ def _zip(root: Path, archive: Path) -> None:
             zf.writestr(info, path.read_bytes())
 
 
-def _assemble(work: Path, design, fmi_version: int, use_cache: bool) -> bool:
-    """The FMU's folder in ``work``; True when the library was compiled."""
+def _assemble(work: Path, design, fmi_version: int, use_cache: bool) -> tuple[bool, bool]:
+    """The FMU's folder in ``work``; (whether the libraries were compiled, whether the Haswell BLASFEO is shipped)."""
     sources = work / "sources"
     _write_sources(sources, design, fmi_version)
     # the token hashes every source but the design header, which then carries it
@@ -351,14 +406,15 @@ def _assemble(work: Path, design, fmi_version: int, use_cache: bool) -> bool:
     for name in _SHIPPED_LIBRARIES:
         shutil.copyfile(_casadi_root() / name, binaries / name)
     compiled = _compile(sources, binaries, fmi_version, use_cache)
+    haswell = _ship_haswell_blasfeo(binaries)
     (sources / "buildDescription.xml").write_text(_build_description(fmi_version), encoding="utf-8")
     (work / "modelDescription.xml").write_text(_model_description(design, fmi_version, token), encoding="utf-8")
     resources = work / "resources"
     resources.mkdir()
     (resources / "obstacles.csv").write_text(design_mod.obstacles_csv(design.scenario.obstacles), encoding="utf-8")
     (resources / "path.csv").write_text(design_mod.path_csv(design.scenario.path), encoding="utf-8")
-    _write_documentation(work)
-    return compiled
+    _write_documentation(work, haswell)
+    return compiled, haswell
 
 
 def export_controller(scenario, out_dir, *, fmi_version: int = 2, obstacle_slots: int | None = None) -> Path:
@@ -418,11 +474,11 @@ def export_controller_result(scenario, out_dir, *, fmi_version: int = 2, obstacl
     work = Path(tempfile.mkdtemp(prefix=".odin-nmpc-export-", dir=out))
     archive = temporary_name(target)
     try:
-        compiled = _assemble(work, design, int(fmi_version), use_cache)
+        compiled, haswell = _assemble(work, design, int(fmi_version), use_cache)
         _zip(work, archive)
         os.replace(archive, target)
     finally:
         archive.unlink(missing_ok=True)
         shutil.rmtree(work, ignore_errors=True)
     return ExportResult(target, int(fmi_version), compiled, time.perf_counter() - start, target.stat().st_size,
-                        scenario.controller.solver)
+                        scenario.controller.solver, haswell)
