@@ -1,13 +1,13 @@
 """The ``odin-cosim`` command line.
 
 Subcommands: ``run``, ``verify``, ``fmu build``, ``fmu validate``, ``fmu export``,
-``controller export``, ``linearize``, ``bench``, ``scenarios``, ``campaign``.  Invalid input exits with code 2 and a
+``controller export``, ``linearize``, ``bench``, ``scenarios``, ``campaign``, ``cache``.  Invalid input exits with code 2 and a
 one-paragraph message; nothing is half-written.
 
 Each command family has its module here (:mod:`~odin_cosim.cli.run`,
 :mod:`~odin_cosim.cli.verify`, :mod:`~odin_cosim.cli.fmu`, :mod:`~odin_cosim.cli.controller`,
 :mod:`~odin_cosim.cli.linearize`, :mod:`~odin_cosim.cli.bench`,
-:mod:`~odin_cosim.cli.campaign`): its arguments, what it prints and the files it
+:mod:`~odin_cosim.cli.campaign`, :mod:`~odin_cosim.cli.cache`): its arguments, what it prints and the files it
 writes.  The library below returns results; only this package prints and
 writes them.
 """
@@ -20,6 +20,7 @@ import shlex
 import sys
 
 from odin_cosim.cli.bench import add_bench_parser, bench_command
+from odin_cosim.cli.cache import add_cache_parser, cache_command
 from odin_cosim.cli.campaign import add_campaign_parser, campaign_command
 from odin_cosim.cli.controller import add_controller_parser, controller_command
 from odin_cosim.cli.fmu import add_fmu_parser, fmu_command
@@ -39,6 +40,7 @@ _COMMANDS = {
     "bench": (add_bench_parser, bench_command),
     "scenarios": (add_scenarios_parser, scenarios_command),
     "campaign": (add_campaign_parser, campaign_command),
+    "cache": (add_cache_parser, cache_command),
 }
 """Each subcommand's parser builder and implementation, in ``--help`` order."""
 

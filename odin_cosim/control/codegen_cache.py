@@ -70,7 +70,8 @@ import numpy as np
 
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
 from odin_cosim.control import codegen_split
-from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
+from odin_cosim.caches import solver_cache_root
+from odin_cosim.files import atomic_write_bytes, temporary_name
 
 __all__ = [
     "CompileError",
@@ -173,10 +174,7 @@ def cache_root(cache_dir=None) -> Path:
         if not isinstance(cache_dir, (str, os.PathLike)):
             raise TypeError(f"cache_dir={cache_dir!r} must be a path")
         return Path(cache_dir)
-    env = os.environ.get("ODIN_COSIM_CACHE")
-    if env:
-        return Path(env)
-    return cache_home() / "nmpc"
+    return solver_cache_root()
 
 
 def _generate(functions: list[ca.Function], name: str) -> str:
@@ -261,7 +259,9 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, CompiledFuncti
     for name in manifest.get("objects", []):  # what install_objects copies
         _USED_OBJECTS[name] = entry.parent / OBJECTS_DIR / name
     try:
-        return "hit", _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))
+        loaded = _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))
+        _touch(lib)  # its last use, for odin-cosim cache prune
+        return "hit", loaded
     except (RuntimeError, ValueError) as exc:
         LOG.warning("cache entry %s does not load (%s); rebuilding", entry, exc)
         return "unloadable", None
@@ -314,6 +314,15 @@ def _workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _touch(path: Path) -> None:
+    """Mark ``path`` used now (its modification time: :mod:`odin_cosim.caches` prunes by it); a read-only cache
+    keeps its times."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
 def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) -> tuple[str, Path | None]:
     """The object file name of ``unit`` and where it is already compiled (the cache's folder, then the prebuilt one)."""
     digest = hashlib.sha256(f"{unit.text}\0{build_key}".encode()).hexdigest()
@@ -321,6 +330,8 @@ def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) 
     prebuilt = prebuilt_objects_dir()
     for folder in (objects, prebuilt):
         if folder is not None and (folder / name).is_file():
+            if folder == objects:
+                _touch(folder / name)
             return name, folder / name
     return name, None
 

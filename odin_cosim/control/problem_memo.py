@@ -24,6 +24,7 @@ import hashlib
 import io
 import json
 import logging
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -153,9 +154,15 @@ def tracking_problem(settings, terminal_key: bytes, build: Callable[[], NLPProbl
     """
     path = cache_root(cache_dir) / PROBLEMS_DIR / f"{_key(settings, terminal_key)}.npz"
     try:
-        return DeferredNLPProblem(build, _read(path))
+        deferred = DeferredNLPProblem(build, _read(path))
     except (OSError, ValueError, KeyError, TypeError):  # none kept yet, or unreadable: built as without it
         pass
+    else:
+        try:
+            os.utime(path)  # its last use, for odin-cosim cache prune
+        except OSError:
+            pass
+        return deferred
     problem = build()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
