@@ -8,13 +8,14 @@ folder                    what                                                  
 ``SOLVERS/<name>-<key>``  a compiled solver or filter library (``lib.so``)        the folder
 ``SOLVERS/objects``       compiled units shared by the libraries                  a ``.o`` file
 ``SOLVERS/problems``      the analysed problem of a shape (``.npz``)              a file
-``SOLVERS/plotly``        plotly.js, compressed for the reports                   a file
-``SOLVERS/csv``           the trajectory CSV writer                               a file
+``OTHERS/plotly``         plotly.js, compressed for the reports                   a file
+``OTHERS/csv``            the trajectory CSV writer                               a file
 ``HOME/controller-fmu``   the controller FMU's compiled libraries per design      the folder
 ========================  ======================================================  =========================
 
-``SOLVERS`` is ``$ODIN_COSIM_CACHE`` or ``HOME/nmpc``, ``HOME`` is
-:func:`~odin_cosim.files.cache_home` (``~/.cache/odin-cosim``).  Not touched:
+``SOLVERS`` is ``$ODIN_COSIM_CACHE`` or ``HOME/nmpc``, ``OTHERS`` is
+``$ODIN_COSIM_CACHE`` or ``HOME``, and ``HOME`` is :func:`~odin_cosim.files.cache_home`
+(``~/.cache/odin-cosim``).  Not touched:
 ``HOME/locks`` (the output folders in use), ``HOME/solver-objects`` (the units
 ``odin-cosim fmu build`` installs) and the plant FMU of an installed package.
 
@@ -42,8 +43,6 @@ __all__ = ["CacheItem", "CacheSummary", "PruneResult", "SOLVER_CACHE_ENV", "solv
 
 SOLVER_CACHE_ENV = "ODIN_COSIM_CACHE"
 """Environment variable that moves the solver cache (and the plotly and CSV caches inside it)."""
-_FLAT_FOLDERS = ("objects", "problems", "plotly", "csv")
-"""Folders of the solver cache whose files are items one by one."""
 _LOCK = ".lock"
 
 
@@ -119,17 +118,27 @@ def _scan(path: Path) -> tuple[int, float]:
     return size, newest
 
 
+def _flat_folders() -> list[Path]:
+    """The folders whose files are items one by one: the solver cache's units and problems, and the plotly.js
+    and CSV-writer caches (in ``$ODIN_COSIM_CACHE`` when set, else in the cache home)."""
+    root = solver_cache_root()
+    env = os.environ.get(SOLVER_CACHE_ENV)
+    others = Path(env) if env else cache_home()
+    return [root / "objects", root / "problems", others / "plotly", others / "csv"]
+
+
 def cache_items() -> list[CacheItem]:
     """Every prunable item of the caches (see the module's table), in no particular order."""
     items = []
+    flat = _flat_folders()
+    for folder in flat:
+        if folder.is_dir():
+            items.extend(CacheItem(entry, folder.name, *_scan(entry)) for entry in folder.iterdir()
+                         if entry.is_file() and not entry.name.startswith("."))
     root = solver_cache_root()
     if root.is_dir():
         for child in root.iterdir():
-            if child.name in _FLAT_FOLDERS and child.is_dir():
-                for entry in child.iterdir():
-                    if entry.is_file() and not entry.name.startswith("."):
-                        items.append(CacheItem(entry, child.name, *_scan(entry)))
-            elif child.is_dir() and ((child / _LOCK).exists() or (child / "manifest.json").is_file()):
+            if child not in flat and child.is_dir() and ((child / _LOCK).exists() or (child / "manifest.json").is_file()):
                 items.append(CacheItem(child, "solver", *_scan(child)))
     fmus = cache_home() / "controller-fmu"
     if fmus.is_dir():

@@ -65,6 +65,7 @@ def _filled(home: Path) -> dict:
         "new object": _file(home / "nmpc" / "objects", "odin_fn_y-2.o", 2),
         "old problem": _file(home / "nmpc" / "problems", "k.npz", 35),
         "old fmu": _aged(fmu, 60),
+        "old plotly": _file(home / "plotly", "plotly-abc.js.gz.b64", 45, 300),
         "output lock": _file(home / "locks", "0086.lock", 90),
         "installed units": _file(home / "solver-objects", "odin_fn_z-3.o", 90),
     }
@@ -73,28 +74,29 @@ def _filled(home: Path) -> dict:
 def test_info_counts_every_kind(home):
     _filled(home)
     found = caches.summary()
-    assert found.kinds == {"controller-fmu": (1, 500), "objects": (2, 200), "problems": (1, 100), "solver": (2, 6004)}
-    assert found.solver_root == home / "nmpc" and found.total_bytes == 6804
+    assert found.kinds == {"controller-fmu": (1, 500), "objects": (2, 200), "plotly": (1, 300), "problems": (1, 100),
+                           "solver": (2, 6004)}
+    assert found.solver_root == home / "nmpc" and found.total_bytes == 7104
 
 
 def test_prune_by_age_removes_the_unused_and_nothing_else(home):
     made = _filled(home)
     dry = caches.prune(older_than_days=30, dry_run=True)
     assert {item.path for item in dry.removed} == {made[k] for k in ("old solver", "old object", "old problem",
-                                                                      "old fmu")}
+                                                                      "old fmu", "old plotly")}
     assert all(path.exists() for path in made.values())  # a dry run removes nothing
     done = caches.prune(older_than_days=30)
     assert [item.path for item in done.removed] == [item.path for item in dry.removed]
-    assert done.removed_bytes == 4000 + 2 + 100 + 100 + 500  # a solver folder counts its manifest too
-    assert not any(made[k].exists() for k in ("old solver", "old object", "old problem", "old fmu"))
+    assert done.removed_bytes == 4000 + 2 + 100 + 100 + 500 + 300  # a solver folder counts its manifest too
+    assert not any(made[k].exists() for k in ("old solver", "old object", "old problem", "old fmu", "old plotly"))
     assert all(made[k].exists() for k in ("new solver", "new object", "output lock", "installed units"))
 
 
 def test_prune_to_a_size_removes_the_least_recently_used_first(home):
     made = _filled(home)
     done = caches.prune(max_bytes=2200)
-    assert [item.path for item in done.removed] == [made["old fmu"], made["old object"], made["old solver"],
-                                                    made["old problem"]]
+    assert [item.path for item in done.removed] == [made["old fmu"], made["old object"], made["old plotly"],
+                                                    made["old solver"], made["old problem"]]
     assert done.kept_bytes == 2002 + 100 <= 2200 and made["new solver"].exists() and made["new object"].exists()
 
 
@@ -131,6 +133,6 @@ def test_the_command_prints_and_refuses_bad_limits(home, capsys):
     assert "--max-size -1: must be a finite number >= 0" in capsys.readouterr().err
     assert all(path.exists() for path in made.values())  # refused before anything was removed
     assert main(["cache", "prune", "--dry-run"]) == 0  # the default: unused for 30 days
-    assert "would remove 4 items" in capsys.readouterr().out and made["old solver"].exists()
+    assert "would remove 5 items" in capsys.readouterr().out and made["old solver"].exists()
     assert main(["cache", "prune"]) == 0
     assert f"removed {made['old solver']} (solver, " in capsys.readouterr().out and not made["old solver"].exists()
