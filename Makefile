@@ -68,10 +68,11 @@ campaign: fmu
 campaign-start-bench: fmu
 	$(BIN)/python tests/bench_campaign_start.py
 
-# our controller on the 200 default random fields (campaigns/fields-200.toml), then on the first 60 twice; --workers 1 then 2: runs/min, scaling, machine load
+# our controller on the 200 default random fields (campaigns/fields-200.toml), then on the first 100 twice with the
+# machine's own limit (--ceiling: the fields without Dask in one and in two processes); --workers 1 then 2: runs/min, scaling, load
 campaign-throughput-bench: fmu
 	$(BIN)/python tests/bench_campaign_throughput.py --runs 200 --out reports/campaign-throughput-200.json
-	$(BIN)/python tests/bench_campaign_throughput.py --runs 60 --repeat 2 --out reports/campaign-throughput-60.json
+	$(BIN)/python tests/bench_campaign_throughput.py --runs 100 --repeat 2 --ceiling --out reports/campaign-throughput-100.json
 
 # a finished 1,000,000-field x 2-configuration store (synthetic rows, ~8 GB), then the end of its campaign: seconds and client RSS
 campaign-end-bench: fmu

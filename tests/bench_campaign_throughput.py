@@ -12,6 +12,12 @@ identical apart from the timing columns; the benchmark says so or exits 1.
 
     .venv/bin/python tests/bench_campaign_throughput.py                       # 60 fields, 1 and 2 workers
     .venv/bin/python tests/bench_campaign_throughput.py --runs 200 --repeat 2 --out reports/throughput.json
+    .venv/bin/python tests/bench_campaign_throughput.py --runs 100 --ceiling   # and the machine's own limit
+
+``--ceiling`` also runs the same fields without Dask: in one process, then split between two processes
+started together (every other field each), each warmed by one run that is not timed, ``--repeat`` times
+in turn.  The median ratio is what two workers can reach on this machine at best (the cores share caches,
+memory and the host's clock).
 """
 
 from __future__ import annotations
@@ -89,6 +95,44 @@ def _one_start(campaign: Path, workers: int, out: Path, env: dict) -> dict:
     }
 
 
+_HALF = """
+import sys, time
+from odin_cosim.verify.campaign.executor import execute_task, run_serial
+from odin_cosim.verify.campaign.runner import iter_tasks
+from odin_cosim.verify.campaign.spec import load_campaign
+tasks = list(iter_tasks(load_campaign(sys.argv[1])))
+part, parts = int(sys.argv[2]), int(sys.argv[3])
+mine = tasks[part::parts]
+execute_task(mine[0])  # the first run's set-up (imports, the solver's library), as a worker's first task
+start = time.perf_counter()
+for task in mine[1:]:
+    execute_task(task)
+print(f"{len(mine) - 1} {time.perf_counter() - start:.4f}")
+"""
+
+
+def _ceiling(campaign: Path, env: dict, repeat: int) -> dict:
+    """What this machine gives two processes at once: the campaign's runs, without Dask, in one process, then
+    split between two processes started together (each warmed by one run first, not timed); ``repeat`` times,
+    alternating, the medians."""
+    def start(part: int, parts: int) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", _HALF, str(campaign), str(part), str(parts)], env=env,
+                                stdout=subprocess.PIPE, text=True)
+
+    def runs_per_s(procs) -> float:
+        counted = [proc.communicate()[0].split() for proc in procs]
+        return sum(int(n) for n, _ in counted) / max(float(s) for _, s in counted)
+
+    alone, pair = [], []
+    for _ in range(repeat):
+        alone.append(runs_per_s([start(0, 1)]))
+        pair.append(runs_per_s([start(0, 2), start(1, 2)]))
+    ratios = [b / a for a, b in zip(alone, pair)]
+    return {"one_process_runs_per_min": [round(60 * v, 1) for v in alone],
+            "two_processes_runs_per_min": [round(60 * v, 1) for v in pair],
+            "ceiling": round(statistics.median(ratios), 3)}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=60, help="fields (default 60)")
@@ -97,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solver", choices=("fast", "rti"), default="fast",
                         help="our controller's solver: the full SQP (default) or the real-time iteration")
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    parser.add_argument("--ceiling", action="store_true",
+                        help="also run the fields without Dask in one process, then split between two processes "
+                             "at once: the scaling this machine allows two workers")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.repeat < 1 or min(args.workers) < 1:
         parser.error("--runs, --repeat and --workers must be >= 1")
@@ -120,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"command {result['command_wall_s']} s, median {result['median_worker_s_per_run']} s of worker time "
                       f"per run, load {result['load_before'][0]} -> {result['load_after'][0]}, rows identical: "
                       f"{result['rows_identical']})", flush=True)
+        ceiling = _ceiling(campaign, env, args.repeat) if args.ceiling else None
         probe_after = _speed_probe()
     by_workers = {w: statistics.median(r["runs_per_min"] for r in results if r["workers"] == w) for w in args.workers}
     print(f"machine: {os.cpu_count()} cores; a Python loop of 10^7 additions took {probe_before:.2f} s before and "
@@ -127,10 +175,14 @@ def main(argv: list[str] | None = None) -> int:
     for w, rate in by_workers.items():
         scale = f" ({rate / by_workers[min(args.workers)]:.2f}x of {min(args.workers)} worker)" if w != min(args.workers) else ""
         print(f"median --workers {w}: {rate:.1f} runs/min{scale}")
+    if ceiling is not None:
+        print(f"without Dask: {ceiling['one_process_runs_per_min']} runs/min in one process, "
+              f"{ceiling['two_processes_runs_per_min']} in two at once ({ceiling['ceiling']:.2f}x: what two workers "
+              "can reach on this machine)")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"runs": args.runs, "solver": args.solver, "results": results, "median_runs_per_min": by_workers,
-                                        "speed_probe_s": [probe_before, probe_after]}, indent=2))
+                                        "speed_probe_s": [probe_before, probe_after], "ceiling": ceiling}, indent=2))
     return 0 if all(r["rows_identical"] for r in results) else 1
 
 
