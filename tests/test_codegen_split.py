@@ -74,10 +74,12 @@ def test_split_library_gives_the_same_doubles_and_shares_objects(tmp_path, monke
     # the same numbers as CasADi's own evaluation of the functions (no reassociation)
     assert _values(built.functions["outer"], x) == _values(_caller("outer", inner), x)
     # another library with the same inner function links the stored object instead of compiling it
-    stamp = objects[0].stat().st_mtime_ns
+    before, content = objects[0].stat(), objects[0].read_bytes()
     other = codegen_cache.load_or_build([_caller("outer_b", inner)], name="split", cache_dir=tmp_path)
     assert other.cache.compiled
-    assert objects[0].stat().st_mtime_ns == stamp
+    after = objects[0].stat()  # the same file (a compile would have renamed a new one into place), marked used
+    assert after.st_ino == before.st_ino and objects[0].read_bytes() == content
+    assert after.st_mtime_ns >= before.st_mtime_ns
     assert json.loads((other.cache.path / "manifest.json").read_text())["objects"] == manifest["objects"]
     assert _values(other.functions["outer_b"], x) == _values(built.functions["outer"], x)
 
