@@ -67,4 +67,4 @@ nav:
       - Verification and campaigns: api/verify.md
       - Exchange: api/exchange.md
       - Reports: api/report.md
-      - Errors, files, provenance: api/base.md
+      - Errors, files, provenance, caches: api/base.md
