@@ -246,18 +246,28 @@ def test_dask_keeps_a_few_tasks_per_worker_in_flight(small, fmu_path):
     assert max(ahead) <= 4 * 2  # TASKS_IN_FLIGHT_PER_WORKER x workers submitted ahead, never the whole campaign
 
 
+_SENTINEL = "odin_cosim_test_worker_start_sentinel"
+"""A module made in the test process only: a forked worker has it, a spawned one imports everything anew."""
+
+
+def _with_sentinel(monkeypatch) -> None:
+    import types
+
+    monkeypatch.setitem(sys.modules, _SENTINEL, types.ModuleType(_SENTINEL))
+
+
 def _process_row(task):
     """A task function that runs nothing and reports its worker process: the start and the BLAS threads."""
     from threadpoolctl import threadpool_info
 
     row = failed_row(task, "not run", scenario_toml="# not run\n")
-    row["inherited_pytest"] = "pytest" in sys.modules  # a spawned worker never imports pytest; a forked one has it
+    row["inherited"] = _SENTINEL in sys.modules  # put there by the test process just before the cluster started
     row["blas_threads"] = sorted({pool["num_threads"] for pool in threadpool_info()})
     return row
 
 
 @pytest.mark.slow  # a local cluster
-def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path):
+def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path, monkeypatch):
     """Issue 29: the LocalCluster's workers are forked from the campaign's process on Linux (no second import of
     NumPy, Dask and odin-cosim before the first task) and limit the pools they inherit to one thread each."""
     import cloudpickle
@@ -265,6 +275,7 @@ def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path):
 
     spec = load_campaign(small["file"])
     rows = []
+    _with_sentinel(monkeypatch)
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     try:
         run_dask(iter_tasks(spec), rows.append, fmu_bytes=Path(fmu_path).read_bytes(), workers=2,
@@ -273,9 +284,35 @@ def test_local_workers_are_forked_with_one_blas_thread(small, fmu_path):
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     assert len(rows) == 4
     assert all(row["blas_threads"] == [1] for row in rows), [row["blas_threads"] for row in rows]
-    assert all(row["inherited_pytest"] == (LOCAL_START_METHOD == "fork") for row in rows)
+    assert all(row["inherited"] == (LOCAL_START_METHOD == "fork") for row in rows)
     if sys.platform == "linux":
         assert LOCAL_START_METHOD == "fork"
+
+
+@pytest.mark.slow  # a local cluster
+def test_the_workers_can_be_spawned_instead_and_a_bad_method_is_refused(small, fmu_path, monkeypatch, tmp_path,
+                                                                      capsys):
+    """ODIN_COSIM_WORKER_START=spawn starts workers that import everything themselves (a user's module that
+    started threads in the campaign's process); a method the platform lacks exits 2 before the cluster starts."""
+    import cloudpickle
+    from odin_cosim.verify.campaign.executor import WORKER_START_ENV
+
+    monkeypatch.setenv(WORKER_START_ENV, "spawn")
+    rows = []
+    _with_sentinel(monkeypatch)
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        run_dask(iter_tasks(load_campaign(small["file"])), rows.append, fmu_bytes=Path(fmu_path).read_bytes(),
+                 workers=2, task_function=_process_row, total=4)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert len(rows) == 4 and not any(row["inherited"] for row in rows)
+    assert all(row["blas_threads"] == [1] for row in rows)
+    monkeypatch.setenv(WORKER_START_ENV, "clone")
+    out = tmp_path / "out"
+    assert main(["campaign", str(small["file"]), "--workers", "2", "--out", str(out), "--no-progress"]) == 2
+    assert f"{WORKER_START_ENV}=clone: must be one of " in capsys.readouterr().err
+    assert not (out / "campaign.db").exists()
 
 
 def test_a_worker_on_another_blasfeo_runs_no_task(small, monkeypatch):

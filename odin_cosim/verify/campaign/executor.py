@@ -62,6 +62,8 @@ __all__ = [
     "run_dask",
     "DASK_CONFIG",
     "LOCAL_START_METHOD",
+    "WORKER_START_ENV",
+    "local_start_method",
     "SingleThreadPlugin",
     "BlasfeoPlugin",
     "BLASFEO_MISMATCH",
@@ -142,8 +144,33 @@ libraries' thread pools as configured in this process, so each one limits
 them to one thread itself (:class:`SingleThreadPlugin`).  Elsewhere (macOS,
 Windows), where forking a process with threads is not safe or not possible,
 the workers are spawned.  Workers of a ``--scheduler`` cluster are whatever
-``dask worker`` starts.
+``dask worker`` starts.  ``$ODIN_COSIM_WORKER_START`` (:data:`WORKER_START_ENV`)
+chooses otherwise (:func:`local_start_method`).
 """
+WORKER_START_ENV = "ODIN_COSIM_WORKER_START"
+"""Environment variable naming how the local cluster starts its workers: ``fork``, ``spawn`` or ``forkserver``.
+
+``spawn`` is for a campaign whose process holds what a forked child cannot use: a user's controller
+module that started threads or initialized a GPU when the campaign imported it to check it."""
+
+
+def local_start_method() -> str:
+    """How the local cluster starts its workers: ``$ODIN_COSIM_WORKER_START``, else :data:`LOCAL_START_METHOD`.
+
+    Raises
+    ------
+    InputError
+        The variable names a method this platform does not have (exit 2, before the cluster starts).
+    """
+    from odin_cosim.errors import InputError
+
+    named = os.environ.get(WORKER_START_ENV, "").strip().lower()
+    if not named:
+        return LOCAL_START_METHOD
+    methods = multiprocessing.get_all_start_methods()
+    if named not in methods:
+        raise InputError(f"{WORKER_START_ENV}={named}: must be one of {', '.join(methods)} (or unset: {LOCAL_START_METHOD})")
+    return named
 
 
 TASKS_IN_FLIGHT_PER_WORKER = 4
@@ -657,7 +684,7 @@ def run_dask(
         total = len(tasks)
     cluster = None
     local = {"distributed.nanny.pre-spawn-environ": _worker_environ(),
-             "distributed.worker.multiprocessing-method": LOCAL_START_METHOD}
+             "distributed.worker.multiprocessing-method": local_start_method() if scheduler is None else "spawn"}
     with dask.config.set({**DASK_CONFIG, **local}):
         if scheduler is not None:
             try:
