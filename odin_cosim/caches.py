@@ -30,6 +30,7 @@ or a load holds.  A process that has a library loaded keeps running on it.
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import shutil
 import time
@@ -38,8 +39,8 @@ from pathlib import Path
 
 from odin_cosim.files import cache_home
 
-__all__ = ["CacheItem", "CacheSummary", "PruneResult", "SOLVER_CACHE_ENV", "solver_cache_root", "cache_items",
-           "summary", "prune"]
+__all__ = ["CacheItem", "CacheSummary", "PruneResult", "SOLVER_CACHE_ENV", "solver_cache_root", "mark_used",
+           "cache_items", "summary", "prune"]
 
 SOLVER_CACHE_ENV = "ODIN_COSIM_CACHE"
 """Environment variable that moves the solver cache (and the plotly and CSV caches inside it)."""
@@ -50,6 +51,15 @@ def solver_cache_root() -> Path:
     """The solver cache: ``$ODIN_COSIM_CACHE``, else ``~/.cache/odin-cosim/nmpc``."""
     env = os.environ.get(SOLVER_CACHE_ENV)
     return Path(env) if env else cache_home() / "nmpc"
+
+
+def mark_used(path: Path) -> None:
+    """Mark the cache file ``path`` used now (its modification time, which :func:`prune` goes by); a read-only
+    cache keeps its times."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
 
 
 @dataclass(frozen=True)
@@ -205,17 +215,15 @@ def prune(*, older_than_days: float | None = None, max_bytes: int | None = None,
         raise ValueError(f"max_bytes={max_bytes!r} must be an integer >= 0")
     now = time.time() if now is None else float(now)
     items = sorted(cache_items(), key=lambda item: item.last_used)
-    doomed = []
-    if older_than_days is not None:
-        cutoff = now - float(older_than_days) * 86400.0
-        doomed = [item for item in items if item.last_used < cutoff]
-    left = [item for item in items if item not in doomed]
+    # the items to go are always the oldest: those past the age, then as many more as the size asks
+    cutoff = -math.inf if older_than_days is None else now - float(older_than_days) * 86400.0
+    split = next((k for k, item in enumerate(items) if item.last_used >= cutoff), len(items))
     if max_bytes is not None:
-        total = sum(item.size for item in left)
-        while left and total > max_bytes:
-            oldest = left.pop(0)
-            doomed.append(oldest)
-            total -= oldest.size
+        total = sum(item.size for item in items[split:])
+        while split < len(items) and total > max_bytes:
+            total -= items[split].size
+            split += 1
+    doomed = items[:split]
     removed, skipped = [], []
     for item in doomed:
         if dry_run or _remove(item):

@@ -126,19 +126,6 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _ships_haswell(paths) -> bool:
-    """Whether the written controller FMU carries the Haswell BLASFEO."""
-    import zipfile
-
-    from odin_cosim.exchange.controller_export import FMU_NAME, HASWELL_BLASFEO
-
-    fmu = next((p for p in paths if p.name == FMU_NAME), None)
-    if fmu is None:
-        return False
-    with zipfile.ZipFile(fmu) as zf:
-        return any(name.endswith("/" + HASWELL_BLASFEO) for name in zf.namelist())
-
-
 def controller_command(args: argparse.Namespace) -> int:
     """Export (prints each written file with its size and the time taken) or bench (prints its table)."""
     from odin_cosim.cli.common import check_output_dir
@@ -154,6 +141,9 @@ def controller_command(args: argparse.Namespace) -> int:
     for path in paths:
         print(f"wrote {path} ({path.stat().st_size} bytes)")
     print(f"{scenario.name}: controller exported (FMI {args.fmi}.0) in {seconds:.1f} s")
-    kernels = "the Haswell build (AVX2, FMA) and the generic one" if _ships_haswell(paths) else "the generic one only"
+    from odin_cosim.control.blasfeo import installed_haswell
+
+    shipped = installed_haswell() is not None  # what the export copied into the FMU beside the generic one
+    kernels = "the Haswell build (AVX2, FMA) and the generic one" if shipped else "the generic one only"
     print(f"BLASFEO in the FMU: {kernels}, chosen at its first instantiation by the CPU and ODIN_COSIM_BLASFEO")
     return 0

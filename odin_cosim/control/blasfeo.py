@@ -54,6 +54,7 @@ __all__ = [
     "blasfeo_choice",
     "cpu_flags",
     "installed_path",
+    "installed_haswell",
     "fetch",
     "main",
 ]
@@ -95,6 +96,12 @@ class BlasfeoChoice:
         """The choice as a JSON-ready dict."""
         return asdict(self)
 
+    @property
+    def setting(self) -> str:
+        """The ``$ODIN_COSIM_BLASFEO`` under which another process decides as this one did: ``generic``,
+        ``auto`` (the installed Haswell build, where its CPU allows) or the library's path."""
+        return {GENERIC: GENERIC, HASWELL: "auto"}.get(self.kernel, self.path or "")
+
 
 def installed_path() -> Path:
     """Where :func:`fetch` installs the Haswell BLASFEO: ``<virtual environment>/lib/odin-cosim/``."""
@@ -115,6 +122,13 @@ def cpu_flags() -> set[str]:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def installed_haswell() -> Path | None:
+    """The installed Haswell BLASFEO (:func:`installed_path`) when it is there and its SHA-256 is
+    :data:`HASWELL_SHA256`, whatever this CPU has (the controller FMU ships it); else None."""
+    installed = installed_path()
+    return installed if installed.is_file() and _sha256(installed) == HASWELL_SHA256 else None
 
 
 def _generic(reason: str) -> BlasfeoChoice:

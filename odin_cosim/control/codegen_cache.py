@@ -70,7 +70,7 @@ import numpy as np
 
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
 from odin_cosim.control import codegen_split
-from odin_cosim.caches import solver_cache_root
+from odin_cosim.caches import mark_used, solver_cache_root
 from odin_cosim.files import atomic_write_bytes, temporary_name
 
 __all__ = [
@@ -260,7 +260,7 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, CompiledFuncti
         _USED_OBJECTS[name] = entry.parent / OBJECTS_DIR / name
     try:
         loaded = _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))
-        _touch(lib)  # its last use, for odin-cosim cache prune
+        mark_used(lib)  # its last use, for odin-cosim cache prune
         return "hit", loaded
     except (RuntimeError, ValueError) as exc:
         LOG.warning("cache entry %s does not load (%s); rebuilding", entry, exc)
@@ -314,15 +314,6 @@ def _workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _touch(path: Path) -> None:
-    """Mark ``path`` used now (its modification time: :mod:`odin_cosim.caches` prunes by it); a read-only cache
-    keeps its times."""
-    try:
-        os.utime(path)
-    except OSError:
-        pass
-
-
 def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) -> tuple[str, Path | None]:
     """The object file name of ``unit`` and where it is already compiled (the cache's folder, then the prebuilt one)."""
     digest = hashlib.sha256(f"{unit.text}\0{build_key}".encode()).hexdigest()
@@ -331,7 +322,7 @@ def _object_path(unit: codegen_split.ObjectUnit, build_key: str, objects: Path) 
     for folder in (objects, prebuilt):
         if folder is not None and (folder / name).is_file():
             if folder == objects:
-                _touch(folder / name)
+                mark_used(folder / name)
             return name, folder / name
     return name, None
 

@@ -24,12 +24,12 @@ import hashlib
 import io
 import json
 import logging
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from odin_cosim.caches import mark_used
 from odin_cosim.control.codegen_cache import cache_root
 from odin_cosim.control.ocp import NLPProblem
 from odin_cosim.files import atomic_write_bytes
@@ -158,10 +158,7 @@ def tracking_problem(settings, terminal_key: bytes, build: Callable[[], NLPProbl
     except (OSError, ValueError, KeyError, TypeError):  # none kept yet, or unreadable: built as without it
         pass
     else:
-        try:
-            os.utime(path)  # its last use, for odin-cosim cache prune
-        except OSError:
-            pass
+        mark_used(path)  # its last use, for odin-cosim cache prune
         return deferred
     problem = build()
     try:

@@ -274,8 +274,8 @@ def _compile(sources: Path, binaries: Path, fmi_version: int, use_cache: bool) -
 def _ship_haswell_blasfeo(binaries: Path) -> bool:
     """Copy the installed Haswell BLASFEO (:mod:`odin_cosim.control.blasfeo`, SHA-256 checked) beside the solver;
     False when this installation has none (the FMU then runs on the generic one everywhere)."""
-    installed = blasfeo.installed_path()
-    if not installed.is_file() or hashlib.sha256(installed.read_bytes()).hexdigest() != blasfeo.HASWELL_SHA256:
+    installed = blasfeo.installed_haswell()
+    if installed is None:
         return False
     shutil.copyfile(installed, binaries / HASWELL_BLASFEO)
     return True

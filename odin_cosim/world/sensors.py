@@ -16,10 +16,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from odin_cosim.model.dynamics import rotation_linear
+from odin_cosim.control.apf import rotation_body_to_inertial
 
 __all__ = ["Sensor", "SENSOR_INDEX", "sensors_for", "Reading", "ground_offset"]
 
@@ -99,7 +98,7 @@ class Sensor:
 def ground_offset(x, current) -> np.ndarray:
     """``R(eta)^T current``: what the water's motion adds to the body velocity over ground (body frame, m/s)."""
     x = np.asarray(x, dtype=float)
-    rotation = np.asarray(ca.DM(rotation_linear(float(x[3]), float(x[4]), float(x[5]))), dtype=float)
+    rotation = rotation_body_to_inertial(float(x[3]), float(x[4]), float(x[5]))  # R1 in floats: rotation_linear's
     return rotation.T @ np.asarray(current, dtype=float)
 
 

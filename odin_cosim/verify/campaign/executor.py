@@ -177,9 +177,9 @@ TASKS_IN_FLIGHT_PER_WORKER = 4
 """Tasks submitted ahead per worker: enough that no worker waits for the client, few enough that the
 client holds a handful of futures whatever the campaign's size."""
 INVALID_SCENARIO = "ScenarioError"
+"""How the ``error`` of a run whose scenario failed validation on the worker begins."""
 BLASFEO_MISMATCH = "BlasfeoMismatch"
 """How the ``error`` of a run begins that a worker refused because its BLASFEO is not the campaign's."""
-"""How the ``error`` of a run whose scenario failed validation on the worker begins."""
 _WORKER_RECOUNT_EVERY = 50
 """Rows between two counts of a ``--scheduler`` cluster's workers (workers may join while it runs)."""
 _BASE_TABLES_KEPT = 8
@@ -342,7 +342,7 @@ class BlasfeoPlugin(_WorkerPluginBase):
     name = "odin-cosim-blasfeo"
 
     def __init__(self, choice) -> None:
-        self.kernel, self.sha256, self.path = choice.kernel, choice.sha256, choice.path
+        self.choice = choice
 
     def setup(self, worker=None) -> None:
         """Decide this worker's BLASFEO as the client did, unless its fast solver has loaded one already."""
@@ -350,10 +350,9 @@ class BlasfeoPlugin(_WorkerPluginBase):
 
         solver = sys.modules.get("odin_cosim.control.fast_solver")
         if solver is None or solver.loaded_blasfeo() is None:
-            named = {blasfeo.GENERIC: blasfeo.GENERIC, blasfeo.HASWELL: "auto"}.get(self.kernel, self.path or "")
-            os.environ[blasfeo.BLASFEO_ENV] = named
+            os.environ[blasfeo.BLASFEO_ENV] = self.choice.setting
             blasfeo.blasfeo_choice.cache_clear()
-        _WorkerState.blasfeo = (self.kernel, self.sha256)
+        _WorkerState.blasfeo = (self.choice.kernel, self.choice.sha256)
 
 
 def blasfeo_mismatch() -> str | None:
@@ -362,19 +361,13 @@ def blasfeo_mismatch() -> str | None:
         return None
     from odin_cosim.control.blasfeo import blasfeo_choice
 
-    choice = blasfeo_choice()
     solver = sys.modules.get("odin_cosim.control.fast_solver")
     loaded = solver.loaded_blasfeo() if solver is not None else None
-    mine = loaded if loaded is not None else choice
+    mine = loaded if loaded is not None else blasfeo_choice()
     if (mine.kernel, mine.sha256) == _WorkerState.blasfeo:
         return None
     return (f"this worker's fast solver runs BLASFEO {_kernel_of(mine.kernel, mine.sha256)} ({mine.reason}), "
             f"the campaign's rows are BLASFEO {_kernel_of(*_WorkerState.blasfeo)}'s (the builds round differently)")
-
-
-def _worker_blasfeo() -> str | None:
-    """What :func:`blasfeo_mismatch` says on a worker (run there by :func:`run_dask` through ``client.run``)."""
-    return blasfeo_mismatch()
 
 
 class UserFilesPlugin(_WorkerPluginBase):
@@ -683,8 +676,9 @@ def run_dask(
         tasks = list(tasks)
         total = len(tasks)
     cluster = None
-    local = {"distributed.nanny.pre-spawn-environ": _worker_environ(),
-             "distributed.worker.multiprocessing-method": local_start_method() if scheduler is None else "spawn"}
+    local = {"distributed.nanny.pre-spawn-environ": _worker_environ()}
+    if scheduler is None:
+        local["distributed.worker.multiprocessing-method"] = local_start_method()
     with dask.config.set({**DASK_CONFIG, **local}):
         if scheduler is not None:
             try:
@@ -718,7 +712,7 @@ def run_dask(
                 except TimeoutError:
                     raise InputError(f"--scheduler {scheduler}: no worker joined within {connect_timeout_s:g} s") from None
             if scheduler is not None:  # workers of another machine may not have this one's BLASFEO
-                refused = {address: why for address, why in client.run(_worker_blasfeo).items() if why is not None}
+                refused = {address: why for address, why in client.run(blasfeo_mismatch).items() if why is not None}
                 if refused:
                     address, why = sorted(refused.items())[0]
                     raise InputError(
