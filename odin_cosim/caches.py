@@ -10,6 +10,7 @@ folder                    what                                                  
 ``SOLVERS/problems``      the analysed problem of a shape (``.npz``)              a file
 ``OTHERS/plotly``         plotly.js, compressed for the reports                   a file
 ``OTHERS/csv``            the trajectory CSV writer                               a file
+``OTHERS/plant-loop``     the plant's stepping loop (:mod:`odin_cosim.fmu.plant`)  a file
 ``HOME/controller-fmu``   the controller FMU's compiled libraries per design      the folder
 ========================  ======================================================  =========================
 
@@ -39,8 +40,8 @@ from pathlib import Path
 
 from odin_cosim.files import cache_home
 
-__all__ = ["CacheItem", "CacheSummary", "PruneResult", "SOLVER_CACHE_ENV", "solver_cache_root", "mark_used",
-           "cache_items", "summary", "prune"]
+__all__ = ["CacheItem", "CacheSummary", "PruneResult", "SOLVER_CACHE_ENV", "solver_cache_root", "helper_cache_root",
+           "mark_used", "cache_items", "summary", "prune"]
 
 SOLVER_CACHE_ENV = "ODIN_COSIM_CACHE"
 """Environment variable that moves the solver cache (and the plotly and CSV caches inside it)."""
@@ -51,6 +52,13 @@ def solver_cache_root() -> Path:
     """The solver cache: ``$ODIN_COSIM_CACHE``, else ``~/.cache/odin-cosim/nmpc``."""
     env = os.environ.get(SOLVER_CACHE_ENV)
     return Path(env) if env else cache_home() / "nmpc"
+
+
+def helper_cache_root() -> Path:
+    """Where the small compiled helpers and plotly.js are kept (``OTHERS`` above): ``$ODIN_COSIM_CACHE``, else
+    :func:`~odin_cosim.files.cache_home`."""
+    env = os.environ.get(SOLVER_CACHE_ENV)
+    return Path(env) if env else cache_home()
 
 
 def mark_used(path: Path) -> None:
@@ -69,7 +77,7 @@ class CacheItem:
     path: Path
     """The folder or file."""
     kind: str
-    """``"solver"``, ``"objects"``, ``"problems"``, ``"plotly"``, ``"csv"`` or ``"controller-fmu"``."""
+    """``"solver"``, ``"objects"``, ``"problems"``, ``"plotly"``, ``"csv"``, ``"plant-loop"`` or ``"controller-fmu"``."""
     size: int
     """Bytes on disk (every file under a folder)."""
     last_used: float
@@ -129,12 +137,11 @@ def _scan(path: Path) -> tuple[int, float]:
 
 
 def _flat_folders() -> list[Path]:
-    """The folders whose files are items one by one: the solver cache's units and problems, and the plotly.js
-    and CSV-writer caches (in ``$ODIN_COSIM_CACHE`` when set, else in the cache home)."""
+    """The folders whose files are items one by one: the solver cache's units and problems, and the plotly.js,
+    CSV-writer and plant-loop caches (:func:`helper_cache_root`)."""
     root = solver_cache_root()
-    env = os.environ.get(SOLVER_CACHE_ENV)
-    others = Path(env) if env else cache_home()
-    return [root / "objects", root / "problems", others / "plotly", others / "csv"]
+    others = helper_cache_root()
+    return [root / "objects", root / "problems", others / "plotly", others / "csv", others / "plant-loop"]
 
 
 def cache_items() -> list[CacheItem]:

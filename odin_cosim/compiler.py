@@ -1,9 +1,11 @@
 """The system C compiler: found by one rule, run by one function.
 
-Both things the toolkit compiles -- the plant FMU's binary
-(:mod:`odin_cosim.fmu.build`) and the NMPC's generated code
-(:mod:`odin_cosim.control.codegen_cache`) -- go through :func:`run_compiler`,
-so they find the same compiler and fail alike:
+Everything the toolkit compiles -- the plant FMU's binary
+(:mod:`odin_cosim.fmu.build`), the NMPC's generated code
+(:mod:`odin_cosim.control.codegen_cache`) and the small helper libraries of one
+C file each (:func:`cached_library`: the trajectory CSV writer, the plant's
+stepping loop) -- goes through :func:`run_compiler`, so they find the same
+compiler and fail alike:
 
 * the compiler is ``$CC`` split into words as a shell would (``CC="gcc -O1"``
   runs ``gcc -O1 ...``), else ``cc``, else ``gcc`` (:func:`compiler_command`);
@@ -15,15 +17,19 @@ so they find the same compiler and fail alike:
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shlex
 import shutil
 import subprocess
 from collections.abc import Sequence
+from pathlib import Path
 
 from odin_cosim.errors import OdinCosimError
+from odin_cosim.files import temporary_name
 
-__all__ = ["CompilerError", "DEFAULT_TIMEOUT_S", "compiler_command", "compiler_version", "run_compiler"]
+__all__ = ["CompilerError", "DEFAULT_TIMEOUT_S", "compiler_command", "compiler_version", "run_compiler",
+           "cached_library"]
 
 DEFAULT_TIMEOUT_S = 600.0
 """How long one compiler run may take (s) before it is stopped and reported."""
@@ -137,3 +143,50 @@ def run_compiler(
     compiler = compiler_command() if compiler is None else tuple(compiler)
     _require(compiler)
     return _run([*compiler, *args], what, timeout)
+
+
+def cached_library(source: Path, folder: Path, stem: str, flags: Sequence[str], *, what: str) -> Path:
+    """The shared library of the one C file ``source``, compiled once into ``folder``.
+
+    The file is ``folder/<stem>_<key>.so``, ``key`` a hash of the source, the
+    flags and the compiler (its words and version), so an edited source or
+    another compiler builds anew beside the old one.  It is written under a
+    temporary name and renamed, so a process never loads half a library.
+
+    Parameters
+    ----------
+    source : pathlib.Path
+        The C file.
+    folder : pathlib.Path
+        The cache folder (made when missing).
+    stem : str
+        The library's name before its key.
+    flags : sequence of str
+        The compiler's flags (``-shared`` and ``-fPIC`` among them); ``-lm`` is added.
+    what : str
+        What the build is, for the messages (e.g. ``"building the CSV writer"``).
+
+    Returns
+    -------
+    pathlib.Path
+        The library (the one already in ``folder`` when there is one).
+
+    Raises
+    ------
+    CompilerError
+        As :func:`run_compiler`.
+    OSError
+        ``folder`` cannot be written.
+    """
+    code = Path(source).read_bytes()
+    key = hashlib.sha256(code + repr((tuple(flags), compiler_command(), compiler_version())).encode()).hexdigest()[:16]
+    library = Path(folder) / f"{stem}_{key}.so"
+    if not library.is_file():
+        library.parent.mkdir(parents=True, exist_ok=True)
+        tmp = temporary_name(library)
+        try:
+            run_compiler([*flags, str(source), "-o", str(tmp), "-lm"], what=what)
+            os.replace(tmp, library)
+        finally:
+            tmp.unlink(missing_ok=True)
+    return library

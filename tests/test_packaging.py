@@ -55,7 +55,7 @@ def test_wheel_carries_the_c_sources_and_license_metadata(wheel):
     nmpc = REPO / "fmus" / "odin_nmpc"
     expected_nmpc = {f"odin_cosim/exchange/csrc_nmpc/{p.name}" for p in nmpc.iterdir() if p.is_file()}
     assert "odin_cosim/exchange/csrc_nmpc/controller.c" in expected_nmpc and expected_nmpc <= names
-    assert "odin_cosim/control/odin_sqp.c" in names
+    assert {"odin_cosim/control/odin_sqp.c", "odin_cosim/cosim/csv_format.c", "odin_cosim/fmu/plant_loop.c"} <= names
     assert not any(n.endswith("/config.h") for n in names)  # generated at build time
     assert "odin_cosim/scenario/builtin/paper-xy.toml" in names
     assert "odin_cosim/report/templates/run_report.html" in names

@@ -6,6 +6,7 @@ import gc
 import logging
 import math
 import os
+import re
 from pathlib import Path
 
 import casadi as ca
@@ -254,3 +255,40 @@ def test_instance_layer_checks_status_and_quotes_the_log(fmu_path, caplog):
             inst.call("fmi2Reset")
     with pytest.raises(InputError, match="interface"):
         FMUInstance(fmu_path, "Scheduled")
+
+
+def _advanced(path, fmi_version: int, x0, in_c: bool, n: int = 10):
+    """(steps made, error text, rows, time) of one ``advance`` over ``n`` steps, made by the loop in C or in Python."""
+    with Plant(path, HYDRO, initial_state=x0, fmi_version=fmi_version) as plant:
+        assert plant._loop is not None  # the loop in C was built and found the FMU's functions
+        if not in_c:
+            plant._loop = None
+        plant.set_current(V_C)
+        plant.set_thrust(np.clip(U, -HYDRO.thrust_max, HYDRO.thrust_max))
+        rows = np.full((n, 12), -1.0)
+        made, error = plant.advance(0.01, rows)
+        return made, None if error is None else str(error), rows, plant.time
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_the_stepping_loop_in_c_makes_the_python_loops_steps(fmu_path, fmi_version):
+    from odin_cosim.fmu.build import ensure_fmu
+
+    path = fmu_path if fmi_version == 2 else ensure_fmu(3)
+    made, error, rows, time = _advanced(path, fmi_version, X0, in_c=True)
+    assert (made, error) == (10, None)
+    expected = _advanced(path, fmi_version, X0, in_c=False)
+    np.testing.assert_array_equal(rows, expected[2])  # the same calls: the same floats
+    assert time == expected[3]
+
+
+def test_a_step_that_fails_inside_the_loop_in_c_ends_the_period_as_in_python(fmu_path):
+    x0 = np.zeros(12)
+    x0[6] = 1e3  # quadratic damping: the third step's state is not finite
+    made, error, rows, time = _advanced(fmu_path, 2, x0, in_c=True)
+    assert made == 2 and time == 0.02
+    assert re.match(r'fmi2DoStep returned Error at t=0\.02: fmi2DoStep: "x" \(vr=1\) = -?nan is not finite', error)
+    assert (rows[2:] == -1.0).all() and np.isfinite(rows[:2]).all()  # the rows of the steps made, no other
+    python = _advanced(fmu_path, 2, x0, in_c=False)
+    assert (python[0], python[1], python[3]) == (made, error, time)
+    np.testing.assert_array_equal(python[2], rows)

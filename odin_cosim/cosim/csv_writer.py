@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
-from odin_cosim.files import cache_home, temporary_name
+from odin_cosim.caches import helper_cache_root
+from odin_cosim.compiler import CompilerError, cached_library
 
 __all__ = ["FLOAT_FORMAT", "frame_to_csv", "pandas_csv"]
 
@@ -46,22 +44,11 @@ def pandas_csv(frame: pd.DataFrame) -> str:
 
 
 def _cache_dir() -> Path:
-    root = os.environ.get("ODIN_COSIM_CACHE")
-    return (Path(root) if root else cache_home()) / "csv"
+    return helper_cache_root() / "csv"
 
 
 def _build() -> ctypes.CDLL:
-    source = _SOURCE.read_bytes()
-    key = hashlib.sha256(source + repr((_FLAGS, compiler_command(), compiler_version())).encode()).hexdigest()[:16]
-    library = _cache_dir() / f"odin_csv_{key}.so"
-    if not library.is_file():
-        library.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temporary_name(library)
-        try:
-            run_compiler([*_FLAGS, str(_SOURCE), "-o", str(tmp), "-lm"], what="building the CSV writer")
-            os.replace(tmp, library)
-        finally:
-            tmp.unlink(missing_ok=True)
+    library = cached_library(_SOURCE, _cache_dir(), "odin_csv", _FLAGS, what="building the CSV writer")
     lib = ctypes.CDLL(str(library))
     fn = lib.odin_csv_rows
     fn.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.c_long, ctypes.c_int, ctypes.POINTER(ctypes.c_int),

@@ -25,6 +25,7 @@ Examples
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 import math
 import weakref
@@ -33,6 +34,8 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
+from odin_cosim.caches import helper_cache_root
+from odin_cosim.compiler import CompilerError, cached_library
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu.instance import CO_SIMULATION, Calls, Closable, FMUInstance, closed_call
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
@@ -47,6 +50,29 @@ _ODIN_TIME_VR = 0  # the ODIN FMU leaves its independent variable implicit; its 
 _Real12 = ctypes.c_double * N_STATES
 _Real8 = ctypes.c_double * N_THRUSTERS
 _Real3 = ctypes.c_double * N_CURRENT
+
+
+_LOOP_SOURCE = Path(__file__).with_name("plant_loop.c")
+_LOOP_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
+_INT_P = ctypes.POINTER(ctypes.c_int)
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+@functools.lru_cache(maxsize=None)
+def _stepping_loop():
+    """``odin_plant_advance`` of ``plant_loop.c`` (compiled once into ``OTHERS/plant-loop``), or None where the
+    compiler fails: :meth:`Plant.advance` then makes its calls from Python (the same calls, slower)."""
+    try:
+        library = cached_library(_LOOP_SOURCE, helper_cache_root() / "plant-loop", "odin_plant_loop", _LOOP_FLAGS,
+                                 what="building the plant's stepping loop")
+        function = ctypes.CDLL(str(library)).odin_plant_advance
+    except (CompilerError, OSError, AttributeError) as exc:
+        _LOG.warning("the plant's stepping loop in C is not available (%s); the steps are made from Python", exc)
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, ctypes.c_double,
+                         ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, _INT_P, _INT_P]
+    function.restype = ctypes.c_int
+    return function
 
 
 def _as_vector(values, n: int, what: str) -> np.ndarray:
@@ -174,6 +200,7 @@ class Plant(Closable):
         self._calls: Calls | None = None
         self._component = None
         self._doStep = self._getReal = self._setReal = closed_call
+        self._loop = None
         self._time = 0.0
         self._current = np.zeros(N_CURRENT)
         try:
@@ -213,6 +240,18 @@ class Plant(Closable):
         self._doStep = calls.do_step
         self._getReal = calls.get_real
         self._setReal = calls.set_real
+        self._loop = self._stepping_loop_arguments(inst, calls)
+
+    def _stepping_loop_arguments(self, inst: FMUInstance, calls: Calls):
+        """What :meth:`advance`'s loop in C needs of this instance (its raw FMI functions, the time cell, the
+        status cells), or None: no compiled loop, or no ``do_step``/``get_real`` in the binary."""
+        loop = _stepping_loop()
+        do_step = getattr(inst.dll, calls.names["do_step"], None)
+        get_real = getattr(inst.dll, calls.names["get_real"], None)
+        if loop is None or do_step is None or get_real is None:
+            return None
+        return (loop, int(inst.fmi_version), ctypes.cast(do_step, ctypes.c_void_p), ctypes.cast(get_real, ctypes.c_void_p),
+                ctypes.c_double(), ctypes.c_int(), ctypes.c_int())
 
     @staticmethod
     def _time_reference(inst: FMUInstance):
@@ -283,6 +322,7 @@ class Plant(Closable):
     def close(self) -> None:
         """Free the FMU instance, its saved states and its unpacked files (idempotent)."""
         self._doStep = self._getReal = self._setReal = closed_call
+        self._loop = None
         if self._component is not None:
             for token in list(self._saved):
                 self._free_token(token)
@@ -385,6 +425,9 @@ class Plant(Closable):
                     return i, exc
                 self._steps_made = i + 1
             return len(states), None
+        if self._loop is not None and states.flags.c_contiguous and states.dtype == np.float64 \
+                and states.shape[1:] == (len(self._vr_state),):
+            return self._advance_in_c(h, states)
         do_step, get_real, component = self._doStep, self._getReal, self._component
         vr, buf, view = self._vr_state, self._state_buf, self._state_view
         names = self._calls.names
@@ -405,6 +448,38 @@ class Plant(Closable):
             states[i] = view
             self._steps_made = i + 1
         return len(states), None
+
+    def _advance_in_c(self, h: float, states: np.ndarray) -> tuple[int, FMUError | None]:
+        """:meth:`_advance`'s loop made by ``plant_loop.c``: the same calls in the same order, one ctypes crossing
+        per period; a call that returns other than OK is checked here as the loop in Python checks it."""
+        loop, version, do_step, get_real, time_cell, status, failed_call = self._loop
+        names = self._calls.names
+        n, n_vr, vr, component = len(states), len(self._vr_state), self._vr_state, self._component
+        row_bytes = states.strides[0]
+        base = states.ctypes.data
+        i = 0
+        while i < n:
+            time_cell.value = self._time
+            made = loop(version, do_step, get_real, component, time_cell, h, n - i, vr, n_vr,
+                        base + i * row_bytes, status, failed_call)
+            self._time = time_cell.value
+            i += made
+            self._steps_made = i
+            if i == n:
+                break
+            try:  # a warning is logged and the period goes on; an error ends it
+                if failed_call.value == 1:
+                    self._check(names["do_step"], status.value)
+                    self._time += h
+                    self._check(f"{names['get_real']}(states)", self._getReal(component, vr, n_vr, self._state_buf))
+                    states[i] = self._state_view
+                else:
+                    self._check(f"{names['get_real']}(states)", status.value)
+            except FMUError as exc:
+                return i, exc
+            i += 1
+            self._steps_made = i
+        return n, None
 
     @property
     def state(self) -> np.ndarray:

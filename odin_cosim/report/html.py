@@ -19,7 +19,6 @@ import datetime as _dt
 import functools
 import gzip
 import hashlib
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,8 @@ import plotly.graph_objects as go
 from markupsafe import Markup
 
 from odin_cosim.provenance import VERSION
-from odin_cosim.files import atomic_write_text, cache_home
+from odin_cosim.caches import helper_cache_root
+from odin_cosim.files import atomic_write_text
 from odin_cosim.report.plots import figure_json
 
 __all__ = ["Figure", "MetaItem", "environment", "plotly_js", "plotly_js_packed", "render_page", "format_timestamp"]
@@ -135,8 +135,7 @@ def plotly_js() -> Markup:
 
 
 def _cache_dir() -> Path:
-    root = os.environ.get("ODIN_COSIM_CACHE")
-    return (Path(root) if root else cache_home()) / "plotly"
+    return helper_cache_root() / "plotly"
 
 
 @functools.lru_cache(maxsize=1)
