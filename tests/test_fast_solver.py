@@ -518,3 +518,20 @@ def test_the_loaded_blasfeo_is_named_in_the_run_metrics(setup):
     loaded = fast_solver.loaded_blasfeo()
     assert loaded is not None and loaded.kernel in (blasfeo.GENERIC, blasfeo.HASWELL, blasfeo.NAMED)
     assert loaded == blasfeo.blasfeo_choice() or loaded.kernel == blasfeo.GENERIC
+
+
+@pytest.mark.skipif(not set(fast_solver.BLASFEO_CPU_FLAGS) <= fast_solver.blasfeo.cpu_flags(),
+                    reason="the CPU has no AVX2 and FMA: its library is the one build")
+def test_the_library_compiled_for_the_cpu_gives_the_floats_of_the_one_for_any_cpu(setup, tmp_path, monkeypatch):
+    assert fast_solver.cpu_code_flags() == (*fast_solver.CPU_CODE_FLAGS, fast_solver.SAME_FLOATS_FLAG)
+    monkeypatch.setattr(fast_solver, "cpu_code_flags", lambda: (fast_solver.SAME_FLOATS_FLAG,))
+    before = codegen_cache.compile_count()
+    generic = FastSolver(setup["problem"], cache_dir=tmp_path, **CONVERGED)
+    assert codegen_cache.compile_count() == before + 1  # another key: built anew, not the wide library
+    wide = setup["solver"]
+    for name, case in CASES.items():
+        p, w0 = _case(setup, *case)
+        a, b = wide.solve(p, w0), generic.solve(p, w0)
+        assert a.success and b.success, name
+        np.testing.assert_array_equal(a.w, b.w, err_msg=name)
+        np.testing.assert_array_equal(a.lam_g, b.lam_g, err_msg=name)
