@@ -27,6 +27,20 @@ def test_a_peer_environment_without_acados_is_named(tmp_path, monkeypatch):
     assert result is None and "no acados in" in why
 
 
+def test_a_relative_peer_environment_is_found_from_the_peers_own_build_folder(tmp_path, monkeypatch):
+    # the default is relative (build/peer-venv); the peer runs with its build folder as working directory
+    target = tmp_path / "base-python"
+    target.write_text("")
+    python = tmp_path / "build" / "peer-venv" / "bin" / "python"
+    python.parent.mkdir(parents=True)
+    python.symlink_to(target)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("ODIN_COSIM_PEER_VENV", raising=False)
+    assert peer_bench.peer_python() == python  # absolute, and the venv's own link, not the Python it points to
+    result, why = peer_bench._run_peer(peer_bench.peer_python(), {})
+    assert result is None and "no acados in" in why
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(peer_bench.peer_python() is None, reason="no peer environment (make peer-bench)")
 def test_acados_solves_the_same_updates():

@@ -47,9 +47,13 @@ PEER_VENV = Path("build/peer-venv")
 
 
 def peer_python() -> Path | None:
-    """The peer environment's Python, or None when there is none."""
+    """The peer environment's Python (an absolute path, the venv's own link not followed), or None when there is none.
+
+    Absolute because the peer runs in a build folder of its own: a relative
+    path would be looked for from there.
+    """
     root = Path(os.environ.get("ODIN_COSIM_PEER_VENV", PEER_VENV))
-    python = root / "bin" / "python"
+    python = (root / "bin" / "python").absolute()
     return python if python.is_file() else None
 
 
