@@ -15,6 +15,7 @@ work); where it is missing they are skipped.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ from odin_cosim.scenario.definition import apply_controller_overrides, load_scen
 
 pytestmark = pytest.mark.slow
 
+BUOYANCY = Path(__file__).parent / "data" / "buoyancy-offset.toml"
 POSITION_TOLERANCE_M = 1e-4
 """Issue 20's criterion: the FMU-driven and the Python-driven positions agree within it."""
 
@@ -39,8 +41,7 @@ def _export(tmp_path, fmi_version: int):
 @pytest.mark.parametrize("fmi_version", [2, 3])
 def test_paper_3d_driven_by_the_exported_fmu_follows_the_python_controller(tmp_path, fmi_version):
     fmu = _export(tmp_path, fmi_version)
-    # the controller FMU has no disturbance estimate (its tau_d block stays 0): compared with ours without one
-    ours = apply_controller_overrides(load_scenario("paper-3d"), {"offset_free": False}, "<test>")
+    ours = load_scenario("paper-3d")  # offset-free: the master's observer feeds ours, the FMU runs its own
     theirs = apply_controller_overrides(ours, {"fmu": str(fmu)}, "<test>")
     python = run_scenario(ours)
     driven = run_scenario(theirs)
@@ -59,6 +60,23 @@ def test_paper_3d_driven_by_the_exported_fmu_follows_the_python_controller(tmp_p
     assert identity["guid" if fmi_version == 2 else "instantiation_token"]
 
 
+def test_the_exported_fmu_removes_an_unknown_buoyancy_offset_as_the_python_controller_does(tmp_path):
+    """W - B = +55 N that the prediction model does not know: the FMU's own disturbance observer finds it."""
+    export = pytest.importorskip("odin_cosim.exchange.controller_export")
+    ours = load_scenario(BUOYANCY)
+    fmu = export.export_controller(ours, tmp_path / "fmu")
+    driven = run_scenario(apply_controller_overrides(ours, {"fmu": str(fmu)}, "<test>"))
+    python = run_scenario(ours)
+    assert driven.error is None and driven.metrics["goal_reached"], driven.metrics
+    assert driven.metrics["final_error_m"] <= 0.05  # without offset-free control the offset is over 0.3 m
+    gap = np.abs(driven.trajectory[["x", "y", "z"]].to_numpy() - python.trajectory[["x", "y", "z"]].to_numpy())
+    assert len(driven.trajectory) == len(python.trajectory) and gap.max() <= POSITION_TOLERANCE_M, gap.max()
+    plain = export.export_controller(ours.replace(controller=ours.controller.replace(offset_free=False)),
+                                     tmp_path / "plain")
+    offset = run_scenario(apply_controller_overrides(ours, {"fmu": str(plain)}, "<test>"))
+    assert offset.metrics["final_error_m"] > 0.3  # what the observer removes
+
+
 def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tmp_path):
     fmu = _export(tmp_path, 2)
     campaign = {
@@ -66,7 +84,7 @@ def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tm
         "grid": {"base": "paper-3d", "duration": [45.0], "start.position": [[0.0, 0.0, 0.0], [0.4, -0.3, 0.2]],
                  "current.velocity": [[-0.1, 0.0, 0.0], [0.1, 0.1, 0.0]]},
         "requirements": {"min_clearance_m": 0.2},
-        "configs": [{"name": "python", "offset_free": False}, {"name": "fmu", "fmu": str(fmu)}],
+        "configs": [{"name": "python"}, {"name": "fmu", "fmu": str(fmu)}],
     }
     file = tmp_path / "campaign.toml"
     file.write_text(tomli_w.dumps(campaign))

@@ -20,6 +20,7 @@
 #include "actuation.h"
 #include "controller.h"
 #include "odin_nmpc_design.h"
+#include "odin_nmpc_observer.h"
 #include "reference.h"
 #include "solver.h"
 
@@ -67,6 +68,15 @@ struct NmpcController {
        predicted state x_pred with the current prepared_current */
     int prepared;
     double prepared_t, x_pred[NX], prepared_current[3], dx0[NX];
+    /* offset-free control (NMPC_OFFSET_FREE): DisturbanceObserver's state (its estimate, the state and the command
+       of the last update) and what NMPCController.set_disturbance keeps (tau_d and the input reference) */
+    double obs_d[6], obs_x[NX], obs_u[NU];
+    int obs_have_x, obs_have_u;
+    double tau_d[6], u_ref[NU];
+    casadi_int *obs_iw;
+    casadi_real *obs_w;
+    const casadi_real **obs_arg;
+    casadi_real **obs_res;
 };
 
 static double now_s(void) {
@@ -117,6 +127,21 @@ static void clear_state(NmpcController *c) {
     c->prepared = 0;
     c->plan_age = 0;
     memcpy(c->u_prev, nmpc_u_hover, sizeof(c->u_prev));
+    memset(c->obs_d, 0, sizeof(c->obs_d));
+    memset(c->tau_d, 0, sizeof(c->tau_d));
+    c->obs_have_x = c->obs_have_u = 0;
+    memcpy(c->u_ref, nmpc_u_hover, sizeof(c->u_ref));
+}
+
+/* the observer step's work arrays (CasADi's odin_observer_step_work sizes); 0 when out of memory */
+static int create_observer(NmpcController *c) {
+    casadi_int n_arg = 0, n_res = 0, n_iw = 0, n_w = 0;
+    if (odin_observer_step_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return 0;
+    c->obs_arg = (const casadi_real **)calloc((size_t)n_arg + 1, sizeof(casadi_real *));
+    c->obs_res = (casadi_real **)calloc((size_t)n_res + 1, sizeof(casadi_real *));
+    c->obs_iw = (casadi_int *)calloc((size_t)n_iw + 1, sizeof(casadi_int));
+    c->obs_w = (casadi_real *)calloc((size_t)n_w + 1, sizeof(casadi_real));
+    return c->obs_arg && c->obs_res && c->obs_iw && c->obs_w;
 }
 
 static void set_apf(NmpcController *c) {
@@ -138,7 +163,7 @@ NmpcController *nmpc_controller_create(const double *centers, const double *radi
     c->centers = (double *)calloc(3 * n_obs + 1, sizeof(double));
     c->radii = (double *)calloc(n_obs + 1, sizeof(double));
     c->waypoints = (double *)calloc(3 * (size_t)(n_waypoints > 0 ? n_waypoints : 0) + 1, sizeof(double));
-    if (!c->centers || !c->radii || !c->waypoints || !create_solvers(c)) {
+    if (!c->centers || !c->radii || !c->waypoints || !create_solvers(c) || !create_observer(c)) {
         snprintf(error, error_size, "out of memory (the controller's tables and solver workspaces)");
         nmpc_controller_free(c);
         return NULL;
@@ -167,6 +192,10 @@ void nmpc_controller_free(NmpcController *c) {
     free(c->centers);
     free(c->radii);
     free(c->waypoints);
+    free(c->obs_arg);
+    free(c->obs_res);
+    free(c->obs_iw);
+    free(c->obs_w);
     free(c);
 }
 
@@ -253,11 +282,14 @@ static void parameters(NmpcController *c, double t, const double x[NX], const do
     memcpy(c->p + NMPC_P_X0, x, NX * sizeof(double));
     memcpy(c->p + NMPC_P_REF, c->ref, sizeof(c->ref));
     terminal_target(c->ref, current, c->p + NMPC_P_X_TERMINAL);
-    memcpy(c->p + NMPC_P_U_REF, nmpc_u_hover, NU * sizeof(double));
+    memcpy(c->p + NMPC_P_U_REF, c->u_ref, NU * sizeof(double));
     memcpy(c->p + NMPC_P_U_PREV, c->u_prev, NU * sizeof(double));
     nearest_obstacles(c, pos, c->p + NMPC_P_CENTERS, c->p + NMPC_P_RADII);
     memcpy(c->p + NMPC_P_V_C, current, 3 * sizeof(double));
     memcpy(c->p + NMPC_P_PARAMS, nmpc_model, sizeof(nmpc_model));
+#ifdef NMPC_P_TAU_D
+    memcpy(c->p + NMPC_P_TAU_D, c->tau_d, sizeof(c->tau_d));
+#endif
 }
 
 /* _initial_guess: every state x, every move the hover thrust, no slack */
@@ -471,7 +503,7 @@ static int fallback(NmpcController *c, const double x[NX], double u[NU]) {
     for (j = 0; j < NU; j++) {
         double s = 0.0;
         for (i = 0; i < NX; i++) s += nmpc_lqr_gain[NX * j + i] * (x[i] - c->hold_state[i]);
-        u[j] = nmpc_u_hover[j] - s;
+        u[j] = c->u_ref[j] - s;
     }
     return NMPC_STATUS_HOLD;
 }
@@ -488,12 +520,54 @@ static int accept(NmpcController *c, const double x[NX], double thrust[NU], doub
     return 1;
 }
 
+/* ---------------------------------------------------------------------------
+ * Offset-free control (DisturbanceObserver.measured and .commanded, NMPCController.set_disturbance)
+ * ------------------------------------------------------------------------- */
+
+/* measured: the state at the start of a period corrects the estimate with the last period's prediction error
+   (the prediction from the last state and command, with the current input); then set_disturbance */
+static void observe(NmpcController *c, const double x[NX], const double current[3]) {
+    int i, j;
+    if (c->obs_have_x && c->obs_have_u && all_finite(x, NX)) {
+        double in[NX + NU + 6 + 3 + NMPC_N_PARAMS + 1], predicted[NX], correction[6];
+        memcpy(in, c->obs_x, NX * sizeof(double));
+        memcpy(in + NX, c->obs_u, NU * sizeof(double));
+        memcpy(in + NX + NU, c->obs_d, 6 * sizeof(double));
+        memcpy(in + NX + NU + 6, current, 3 * sizeof(double));
+        memcpy(in + NX + NU + 9, nmpc_model, NMPC_N_PARAMS * sizeof(double));
+        in[NX + NU + 9 + NMPC_N_PARAMS] = NMPC_SAMPLE_TIME;
+        c->obs_arg[0] = in;
+        c->obs_res[0] = predicted;
+        if (odin_observer_step(c->obs_arg, c->obs_res, c->obs_iw, c->obs_w, 0) == 0) {
+            for (i = 0; i < 6; i++) {
+                double s = 0.0;
+                for (j = 0; j < 6; j++) s += nmpc_observer_gain[6 * i + j] * (x[6 + j] - predicted[6 + j]);
+                correction[i] = s;
+            }
+            if (all_finite(correction, 6)) {
+                for (i = 0; i < 6; i++) c->obs_d[i] = c->obs_d[i] + correction[i];
+            }
+        }
+    }
+    memcpy(c->obs_x, x, NX * sizeof(double));
+    c->obs_have_x = 1;
+    if (all_finite(c->obs_d, 6)) { /* set_disturbance: tau_d, and the thrust that holds the vehicle against it */
+        memcpy(c->tau_d, c->obs_d, sizeof(c->tau_d));
+        for (j = 0; j < NU; j++) {
+            double s = 0.0;
+            for (i = 0; i < 6; i++) s += nmpc_allocation_pinv[6 * j + i] * c->tau_d[i];
+            c->u_ref[j] = nmpc_u_hover[j] - s;
+        }
+    }
+}
+
 void nmpc_controller_update(NmpcController *c, double t, const double x[NX], const double current[3],
                             NmpcDecision *d) {
     double start, u_applied[NU], u_nmpc[NU];
     Solve s;
     int warm = c->have_lam;
     memset(d, 0, sizeof(*d));
+    if (NMPC_OFFSET_FREE) observe(c, x, current);
     if (c->updates++ == 0) d->warm_up_time = warm_up(c, t, x, current);
     start = now_s();
     if (take_prepared(c, t, current)) {
@@ -535,6 +609,10 @@ void nmpc_controller_update(NmpcController *c, double t, const double x[NX], con
         }
     }
     memcpy(c->u_prev, u_applied, sizeof(c->u_prev));
+    if (NMPC_OFFSET_FREE) { /* commanded: the thrust of this update is the observer's input over the period */
+        memcpy(c->obs_u, d->thrust, sizeof(c->obs_u));
+        c->obs_have_u = 1;
+    }
     d->solve_time = now_s() - start;
     /* the command is known: the real-time iteration prepares the next update now, off the critical path */
     d->prepare_time = prepare_next(c, t, current);

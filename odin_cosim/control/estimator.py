@@ -58,7 +58,8 @@ from odin_cosim.model.dynamics import (
     rotation_linear,
 )
 
-__all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES", "prepare_observer"]
+__all__ = ["EstimatorSettings", "ExtendedKalmanFilter", "DisturbanceObserver", "N_DISTURBANCE", "ANGLE_STATES", "prepare_observer",
+           "observer_gain_matrix", "observer_step_function"]
 
 N_DISTURBANCE = 6
 """Generalized body force disturbance components (3 forces N, 3 moments N m)."""
@@ -439,6 +440,28 @@ def _step() -> ca.Function:
     return ca.Function("odin_observer_step", [packed], [rk4(x, w, v_c, p, period)], ["xudvpT"], ["x_next"])
 
 
+def observer_step_function() -> ca.Function:
+    """The observer's prediction, ``odin_observer_step([x; u; tau_d; v_c; p; T]) -> x_next`` (one RK4 step of the
+    disturbed model, the thrust saturated): what :class:`DisturbanceObserver` and the controller FMU's observer
+    (``odin_cosim.exchange.controller_export``) evaluate."""
+    return _step()
+
+
+def observer_gain_matrix(model, sample_time: float, settings: EstimatorSettings | None = None) -> np.ndarray:
+    """``gain M / T`` (6 x 6): what one period's velocity prediction error adds to :class:`DisturbanceObserver`'s
+    estimate (``M`` the model's mass matrix, ``gain`` the settings' ``observer_gain``, ``T`` the period).
+
+    Raises
+    ------
+    ValueError
+        ``observer_gain`` is not in (0, 1].
+    """
+    gain = float((settings or EstimatorSettings()).observer_gain)
+    if not 0.0 < gain <= 1.0:
+        raise ValueError(f"observer_gain={gain!r} must be in (0, 1]")
+    return gain * mass_matrix_value(model) / float(sample_time)
+
+
 class DisturbanceObserver:
     """The disturbance of a vehicle whose state is measured exactly (offset-free control without navigation).
 
@@ -455,12 +478,9 @@ class DisturbanceObserver:
 
     def __init__(self, model, sample_time: float, current=(0.0, 0.0, 0.0), settings: EstimatorSettings | None = None):
         self.settings = settings or EstimatorSettings()
-        gain = float(self.settings.observer_gain)
-        if not 0.0 < gain <= 1.0:
-            raise ValueError(f"observer_gain={gain!r} must be in (0, 1]")
+        self._gain = observer_gain_matrix(model, sample_time, self.settings)
         self._f = _observer_step()
         self._period = float(sample_time)
-        self._gain = gain * mass_matrix_value(model) / self._period
         self._tail = np.concatenate((np.asarray(current, dtype=float), np.asarray(model.to_vector(), dtype=float),
                                      [self._period]))
         self._d = np.zeros(N_DISTURBANCE)

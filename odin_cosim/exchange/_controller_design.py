@@ -24,6 +24,7 @@ import numpy as np
 
 from odin_cosim.control.apf import MIN_CLEARANCE
 from odin_cosim.control.controller import tracking_design
+from odin_cosim.control.estimator import observer_gain_matrix
 from odin_cosim.control.fast_solver import DEFAULT_OPTIONS, MAX_MAGNITUDE, driver_vectors
 from odin_cosim.control.ocp import FAR_AWAY
 from odin_cosim.control.reference import DETOUR_MARGIN, ReferencePath
@@ -143,6 +144,12 @@ class ControllerDesign:
     """The prediction model's parameter vector."""
     samples_per_segment: int
     """Sub-intervals per spline piece of the reference's tables (ReferencePath's default)."""
+    offset_free: bool = False
+    """Offset-free control: the FMU runs the disturbance observer on the states it is given (as the master runs
+    :class:`~odin_cosim.control.estimator.DisturbanceObserver` for the Python controller) and predicts with it."""
+    observer_gain: np.ndarray | None = None
+    """The observer's ``gain M / T`` (6 x 6, :func:`~odin_cosim.control.estimator.observer_gain_matrix`); None
+    without offset-free control."""
 
     def compiled_values(self) -> dict[str, float]:
         """The exported values of the parameters compiled into the OCP, by name."""
@@ -185,13 +192,15 @@ def controller_design(scenario, obstacle_slots: int | None = None) -> Controller
     allocator = Allocator(model, tracking.limit)
     _, u_hover = hover_point(model)
     samples = inspect.signature(ReferencePath).parameters["samples_per_segment"].default
+    offset_free = "tau_d" in tracking.problem.layout["p"]
     return ControllerDesign(
         scenario=scenario, tracking=tracking, setup=vectors.setup,
         retry_setup=None if retry is None else retry.setup, run=vectors.run, max_iter=vectors.max_iter,
         cold_max_iter=vectors.cold_max_iter, u_hover=np.asarray(u_hover, dtype=float),
         lqr_gain=np.asarray(tracking.lqr_gain, dtype=float), allocation=allocator.e_matrix,
         allocation_pinv=allocator.e_pinv, model=np.asarray(model.to_vector(), dtype=float),
-        samples_per_segment=int(samples),
+        samples_per_segment=int(samples), offset_free=offset_free,
+        observer_gain=observer_gain_matrix(model, tracking.sample_time) if offset_free else None,
     )
 
 
@@ -240,7 +249,7 @@ def design_header(design: ControllerDesign, token: str) -> str:
                   ("NMPC_OBSTACLE_CONSTRAINTS_ASKED", int(bool(cfg.obstacle_constraints))),
                   ("NMPC_APF", int(bool(cfg.apf))), ("NMPC_AVOIDS", int(bool(cfg.apf) or bool(cfg.obstacle_constraints))),
                   ("NMPC_HAS_RETRY", int(design.retry_setup is not None)),
-                  ("NMPC_RTI", int(cfg.solver == "rti")),
+                  ("NMPC_RTI", int(cfg.solver == "rti")), ("NMPC_OFFSET_FREE", int(design.offset_free)),
                   ("NMPC_MAX_ITER", design.max_iter), ("NMPC_COLD_MAX_ITER", design.cold_max_iter),
                   ("NMPC_SAMPLES_PER_SEGMENT", design.samples_per_segment)]),
         "/* settings (m, s, N, J) */",
@@ -258,6 +267,8 @@ def design_header(design: ControllerDesign, token: str) -> str:
         _array("nmpc_u_hover", design.u_hover), _array("nmpc_lqr_gain", design.lqr_gain),
         _array("nmpc_allocation", design.allocation), _array("nmpc_allocation_pinv", design.allocation_pinv),
         _array("nmpc_model", design.model),
+        "/* offset-free control: the disturbance observer's gain M / T (6 x 6; zeros without it) */",
+        _array("nmpc_observer_gain", design.observer_gain if design.observer_gain is not None else np.zeros((6, 6))),
         "/* start values of the inputs: the scenario's start state and current */",
         _array("nmpc_start_state", sc.start_state), _array("nmpc_start_current", sc.current),
         "/* the FMI variables (value references 0 ..) */",

@@ -87,15 +87,11 @@ def record_python_updates(scenario, *, fmu_path=None) -> tuple[list[PythonUpdate
 
     The controller runs with the scenario's solver (``fast`` or ``rti``, as the FMU exported from it).
 
-    The Python controller runs without offset-free control (``offset_free = false``), as the
-    exported FMU does (its disturbance estimate ``tau_d`` stays zero: ``docs/controller-fmu.md``),
-    so that the two are compared on the same algorithm.
+    With offset-free control (the default of ``nmpc``) the master's disturbance observer feeds the Python
+    controller, and the FMU runs the same observer on the states it is given (``docs/controller-fmu.md``).
     """
     from odin_cosim.control.controller import NMPCController
     from odin_cosim.cosim.master import run_scenario
-
-    if scenario.controller.mode == "nmpc" and scenario.controller.offset_free is not False:
-        scenario = scenario.replace(controller=scenario.controller.replace(offset_free=False))
 
     updates: list[PythonUpdate] = []
     original = NMPCController.update

@@ -54,6 +54,7 @@ import casadi as ca
 from odin_cosim.compiler import CompilerError, compiler_command, compiler_version, run_compiler
 from odin_cosim.control import blasfeo
 from odin_cosim.control._hpipm_driver import driver_source
+from odin_cosim.control.estimator import observer_step_function
 from odin_cosim.control.fast_solver import generate_code
 from odin_cosim.errors import FMUError, InputError, ScenarioError
 from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
@@ -82,9 +83,10 @@ _HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "
                  "reference.h", "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c",
                  "solver_loader.h", "solver_loader.c")
 _C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c",
-              "solver.c", "odin_nmpc_casadi.c")
+              "odin_nmpc_observer.c", "solver.c", "odin_nmpc_casadi.c")
 """What a build from ``sources/`` compiles into the one library (``buildDescription.xml``), after ``fmiN.c``."""
-_GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c")
+_GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c",
+                 "odin_nmpc_observer.c")
 """What the binary's ``ODIN_NMPC.so`` is compiled from, after ``fmiN.c`` (with ``NMPC_SPLIT_SOLVER``)."""
 _SOLVER_SOURCES = ("solver.c", "odin_nmpc_casadi.c")
 """What the binary's ``libodin_nmpc_solver.so`` is compiled from (with ``NMPC_SOLVER_LIBRARY``)."""
@@ -208,6 +210,9 @@ def _write_sources(out: Path, design, fmi_version: int) -> None:
     for fn in code.functions:
         gen.add(fn)
     gen.generate(str(out) + os.sep)
+    observer = ca.CodeGenerator("odin_nmpc_observer.c", {"with_header": True, "with_export": False, "verbose": False})
+    observer.add(observer_step_function())  # offset-free control's prediction (controller.c's observe)
+    observer.generate(str(out) + os.sep)
     (out / "odin_nmpc_tables.h").write_text(code.tables, encoding="utf-8")
     (out / "odin_sqp.c").write_text(driver_source(), encoding="utf-8")
 
