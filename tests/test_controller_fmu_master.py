@@ -29,6 +29,7 @@ from odin_cosim.scenario.definition import apply_controller_overrides, load_scen
 pytestmark = pytest.mark.slow
 
 BUOYANCY = Path(__file__).parent / "data" / "buoyancy-offset.toml"
+FAULTS = Path(__file__).parent / "data" / "thruster-faults.toml"
 POSITION_TOLERANCE_M = 1e-4
 """Issue 20's criterion: the FMU-driven and the Python-driven positions agree within it."""
 
@@ -75,6 +76,39 @@ def test_the_exported_fmu_removes_an_unknown_buoyancy_offset_as_the_python_contr
                                      tmp_path / "plain")
     offset = run_scenario(apply_controller_overrides(ours, {"fmu": str(plain)}, "<test>"))
     assert offset.metrics["final_error_m"] > 0.3  # what the observer removes
+
+
+def test_the_exported_fmu_is_told_the_known_thruster_faults_and_plans_with_them_as_the_python_controller(tmp_path):
+    """A dead, a stuck and a weak thruster, each known at its time: the master sets the FMU's thrust_min_i /
+    thrust_max_i inputs (told nothing, the FMU's run differs from Python's by 9 cm)."""
+    export = pytest.importorskip("odin_cosim.exchange.controller_export")
+    from odin_cosim.errors import FMUError
+    from odin_cosim.fmu.controller_fmu import ControllerFMU
+
+    ours = load_scenario(FAULTS)
+    fmu = export.export_controller(ours, tmp_path / "fmu")
+    theirs = apply_controller_overrides(ours, {"fmu": str(fmu)}, "<test>")
+    driven, python = run_scenario(theirs), run_scenario(ours)
+    assert driven.error is None and python.error is None and len(driven.trajectory) == len(python.trajectory)
+    commands = [f"thrust_cmd_{i}" for i in range(1, 9)]
+    assert np.abs(driven.trajectory[commands].to_numpy() - python.trajectory[commands].to_numpy()).max() <= 1e-9
+    gap = np.abs(driven.trajectory[["x", "y", "z"]].to_numpy() - python.trajectory[["x", "y", "z"]].to_numpy())
+    assert gap.max() <= POSITION_TOLERANCE_M
+    assert driven.metrics["goal_reached"] and driven.metrics["faults_applied"] == python.metrics["faults_applied"] == 3
+    # the inputs refuse a bound beyond the limit (when set) and a minimum above its maximum (at the update)
+    controller = ControllerFMU(theirs.controller.user, ours.start_state, ours.current)
+    try:
+        lo, hi = np.full(8, -25.0), np.full(8, 25.0)
+        hi[0] = 99.0
+        with pytest.raises(FMUError, match=r'"thrust_max_1" \(vr=\d+\) = 99 is beyond the thruster limit'):
+            controller.set_thruster_bounds(lo, hi, 0.0)
+        hi[0], lo[2] = 25.0, 3.0
+        hi[2] = 1.0
+        controller.set_thruster_bounds(lo, hi, 0.0)
+        with pytest.raises(FMUError, match="thrust_min_3 = 3 and thrust_max_3 = 1 must be finite, the minimum not above"):
+            controller.step(0.0, 0.1, ours.start_state)
+    finally:
+        controller.close()
 
 
 def test_a_campaign_of_the_exported_fmu_gives_the_python_controllers_verdicts(tmp_path):

@@ -146,20 +146,22 @@ static double clip(double x, double limit) {
     return x < -limit ? -limit : (x > limit ? limit : x);
 }
 
-/* bounded_allocation: fix the thrusters over the limit at it, allocate the rest over the free ones, repeat */
-static void redistributed(const double e[48], const double tau[6], double limit, double u[8]) {
+/* bounded_allocation over the columns `working` of E (1: in the sub-matrix): fix the thrusters over the limit at
+   it, allocate the rest over the free ones, repeat; the other columns are left at 0 */
+static void redistributed_over(const double e[48], const int working[8], const double tau[6], double limit,
+                               double u[8]) {
     int free_[8], cols[8], pass, i, j, m;
     double pinv[8 * 6], residual[6];
     for (j = 0; j < 8; j++) {
         u[j] = 0.0;
-        free_[j] = 1;
+        free_[j] = working[j] != 0;
     }
     for (pass = 0; pass < 8; pass++) {
         int over_any = 0, free_any = 0;
         for (i = 0; i < 6; i++) {
             double s = 0.0;
             for (j = 0; j < 8; j++) {
-                if (!free_[j]) s += e[8 * i + j] * u[j];
+                if (working[j] && !free_[j]) s += e[8 * i + j] * u[j];
             }
             residual[i] = tau[i] - s;
         }
@@ -185,6 +187,33 @@ static void redistributed(const double e[48], const double tau[6], double limit,
         if (!free_any) break;
     }
     for (j = 0; j < 8; j++) u[j] = clip(u[j], limit);
+}
+
+static void redistributed(const double e[48], const double tau[6], double limit, double u[8]) {
+    static const int all[8] = {1, 1, 1, 1, 1, 1, 1, 1};
+    redistributed_over(e, all, tau, limit, u);
+}
+
+void nmpc_allocation_known_faults(const double e[48], const double lo[8], const double hi[8], const double tau[6],
+                                  double limit, double u[8]) {
+    int working[8], i, j;
+    double residual[6], sub[8];
+    for (j = 0; j < 8; j++) {
+        working[j] = lo[j] != hi[j];
+        u[j] = working[j] ? 0.0 : lo[j];
+    }
+    for (i = 0; i < 6; i++) {
+        double s = 0.0;
+        for (j = 0; j < 8; j++) {
+            if (!working[j]) s += e[8 * i + j] * u[j];
+        }
+        residual[i] = tau[i] - s;
+    }
+    redistributed_over(e, working, residual, limit, sub);
+    for (j = 0; j < 8; j++) {
+        const double v = working[j] ? sub[j] : u[j];
+        u[j] = isnan(v) ? v : (v < lo[j] ? lo[j] : (v > hi[j] ? hi[j] : v));
+    }
 }
 
 void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const double tau[6], double limit,

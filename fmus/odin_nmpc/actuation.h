@@ -34,4 +34,9 @@ void nmpc_allocation_tau(const double e[48], const double u[8], double tau[6]);
 void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const double tau[6], double limit,
                              double u[8]);
 
+/* NMPCController._allocate with known thruster faults: the thrusters fixed by their bounds (lo == hi) at them,
+   bounded_allocation of the rest of tau over the working ones within +-limit, then each within [lo, hi]. */
+void nmpc_allocation_known_faults(const double e[48], const double lo[8], const double hi[8], const double tau[6],
+                                  double limit, double u[8]);
+
 #endif /* ODIN_NMPC_ACTUATION_H */

@@ -77,6 +77,10 @@ struct NmpcController {
     casadi_real *obs_w;
     const casadi_real **obs_arg;
     casadi_real **obs_res;
+    /* known thruster faults (NMPCController.observe_thrusters): each thruster's bounds, and with them (bounded)
+       the bounds of w every solve takes (the problem's own with the controls' replaced) */
+    int bounded;
+    double u_lo[NU], u_hi[NU], lbw[NMPC_NW], ubw[NMPC_NW];
 };
 
 static double now_s(void) {
@@ -131,6 +135,11 @@ static void clear_state(NmpcController *c) {
     memset(c->tau_d, 0, sizeof(c->tau_d));
     c->obs_have_x = c->obs_have_u = 0;
     memcpy(c->u_ref, nmpc_u_hover, sizeof(c->u_ref));
+    c->bounded = 0; /* fresh solvers have the compiled bounds: the next nmpc_controller_set_bounds gives them again */
+    for (int j = 0; j < NU; j++) {
+        c->u_lo[j] = -NMPC_THRUST_LIMIT;
+        c->u_hi[j] = NMPC_THRUST_LIMIT;
+    }
 }
 
 /* the observer step's work arrays (CasADi's odin_observer_step_work sizes); 0 when out of memory */
@@ -349,10 +358,50 @@ static int all_finite(const double *v, int n) {
     return 1;
 }
 
+/* np.clip(w, lbw, ubw) of the known faults' bounds, NaN kept */
+static void clip_to_bounds(const NmpcController *c, double *w) {
+    for (int i = 0; i < NMPC_NW; i++) {
+        const double v = w[i];
+        w[i] = v < c->lbw[i] ? c->lbw[i] : (v > c->ubw[i] ? c->ubw[i] : v);
+    }
+}
+
+int nmpc_controller_set_bounds(NmpcController *c, const double lo[NU], const double hi[NU], char *error,
+                               size_t error_size) {
+    int j, k, changed = 0, bounded = 0;
+    for (j = 0; j < NU; j++) {
+        if (!(isfinite(lo[j]) && isfinite(hi[j]) && lo[j] <= hi[j])) {
+            snprintf(error, error_size, "thrust_min_%d = %.17g and thrust_max_%d = %.17g must be finite, the minimum "
+                     "not above the maximum", j + 1, lo[j], j + 1, hi[j]);
+            return -1;
+        }
+        changed |= lo[j] != c->u_lo[j] || hi[j] != c->u_hi[j];
+        bounded |= lo[j] != -NMPC_THRUST_LIMIT || hi[j] != NMPC_THRUST_LIMIT;
+    }
+    if (!changed) return 0;
+    memcpy(c->u_lo, lo, sizeof(c->u_lo));
+    memcpy(c->u_hi, hi, sizeof(c->u_hi));
+    c->bounded = bounded;
+    c->prepared = 0; /* prepared with the bounds before */
+    memcpy(c->lbw, nmpc_lbw, sizeof(c->lbw));
+    memcpy(c->ubw, nmpc_ubw, sizeof(c->ubw));
+    for (k = 0; k < NMPC_NC; k++) {
+        memcpy(c->lbw + NMPC_W_U + NU * k, lo, NU * sizeof(double));
+        memcpy(c->ubw + NMPC_W_U + NU * k, hi, NU * sizeof(double));
+    }
+    if (odin_sqp_set_bounds(c->solver, bounded ? c->lbw : NULL, bounded ? c->ubw : NULL) != 0
+        || (c->retry && odin_sqp_set_bounds(c->retry, bounded ? c->lbw : NULL, bounded ? c->ubw : NULL) != 0)) {
+        snprintf(error, error_size, "out of memory (the solver's workspaces for the thrusters' bounds)");
+        return -2;
+    }
+    return 0;
+}
+
 /* one FastSolver.solve on `solver` into c->w; warm: multipliers are passed (the warm iteration budget) */
 static Solve solve_with(NmpcController *c, void *solver, int warm, int rows) {
     Solve s = {0, NMPC_FAILURE_NONE, 0, 0, 0, 0};
     int status;
+    if (c->bounded) clip_to_bounds(c, c->w0); /* _call: a guess within the known faults' bounds */
     if (!within_magnitude(c->w0, NMPC_NW) || !within_magnitude(c->p, NMPC_NP)) {
         memcpy(c->w, c->w0, sizeof(c->w));
         s.failure = NMPC_FAILURE_BAD_INPUT;
@@ -418,9 +467,10 @@ static double prepare_next(NmpcController *c, double t, const double current[3])
     shifted(c->w_last, w_lin);
     memcpy(c->x_pred, w_lin + NMPC_W_X, sizeof(c->x_pred));
     parameters(c, t + NMPC_SAMPLE_TIME, c->x_pred, current);
-    if (!within_magnitude(w_lin, NMPC_NW) || !within_magnitude(c->p, NMPC_NP)) return now_s() - start;
     memcpy(c->run, nmpc_run, sizeof(c->run));
     c->run[8] = rows_in_reach(c, c->x_pred, w_lin);
+    if (c->bounded) clip_to_bounds(c, w_lin);
+    if (!within_magnitude(w_lin, NMPC_NW) || !within_magnitude(c->p, NMPC_NP)) return now_s() - start;
     if (odin_sqp_prepare(c->solver, w_lin, c->p, c->run, c->info) == 0 && (int)c->info[0] == 0) {
         c->prepared = 1;
         c->prepared_t = t + NMPC_SAMPLE_TIME;
@@ -473,7 +523,10 @@ static void apply(const NmpcController *c, const double x[NX], const double u_nm
                   double u_applied[NU]) {
     double tau[6], tau_apf[3];
     int j;
-    for (j = 0; j < NU; j++) u_applied[j] = clip(u_nmpc[j]);
+    for (j = 0; j < NU; j++) {
+        const double v = u_nmpc[j];
+        u_applied[j] = !c->bounded ? clip(v) : (v < c->u_lo[j] ? c->u_lo[j] : (v > c->u_hi[j] ? c->u_hi[j] : v));
+    }
     if (!c->apf_on) {
         memcpy(thrust, u_applied, NU * sizeof(double));
         return;
@@ -482,7 +535,11 @@ static void apply(const NmpcController *c, const double x[NX], const double u_nm
     nmpc_allocation_tau(nmpc_allocation, u_applied, tau);
     for (j = 0; j < 3; j++) tau[j] += tau_apf[j];
     for (j = 3; j < 6; j++) tau[j] += 0.0;
-    nmpc_allocation_bounded(nmpc_allocation, nmpc_allocation_pinv, tau, NMPC_THRUST_LIMIT, thrust);
+    if (c->bounded) { /* _allocate over the thrusters that work, the known faults fixed */
+        nmpc_allocation_known_faults(nmpc_allocation, c->u_lo, c->u_hi, tau, NMPC_THRUST_LIMIT, thrust);
+    } else {
+        nmpc_allocation_bounded(nmpc_allocation, nmpc_allocation_pinv, tau, NMPC_THRUST_LIMIT, thrust);
+    }
 }
 
 /* _fallback: the last plan's next move, else LQR station keeping at the pose where the plan ran out */

@@ -89,6 +89,14 @@ int nmpc_controller_configure(NmpcController *c, const NmpcTunables *tunables, c
 /* Back to the state before the first update (fresh solver workspaces); 0, or -1 when out of memory. */
 int nmpc_controller_reset(NmpcController *c);
 
+/* The bounds of each thruster's force (N) from now on, as NMPCController.observe_thrusters sets them for the
+   known faults (a dead thruster 0 and 0, a stuck one its force twice, a weak one +-gain times the limit): in the
+   OCP (the controls' bounds of every solve, the guess clipped into them), in the saturation and in the allocation
+   of the APF's term (over the thrusters that work).  -+thrust_limit everywhere: no fault.  0, -1 with a message
+   when a minimum is above its maximum or a value is not finite, -2 when out of memory. */
+int nmpc_controller_set_bounds(NmpcController *c, const double lo[NMPC_N_THRUSTERS], const double hi[NMPC_N_THRUSTERS],
+                               char *error, size_t error_size);
+
 /* The control update at time t from the 12 states x and the current estimate (m/s, inertial).
    The first update first solves its problem once cold (the warm-up), as NMPCController does at
    construction.  Never fails: a failed solve applies the fallback (see the statuses). */

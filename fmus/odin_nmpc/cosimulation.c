@@ -111,7 +111,8 @@ static NmpcKind kind_of(unsigned int vr) {
     if (vr == NMPC_VR_FAILURE) return NMPC_KIND_FAILURE;
     if (vr == NMPC_VR_SOLVE_TIME) return NMPC_KIND_SOLVE_TIME;
     if (vr < NMPC_VR_TUNABLES) return NMPC_KIND_COMPILED;
-    return NMPC_KIND_TUNABLE;
+    if (vr < NMPC_VR_BOUNDS) return NMPC_KIND_TUNABLE;
+    return NMPC_KIND_BOUND;
 }
 
 static int is_integer(NmpcKind kind) { return kind == NMPC_KIND_STATUS || kind == NMPC_KIND_FAILURE; }
@@ -201,6 +202,10 @@ int nmpc_check_token(const NmpcFMI *fmi, const NmpcLogger *logger, const char *f
 static void set_start_values(NmpcInstance *comp) {
     memcpy(comp->x, nmpc_start_state, sizeof(comp->x));
     memcpy(comp->current, nmpc_start_current, sizeof(comp->current));
+    for (int j = 0; j < NMPC_N_THRUSTERS; j++) {
+        comp->bounds[j] = -NMPC_THRUST_LIMIT;
+        comp->bounds[NMPC_N_THRUSTERS + j] = NMPC_THRUST_LIMIT;
+    }
     nmpc_default_tunables(&comp->tunables);
     memset(&comp->decision, 0, sizeof(comp->decision));
     nmpc_hover_thrust(comp->decision.thrust);
@@ -351,6 +356,7 @@ NmpcStatus nmpc_get_reals(NmpcInstance *comp, const char *function, const unsign
         case NMPC_KIND_SOLVE_TIME: values[i] = comp->decision.solve_time; break;
         case NMPC_KIND_COMPILED: values[i] = nmpc_compiled_values[r - NMPC_VR_COMPILED]; break;
         case NMPC_KIND_TUNABLE: values[i] = *tunable(&comp->tunables, r); break;
+        case NMPC_KIND_BOUND: values[i] = comp->bounds[r - NMPC_VR_BOUNDS]; break;
         default: break;
         }
     }
@@ -380,6 +386,10 @@ static const char *value_problem(unsigned int vr, double value, char *buf, size_
         return buf;
     }
     if (kind == NMPC_KIND_TUNABLE && !(value > 0)) return "must be > 0";
+    if (kind == NMPC_KIND_BOUND && !(fabs(value) <= NMPC_THRUST_LIMIT)) {
+        snprintf(buf, size, "is beyond the thruster limit thrust_limit = %.17g (compiled in)", NMPC_THRUST_LIMIT);
+        return buf;
+    }
     return NULL;
 }
 
@@ -387,7 +397,8 @@ static int settable_in(const NmpcInstance *comp, NmpcKind kind) {
     const NmpcStates *s = &comp->fmi->states;
     switch (kind) {
     case NMPC_KIND_STATE:
-    case NMPC_KIND_CURRENT: return s->instantiated | s->initialization_mode | s->step;
+    case NMPC_KIND_CURRENT:
+    case NMPC_KIND_BOUND: return s->instantiated | s->initialization_mode | s->step;
     case NMPC_KIND_COMPILED:
     case NMPC_KIND_TUNABLE: return s->instantiated | s->initialization_mode;
     default: return 0;
@@ -431,6 +442,7 @@ NmpcStatus nmpc_set_reals(NmpcInstance *comp, const char *function, const unsign
         case NMPC_KIND_STATE: comp->x[r - NMPC_VR_STATES] = values[i]; break;
         case NMPC_KIND_CURRENT: comp->current[r - NMPC_VR_CURRENT] = values[i]; break;
         case NMPC_KIND_TUNABLE: *tunable(&comp->tunables, r) = values[i]; break;
+        case NMPC_KIND_BOUND: comp->bounds[r - NMPC_VR_BOUNDS] = values[i]; break;
         default: break; /* a compiled parameter set to its own value */
         }
     }
@@ -473,8 +485,14 @@ static const char *status_text(int status) {
     }
 }
 
-static void update(NmpcInstance *comp, double t, double index) {
+static int update(NmpcInstance *comp, const char *function, double t, double index) {
     NmpcDecision *d = &comp->decision;
+    char error[300];
+    if (nmpc_controller_set_bounds(comp->controller, comp->bounds, comp->bounds + NMPC_N_THRUSTERS, error,
+                                   sizeof(error)) != 0) {
+        nmpc_log_error(comp, "%s: at t = %.17g: %s", function, t, error);
+        return 0;
+    }
     nmpc_controller_update(comp->controller, t, comp->x, comp->current, d);
     comp->have_update = 1;
     comp->last_update = index;
@@ -483,6 +501,7 @@ static void update(NmpcInstance *comp, double t, double index) {
                  "in %.3g s", t, d->status, status_text(d->status), d->failure, d->sqp_iterations,
                  d->feedback ? " (real-time iteration feedback)" : "", d->hpipm_status, d->solve_time,
                  d->prepare_time);
+    return 1;
 }
 
 NmpcStatus nmpc_do_step(NmpcInstance *comp, const char *function, double currentCommunicationPoint,
@@ -514,7 +533,7 @@ NmpcStatus nmpc_do_step(NmpcInstance *comp, const char *function, double current
         return NmpcError;
     }
     nmpc_log_calls(comp, "%s: t = %.17g, h = %.17g", function, t, h);
-    if (on_grid && (!comp->have_update || k > comp->last_update)) update(comp, t, k);
+    if (on_grid && (!comp->have_update || k > comp->last_update) && !update(comp, function, t, k)) return NmpcError;
     comp->time = t + h;
     return NmpcOK;
 }

@@ -72,7 +72,8 @@ typedef enum {
     NMPC_KIND_FAILURE,     /* output (Integer): failure_reason */
     NMPC_KIND_SOLVE_TIME,  /* output: solve_time */
     NMPC_KIND_COMPILED,    /* parameter compiled into the OCP: only its exported value is accepted */
-    NMPC_KIND_TUNABLE      /* parameter that takes effect (before initialization ends) */
+    NMPC_KIND_TUNABLE,     /* parameter that takes effect (before initialization ends) */
+    NMPC_KIND_BOUND        /* input: a thruster's lower or upper bound (a known fault) */
 } NmpcKind;
 
 typedef struct {
@@ -87,6 +88,7 @@ typedef struct {
     /* inputs, tunables, outputs */
     double x[NMPC_N_STATES];
     double current[NMPC_N_CURRENT];
+    double bounds[2 * NMPC_N_THRUSTERS]; /* thrust_min_1 .. 8, thrust_max_1 .. 8 */
     NmpcTunables tunables;
     NmpcDecision decision;
     /* time */

@@ -24,6 +24,7 @@ extern int (*odin_sqp_solve)(void *solver, const double *w0, const double *p, co
 extern int (*odin_sqp_prepare)(void *solver, const double *w, const double *p, const double *run, double *info);
 extern int (*odin_sqp_feedback)(void *solver, const double *dx0, double *w, double *lam_x, double *lam_g,
                                 double *info);
+extern int (*odin_sqp_set_bounds)(void *solver, const double *lbw, const double *ubw);
 #else
 int odin_sqp_dims(int *out);
 void *odin_sqp_create(const double *setup);
@@ -32,6 +33,7 @@ int odin_sqp_solve(void *solver, const double *w0, const double *p, const double
                    double *lam_g, double *info);
 int odin_sqp_prepare(void *solver, const double *w, const double *p, const double *run, double *info);
 int odin_sqp_feedback(void *solver, const double *dx0, double *w, double *lam_x, double *lam_g, double *info);
+int odin_sqp_set_bounds(void *solver, const double *lbw, const double *ubw);
 #endif
 
 #endif /* ODIN_NMPC_SOLVER_H */

@@ -25,6 +25,7 @@ int (*odin_sqp_solve)(void *solver, const double *w0, const double *p, const dou
 int (*odin_sqp_prepare)(void *solver, const double *w, const double *p, const double *run, double *info) = NULL;
 int (*odin_sqp_feedback)(void *solver, const double *dx0, double *w, double *lam_x, double *lam_g,
                          double *info) = NULL;
+int (*odin_sqp_set_bounds)(void *solver, const double *lbw, const double *ubw) = NULL;
 
 static pthread_once_t loaded_once = PTHREAD_ONCE_INIT;
 static int load_status = -1;
@@ -116,7 +117,8 @@ static void load(void) {
         look_up(library, "odin_sqp_free", (void **)&odin_sqp_free) ||
         look_up(library, "odin_sqp_solve", (void **)&odin_sqp_solve) ||
         look_up(library, "odin_sqp_prepare", (void **)&odin_sqp_prepare) ||
-        look_up(library, "odin_sqp_feedback", (void **)&odin_sqp_feedback)) {
+        look_up(library, "odin_sqp_feedback", (void **)&odin_sqp_feedback) ||
+        look_up(library, "odin_sqp_set_bounds", (void **)&odin_sqp_set_bounds)) {
         return;
     }
     load_status = 0; /* the library stays loaded for the process: instances share its code, not its memory */

@@ -31,7 +31,7 @@ from odin_cosim.control.reference import PaperProgress, ReferencePath, TimeShift
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.control.solvers import IpoptSolver, make_solver
 from odin_cosim.errors import SolverError
-from odin_cosim.model.allocation import Allocator, bounded_allocation
+from odin_cosim.model.allocation import Allocator, bounded_allocation, known_fault_bounds
 from odin_cosim.model.dynamics import N_STATES
 from odin_cosim.model.linearization import hover_point
 from odin_cosim.model.parameters import VehicleParameters
@@ -291,15 +291,7 @@ class NMPCController:
         the controls per solve: the fast one keeps its compiled code and speed)
         and in the allocation of the APF's term.
         """
-        lo, hi = np.full(8, -self.limit), np.full(8, self.limit)
-        for fault in faults:
-            i = int(fault.thruster) - 1
-            if fault.effect == "dead":
-                lo[i] = hi[i] = 0.0
-            elif fault.effect == "stuck":
-                lo[i] = hi[i] = float(np.clip(fault.value_n, -self.limit, self.limit))
-            else:
-                lo[i], hi[i] = -float(fault.gain) * self.limit, float(fault.gain) * self.limit
+        lo, hi = known_fault_bounds(faults, self.limit)
         pr = self.problem
         lbw, ubw = pr.lbw.copy(), pr.ubw.copy()
         lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)

@@ -40,6 +40,7 @@ from odin_cosim.control.decision import ControlDecision
 from odin_cosim.control.reference import ReferencePath
 from odin_cosim.control.user_module import load_factory, user_frame
 from odin_cosim.errors import ControllerError, FMUError, InputError, with_article
+from odin_cosim.model.allocation import known_fault_bounds
 from odin_cosim.model.dynamics import N_THRUSTERS
 
 __all__ = ["PythonController", "FMUController", "user_reference", "checked_thrust", "FMU_STATUS_OK"]
@@ -196,6 +197,20 @@ class FMUController:
         try:
             self.fmu = ControllerFMU(spec, scenario.start_state, scenario.current)
         except (FMUError, InputError) as exc:
+            raise ControllerError(f"{self.who}: {exc}") from None
+        self.limit = float(scenario.controller.thrust_limit_for(scenario.model_parameters_resolved()))
+        """The thruster limit the known faults' bounds are made with (the scenario's, as our controller's)."""
+
+    def observe_thrusters(self, faults, t: float = 0.0) -> None:
+        """The known thruster ``faults``, as bounds on the FMU's inputs ``thrust_min_i``/``thrust_max_i``
+        (:func:`~odin_cosim.model.allocation.known_fault_bounds`) where it has them, as our exported controller
+        does; an FMU without them is not told."""
+        if not self.fmu.takes_thruster_bounds:
+            return
+        lo, hi = known_fault_bounds(faults, self.limit)
+        try:
+            self.fmu.set_thruster_bounds(lo, hi, t)
+        except FMUError as exc:
             raise ControllerError(f"{self.who}: {exc}") from None
 
     def update(self, t: float, x: np.ndarray) -> ControlDecision:

@@ -48,7 +48,8 @@ class CVariable:
     name: str
     vr: int
     kind: str
-    """time | state | current | thrust | status | failure | solve_time | compiled | tunable (cosimulation.h's kinds)."""
+    """time | state | current | thrust | status | failure | solve_time | compiled | tunable | bound (cosimulation.h's
+    kinds)."""
     causality: str
     variability: str
     initial: str | None
@@ -102,6 +103,11 @@ def _variables() -> tuple[CVariable, ...]:
         add(name, "compiled", "parameter", "fixed", "exact", "Real", unit, text)
     for name, unit, text in _TUNABLE:
         add(name, "tunable", "parameter", "fixed", "exact", "Real", unit, text)
+    for side, text in (("min", "Lower"), ("max", "Upper")):
+        for name in THRUSTER_NAMES:
+            add(f"thrust_{side}_{name[-1]}", "bound", "input", "discrete", None, "Real", "N",
+                f"{text} bound of thruster {name[-1]}'s force from now on (a known fault: dead 0 and 0, stuck its "
+                f"force twice, weak +-gain times thrust_limit; within +-thrust_limit, the start)")
     return tuple(out)
 
 
@@ -171,6 +177,9 @@ class ControllerDesign:
         values |= dict(zip(CURRENT_NAMES, map(float, sc.current)))
         values |= dict(zip(THRUSTER_NAMES, map(float, self.u_hover)))
         values |= {"solver_status": -1, "failure_reason": 0, "solve_time": 0.0}
+        limit = float(self.tracking.limit)
+        values |= {f"thrust_{side}_{name[-1]}": sign * limit for side, sign in (("min", -1.0), ("max", 1.0))
+                   for name in THRUSTER_NAMES}
         return values | self.compiled_values() | self.tunable_values()
 
     def variables(self) -> list[CVariable]:
@@ -213,6 +222,13 @@ def c_double(value) -> str:
         raise FMUError(f"the controller FMU cannot compile in the non-finite value {v!r}")
     text = repr(v)
     return text if ("." in text or "e" in text or "n" in text) else text + ".0"
+
+
+def _bounds_array(name: str, values) -> str:
+    """A table of bounds: an infinite one as ``HUGE_VAL`` (math.h), the rest as :func:`c_double`."""
+    vals = np.asarray(values, dtype=float).ravel()
+    body = ", ".join(("HUGE_VAL" if v > 0 else "-HUGE_VAL") if math.isinf(v) else c_double(v) for v in vals)
+    return f"static const double {name}[{max(vals.size, 1)}] = {{{body or '0.0'}}};"
 
 
 def _array(name: str, values) -> str:
@@ -267,6 +283,8 @@ def design_header(design: ControllerDesign, token: str) -> str:
         _array("nmpc_u_hover", design.u_hover), _array("nmpc_lqr_gain", design.lqr_gain),
         _array("nmpc_allocation", design.allocation), _array("nmpc_allocation_pinv", design.allocation_pinv),
         _array("nmpc_model", design.model),
+        "/* the problem's own bounds of w (a known fault replaces the controls') */",
+        _bounds_array("nmpc_lbw", pr.lbw), _bounds_array("nmpc_ubw", pr.ubw),
         "/* offset-free control: the disturbance observer's gain M / T (6 x 6; zeros without it) */",
         _array("nmpc_observer_gain", design.observer_gain if design.observer_gain is not None else np.zeros((6, 6))),
         "/* start values of the inputs: the scenario's start state and current */",
@@ -276,7 +294,7 @@ def design_header(design: ControllerDesign, token: str) -> str:
                   ("NMPC_VR_CURRENT", _first_vr("current")), ("NMPC_VR_THRUSTS", _first_vr("thrust")),
                   ("NMPC_VR_STATUS", _first_vr("status")), ("NMPC_VR_FAILURE", _first_vr("failure")),
                   ("NMPC_VR_SOLVE_TIME", _first_vr("solve_time")), ("NMPC_VR_COMPILED", _first_vr("compiled")),
-                  ("NMPC_VR_TUNABLES", _first_vr("tunable"))]),
+                  ("NMPC_VR_TUNABLES", _first_vr("tunable")), ("NMPC_VR_BOUNDS", _first_vr("bound"))]),
         f"static const char *const nmpc_variable_names[NMPC_N_VARIABLES] = {{{names}}};",
         _array("nmpc_compiled_values", [compiled[name] for name, _, _ in _COMPILED]),
         "", "#endif", "",
@@ -285,7 +303,7 @@ def design_header(design: ControllerDesign, token: str) -> str:
 
 
 def _check_kinds() -> None:
-    order = ["time", "state", "current", "thrust", "status", "failure", "solve_time", "compiled", "tunable"]
+    order = ["time", "state", "current", "thrust", "status", "failure", "solve_time", "compiled", "tunable", "bound"]
     kinds = [v.kind for v in VARIABLES]
     if [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k] != order:
         raise FMUError(f"the controller FMU's variables must come in the blocks {order} (cosimulation.c's kind_of)")

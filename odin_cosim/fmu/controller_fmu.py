@@ -273,6 +273,12 @@ class ControllerFMU:
         name = optional.get("solve_time")
         self._solve_time = None if name is None else ((ctypes.c_uint * 1)(inst.variables[name].valueReference),
                                                       (ctypes.c_double * 1)())
+        bounds = [f"thrust_{side}_{i}" for side in ("min", "max") for i in range(1, N_THRUSTERS + 1)]
+        real = "Float64" if v3 else "Real"
+        found = [inst.variables.get(n) for n in bounds]
+        self._bounds = None
+        if all(v is not None and v.causality == "input" and v.type == real for v in found):
+            self._bounds = (vrs(bounds), (ctypes.c_double * len(bounds))())
         self._names = {"get": "fmi3GetFloat64" if v3 else "fmi2GetReal",
                        "set": "fmi3SetFloat64" if v3 else "fmi2SetReal",
                        "step": "fmi3DoStep" if v3 else "fmi2DoStep"}
@@ -326,6 +332,27 @@ class ControllerFMU:
             self._check(f"{self._names['get']}(solve_time)", self._get(c, vr, 1, buf), t)
             solve_time = float(buf[0])
         return self._thrust_view.copy(), status, solve_time
+
+    @property
+    def takes_thruster_bounds(self) -> bool:
+        """Whether the FMU has the inputs ``thrust_min_1 .. 8`` and ``thrust_max_1 .. 8`` (our exported
+        controller's: the bounds of each thruster's force, as a known fault sets them)."""
+        return self._bounds is not None
+
+    def set_thruster_bounds(self, lo, hi, t: float) -> None:
+        """Set the FMU's thruster bounds (8 lower, 8 upper, N) for its next updates.
+
+        Raises
+        ------
+        FMUError
+            The FMU has no such inputs, or refused the values (its log quoted).
+        """
+        if self._bounds is None:
+            raise FMUError(f"{self.spec.fmu}: the controller FMU has no inputs thrust_min_1 .. 8, thrust_max_1 .. 8")
+        vr, buf = self._bounds
+        buf[:] = [*map(float, lo), *map(float, hi)]
+        self._check(f"{self._names['set']}(thruster bounds)",
+                    self._set(self._instance.component, vr, len(buf), buf), t)
 
     def close(self) -> None:
         """Free the instance and its unpacked files (idempotent)."""

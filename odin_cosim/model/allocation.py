@@ -17,7 +17,7 @@ from odin_cosim.model import dynamics
 from odin_cosim.model.dynamics import N_PARAMS
 from odin_cosim.model.parameters import VehicleParameters
 
-__all__ = ["allocation_matrix", "minimum_norm_allocation", "bounded_allocation", "Allocator"]
+__all__ = ["allocation_matrix", "minimum_norm_allocation", "bounded_allocation", "known_fault_bounds", "Allocator"]
 
 _P = ca.SX.sym("p", N_PARAMS)
 _E_FUNCTION = ca.Function("odin_allocation", [_P], [dynamics.allocation_matrix(_P)])
@@ -68,6 +68,28 @@ def bounded_allocation(e_matrix: np.ndarray, tau, limit: float, *, max_iteration
         if not free.any():
             break
     return np.clip(u, -limit, limit)
+
+
+def known_fault_bounds(faults, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) bounds (8 each, N) of the thruster forces with the known ``faults``.
+
+    Each fault has ``thruster`` (1..8), ``effect`` and ``value_n``/``gain``: a
+    dead thruster is bounded to 0 N, a stuck one to its force (within the
+    limit), a weak one to ``gain`` times the limit; the others keep
+    ``-+limit``.  What our controller plans and allocates with, in Python
+    (``NMPCController.observe_thrusters``) and in its exported FMU (its
+    ``thrust_min_i``/``thrust_max_i`` inputs).
+    """
+    lo, hi = np.full(8, -float(limit)), np.full(8, float(limit))
+    for fault in faults:
+        i = int(fault.thruster) - 1
+        if fault.effect == "dead":
+            lo[i] = hi[i] = 0.0
+        elif fault.effect == "stuck":
+            lo[i] = hi[i] = float(np.clip(fault.value_n, -limit, limit))
+        else:
+            lo[i], hi[i] = -float(fault.gain) * limit, float(fault.gain) * limit
+    return lo, hi
 
 
 class Allocator:
