@@ -530,3 +530,11 @@ def test_a_remote_scheduler_ships_the_module_to_its_workers(tmp_path, fmu_path):
         seen = run_dask(tasks, rows.append, fmu_bytes=fmu_path.read_bytes(), scheduler=cluster.scheduler_address,
                         user_files=files)
     assert seen == 1 and [r["status"] for r in rows] == ["ok", "ok"], [r.get("error") for r in rows]
+
+
+def test_the_reference_pose_an_update_records_is_pose_at_bit_for_bit():
+    from odin_cosim.control import external
+
+    reference = external.user_reference(load_scenario("paper-3d"))
+    for t in np.linspace(-1.0, reference.end_time + 2.0, 1201):
+        np.testing.assert_array_equal(external._reference_pose(reference, float(t)), reference.pose_at(float(t)))

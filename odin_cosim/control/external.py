@@ -51,6 +51,12 @@ FMU_STATUS_OK = "ok"
 failed solves."""
 
 
+def _reference_pose(reference: ReferencePath, t: float) -> np.ndarray:
+    """``reference.pose_at(t)`` (6,), the same floats in a third of the time: the one-pose horizon, the path
+    taken by the controller's hot path (an update records its reference pose)."""
+    return reference.horizon(t, 1.0, 1)[0]
+
+
 def user_reference(scenario) -> ReferencePath:
     """The reference a user's controller is judged against (the run's ``ref_*`` columns).
 
@@ -164,7 +170,7 @@ class PythonController:
                                   f"{user_frame(exc, self.spec.file)}") from None
         solve_ms = (time.perf_counter() - tick) * 1e3
         thrust = checked_thrust(out, self.who, t)
-        return ControlDecision(thrust, self.reference.pose_at(t), FMU_STATUS_OK, "python", solve_ms)
+        return ControlDecision(thrust, _reference_pose(self.reference, t), FMU_STATUS_OK, "python", solve_ms)
 
 
 class FMUController:
@@ -224,8 +230,8 @@ class FMUController:
         thrust = checked_thrust(thrust, self.who, t)
         solve_ms = wall_ms if solve_s is None else solve_s * 1e3
         if status is None:
-            return ControlDecision(thrust, self.reference.pose_at(t), FMU_STATUS_OK, "fmu", solve_ms)
-        return ControlDecision(thrust, self.reference.pose_at(t), self.fmu.status_name(status),
+            return ControlDecision(thrust, _reference_pose(self.reference, t), FMU_STATUS_OK, "fmu", solve_ms)
+        return ControlDecision(thrust, _reference_pose(self.reference, t), self.fmu.status_name(status),
                                f"solver_status={status:g}", solve_ms)
 
     def close(self) -> None:
