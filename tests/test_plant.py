@@ -206,11 +206,29 @@ def test_default_fmu_path_and_logger(fmu_path):
 
 def test_unclosed_plant_is_released_when_collected(fmu_path):
     plant = Plant(fmu_path)
-    unzipped = Path(plant._instance._resources.unzipdir)
-    assert unzipped.is_dir()
+    resources = plant._instance._resources
+    unzipped = Path(resources.unzipdir)
+    assert unzipped.is_dir() and not resources.owns_unzipdir  # the process's one extraction of this FMU
     del plant
     gc.collect()
-    assert not unzipped.exists()
+    assert resources.component is None  # the instance was freed
+    with Plant(fmu_path) as again:  # the next plant of the same file loads from the same folder
+        assert Path(again._instance._resources.unzipdir) == unzipped
+
+
+def test_the_fmus_extraction_and_model_description_are_made_once_per_file_version(fmu_path, tmp_path):
+    import shutil
+
+    from odin_cosim.fmu.instance import model_description, shared_unzipped
+
+    copy = tmp_path / "ODIN.fmu"
+    shutil.copyfile(fmu_path, copy)
+    first, md = shared_unzipped(copy), model_description(copy)
+    assert shared_unzipped(copy) == first and model_description(copy) is md
+    shutil.rmtree(first)  # a folder removed by hand is extracted again
+    assert shared_unzipped(copy).is_dir()
+    os.utime(copy, ns=(1, 1))  # another version of the file: read and extracted anew
+    assert model_description(copy) is not md and shared_unzipped(copy) != first
 
 
 def _rss_bytes() -> int:

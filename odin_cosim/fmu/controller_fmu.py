@@ -22,16 +22,15 @@ the FMU (its FMI version, GUID or instantiation token, model name).
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import logging
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from odin_cosim.errors import FMUError, InputError, ScenarioError
 from odin_cosim.files import local_copy
+from odin_cosim.fmu.instance import model_description, shared_unzipped
 from odin_cosim.model.dynamics import CURRENT_NAMES, N_STATES, N_THRUSTERS, STATE_NAMES, THRUSTER_NAMES
 from odin_cosim.scenario import user_files
 from odin_cosim.scenario.user_controller import FMUControllerSpec
@@ -91,10 +90,8 @@ class ControllerFMUMismatch(InputError):
 
 
 def _read(path: Path):
-    from fmpy import read_model_description
-
     try:
-        return read_model_description(str(path))
+        return model_description(path)
     except Exception as exc:  # fmpy raises bare Exception for unreadable FMUs
         raise ControllerFMUMismatch("fmu", f"controller FMU {str(path)!r}: cannot read modelDescription.xml: "
                                     f"{exc}") from None
@@ -170,27 +167,6 @@ def controller_fmu_identity(path) -> dict:
     return {"fmi_version": md.fmiVersion, "model_name": md.modelName, token: md.guid}
 
 
-_UNZIPPED: dict[tuple[str, int, int], Path] = {}
-"""(file, size, mtime) of a controller FMU to the folder this process extracted it into (removed at exit)."""
-
-
-def _unzipped(path) -> Path:
-    """The folder ``path`` is extracted into, once per process and file version (a campaign opens it every run)."""
-    from fmpy import extract
-
-    p = Path(path).resolve()
-    stat = p.stat()
-    key = (str(p), stat.st_size, stat.st_mtime_ns)
-    folder = _UNZIPPED.get(key)
-    if folder is None or not folder.is_dir():
-        try:
-            folder = _UNZIPPED[key] = Path(extract(str(p)))
-        except Exception as exc:  # zipfile and fmpy raise several kinds for a bad archive
-            raise FMUError(f"{p}: cannot extract the FMU: {exc}") from exc
-        atexit.register(shutil.rmtree, folder, True)
-    return folder
-
-
 class ControllerFMU:
     """An instance of a controller FMU, initialized, for :meth:`step` at every controller update.
 
@@ -226,7 +202,8 @@ class ControllerFMU:
         self.time = 0.0
         """The FMU's time (s): the end of its last step."""
         inst = self._instance = FMUInstance(path, CO_SIMULATION, instance_name="odin_controller",
-                                            logger=logger if logger is not None else _LOG, unzipped=_unzipped(path))
+                                            logger=logger if logger is not None else _LOG,
+                                            unzipped=shared_unzipped(path))
         try:
             self.status_name = status_namer(inst.model_description, spec.solved_status)
             self._bind(inst, optional)

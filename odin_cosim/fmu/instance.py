@@ -24,6 +24,7 @@ behind the FMI 2.0 signatures) and
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import logging
 import os
@@ -56,6 +57,8 @@ __all__ = [
     "Calls",
     "LogSink",
     "FMUInstance",
+    "model_description",
+    "shared_unzipped",
     "Closable",
     "closed_call",
 ]
@@ -98,6 +101,60 @@ FMI3_NAMES = {
 _FMI_WARNING = 1
 _MAX_LOG_LINES = 50  # messages kept for the next FMUError
 _LOG = logging.getLogger(__name__)
+
+
+_MODEL_DESCRIPTIONS: dict[tuple[str, int, int], object] = {}
+_UNZIPPED: dict[tuple[str, int, int], Path] = {}
+
+
+def _file_version(path) -> tuple[str, int, int]:
+    """(resolved path, size, modification time in ns): a file version, as this process's reads are keyed."""
+    p = Path(path).resolve()
+    stat = p.stat()
+    return str(p), stat.st_size, stat.st_mtime_ns
+
+
+def model_description(path):
+    """fmpy's ``read_model_description`` of the FMU at ``path``, read once per process and file version.
+
+    A campaign opens the same plant (and controller) FMU at every run: its
+    ``modelDescription.xml`` is parsed once (about 10 ms for the plant's).
+    The object is shared; it is read, never changed.  fmpy's errors propagate
+    and nothing is kept for them.
+    """
+    key = _file_version(path)
+    md = _MODEL_DESCRIPTIONS.get(key)
+    if md is None:
+        md = _MODEL_DESCRIPTIONS[key] = read_model_description(key[0])
+    return md
+
+
+def _remove_own(folder: Path, pid: int) -> None:
+    if os.getpid() == pid:  # a forked child leaves its parent's folder alone
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def shared_unzipped(path) -> Path:
+    """The folder the FMU at ``path`` is extracted into, once per process and file version (removed at exit).
+
+    Instances opened with it as ``unzipped`` load the binary from there and
+    leave it in place; an FMU's files are only read.  A folder that is gone
+    (removed by hand) is extracted again.
+
+    Raises
+    ------
+    FMUError
+        The archive cannot be extracted.
+    """
+    key = _file_version(path)
+    folder = _UNZIPPED.get(key)
+    if folder is None or not folder.is_dir():
+        try:
+            folder = _UNZIPPED[key] = Path(extract(key[0]))
+        except Exception as exc:  # zipfile and fmpy raise several kinds for a bad archive
+            raise FMUError(f"{key[0]}: cannot extract the FMU: {exc}") from exc
+        atexit.register(_remove_own, folder, os.getpid())
+    return folder
 
 
 def closed_call(*args) -> int:
@@ -278,7 +335,7 @@ class FMUInstance(Closable):
 
     def _open(self, instance_name: str) -> None:
         try:
-            md = read_model_description(str(self.path))
+            md = model_description(self.path)
         except Exception as exc:  # fmpy raises bare Exception for unreadable FMUs
             raise FMUError(f"{self.path}: cannot read modelDescription.xml: {exc}") from exc
         version = {"2.0": 2, "3.0": 3}.get(md.fmiVersion)

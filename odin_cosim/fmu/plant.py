@@ -37,7 +37,7 @@ from fmpy.fmi2 import fmi2FMUstate
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 from odin_cosim.errors import FMUError, InputError
-from odin_cosim.fmu.instance import CO_SIMULATION, Calls, Closable, FMUInstance, closed_call
+from odin_cosim.fmu.instance import CO_SIMULATION, Calls, Closable, FMUInstance, closed_call, shared_unzipped
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
 from odin_cosim.model.dynamics import N_CURRENT, N_STATES, N_THRUSTERS
 from odin_cosim.model.parameters import PARAMETER_NAMES, VehicleParameters
@@ -214,7 +214,8 @@ class Plant(Closable):
 
     def _open(self, logger: logging.Logger) -> None:
         inst = self._instance = FMUInstance(self.fmu_path, CO_SIMULATION, instance_name="odin_plant",
-                                            logger=logger, fmi_version=self.fmi_version)
+                                            logger=logger, fmi_version=self.fmi_version,
+                                            unzipped=shared_unzipped(self.fmu_path))
         self.fmi_version = inst.fmi_version
         names = self.interface or PlantInterface()
         self._vr_state = (ctypes.c_uint * N_STATES)(*inst.value_references(names.state, "state output"))
@@ -320,7 +321,8 @@ class Plant(Closable):
         self._time = 0.0
 
     def close(self) -> None:
-        """Free the FMU instance, its saved states and its unpacked files (idempotent)."""
+        """Free the FMU instance and its saved states (idempotent); the FMU's unpacked files are this process's
+        one extraction of it (:func:`~odin_cosim.fmu.instance.shared_unzipped`), removed at exit."""
         self._doStep = self._getReal = self._setReal = closed_call
         self._loop = None
         if self._component is not None:
