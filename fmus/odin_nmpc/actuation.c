@@ -141,10 +141,6 @@ static void pinv_columns(const double e[48], const int *cols, int m, double out[
     }
 }
 
-static double clip(double x, double limit) {
-    if (isnan(x)) return x;
-    return x < -limit ? -limit : (x > limit ? limit : x);
-}
 
 /* bounded_allocation over the columns `working` of E (1: in the sub-matrix): fix the thrusters over the limit at
    it, allocate the rest over the free ones, repeat; the other columns are left at 0 */
@@ -186,7 +182,7 @@ static void redistributed_over(const double e[48], const int working[8], const d
         for (j = 0; j < 8; j++) free_any |= free_[j];
         if (!free_any) break;
     }
-    for (j = 0; j < 8; j++) u[j] = clip(u[j], limit);
+    for (j = 0; j < 8; j++) u[j] = nmpc_clip(u[j], -limit, limit);
 }
 
 static void redistributed(const double e[48], const double tau[6], double limit, double u[8]) {
@@ -211,8 +207,7 @@ void nmpc_allocation_known_faults(const double e[48], const double lo[8], const 
     }
     redistributed_over(e, working, residual, limit, sub);
     for (j = 0; j < 8; j++) {
-        const double v = working[j] ? sub[j] : u[j];
-        u[j] = isnan(v) ? v : (v < lo[j] ? lo[j] : (v > hi[j] ? hi[j] : v));
+        u[j] = nmpc_clip(working[j] ? sub[j] : u[j], lo[j], hi[j]);
     }
 }
 

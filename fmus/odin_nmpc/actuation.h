@@ -7,6 +7,9 @@
 #ifndef ODIN_NMPC_ACTUATION_H
 #define ODIN_NMPC_ACTUATION_H
 
+/* np.clip(v, lo, hi): NaN stays NaN (every comparison with it is false). */
+static inline double nmpc_clip(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
 /* R1(eta), the body-to-inertial rotation of paper eq. 3 (Z-Y-X Euler angles), row-major. */
 void nmpc_rotation(double phi, double theta, double psi, double r[9]);
 

@@ -360,10 +360,7 @@ static int all_finite(const double *v, int n) {
 
 /* np.clip(w, lbw, ubw) of the known faults' bounds, NaN kept */
 static void clip_to_bounds(const NmpcController *c, double *w) {
-    for (int i = 0; i < NMPC_NW; i++) {
-        const double v = w[i];
-        w[i] = v < c->lbw[i] ? c->lbw[i] : (v > c->ubw[i] ? c->ubw[i] : v);
-    }
+    for (int i = 0; i < NMPC_NW; i++) w[i] = nmpc_clip(w[i], c->lbw[i], c->ubw[i]);
 }
 
 int nmpc_controller_set_bounds(NmpcController *c, const double lo[NU], const double hi[NU], char *error,
@@ -513,20 +510,12 @@ static Solve feedback(NmpcController *c, const double x[NX]) {
  * The command (_apply, _fallback, update)
  * ------------------------------------------------------------------------- */
 
-static double clip(double v) {
-    if (isnan(v)) return v;
-    return v < -NMPC_THRUST_LIMIT ? -NMPC_THRUST_LIMIT : (v > NMPC_THRUST_LIMIT ? NMPC_THRUST_LIMIT : v);
-}
-
 /* _apply: (thrust, clipped move) from the NMPC's move: saturation, then the APF's body force through the allocation */
 static void apply(const NmpcController *c, const double x[NX], const double u_nmpc[NU], double thrust[NU],
                   double u_applied[NU]) {
     double tau[6], tau_apf[3];
     int j;
-    for (j = 0; j < NU; j++) {
-        const double v = u_nmpc[j];
-        u_applied[j] = !c->bounded ? clip(v) : (v < c->u_lo[j] ? c->u_lo[j] : (v > c->u_hi[j] ? c->u_hi[j] : v));
-    }
+    for (j = 0; j < NU; j++) u_applied[j] = nmpc_clip(u_nmpc[j], c->u_lo[j], c->u_hi[j]); /* -+limit but for faults */
     if (!c->apf_on) {
         memcpy(thrust, u_applied, NU * sizeof(double));
         return;
