@@ -145,18 +145,20 @@ def run_compiler(
     return _run([*compiler, *args], what, timeout)
 
 
-def cached_library(source: Path, folder: Path, stem: str, flags: Sequence[str], *, what: str) -> Path:
-    """The shared library of the one C file ``source``, compiled once into ``folder``.
+def cached_library(source: Path | Sequence[Path], folder: Path, stem: str, flags: Sequence[str], *, what: str,
+                   depends: Sequence[Path] = ()) -> Path:
+    """The shared library of the C file ``source`` (or files), compiled once into ``folder``.
 
     The file is ``folder/<stem>_<key>.so``, ``key`` a hash of the source, the
-    flags and the compiler (its words and version), so an edited source or
-    another compiler builds anew beside the old one.  It is written under a
+    files it ``depends`` on, the flags and the compiler (its words and
+    version), so an edited source or header or another compiler builds anew
+    beside the old one.  It is written under a
     temporary name and renamed, so a process never loads half a library.
 
     Parameters
     ----------
-    source : pathlib.Path
-        The C file.
+    source : pathlib.Path or sequence of pathlib.Path
+        The C file, or the C files compiled together.
     folder : pathlib.Path
         The cache folder (made when missing).
     stem : str
@@ -165,6 +167,8 @@ def cached_library(source: Path, folder: Path, stem: str, flags: Sequence[str], 
         The compiler's flags (``-shared`` and ``-fPIC`` among them); ``-lm`` is added.
     what : str
         What the build is, for the messages (e.g. ``"building the CSV writer"``).
+    depends : sequence of pathlib.Path
+        The headers ``source`` includes (their text is part of the key).
 
     Returns
     -------
@@ -178,14 +182,15 @@ def cached_library(source: Path, folder: Path, stem: str, flags: Sequence[str], 
     OSError
         ``folder`` cannot be written.
     """
-    code = Path(source).read_bytes()
+    sources = [Path(source)] if isinstance(source, (str, os.PathLike)) else [Path(f) for f in source]
+    code = b"".join(f.read_bytes() for f in (*sources, *depends))
     key = hashlib.sha256(code + repr((tuple(flags), compiler_command(), compiler_version())).encode()).hexdigest()[:16]
     library = Path(folder) / f"{stem}_{key}.so"
     if not library.is_file():
         library.parent.mkdir(parents=True, exist_ok=True)
         tmp = temporary_name(library)
         try:
-            run_compiler([*flags, str(source), "-o", str(tmp), "-lm"], what=what)
+            run_compiler([*flags, *map(str, sources), "-o", str(tmp), "-lm"], what=what)
             os.replace(tmp, library)
         finally:
             tmp.unlink(missing_ok=True)

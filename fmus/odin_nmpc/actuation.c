@@ -142,6 +142,9 @@ static void pinv_columns(const double e[48], const int *cols, int m, double out[
 }
 
 
+/* allocation.py's _OVER_LIMIT: a force at the limit but for round-off is not over it */
+#define NMPC_OVER_LIMIT (1.0 + 1e-12)
+
 /* bounded_allocation over the columns `working` of E (1: in the sub-matrix): fix the thrusters over the limit at
    it, allocate the rest over the free ones, repeat; the other columns are left at 0 */
 static void redistributed_over(const double e[48], const int working[8], const double tau[6], double limit,
@@ -172,7 +175,7 @@ static void redistributed_over(const double e[48], const int working[8], const d
         }
         for (j = 0; j < m; j++) {
             const int c = cols[j];
-            if (fabs(u[c]) > limit) {
+            if (fabs(u[c]) > limit * NMPC_OVER_LIMIT) {
                 u[c] = (u[c] > 0 ? 1.0 : -1.0) * limit;
                 free_[c] = 0;
                 over_any = 1;
@@ -222,4 +225,24 @@ void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const 
     }
     if (within) return;
     redistributed(e, tau, limit, u);
+}
+
+void nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
+                  double u_applied[8]) {
+    double tau[6], tau_apf[3];
+    int j;
+    for (j = 0; j < 8; j++) u_applied[j] = nmpc_clip(u_nmpc[j], a->lo[j], a->hi[j]);
+    if (!a->apf_on) {
+        memcpy(thrust, u_applied, 8 * sizeof(double));
+        return;
+    }
+    nmpc_apf_body_force(&a->apf, x, a->centers, a->radii, a->n_obstacles, tau_apf);
+    nmpc_allocation_tau(a->e, u_applied, tau);
+    for (j = 0; j < 3; j++) tau[j] += tau_apf[j];
+    for (j = 3; j < 6; j++) tau[j] += 0.0;
+    if (a->known_faults) { /* _allocate over the thrusters that work, the known faults fixed */
+        nmpc_allocation_known_faults(a->e, a->lo, a->hi, tau, a->limit, thrust);
+    } else {
+        nmpc_allocation_bounded(a->e, a->e_pinv, tau, a->limit, thrust);
+    }
 }

@@ -42,4 +42,26 @@ void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const 
 void nmpc_allocation_known_faults(const double e[48], const double lo[8], const double hi[8], const double tau[6],
                                   double limit, double u[8]);
 
+/* What lies between the NMPC's move and the thrusters, as NMPCController._apply reads it.  The pointers are the
+   caller's tables (the controller FMU's instance, or the Python controller's arrays). */
+typedef struct {
+    const double *e;       /* the allocation matrix E (6 x 8, row-major) */
+    const double *e_pinv;  /* its pseudo-inverse (8 x 6, row-major) */
+    const double *lo;      /* each thruster's lower bound (N): -limit, or a known fault's */
+    const double *hi;      /* each thruster's upper bound (N) */
+    double limit;          /* the thrust limit (N) */
+    int known_faults;      /* 1: a bound is a known fault's (allocate over the thrusters that work) */
+    int apf_on;            /* 0: no APF (the saturated move is the thrust) */
+    NmpcApf apf;           /* the APF's parameters */
+    const double *centers; /* the APF's obstacles: n x 3 centres */
+    const double *radii;   /* and n radii */
+    int n_obstacles;
+} NmpcActuation;
+
+/* NMPCController._apply: the move u_nmpc saturated to [lo, hi] (u_applied); then, with the APF, the thrust that
+   realises E u_applied plus the APF's body force at x, allocated within the bounds (thrust); without the APF the
+   thrust is u_applied. */
+void nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
+                  double u_applied[8]);
+
 #endif /* ODIN_NMPC_ACTUATION_H */

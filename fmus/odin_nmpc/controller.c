@@ -19,6 +19,8 @@
 
 #include "actuation.h"
 #include "controller.h"
+#include "observer.h"
+#include "planning.h"
 #include "odin_nmpc_design.h"
 #include "odin_nmpc_observer.h"
 #include "reference.h"
@@ -70,13 +72,8 @@ struct NmpcController {
     double prepared_t, x_pred[NX], prepared_current[3], dx0[NX];
     /* offset-free control (NMPC_OFFSET_FREE): DisturbanceObserver's state (its estimate, the state and the command
        of the last update) and what NMPCController.set_disturbance keeps (tau_d and the input reference) */
-    double obs_d[6], obs_x[NX], obs_u[NU];
-    int obs_have_x, obs_have_u;
+    NmpcObserver obs;
     double tau_d[6], u_ref[NU];
-    casadi_int *obs_iw;
-    casadi_real *obs_w;
-    const casadi_real **obs_arg;
-    casadi_real **obs_res;
     /* known thruster faults (NMPCController.observe_thrusters): each thruster's bounds, and with them (bounded)
        the bounds of w every solve takes (the problem's own with the controls' replaced) */
     int bounded;
@@ -131,9 +128,8 @@ static void clear_state(NmpcController *c) {
     c->prepared = 0;
     c->plan_age = 0;
     memcpy(c->u_prev, nmpc_u_hover, sizeof(c->u_prev));
-    memset(c->obs_d, 0, sizeof(c->obs_d));
+    nmpc_observer_reset(&c->obs);
     memset(c->tau_d, 0, sizeof(c->tau_d));
-    c->obs_have_x = c->obs_have_u = 0;
     memcpy(c->u_ref, nmpc_u_hover, sizeof(c->u_ref));
     c->bounded = 0; /* fresh solvers have the compiled bounds: the next nmpc_controller_set_bounds gives them again */
     for (int j = 0; j < NU; j++) {
@@ -146,11 +142,17 @@ static void clear_state(NmpcController *c) {
 static int create_observer(NmpcController *c) {
     casadi_int n_arg = 0, n_res = 0, n_iw = 0, n_w = 0;
     if (odin_observer_step_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return 0;
-    c->obs_arg = (const casadi_real **)calloc((size_t)n_arg + 1, sizeof(casadi_real *));
-    c->obs_res = (casadi_real **)calloc((size_t)n_res + 1, sizeof(casadi_real *));
-    c->obs_iw = (casadi_int *)calloc((size_t)n_iw + 1, sizeof(casadi_int));
-    c->obs_w = (casadi_real *)calloc((size_t)n_w + 1, sizeof(casadi_real));
-    return c->obs_arg && c->obs_res && c->obs_iw && c->obs_w;
+    NmpcObserver *o = &c->obs;
+    o->arg = (const double **)calloc((size_t)n_arg + 1, sizeof(double *));
+    o->res = (double **)calloc((size_t)n_res + 1, sizeof(double *));
+    o->iw = (long long *)calloc((size_t)n_iw + 1, sizeof(long long));
+    o->w = (double *)calloc((size_t)n_w + 1, sizeof(double));
+    o->step = odin_observer_step;
+    o->gain = nmpc_observer_gain;
+    o->params = nmpc_model;
+    o->n_params = NMPC_N_PARAMS;
+    o->period = NMPC_SAMPLE_TIME;
+    return o->arg && o->res && o->iw && o->w;
 }
 
 static void set_apf(NmpcController *c) {
@@ -201,10 +203,10 @@ void nmpc_controller_free(NmpcController *c) {
     free(c->centers);
     free(c->radii);
     free(c->waypoints);
-    free(c->obs_arg);
-    free(c->obs_res);
-    free(c->obs_iw);
-    free(c->obs_w);
+    free((void *)c->obs.arg);
+    free(c->obs.res);
+    free(c->obs.iw);
+    free(c->obs.w);
     free(c);
 }
 
@@ -230,75 +232,30 @@ int nmpc_controller_reset(NmpcController *c) {
  * The parameter vector (NMPCController._parameters and its helpers)
  * ------------------------------------------------------------------------- */
 
-/* numpy.nan_to_num */
-static double nan_to_num(double v) {
-    if (isnan(v)) return 0.0;
-    if (isinf(v)) return v > 0 ? 1.7976931348623157e308 : -1.7976931348623157e308;
-    return v;
-}
-
-static double norm3(const double a[3], const double b[3]) {
-    const double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
-    return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-}
-
-/* _nearest_obstacles: the slots hold the obstacles of smallest centre-distance-minus-radius, in a stable order */
-static void nearest_obstacles(const NmpcController *c, const double pos[3], double *centers, double *radii) {
-    int order[NMPC_SLOTS], taken = 0, i, j;
-    double key[NMPC_SLOTS];
-    for (i = 0; i < NMPC_SLOTS; i++) {
-        centers[3 * i] = centers[3 * i + 1] = centers[3 * i + 2] = NMPC_FAR_AWAY;
-        radii[i] = 0.0;
-    }
-    /* a stable partial insertion sort: ties keep the file's order; NaN sorts last, as numpy's argsort puts it */
-    for (i = 0; i < c->n_obstacles; i++) {
-        const double k = norm3(c->centers + 3 * i, pos) - c->radii[i];
-        int at = taken;
-        while (at > 0 && (isnan(key[at - 1]) ? !isnan(k) : k < key[at - 1])) at--;
-        if (at >= NMPC_SLOTS) continue;
-        for (j = (taken < NMPC_SLOTS ? taken : NMPC_SLOTS - 1); j > at; j--) {
-            key[j] = key[j - 1];
-            order[j] = order[j - 1];
-        }
-        key[at] = k;
-        order[at] = i;
-        if (taken < NMPC_SLOTS) taken++;
-    }
-    for (i = 0; i < taken; i++) {
-        memcpy(centers + 3 * i, c->centers + 3 * order[i], 3 * sizeof(double));
-        radii[i] = c->radii[order[i]];
-    }
-}
-
-/* _terminal_target: the last reference pose, and its velocity in the body frame of the reference yaw */
-static void terminal_target(const double *ref, const double current[3], double target[NX]) {
-    const double *last = ref + 6 * NMPC_N, *before = ref + 6 * (NMPC_N - 1);
-    double velocity[3], rot[9];
-    int j;
-    for (j = 0; j < 3; j++) velocity[j] = (last[j] - before[j]) / NMPC_SAMPLE_TIME - current[j];
-    nmpc_rotation(0.0, 0.0, last[5], rot);
-    memset(target, 0, sizeof(double) * NX);
-    memcpy(target, last, 6 * sizeof(double));
-    for (j = 0; j < 3; j++) target[6 + j] = rot[j] * velocity[0] + rot[3 + j] * velocity[1] + rot[6 + j] * velocity[2];
-}
+/* the compiled design as planning.c reads it */
+static const NmpcLayout layout = {
+    NMPC_N, NMPC_NC, NMPC_NW, NMPC_SLOTS, NMPC_W_X, NMPC_W_U,
+#ifdef NMPC_W_S
+    NMPC_W_S, NMPC_NW - NMPC_W_S,
+#else
+    0, 0,
+#endif
+    NMPC_P_X0, NMPC_P_REF, NMPC_P_X_TERMINAL, NMPC_P_U_REF, NMPC_P_U_PREV, NMPC_P_CENTERS, NMPC_P_RADII, NMPC_P_V_C,
+    NMPC_P_PARAMS,
+#ifdef NMPC_P_TAU_D
+    NMPC_P_TAU_D,
+#else
+    -1,
+#endif
+    NMPC_N_PARAMS, NMPC_CONSTRAINTS, NMPC_SAMPLE_TIME, NMPC_FAR_AWAY, NMPC_D_SAFE, NMPC_CLEARANCE_MARGIN,
+    NMPC_OBSTACLE_REACH, NMPC_VEHICLE_RADIUS};
 
 /* _parameters: NLPProblem.pack of the update at t from x */
 static void parameters(NmpcController *c, double t, const double x[NX], const double current[3]) {
-    double pos[3];
     int k;
     for (k = 0; k <= NMPC_N; k++) odin_reference_pose(c->reference, t + NMPC_SAMPLE_TIME * (double)k, c->ref + 6 * k);
-    for (k = 0; k < 3; k++) pos[k] = nan_to_num(x[k]);
-    memcpy(c->p + NMPC_P_X0, x, NX * sizeof(double));
-    memcpy(c->p + NMPC_P_REF, c->ref, sizeof(c->ref));
-    terminal_target(c->ref, current, c->p + NMPC_P_X_TERMINAL);
-    memcpy(c->p + NMPC_P_U_REF, c->u_ref, NU * sizeof(double));
-    memcpy(c->p + NMPC_P_U_PREV, c->u_prev, NU * sizeof(double));
-    nearest_obstacles(c, pos, c->p + NMPC_P_CENTERS, c->p + NMPC_P_RADII);
-    memcpy(c->p + NMPC_P_V_C, current, 3 * sizeof(double));
-    memcpy(c->p + NMPC_P_PARAMS, nmpc_model, sizeof(nmpc_model));
-#ifdef NMPC_P_TAU_D
-    memcpy(c->p + NMPC_P_TAU_D, c->tau_d, sizeof(c->tau_d));
-#endif
+    nmpc_parameters(&layout, x, c->ref, c->u_ref, c->u_prev, c->centers, c->radii, c->n_obstacles, current,
+                    nmpc_model, c->tau_d, c->p);
 }
 
 /* _initial_guess: every state x, every move the hover thrust, no slack */
@@ -309,33 +266,10 @@ static void initial_guess(const double x[NX], double *w0) {
     for (k = 0; k < NMPC_NC; k++) memcpy(w0 + NMPC_W_U + NU * k, nmpc_u_hover, NU * sizeof(double));
 }
 
-/* NLPProblem.shifted: one interval on, the last states, move and slack repeated */
-static void shifted(const double *w, double *out) {
-    memcpy(out, w, sizeof(double) * NMPC_NW);
-    memmove(out + NMPC_W_X, w + NMPC_W_X + NX, sizeof(double) * NX * NMPC_N);
-    memmove(out + NMPC_W_U, w + NMPC_W_U + NU, sizeof(double) * NU * (NMPC_NC - 1));
-    memmove(out + NMPC_W_S, w + NMPC_W_S + 1, sizeof(double) * (NMPC_N - 1));
-}
+static void shifted(const double *w, double *out) { nmpc_shifted(&layout, w, out); }
 
-/* _rows_in_reach: the slots whose clearance rows HPIPM gets (-1: every row) */
 static int rows_in_reach(const NmpcController *c, const double x[NX], const double *w0) {
-    const double *centers = c->p + NMPC_P_CENTERS, *radii = c->p + NMPC_P_RADII;
-    double pos[3], travel = -INFINITY, reach;
-    int k, rows = 0, nan_seen = 0;
-    if (!NMPC_CONSTRAINTS) return -1;
-    for (k = 0; k < 3; k++) pos[k] = nan_to_num(x[k]);
-    for (k = 0; k <= NMPC_N; k++) {
-        const double d = norm3(w0 + NMPC_W_X + NX * k, pos);
-        if (isnan(d)) nan_seen = 1;
-        else if (d > travel) travel = d;
-    }
-    reach = NMPC_D_SAFE + NMPC_CLEARANCE_MARGIN + travel + NMPC_OBSTACLE_REACH;
-    if (nan_seen || !isfinite(reach)) return -1;
-    for (k = 0; k < NMPC_SLOTS; k++) {
-        const double clearance = norm3(centers + 3 * k, pos) - radii[k] - NMPC_VEHICLE_RADIUS;
-        if (radii[k] > 0 && clearance <= reach) rows++;
-    }
-    return rows;
+    return nmpc_rows_in_reach(&layout, x, w0, c->p);
 }
 
 /* ---------------------------------------------------------------------------
@@ -513,22 +447,9 @@ static Solve feedback(NmpcController *c, const double x[NX]) {
 /* _apply: (thrust, clipped move) from the NMPC's move: saturation, then the APF's body force through the allocation */
 static void apply(const NmpcController *c, const double x[NX], const double u_nmpc[NU], double thrust[NU],
                   double u_applied[NU]) {
-    double tau[6], tau_apf[3];
-    int j;
-    for (j = 0; j < NU; j++) u_applied[j] = nmpc_clip(u_nmpc[j], c->u_lo[j], c->u_hi[j]); /* -+limit but for faults */
-    if (!c->apf_on) {
-        memcpy(thrust, u_applied, NU * sizeof(double));
-        return;
-    }
-    nmpc_apf_body_force(&c->apf, x, c->centers, c->radii, c->n_obstacles, tau_apf);
-    nmpc_allocation_tau(nmpc_allocation, u_applied, tau);
-    for (j = 0; j < 3; j++) tau[j] += tau_apf[j];
-    for (j = 3; j < 6; j++) tau[j] += 0.0;
-    if (c->bounded) { /* _allocate over the thrusters that work, the known faults fixed */
-        nmpc_allocation_known_faults(nmpc_allocation, c->u_lo, c->u_hi, tau, NMPC_THRUST_LIMIT, thrust);
-    } else {
-        nmpc_allocation_bounded(nmpc_allocation, nmpc_allocation_pinv, tau, NMPC_THRUST_LIMIT, thrust);
-    }
+    const NmpcActuation a = {nmpc_allocation, nmpc_allocation_pinv, c->u_lo, c->u_hi, NMPC_THRUST_LIMIT, c->bounded,
+                             c->apf_on, c->apf, c->centers, c->radii, c->n_obstacles};
+    nmpc_actuate(&a, x, u_nmpc, thrust, u_applied); /* -+limit bounds but for faults */
 }
 
 /* _fallback: the last plan's next move, else LQR station keeping at the pose where the plan ran out */
@@ -574,31 +495,10 @@ static int accept(NmpcController *c, const double x[NX], double thrust[NU], doub
    (the prediction from the last state and command, with the current input); then set_disturbance */
 static void observe(NmpcController *c, const double x[NX], const double current[3]) {
     int i, j;
-    if (c->obs_have_x && c->obs_have_u && all_finite(x, NX)) {
-        double in[NX + NU + 6 + 3 + NMPC_N_PARAMS + 1], predicted[NX], correction[6];
-        memcpy(in, c->obs_x, NX * sizeof(double));
-        memcpy(in + NX, c->obs_u, NU * sizeof(double));
-        memcpy(in + NX + NU, c->obs_d, 6 * sizeof(double));
-        memcpy(in + NX + NU + 6, current, 3 * sizeof(double));
-        memcpy(in + NX + NU + 9, nmpc_model, NMPC_N_PARAMS * sizeof(double));
-        in[NX + NU + 9 + NMPC_N_PARAMS] = NMPC_SAMPLE_TIME;
-        c->obs_arg[0] = in;
-        c->obs_res[0] = predicted;
-        if (odin_observer_step(c->obs_arg, c->obs_res, c->obs_iw, c->obs_w, 0) == 0) {
-            for (i = 0; i < 6; i++) {
-                double s = 0.0;
-                for (j = 0; j < 6; j++) s += nmpc_observer_gain[6 * i + j] * (x[6 + j] - predicted[6 + j]);
-                correction[i] = s;
-            }
-            if (all_finite(correction, 6)) {
-                for (i = 0; i < 6; i++) c->obs_d[i] = c->obs_d[i] + correction[i];
-            }
-        }
-    }
-    memcpy(c->obs_x, x, NX * sizeof(double));
-    c->obs_have_x = 1;
-    if (all_finite(c->obs_d, 6)) { /* set_disturbance: tau_d, and the thrust that holds the vehicle against it */
-        memcpy(c->tau_d, c->obs_d, sizeof(c->tau_d));
+    c->obs.current = current;
+    nmpc_observer_measured(&c->obs, x);
+    if (all_finite(c->obs.d, 6)) { /* set_disturbance: tau_d, and the thrust that holds the vehicle against it */
+        memcpy(c->tau_d, c->obs.d, sizeof(c->tau_d));
         for (j = 0; j < NU; j++) {
             double s = 0.0;
             for (i = 0; i < 6; i++) s += nmpc_allocation_pinv[6 * j + i] * c->tau_d[i];
@@ -656,8 +556,7 @@ void nmpc_controller_update(NmpcController *c, double t, const double x[NX], con
     }
     memcpy(c->u_prev, u_applied, sizeof(c->u_prev));
     if (NMPC_OFFSET_FREE) { /* commanded: the thrust of this update is the observer's input over the period */
-        memcpy(c->obs_u, d->thrust, sizeof(c->obs_u));
-        c->obs_have_u = 1;
+        nmpc_observer_commanded(&c->obs, d->thrust);
     }
     d->solve_time = now_s() - start;
     /* the command is known: the real-time iteration prepares the next update now, off the critical path */

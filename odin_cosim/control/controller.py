@@ -24,6 +24,7 @@ import numpy as np
 from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_body_to_inertial
 from odin_cosim.control.decision import ControlDecision
 from odin_cosim.control.lqr import terminal_weight
+from odin_cosim.control.native import MAX_SLOTS, Actuation, SolveInputs, controller_library
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
 from odin_cosim.control.problem_memo import tracking_problem
@@ -263,6 +264,16 @@ class NMPCController:
         self._bounds = None
         self._rti = cfg.solver == "rti"
         self._prepared: tuple[float, np.ndarray] | None = None  # (time, reference) of the QP the RTI prepared
+        # the update's arithmetic before and after its solve in C (the controller FMU's planning.c and actuation.c)
+        library = controller_library()
+        self._actuation = self._solve_inputs = None
+        if library is not None:
+            self._actuation = Actuation(library, self.allocator.e_matrix, self.allocator.e_pinv, self.limit)
+            self._actuation.set_apf(self.apf)
+            if self.problem.obstacle_slots <= MAX_SLOTS:
+                self._solve_inputs = SolveInputs(library, self.problem, self.settings, self.sample_time,
+                                                 self._param_vector, self.current, self._obstacle_rows, FAR_AWAY)
+                self._solve_inputs.set_obstacles(self.centers, self.radii)
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
     def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
@@ -279,6 +290,10 @@ class NMPCController:
         self.reference = TimeShiftedReference.continuing(self.reference, fresh, t)
         self.apf = (RepulsiveField.for_obstacles(obstacles, cfg, hull_radius=self.keep_clear_radius)
                     if cfg.apf and len(self.radii) > 0 else None)
+        if self._actuation is not None:
+            self._actuation.set_apf(self.apf)
+        if self._solve_inputs is not None:
+            self._solve_inputs.set_obstacles(self.centers, self.radii)
         self._slot_order = None
         self._slot_quiet = None
         self._prepared = None  # prepared for the obstacles known before
@@ -297,6 +312,8 @@ class NMPCController:
         lbw[pr.layout["w"]["U"]] = np.tile(lo, pr.n_controls)
         ubw[pr.layout["w"]["U"]] = np.tile(hi, pr.n_controls)
         self._u_lo, self._u_hi, self._bounds = lo, hi, (lbw, ubw)
+        if self._actuation is not None:
+            self._actuation.set_bounds(lo, hi)
         self._prepared = None  # prepared with the bounds before
 
     def _allocate(self, tau: np.ndarray) -> np.ndarray:
@@ -472,7 +489,9 @@ class NMPCController:
         return self._u_ref - self.lqr_gain @ (x - self._hold_state), STATUS_HOLD
 
     def _apply(self, x: np.ndarray, u_nmpc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(thrust to apply, clipped NMPC move): saturation and the APF's term."""
+        """(thrust to apply, clipped NMPC move): saturation and the APF's term (in C where it is built)."""
+        if self._actuation is not None:
+            return self._actuation(x, u_nmpc)
         if self._u_lo is None:
             u = _clip(u_nmpc, -self.limit, self.limit)
         else:
@@ -496,6 +515,8 @@ class NMPCController:
         prepared, self._prepared = self._prepared, None
         if prepared is not None and abs(prepared[0] - t) <= 1e-9 * max(1.0, abs(t)) and self.solver.prepared:
             return self._rti_update(t, x, prepared[1])
+        if self._solve_inputs is not None:
+            return self._update_in_c(t, x)
         position = _finite_position(x)
         p, ref = self._parameters(t, x, position)
         if self._warm is not None:
@@ -509,6 +530,24 @@ class NMPCController:
             w0 = pr.shifted(self._w)
         w0[self._x0_rows] = x
         out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p, position))
+        return self._decide(t, x, ref, out, status)
+
+    def _update_in_c(self, t: float, x: np.ndarray) -> ControlDecision:
+        """:meth:`update`'s full solve with its parameters, guess and rows in reach from ``planning.c``."""
+        ref = self.reference.horizon(t, self.sample_time, self.problem.n_intervals + 1)
+        w_prev = w0 = None
+        if self._warm is not None:
+            # the first update: the warm-up's solution (same time, no shift) and its multipliers
+            _, w0, self._lam_x, self._lam_g = self._warm
+            self._warm = None
+        elif self._w is None:
+            w0 = self._initial_guess(x)
+        else:
+            w_prev = self._w
+        p, w0, rows = self._solve_inputs(x, ref, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
+        if getattr(self.solver, "name", None) != "fast":  # only FastSolver (also "rti") takes the rows in reach
+            rows = None
+        out, status = self._solve(p, w0, rows)
         return self._decide(t, x, ref, out, status)
 
     def _rti_update(self, t: float, x: np.ndarray, ref: np.ndarray) -> ControlDecision:

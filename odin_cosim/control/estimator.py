@@ -47,6 +47,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from odin_cosim.control.native import ObserverStep, controller_library
 from odin_cosim.model.dynamics import (
     N_CURRENT,
     N_PARAMS,
@@ -486,18 +487,27 @@ class DisturbanceObserver:
         self._d = np.zeros(N_DISTURBANCE)
         self._x = None
         self._u = None
+        library, step_library = controller_library(), _step_library()
+        self._native = (None if library is None or step_library is None else  # observer.c, as the controller FMU's
+                        ObserverStep(library, step_library, self._gain, current, model.to_vector(), self._period))
 
     @property
     def disturbance(self) -> np.ndarray:
         """The estimated generalized body force disturbance (6: N, N m; a copy)."""
-        return self._d.copy()
+        return (self._d if self._native is None else self._native.disturbance).copy()
 
     def commanded(self, thrust) -> None:
         """The thrusts commanded for the coming period."""
+        if self._native is not None:
+            self._native.commanded(thrust)
+            return
         self._u = np.asarray(thrust, dtype=float).copy()
 
     def measured(self, x) -> None:
         """The state at the start of a period: corrects the estimate with the last period's prediction error."""
+        if self._native is not None:
+            self._native.measured(x)
+            return
         x = np.asarray(x, dtype=float)
         if self._x is not None and self._u is not None and np.all(np.isfinite(x)):
             x_pred = np.asarray(self._f(np.concatenate((self._x, self._u, self._d, self._tail))), dtype=float).ravel()

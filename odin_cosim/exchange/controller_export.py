@@ -7,7 +7,11 @@ C, no Python inside.  The FMU is made from
 * the hand-written C of ``fmus/odin_nmpc/`` (package data
   ``odin_cosim/exchange/csrc_nmpc/`` in a wheel): the controller core
   ``controller.c`` (``NMPCController.update`` with the fast solver),
-  ``actuation.c`` (APF, allocation), ``resources.c`` (the CSV files),
+  ``actuation.c`` (saturation, APF, allocation), ``planning.c`` (the
+  parameter vector, the warm start, the rows in reach), ``observer.c`` (the
+  disturbance observer of offset-free control) -- these three also compiled
+  for the Python controller (:mod:`odin_cosim.control.native`) --,
+  ``resources.c`` (the CSV files),
   ``reference.c`` (the reference path and its detours), the
   version-neutral FMI core ``cosimulation.c`` and the adapters ``fmi2.c`` /
   ``fmi3.c``, ``solver.c`` (the driver's translation unit), ``solver_loader.c``
@@ -79,14 +83,14 @@ _CHECKOUT_SOURCES = _PACKAGE_DIR.parent / "fmus" / "odin_nmpc"
 _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc_nmpc"
 _CHECKOUT_INCLUDE = _PACKAGE_DIR.parent / "fmus" / "odin" / "include"
 _INSTALLED_INCLUDE = _PACKAGE_DIR / "fmu" / "csrc" / "include"
-_HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "resources.h", "resources.c",
-                 "reference.h", "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c",
-                 "solver_loader.h", "solver_loader.c")
-_C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c",
-              "odin_nmpc_observer.c", "solver.c", "odin_nmpc_casadi.c")
+_HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "planning.h", "planning.c",
+                 "observer.h", "observer.c", "resources.h", "resources.c", "reference.h", "reference.c",
+                 "cosimulation.h", "cosimulation.c", "solver.h", "solver.c", "solver_loader.h", "solver_loader.c")
+_C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "planning.c", "observer.c", "resources.c",
+              "reference.c", "solver_loader.c", "odin_nmpc_observer.c", "solver.c", "odin_nmpc_casadi.c")
 """What a build from ``sources/`` compiles into the one library (``buildDescription.xml``), after ``fmiN.c``."""
-_GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "resources.c", "reference.c", "solver_loader.c",
-                 "odin_nmpc_observer.c")
+_GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "planning.c", "observer.c", "resources.c",
+                 "reference.c", "solver_loader.c", "odin_nmpc_observer.c")
 """What the binary's ``ODIN_NMPC.so`` is compiled from, after ``fmiN.c`` (with ``NMPC_SPLIT_SOLVER``)."""
 _SOLVER_SOURCES = ("solver.c", "odin_nmpc_casadi.c")
 """What the binary's ``libodin_nmpc_solver.so`` is compiled from (with ``NMPC_SOLVER_LIBRARY``)."""
@@ -366,7 +370,7 @@ def _installed_license() -> str:
 _LICENSE_SUMMARY = """\
 ODIN_NMPC.fmu -- what it bundles and under which terms
 
-* The controller's hand-written C (sources/controller.c, actuation.c, resources.c,
+* The controller's hand-written C (sources/controller.c, actuation.c, planning.c, observer.c, resources.c,
   reference.c, cosimulation.c, fmi2.c/fmi3.c, solver.c, solver_loader.c and their
   headers; the binaries' ODIN_NMPC.so and libodin_nmpc_solver.so are built from them), the
   fast solver's driver sources/odin_sqp.c and the generated odin_nmpc_design.h and

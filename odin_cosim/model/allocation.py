@@ -28,6 +28,12 @@ def allocation_matrix(params: VehicleParameters) -> np.ndarray:
     return np.array(_E_FUNCTION(params.to_vector()))
 
 
+_OVER_LIMIT = 1.0 + 1e-12
+"""A thruster counts as over its limit beyond ``limit * _OVER_LIMIT``: a force at the limit in exact arithmetic
+(a symmetric pair's second thruster once the first is fixed, say) is not fixed by a round-off above it, so that
+allocations summing in another order (numpy's BLAS, the controller FMU's C) take the same passes."""
+
+
 def minimum_norm_allocation(e_matrix: np.ndarray, tau) -> np.ndarray:
     """Return ``u = E^+ tau``, the smallest thruster forces with ``E u = tau``."""
     return np.linalg.pinv(e_matrix) @ np.asarray(tau, dtype=float)
@@ -60,7 +66,7 @@ def bounded_allocation(e_matrix: np.ndarray, tau, limit: float, *, max_iteration
     for _ in range(max_iterations):
         residual = tau - e_matrix[:, ~free] @ u[~free]
         u[free] = np.linalg.pinv(e_matrix[:, free]) @ residual
-        over = free & (np.abs(u) > limit)
+        over = free & (np.abs(u) > limit * _OVER_LIMIT)
         if not over.any():
             break
         u[over] = np.sign(u[over]) * limit

@@ -1,0 +1,122 @@
+/*
+ * planning.c -- the parameter vector, the warm start and the rows in reach of each solve (see planning.h).
+ *
+ * Each function follows its Python original operation by operation (the same
+ * order of additions, the same treatment of NaN); numpy's matrix-vector
+ * product of the terminal target may sum in another order (round-off).
+ */
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+#include "actuation.h"
+#include "planning.h"
+
+#define NX 12
+#define NU 8
+
+static double nan_to_num(double v) {
+    if (isnan(v)) return 0.0;
+    if (isinf(v)) return v > 0 ? DBL_MAX : -DBL_MAX;
+    return v;
+}
+
+void nmpc_finite_position(const double x[3], double pos[3]) {
+    for (int k = 0; k < 3; k++) pos[k] = nan_to_num(x[k]);
+}
+
+static double norm3(const double a[3], const double b[3]) {
+    const double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
+    return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+}
+
+void nmpc_nearest_obstacles(const NmpcLayout *l, const double *centers, const double *radii, int n,
+                            const double pos[3], double *slot_centers, double *slot_radii) {
+    const int slots = l->slots;
+    int order[64], taken = 0, i, j;
+    double key[64];
+    for (i = 0; i < slots; i++) {
+        slot_centers[3 * i] = slot_centers[3 * i + 1] = slot_centers[3 * i + 2] = l->far_away;
+        slot_radii[i] = 0.0;
+    }
+    /* a stable partial insertion sort: ties keep the given order; NaN sorts last, as numpy's argsort puts it */
+    for (i = 0; i < n; i++) {
+        const double k = norm3(centers + 3 * i, pos) - radii[i];
+        int at = taken;
+        while (at > 0 && (isnan(key[at - 1]) ? !isnan(k) : k < key[at - 1])) at--;
+        if (at >= slots) continue;
+        for (j = (taken < slots ? taken : slots - 1); j > at; j--) {
+            key[j] = key[j - 1];
+            order[j] = order[j - 1];
+        }
+        key[at] = k;
+        order[at] = i;
+        if (taken < slots) taken++;
+    }
+    for (i = 0; i < taken; i++) {
+        memcpy(slot_centers + 3 * i, centers + 3 * order[i], 3 * sizeof(double));
+        slot_radii[i] = radii[order[i]];
+    }
+}
+
+void nmpc_terminal_target(const NmpcLayout *l, const double *ref, const double current[3], double target[NX]) {
+    const double *last = ref + 6 * l->n, *before = ref + 6 * (l->n - 1);
+    double velocity[3], rot[9];
+    int j;
+    for (j = 0; j < 3; j++) velocity[j] = (last[j] - before[j]) / l->sample_time - current[j];
+    nmpc_rotation(0.0, 0.0, last[5], rot);
+    memset(target, 0, sizeof(double) * NX);
+    memcpy(target, last, 6 * sizeof(double));
+    for (j = 0; j < 3; j++) target[6 + j] = rot[j] * velocity[0] + rot[3 + j] * velocity[1] + rot[6 + j] * velocity[2];
+}
+
+void nmpc_parameters(const NmpcLayout *l, const double x[NX], const double *ref, const double u_ref[NU],
+                     const double u_prev[NU], const double *centers, const double *radii, int n,
+                     const double current[3], const double *params, const double tau_d[6], double *p) {
+    double pos[3];
+    nmpc_finite_position(x, pos);
+    memcpy(p + l->p_x0, x, NX * sizeof(double));
+    memcpy(p + l->p_ref, ref, sizeof(double) * 6 * (size_t)(l->n + 1));
+    nmpc_terminal_target(l, ref, current, p + l->p_x_terminal);
+    memcpy(p + l->p_u_ref, u_ref, NU * sizeof(double));
+    memcpy(p + l->p_u_prev, u_prev, NU * sizeof(double));
+    nmpc_nearest_obstacles(l, centers, radii, n, pos, p + l->p_centers, p + l->p_radii);
+    memcpy(p + l->p_v_c, current, 3 * sizeof(double));
+    memcpy(p + l->p_params, params, sizeof(double) * (size_t)l->n_params);
+    if (l->p_tau_d >= 0) memcpy(p + l->p_tau_d, tau_d, 6 * sizeof(double));
+}
+
+void nmpc_shifted(const NmpcLayout *l, const double *w, double *out) {
+    memcpy(out, w, sizeof(double) * (size_t)l->n_w);
+    memcpy(out + l->w_x, w + l->w_x + NX, sizeof(double) * NX * (size_t)l->n);
+    if (l->nc > 1) memcpy(out + l->w_u, w + l->w_u + NU, sizeof(double) * NU * (size_t)(l->nc - 1));
+    if (l->n_s > 1) memcpy(out + l->w_s, w + l->w_s + 1, sizeof(double) * (size_t)(l->n_s - 1));
+}
+
+int nmpc_rows_in_reach(const NmpcLayout *l, const double x[NX], const double *w0, const double *p) {
+    const double *centers = p + l->p_centers, *radii = p + l->p_radii;
+    double pos[3], travel = -INFINITY, reach;
+    int k, rows = 0, nan_seen = 0;
+    if (!l->constraints) return -1;
+    nmpc_finite_position(x, pos);
+    for (k = 0; k <= l->n; k++) {
+        const double d = norm3(w0 + l->w_x + NX * k, pos);
+        if (isnan(d)) nan_seen = 1;
+        else if (d > travel) travel = d;
+    }
+    reach = l->d_safe + l->clearance_margin + travel + l->obstacle_reach;
+    if (nan_seen || !isfinite(reach)) return -1;
+    for (k = 0; k < l->slots; k++) {
+        const double clearance = norm3(centers + 3 * k, pos) - radii[k] - l->vehicle_radius;
+        if (radii[k] > 0 && clearance <= reach) rows++;
+    }
+    return rows;
+}
+
+int nmpc_solve_inputs(const NmpcLayout *l, const NmpcSolveInputs *in, int shift, double *p, double *w0) {
+    nmpc_parameters(l, in->x, in->ref, in->u_ref, in->u_prev, in->centers, in->radii, in->n_obstacles, in->current,
+                    in->params, in->tau_d, p);
+    if (shift) nmpc_shifted(l, in->w_prev, w0);
+    memcpy(w0 + l->w_x, in->x, NX * sizeof(double));
+    return nmpc_rows_in_reach(l, in->x, w0, p);
+}

@@ -1,0 +1,75 @@
+/*
+ * planning.h -- what the NMPC-APF controller computes around each solve of its
+ * tracking OCP: the obstacles of the OCP's slots, the terminal target, the
+ * parameter vector, the shifted warm start and the clearance rows in reach
+ * (odin_cosim.control.controller.NMPCController's _nearest_obstacles,
+ * _terminal_target, _parameters, NLPProblem.shifted, _rows_in_reach), in the
+ * operation order of the Python code.  The dimensions and offsets come at run
+ * time (NmpcLayout): controller.c fills one from its compiled design, the
+ * Python controller from its NLPProblem.  No FMI types, no state.
+ */
+#ifndef ODIN_NMPC_PLANNING_H
+#define ODIN_NMPC_PLANNING_H
+
+/* The tracking OCP's shape (NLPProblem.layout) and the settings these functions read. */
+typedef struct {
+    int n;         /* intervals of the horizon (N) */
+    int nc;        /* control horizon (moves in w) */
+    int n_w;       /* entries of w */
+    int slots;     /* obstacle slots of p */
+    int w_x, w_u;  /* offsets of the blocks X ((N + 1) x 12) and U (nc x 8) of w */
+    int w_s, n_s;  /* offset and size of the slack block S (n_s = 0: none) */
+    int p_x0, p_ref, p_x_terminal, p_u_ref, p_u_prev, p_centers, p_radii, p_v_c, p_params; /* offsets in p */
+    int p_tau_d;   /* offset of tau_d in p, -1: no offset-free control */
+    int n_params;  /* entries of the prediction model's parameter vector */
+    int constraints; /* 1: the OCP has clearance rows (nmpc_rows_in_reach counts them), 0: it has none */
+    double sample_time, far_away;                              /* s; the empty slots' centre coordinate (m) */
+    double d_safe, clearance_margin, obstacle_reach, vehicle_radius; /* m */
+} NmpcLayout;
+
+/* numpy.nan_to_num of x[0:3]: the position with NaN as 0 and +-inf as +-DBL_MAX. */
+void nmpc_finite_position(const double x[3], double pos[3]);
+
+/* _nearest_obstacles: the slots filled with the obstacles (n x 3 centres, n radii) of the smallest centre
+   distance from pos less radius, in a stable order (NaN last), then far-away empty slots of radius 0. */
+void nmpc_nearest_obstacles(const NmpcLayout *l, const double *centers, const double *radii, int n,
+                            const double pos[3], double *slot_centers, double *slot_radii);
+
+/* _terminal_target: the last pose of ref ((N + 1) x 6), its velocity less the current in the body frame of
+   its yaw, zero rates. */
+void nmpc_terminal_target(const NmpcLayout *l, const double *ref, const double current[3], double target[12]);
+
+/* _parameters: p of the update from x, the reference horizon ref ((N + 1) x 6), the input reference, the move
+   applied before, the obstacles (n), the current, the model's parameters and tau_d (read with p_tau_d >= 0). */
+void nmpc_parameters(const NmpcLayout *l, const double x[12], const double *ref, const double u_ref[8],
+                     const double u_prev[8], const double *centers, const double *radii, int n,
+                     const double current[3], const double *params, const double tau_d[6], double *p);
+
+/* NLPProblem.shifted: w one interval on, the last states, move and slack repeated (out may not alias w). */
+void nmpc_shifted(const NmpcLayout *l, const double *w, double *out);
+
+/* _rows_in_reach: the slots of p whose clearance rows the solver needs from x with the guess w0 (those of
+   radius > 0 within the required clearance plus the guess's largest travel plus obstacle_reach), -1: every row
+   (no clearance rows, or a travel or reach that is not finite). */
+int nmpc_rows_in_reach(const NmpcLayout *l, const double x[12], const double *w0, const double *p);
+
+/* What one update reads before its solve (the Python controller's arrays, or the FMU instance's). */
+typedef struct {
+    const double *x;       /* the 12 states */
+    const double *ref;     /* the reference horizon ((N + 1) x 6) */
+    const double *u_ref;   /* the input reference (8) */
+    const double *u_prev;  /* the move applied at the update before (8) */
+    const double *centers; /* every obstacle known: n x 3 centres */
+    const double *radii;   /* and n radii */
+    int n_obstacles;
+    const double *current; /* the current (3, m/s, inertial) */
+    const double *params;  /* the prediction model's parameters (n_params) */
+    const double *tau_d;   /* the disturbance estimate (6; read with p_tau_d >= 0) */
+    const double *w_prev;  /* the solution of the update before (n_w), shifted into the guess when shift is 1 */
+} NmpcSolveInputs;
+
+/* NMPCController.update up to its solve: p (nmpc_parameters), the guess w0 (w_prev shifted when shift is 1, else
+   w0 as given) with x as its first state, and the return value nmpc_rows_in_reach's. */
+int nmpc_solve_inputs(const NmpcLayout *l, const NmpcSolveInputs *in, int shift, double *p, double *w0);
+
+#endif /* ODIN_NMPC_PLANNING_H */

@@ -1,0 +1,361 @@
+"""The per-update arithmetic of :class:`~odin_cosim.control.controller.NMPCController` in C.
+
+Around its compiled solver the Python controller makes about a hundred numpy
+calls per update, each microseconds of interpreter for a few floating-point
+operations.  The controller FMU (``fmus/odin_nmpc``) does the same work in C;
+this module compiles that C once into the helper cache and calls it through
+:mod:`ctypes`, so that the Python controller and the exported FMU compute
+alike:
+
+* :class:`SolveInputs` (``planning.c``): what an update computes before its
+  solve -- the OCP's parameter vector (the nearest obstacles in its slots, the
+  terminal target), the shifted warm start and the clearance rows in reach;
+* :class:`Actuation` (``actuation.c``): what it computes after -- the
+  saturation, the APF's body force and the thruster allocation;
+* :class:`ObserverStep` (``observer.c``): the disturbance observer of
+  offset-free control, around its generated prediction.
+
+The C follows the Python operation by operation; where numpy's matrix
+products sum in another order (BLAS) the commands differ by round-off
+(``tests/control/test_native.py`` bounds it).  Where no compiler works, the
+controller keeps its numpy code, with one warning.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from odin_cosim.caches import helper_cache_root
+from odin_cosim.compiler import CompilerError, cached_library
+
+__all__ = ["nmpc_sources_dir", "controller_library", "SolveInputs", "Actuation", "ObserverStep"]
+
+LOG = logging.getLogger(__name__)
+
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
+SOURCE_CANDIDATES = (_PACKAGE_DIR.parent / "fmus" / "odin_nmpc", _PACKAGE_DIR / "exchange" / "csrc_nmpc")
+"""Where the controller FMU's hand-written C is: the checkout's ``fmus/odin_nmpc``, else the wheel's copy."""
+
+_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+
+
+def nmpc_sources_dir() -> Path | None:
+    """The folder of the controller FMU's hand-written C (:data:`SOURCE_CANDIDATES`), None when neither has it."""
+    return next((d for d in SOURCE_CANDIDATES if (d / "controller.c").is_file()), None)
+
+
+class _Apf(ctypes.Structure):
+    _fields_ = [("k_rep", ctypes.c_double), ("d", ctypes.c_double), ("sensor_range", ctypes.c_double),
+                ("hull_radius", ctypes.c_double), ("min_clearance", ctypes.c_double)]
+
+
+class _Actuation(ctypes.Structure):
+    """``NmpcActuation`` of ``actuation.h``."""
+
+    _fields_ = [("e", ctypes.c_void_p), ("e_pinv", ctypes.c_void_p), ("lo", ctypes.c_void_p),
+                ("hi", ctypes.c_void_p), ("limit", ctypes.c_double), ("known_faults", ctypes.c_int),
+                ("apf_on", ctypes.c_int), ("apf", _Apf), ("centers", ctypes.c_void_p), ("radii", ctypes.c_void_p),
+                ("n_obstacles", ctypes.c_int)]
+
+
+class _Layout(ctypes.Structure):
+    """``NmpcLayout`` of ``planning.h``."""
+
+    _fields_ = [(name, ctypes.c_int) for name in (
+        "n", "nc", "n_w", "slots", "w_x", "w_u", "w_s", "n_s", "p_x0", "p_ref", "p_x_terminal", "p_u_ref", "p_u_prev",
+        "p_centers", "p_radii", "p_v_c", "p_params", "p_tau_d", "n_params", "constraints")] + [
+        (name, ctypes.c_double) for name in (
+            "sample_time", "far_away", "d_safe", "clearance_margin", "obstacle_reach", "vehicle_radius")]
+
+
+class _SolveInputs(ctypes.Structure):
+    """``NmpcSolveInputs`` of ``planning.h``."""
+
+    _fields_ = [("x", ctypes.c_void_p), ("ref", ctypes.c_void_p), ("u_ref", ctypes.c_void_p),
+                ("u_prev", ctypes.c_void_p), ("centers", ctypes.c_void_p), ("radii", ctypes.c_void_p),
+                ("n_obstacles", ctypes.c_int), ("current", ctypes.c_void_p), ("params", ctypes.c_void_p),
+                ("tau_d", ctypes.c_void_p), ("w_prev", ctypes.c_void_p)]
+
+
+_SOURCES = ("actuation.c", "planning.c", "observer.c")
+_HEADERS = ("actuation.h", "planning.h", "observer.h")
+MAX_SLOTS = 64
+"""The most obstacle slots ``planning.c`` sorts into (its stack tables)."""
+
+
+@functools.lru_cache(maxsize=None)
+def controller_library() -> ctypes.CDLL | None:
+    """``actuation.c``, ``planning.c`` and ``observer.c`` compiled once into ``OTHERS/controller-kernels``, or None
+    (logged once) where they cannot be."""
+    folder = nmpc_sources_dir()
+    if folder is None:
+        LOG.warning("the controller's C (fmus/odin_nmpc) is not installed; the controller's update runs in numpy")
+        return None
+    try:
+        path = cached_library([folder / f for f in _SOURCES], helper_cache_root() / "controller-kernels",
+                              "odin_controller", _FLAGS, what="building the controller's update in C",
+                              depends=[folder / f for f in _HEADERS])
+        library = ctypes.CDLL(str(path))
+        library.nmpc_actuate.argtypes = [ctypes.c_void_p] * 5
+        library.nmpc_actuate.restype = None
+        library.nmpc_solve_inputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                              ctypes.c_void_p]
+        library.nmpc_solve_inputs.restype = ctypes.c_int
+        for name in ("nmpc_observer_measured", "nmpc_observer_commanded"):
+            getattr(library, name).argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            getattr(library, name).restype = None
+    except (CompilerError, OSError, AttributeError) as exc:
+        LOG.warning("the controller's update in C is not available (%s); it runs in numpy", exc)
+        return None
+    return library
+
+
+def _pointer(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class Actuation:
+    """``NMPCController._apply`` in one C call: saturation, the APF's body force, the bounded allocation.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        :func:`controller_library`.
+    e_matrix, e_pinv : numpy.ndarray
+        The allocation matrix E (6 x 8) and its pseudo-inverse (8 x 6).
+    limit : float
+        The thrust limit (N).
+
+    Notes
+    -----
+    :meth:`set_apf` and :meth:`set_bounds` give the obstacles and the known
+    faults' bounds (none and +-limit at first); the instance keeps every array
+    the C reads.  Not thread-safe (one set of buffers).
+    """
+
+    def __init__(self, library: ctypes.CDLL, e_matrix: np.ndarray, e_pinv: np.ndarray, limit: float) -> None:
+        self._function = library.nmpc_actuate
+        self._e = np.ascontiguousarray(e_matrix, dtype=float).copy()
+        self._e_pinv = np.ascontiguousarray(e_pinv, dtype=float).copy()
+        if self._e.shape != (6, 8) or self._e_pinv.shape != (8, 6):
+            raise ValueError(f"the allocation matrices are {self._e.shape} and {self._e_pinv.shape}, not (6, 8) "
+                             "and (8, 6)")
+        self._limit = float(limit)
+        self._x = np.zeros(12)
+        self._u = np.zeros(8)
+        self._thrust = np.zeros(8)
+        self._applied = np.zeros(8)
+        self._s = _Actuation(e=_pointer(self._e), e_pinv=_pointer(self._e_pinv), limit=self._limit)
+        self._args = (ctypes.addressof(self._s), _pointer(self._x), _pointer(self._u), _pointer(self._thrust),
+                      _pointer(self._applied))
+        self.set_bounds(None, None)
+        self.set_apf(None)
+
+    def set_bounds(self, lo, hi) -> None:
+        """Each thruster's bounds (N) of a known fault; ``None``: +-limit (no fault)."""
+        if lo is None:
+            self._lo, self._hi, faults = np.full(8, -self._limit), np.full(8, self._limit), 0
+        else:
+            self._lo, self._hi, faults = (np.array(lo, dtype=float), np.array(hi, dtype=float), 1)
+        self._s.lo, self._s.hi, self._s.known_faults = _pointer(self._lo), _pointer(self._hi), faults
+
+    def set_apf(self, apf) -> None:
+        """The APF (a :class:`~odin_cosim.control.apf.RepulsiveField`), or None: no APF term."""
+        s = self._s
+        if apf is None:
+            self._centers, self._radii = np.zeros(3), np.zeros(1)
+            s.apf_on, s.n_obstacles = 0, 0
+        else:
+            self._centers = np.ascontiguousarray(apf.centers, dtype=float).copy()
+            self._radii = np.ascontiguousarray(apf.radii, dtype=float).copy()
+            s.apf = _Apf(apf.k_rep, apf.d, apf.sensor_range, apf.hull_radius, apf.min_clearance)
+            s.apf_on, s.n_obstacles = 1, len(self._radii)
+        s.centers, s.radii = _pointer(self._centers), _pointer(self._radii)
+
+    def __call__(self, x: np.ndarray, u_nmpc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(thrust to apply, saturated move) of the move ``u_nmpc`` (8) at the state ``x`` (12); new arrays."""
+        self._x[:] = x
+        self._u[:] = u_nmpc
+        self._function(*self._args)
+        return self._thrust.copy(), self._applied.copy()
+
+
+class SolveInputs:
+    """What ``NMPCController.update`` computes before its solve, in one C call (``nmpc_solve_inputs``).
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        :func:`controller_library`.
+    problem : odin_cosim.control.ocp.NLPProblem
+        The tracking OCP (its layout of ``w`` and ``p``).
+    settings : odin_cosim.control.ocp_settings.OCPSettings
+        Its settings (the clearance the rows in reach are counted against).
+    sample_time : float
+        The controller period (s).
+    params : numpy.ndarray
+        The prediction model's parameter vector.
+    current : array_like
+        The current the controller predicts with (3, m/s).
+    count_rows : bool
+        True: count the clearance rows in reach (the fast solver with obstacle rows); False: every call returns
+        None for them.
+    far_away : float
+        The empty slots' centre coordinate (m).
+
+    Notes
+    -----
+    :meth:`set_obstacles` gives the obstacles known (none at first).  The
+    arrays :meth:`__call__` returns are the instance's own, overwritten by the
+    next call.  Not thread-safe.
+    """
+
+    def __init__(self, library: ctypes.CDLL, problem, settings, sample_time: float, params, current,
+                 count_rows: bool, far_away: float) -> None:
+        lay_w, lay_p = problem.layout["w"], problem.layout["p"]
+        if problem.obstacle_slots > MAX_SLOTS:
+            raise ValueError(f"the OCP has {problem.obstacle_slots} obstacle slots; planning.c sorts {MAX_SLOTS} at most")
+        self._function = library.nmpc_solve_inputs
+        s = lay_w.get("S")
+        tau_d = lay_p.get("tau_d")
+        self._params = np.array(params, dtype=float)
+        self._layout = _Layout(
+            n=problem.n_intervals, nc=problem.n_controls, n_w=problem.n_w, slots=problem.obstacle_slots,
+            w_x=lay_w["X"].start, w_u=lay_w["U"].start, w_s=0 if s is None else s.start,
+            n_s=0 if s is None else s.stop - s.start, p_tau_d=-1 if tau_d is None else tau_d.start,
+            n_params=self._params.size, constraints=int(bool(count_rows)), sample_time=float(sample_time),
+            far_away=float(far_away), d_safe=settings.d_safe, clearance_margin=settings.clearance_margin,
+            obstacle_reach=settings.obstacle_reach, vehicle_radius=settings.vehicle_radius,
+            **{f"p_{name}": lay_p[name].start for name in
+               ("x0", "ref", "x_terminal", "u_ref", "u_prev", "centers", "radii", "v_c", "params")})
+        if lay_p["params"].stop - lay_p["params"].start != self._params.size:
+            raise ValueError(f"the model has {self._params.size} parameters, the OCP's block {lay_p['params']}")
+        self._count_rows = bool(count_rows)
+        self._x = np.zeros(12)
+        self._ref = np.zeros((problem.n_intervals + 1, 6))
+        self._u_ref = np.zeros(8)
+        self._u_prev = np.zeros(8)
+        self._tau_d = np.zeros(6)
+        self._current = np.array(current, dtype=float).reshape(3)
+        self._w_prev = np.zeros(problem.n_w)
+        self.p = np.zeros(problem.n_p)
+        """The parameter vector of the last call."""
+        self.w0 = np.zeros(problem.n_w)
+        """The guess of the last call."""
+        self._in = _SolveInputs(x=_pointer(self._x), ref=_pointer(self._ref), u_ref=_pointer(self._u_ref),
+                                u_prev=_pointer(self._u_prev), current=_pointer(self._current),
+                                params=_pointer(self._params), tau_d=_pointer(self._tau_d),
+                                w_prev=_pointer(self._w_prev))
+        self._layout_address = ctypes.addressof(self._layout)
+        self._in_address = ctypes.addressof(self._in)
+        self._p_address, self._w0_address = _pointer(self.p), _pointer(self.w0)
+        self.set_obstacles(np.zeros((0, 3)), np.zeros(0))
+
+    def set_obstacles(self, centers, radii) -> None:
+        """The obstacles known from now on (n x 3 centres, n radii)."""
+        self._centers = np.ascontiguousarray(centers, dtype=float).reshape(-1, 3).copy()
+        self._radii = np.ascontiguousarray(radii, dtype=float).reshape(-1).copy()
+        self._in.centers, self._in.radii = _pointer(self._centers), _pointer(self._radii)
+        self._in.n_obstacles = len(self._radii)
+
+    def __call__(self, x, ref, u_ref, u_prev, tau_d, w_prev=None, w0=None) -> tuple[np.ndarray, np.ndarray, int | None]:
+        """(p, w0, rows in reach) of the update from ``x`` with the reference horizon ``ref``.
+
+        The guess is ``w_prev`` shifted one interval, else ``w0`` (one of the
+        two is given), with ``x`` as its first state; the rows are None when
+        not counted or when every row is needed.
+        """
+        self._x[:] = x
+        self._ref[:] = ref
+        self._u_ref[:] = u_ref
+        self._u_prev[:] = u_prev
+        self._tau_d[:] = tau_d
+        if w_prev is not None:
+            self._w_prev[:] = w_prev
+            shift = 1
+        else:
+            self.w0[:] = w0
+            shift = 0
+        rows = self._function(self._layout_address, self._in_address, shift, self._p_address, self._w0_address)
+        return self.p, self.w0, (rows if rows >= 0 and self._count_rows else None)
+
+
+MAX_OBSERVER_PARAMS = 128
+"""``NMPC_OBSERVER_MAX_PARAMS`` of ``observer.h``."""
+
+
+class _Observer(ctypes.Structure):
+    """``NmpcObserver`` of ``observer.h``."""
+
+    _fields_ = [("step", ctypes.c_void_p), ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p), ("iw", ctypes.c_void_p),
+                ("w", ctypes.c_void_p), ("gain", ctypes.c_void_p), ("current", ctypes.c_void_p),
+                ("params", ctypes.c_void_p), ("n_params", ctypes.c_int), ("period", ctypes.c_double),
+                ("d", ctypes.c_double * 6), ("x", ctypes.c_double * 12), ("u", ctypes.c_double * 8),
+                ("have_x", ctypes.c_int), ("have_u", ctypes.c_int)]
+
+
+class ObserverStep:
+    """``DisturbanceObserver.measured`` and ``.commanded`` in one C call each (``observer.c``).
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        :func:`controller_library`.
+    step_library : ctypes.CDLL
+        The compiled ``odin_observer_step`` (CasADi's generated C) the prediction calls.
+    gain : numpy.ndarray
+        ``gain M / T`` (6 x 6).
+    current : array_like
+        The current the model predicts with (3, m/s).
+    params : numpy.ndarray
+        The model's parameter vector.
+    period : float
+        The controller period (s).
+
+    Notes
+    -----
+    :attr:`disturbance` is a view of the C state (copy it to keep it).  Not thread-safe.
+    """
+
+    def __init__(self, library: ctypes.CDLL, step_library: ctypes.CDLL, gain, current, params, period: float) -> None:
+        self._params = np.array(params, dtype=float).ravel()
+        if self._params.size > MAX_OBSERVER_PARAMS:
+            raise ValueError(f"the model has {self._params.size} parameters; observer.c takes {MAX_OBSERVER_PARAMS}")
+        self._gain = np.ascontiguousarray(gain, dtype=float).reshape(6, 6).copy()
+        self._current = np.array(current, dtype=float).reshape(3)
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        work = step_library.odin_observer_step_work
+        work.argtypes = [ctypes.POINTER(ctypes.c_longlong)] * 4
+        if work(*[ctypes.byref(size) for size in sizes]) != 0:
+            raise RuntimeError("odin_observer_step_work failed")
+        self._arg = (ctypes.c_void_p * (sizes[0].value + 1))()
+        self._res = (ctypes.c_void_p * (sizes[1].value + 1))()
+        self._iw = (ctypes.c_longlong * (sizes[2].value + 1))()
+        self._w = (ctypes.c_double * (sizes[3].value + 1))()
+        self._s = _Observer(
+            step=ctypes.cast(step_library.odin_observer_step, ctypes.c_void_p).value,
+            arg=ctypes.addressof(self._arg), res=ctypes.addressof(self._res), iw=ctypes.addressof(self._iw),
+            w=ctypes.addressof(self._w), gain=_pointer(self._gain), current=_pointer(self._current),
+            params=_pointer(self._params), n_params=self._params.size, period=float(period))
+        self._measured, self._commanded = library.nmpc_observer_measured, library.nmpc_observer_commanded
+        self._address = ctypes.addressof(self._s)
+        self._x = np.zeros(12)
+        self._u = np.zeros(8)
+        self._x_address, self._u_address = _pointer(self._x), _pointer(self._u)
+        self.disturbance = np.ctypeslib.as_array(self._s.d)
+        """The estimate (6: N, N m), a view of the C state."""
+
+    def measured(self, x) -> None:
+        """The state at the start of a period (12)."""
+        self._x[:] = x
+        self._measured(self._address, self._x_address)
+
+    def commanded(self, thrust) -> None:
+        """The thrusts of the coming period (8)."""
+        self._u[:] = thrust
+        self._commanded(self._address, self._u_address)
