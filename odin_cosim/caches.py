@@ -2,17 +2,19 @@
 
 Everything in these caches is rebuilt on demand, so any of it may go:
 
-========================  ======================================================  =========================
-folder                    what                                                    one prunable item
-========================  ======================================================  =========================
-``SOLVERS/<name>-<key>``  a compiled solver or filter library (``lib.so``)        the folder
-``SOLVERS/objects``       compiled units shared by the libraries                  a ``.o`` file
-``SOLVERS/problems``      the analysed problem of a shape (``.npz``)              a file
-``OTHERS/plotly``         plotly.js, compressed for the reports                   a file
-``OTHERS/csv``            the trajectory CSV writer                               a file
-``OTHERS/plant-loop``     the plant's stepping loop (:mod:`odin_cosim.fmu.plant`)  a file
-``HOME/controller-fmu``   the controller FMU's compiled libraries per design      the folder
-========================  ======================================================  =========================
+=============================  ===============================================================  =================
+folder                         what                                                             one prunable item
+=============================  ===============================================================  =================
+``SOLVERS/<name>-<key>``       a compiled solver or filter library (``lib.so``)                 the folder
+``SOLVERS/objects``            compiled units shared by the libraries                           a ``.o`` file
+``SOLVERS/problems``           the analysed problem of a shape (``.npz``)                       a file
+``OTHERS/plotly``              plotly.js, compressed for the reports                            a file
+``OTHERS/csv``                 the trajectory CSV writer                                        a file
+``OTHERS/plant-loop``          the plant's stepping loop (:mod:`odin_cosim.fmu.plant`)          a file
+``OTHERS/controller-kernels``  the controller's update in C (:mod:`odin_cosim.control.native`)  a file
+``OTHERS/clearance``           the clearance metrics (:mod:`odin_cosim.cosim.metrics`)          a file
+``HOME/controller-fmu``        the controller FMU's compiled libraries per design               the folder
+=============================  ===============================================================  =================
 
 ``SOLVERS`` is ``$ODIN_COSIM_CACHE`` or ``HOME/nmpc``, ``OTHERS`` is
 ``$ODIN_COSIM_CACHE`` or ``HOME``, and ``HOME`` is :func:`~odin_cosim.files.cache_home`
@@ -77,7 +79,8 @@ class CacheItem:
     path: Path
     """The folder or file."""
     kind: str
-    """``"solver"``, ``"objects"``, ``"problems"``, ``"plotly"``, ``"csv"``, ``"plant-loop"`` or ``"controller-fmu"``."""
+    """``"solver"``, ``"objects"``, ``"problems"``, ``"plotly"``, ``"csv"``, ``"plant-loop"``,
+    ``"controller-kernels"``, ``"clearance"`` or ``"controller-fmu"``."""
     size: int
     """Bytes on disk (every file under a folder)."""
     last_used: float
@@ -138,10 +141,11 @@ def _scan(path: Path) -> tuple[int, float]:
 
 def _flat_folders() -> list[Path]:
     """The folders whose files are items one by one: the solver cache's units and problems, and the plotly.js,
-    CSV-writer and plant-loop caches (:func:`helper_cache_root`)."""
+    CSV-writer, plant-loop, controller-kernel and clearance caches (:func:`helper_cache_root`)."""
     root = solver_cache_root()
     others = helper_cache_root()
-    return [root / "objects", root / "problems", others / "plotly", others / "csv", others / "plant-loop"]
+    return [root / "objects", root / "problems", others / "plotly", others / "csv", others / "plant-loop",
+            others / "controller-kernels", others / "clearance"]
 
 
 def cache_items() -> list[CacheItem]:

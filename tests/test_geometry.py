@@ -78,3 +78,27 @@ def test_no_obstacles_is_nan_and_mismatched_lengths_refused():
     assert np.isnan(vehicle_clearance([[0, 0, 0]] * 3, [[0, 0, 0]] * 3, [])).all()
     with pytest.raises(ValueError, match="2 positions but 1 attitudes"):
         vehicle_clearance([[0, 0, 0]] * 2, [[0, 0, 0]], [_obstacle((1, 1, 1), 0.1)])
+
+
+def test_the_run_distances_in_c_are_the_numpy_ones(monkeypatch):
+    """metrics.obstacle_distances in one C pass (clearance.c): the numpy code's numbers, NaN where it has NaN."""
+    from types import SimpleNamespace
+
+    from odin_cosim.cosim import metrics
+
+    rng = np.random.default_rng(3)
+    obstacles = [SimpleNamespace(center=list(rng.uniform(-3, 3, 3)), radius=float(rng.uniform(0.2, 1.0)))
+                 for _ in range(12)]
+    states = np.concatenate([rng.uniform(-4, 4, (3000, 3)), rng.normal(0, 0.5, (3000, 3)), np.zeros((3000, 6))], 1)
+    states[17, 4] = np.nan
+    states[40, 0] = np.inf
+    assert metrics._distances_in_c() is not None
+    in_c = metrics.obstacle_distances(states, obstacles)
+    monkeypatch.setattr(metrics, "_distances_in_c", lambda: None)
+    in_numpy = metrics.obstacle_distances(states, obstacles)
+    for c_values, np_values in zip(in_c, in_numpy):
+        finite = np.isfinite(np_values)
+        assert np.array_equal(np.isnan(c_values), np.isnan(np_values)) and np.array_equal(np.isfinite(c_values), finite)
+        assert np.array_equal(c_values[~finite & ~np.isnan(np_values)], np_values[~finite & ~np.isnan(np_values)])
+        assert np.abs(c_values[finite] - np_values[finite]).max() <= 1e-12
+    assert np.isnan(in_c[0][17]) and not np.isnan(in_c[1][17]) and (in_c[0] < 0).any()

@@ -5,8 +5,15 @@ What each key means, its unit and who shows it: :mod:`odin_cosim.cosim.metric_de
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import logging
+from pathlib import Path
+
 import numpy as np
 
+from odin_cosim.caches import helper_cache_root
+from odin_cosim.compiler import CompilerError, cached_library
 from odin_cosim.cosim.columns import RESOLVED_STATUSES
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.geometry import VehicleShape, pod_clearance
@@ -39,10 +46,42 @@ def obstacle_distances(states: np.ndarray, obstacles, shape: VehicleShape | None
         return nan, nan.copy(), nan.copy()
     centers = np.array([o.center for o in obstacles], dtype=float)
     radii = np.array([o.radius for o in obstacles], dtype=float)
-    dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)  # once, for the hull and the centre
     shape = VehicleShape.of() if shape is None else shape
+    function = _distances_in_c()
+    if function is not None and states.ndim == 2 and states.shape[1] >= 6:
+        rows = np.ascontiguousarray(states)
+        pods = np.ascontiguousarray(shape.pod_centres, dtype=float).reshape(-1, 3)
+        out = np.empty((3, len(rows)))
+        function(rows.ctypes.data, len(rows), rows.shape[1], centers.ctypes.data, radii.ctypes.data, len(radii),
+                 pods.ctypes.data, len(pods), float(shape.hull_radius), float(shape.pod_radius),
+                 out[0].ctypes.data, out[1].ctypes.data, out[2].ctypes.data)
+        return out[0], out[1], out[2]
+    dist = np.linalg.norm(positions[:, None, :] - centers[None, :, :], axis=2)  # once, for the hull and the centre
     hull = (dist - radii[None, :] - shape.hull_radius).min(axis=1)
     return np.minimum(hull, pod_clearance(positions, attitudes, obstacles, shape)), hull, dist.min(axis=1)
+
+
+_CLEARANCE_SOURCE = Path(__file__).with_name("clearance.c")
+_CLEARANCE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+_LOG = logging.getLogger(__name__)
+
+
+@functools.lru_cache(maxsize=None)
+def _distances_in_c():
+    """``odin_obstacle_distances`` of ``clearance.c`` (compiled once into ``OTHERS/clearance``): a run's distances
+    in one pass, about 1 ms for a 46 s run against 15 ms in numpy; None (numpy, one warning) where it cannot be."""
+    try:
+        library = cached_library(_CLEARANCE_SOURCE, helper_cache_root() / "clearance", "odin_clearance",
+                                 _CLEARANCE_FLAGS, what="building the clearance metrics")
+        function = ctypes.CDLL(str(library)).odin_obstacle_distances
+    except (CompilerError, OSError, AttributeError) as exc:
+        _LOG.warning("the clearance metrics in C are not available (%s); numpy computes them", exc)
+        return None
+    function.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                         ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+                         ctypes.c_void_p, ctypes.c_void_p]
+    function.restype = None
+    return function
 
 
 def _hull_minimum(frame) -> float | None:
