@@ -132,3 +132,25 @@ def test_the_closed_loop_with_the_update_in_c_is_the_numpy_one(fmu_path, monkeyp
     assert fast["clearance_m"].min() < 0.5 and fast["thrust_cmd_1"].abs().max() > 1.0  # the APF and the solver acted
     diff = np.abs(fast[numbers].to_numpy(float) - slow[numbers].to_numpy(float))
     assert np.nanmax(diff) <= 1e-9, np.nanmax(diff)
+
+
+def test_the_reference_horizon_in_c_is_the_numpy_one():
+    """ReferencePath.horizon through planning.c: bit for bit, before, along and after the reference, detoured."""
+    from odin_cosim.control.reference import ReferencePath
+
+    rng = np.random.default_rng(0)
+    compared = 0
+    for _ in range(60):
+        waypoints = np.cumsum(rng.normal(0.0, 2.0, (int(rng.integers(2, 6)), 3)), axis=0)
+        centers = waypoints[:-1] + rng.normal(0.0, 0.5, (len(waypoints) - 1, 3))
+        ref = ReferencePath(waypoints, speed=0.5, centers=centers, radii=rng.uniform(0.2, 0.6, len(centers)),
+                            keep_out=0.3)
+        assert ref.horizon(0.0, 0.1, 16) is not None and ref._horizon_in_c is not False
+        for t0 in rng.uniform(-1.0, ref.end_time + 2.0, 10):
+            in_c = ref.horizon(t0, 0.1, 16)
+            kernel, ref._horizon_in_c = ref._horizon_in_c, False
+            in_numpy = ref.horizon(t0, 0.1, 16)
+            ref._horizon_in_c = kernel
+            assert np.array_equal(in_c, in_numpy), (t0, np.abs(in_c - in_numpy).max())
+            compared += 1
+    assert compared == 600

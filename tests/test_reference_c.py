@@ -30,6 +30,7 @@ from odin_cosim.verify import strategies
 from odin_cosim.verify.campaign.fields import RandomFieldSettings, random_field
 
 SOURCE = Path(__file__).resolve().parents[1] / "fmus" / "odin_nmpc" / "reference.c"
+PPOLY = SOURCE.with_name("ppoly.c")  # the PPoly evaluation and numpy's one-double functions reference.c calls
 POSITION_TOL = 1e-9
 """Largest position difference (m) C vs Python; measured at most 7e-12 m (1350 random references)."""
 YAW_TOL = 1e-9
@@ -48,7 +49,7 @@ _DP = ctypes.POINTER(ctypes.c_double)
 def clib(tmp_path_factory):
     """reference.c compiled as a shared library (through odin_cosim.compiler) and loaded."""
     out = tmp_path_factory.mktemp("reference_c") / "libodin_reference.so"
-    run_compiler(["-O2", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-shared", "-o", str(out), str(SOURCE), "-lm"],
+    run_compiler(["-O2", "-std=c99", "-Wall", "-Wextra", "-fPIC", "-shared", "-o", str(out), str(SOURCE), str(PPOLY), "-lm"],
                  what="compiling reference.c")
     lib = ctypes.CDLL(str(out))
     lib.odin_reference_create.restype = ctypes.c_void_p
@@ -384,10 +385,12 @@ def test_checks_of_the_c_interface(clib):
 
 
 @pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm")
-def test_no_global_state(tmp_path):
-    """The object file has no writable data (no globals, no static locals but constants)."""
-    obj = tmp_path / "reference.o"
-    run_compiler(["-O2", "-std=c99", "-c", "-o", str(obj), str(SOURCE)], what="compiling reference.c")
+@pytest.mark.parametrize("name", ["reference.c", "ppoly.c", "planning.c", "actuation.c", "observer.c"])
+def test_no_global_state(tmp_path, name):
+    """The object file has no writable data (no globals, no static locals but constants): the controller FMU's
+    instances, and the Python controllers that call the same C, share nothing."""
+    obj = tmp_path / "unit.o"
+    run_compiler(["-O2", "-std=c99", "-c", "-o", str(obj), str(SOURCE.with_name(name))], what=f"compiling {name}")
     symbols = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout.splitlines()
     writable = [line for line in symbols if line.split()[-2:-1] and line.split()[-2] in "bBdDcCgGsS"]
     assert not writable, writable

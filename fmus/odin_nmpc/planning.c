@@ -120,3 +120,16 @@ int nmpc_solve_inputs(const NmpcLayout *l, const NmpcSolveInputs *in, int shift,
     memcpy(w0 + l->w_x, in->x, NX * sizeof(double));
     return nmpc_rows_in_reach(l, in->x, w0, p);
 }
+
+void nmpc_reference_horizon(const NmpcHorizon *h, double t0, const double *offsets, int n, double *poses) {
+    for (int k = 0; k < n; k++) {
+        double *pose = poses + 6 * k, s;
+        /* pose_at step by step: s_at clips t and s, reference_point and reference_yaw clip s again (a no-op) */
+        nmpc_ppoly_eval(&h->time_law, nmpc_np_clip(t0 + offsets[k], 0.0, h->end_time), &s);
+        s = nmpc_np_clip(s, 0.0, h->length);
+        nmpc_ppoly_eval(&h->points, s, pose);
+        pose[3] = 0.0;
+        pose[4] = 0.0;
+        pose[5] = nmpc_np_interp(s, h->s_grid, h->yaw, h->n_grid);
+    }
+}

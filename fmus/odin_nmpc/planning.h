@@ -11,6 +11,8 @@
 #ifndef ODIN_NMPC_PLANNING_H
 #define ODIN_NMPC_PLANNING_H
 
+#include "ppoly.h"
+
 /* The tracking OCP's shape (NLPProblem.layout) and the settings these functions read. */
 typedef struct {
     int n;         /* intervals of the horizon (N) */
@@ -52,6 +54,21 @@ void nmpc_shifted(const NmpcLayout *l, const double *w, double *out);
    radius > 0 within the required clearance plus the guess's largest travel plus obstacle_reach), -1: every row
    (no clearance rows, or a travel or reach that is not finite). */
 int nmpc_rows_in_reach(const NmpcLayout *l, const double x[12], const double *w0, const double *p);
+
+/* ReferencePath's fast path: its time law s(t) and its detoured reference points(s) (cubic Hermite PPoly, the
+   end polynomials extrapolated), its yaw on the s grid (numpy.interp). */
+typedef struct {
+    ppoly time_law;       /* dim 1 */
+    ppoly points;         /* dim 3 */
+    const double *s_grid; /* n_grid, increasing */
+    const double *yaw;    /* n_grid */
+    int n_grid;
+    double end_time;      /* s */
+    double length;        /* of the path (m): s is clipped to [0, length] */
+} NmpcHorizon;
+
+/* ReferencePath.horizon: the poses [x, y, z, 0, 0, yaw] (n x 6) at t0 + offsets[k], k = 0 .. n-1. */
+void nmpc_reference_horizon(const NmpcHorizon *h, double t0, const double *offsets, int n, double *poses);
 
 /* What one update reads before its solve (the Python controller's arrays, or the FMU instance's). */
 typedef struct {

@@ -8,6 +8,7 @@
  * summation is the machine's, so bit equality is not promised).
  */
 #include "reference.h"
+#include "ppoly.h"
 
 #include <limits.h>
 #include <math.h>
@@ -72,28 +73,6 @@ static const char *vec_text(const double *v, char buf[128])
 static double py_min(double a, double b) { return b < a ? b : a; }
 static double py_max(double a, double b) { return b > a ? b : a; }
 
-/* numpy.clip of a float: NaN stays NaN. */
-static double np_clip(double x, double lo, double hi)
-{
-    double v;
-    if (isnan(x)) return x;
-    v = x > lo ? x : lo;
-    return v < hi ? v : hi;
-}
-
-/* numpy.mod (npy_remainder) of doubles: the result has the sign of b. */
-static double np_mod(double a, double b)
-{
-    double mod = fmod(a, b);
-    if (b == 0.0) return mod;
-    if (mod != 0.0) {
-        if ((b < 0.0) != (mod < 0.0)) mod += b;
-    } else {
-        mod = copysign(0.0, b);
-    }
-    return mod;
-}
-
 /* numpy.nan_to_num(v, nan=0, posinf=0, neginf=0). */
 static double finite_or_zero(double v) { return isfinite(v) ? v : 0.0; }
 
@@ -144,59 +123,6 @@ static double gl_sum(const double *f)
 }
 
 /* ------------------------------------------------------------------ piecewise polynomials (scipy PPoly) */
-
-typedef struct {
-    const double *x; /* breakpoints, strictly increasing */
-    const double *c; /* c[(kp * (nx - 1) + i) * dim + d], highest order first */
-    int nx, order, dim;
-    int periodic;    /* extrapolate="periodic" (CubicSpline with periodic ends), else True */
-} ppoly;
-
-/* scipy find_interval: i with x[i] <= xval < x[i+1], the last interval closed; -1 outside without extrapolation. */
-static int find_interval(const double *x, int nx, double xval, int extrapolate)
-{
-    int lo, hi;
-    if (!(x[0] <= xval && xval <= x[nx - 1])) {
-        if (xval < x[0] && extrapolate) return 0;
-        if (xval > x[nx - 1] && extrapolate) return nx - 2;
-        return -1;
-    }
-    if (xval == x[nx - 1]) return nx - 2;
-    lo = 0;
-    hi = nx - 2;
-    while (lo < hi) {
-        int mid = lo + (hi - lo + 1) / 2;
-        if (x[mid] <= xval) lo = mid;
-        else hi = mid - 1;
-    }
-    return lo;
-}
-
-/* PPoly.__call__ at one point: sum_k c_k (x - x_i)^k with the powers built up by multiplication. */
-static void ppoly_eval(const ppoly *p, double xval, double *out)
-{
-    int i, d, kp, extrapolate = 1;
-    double s;
-    if (p->periodic) {
-        xval = p->x[0] + np_mod(xval - p->x[0], p->x[p->nx - 1] - p->x[0]);
-        extrapolate = 0;
-    }
-    i = find_interval(p->x, p->nx, xval, extrapolate);
-    if (i < 0) {
-        for (d = 0; d < p->dim; d++) out[d] = NAN;
-        return;
-    }
-    s = xval - p->x[i];
-    for (d = 0; d < p->dim; d++) {
-        double res = 0.0, z = 1.0;
-        for (kp = 0; kp < p->order; kp++) {
-            size_t row = (size_t)(p->order - kp - 1) * (size_t)(p->nx - 1) + (size_t)i;
-            res = res + p->c[row * (size_t)p->dim + (size_t)d] * z;
-            if (kp < p->order - 1) z *= s;
-        }
-        out[d] = res;
-    }
-}
 
 /* CubicHermiteSpline(x, y, dydx) coefficients (4 x (n-1) x dim); 0, or -1 when x is not strictly increasing
    or a value is not finite (scipy's ValueError). */
@@ -432,7 +358,7 @@ static void path_free(path_data *p)
 static double path_param(const path_data *p, double s)
 {
     double u;
-    ppoly_eval(&p->t_of_s, np_clip(s, 0.0, p->length), &u);
+    nmpc_ppoly_eval(&p->t_of_s, nmpc_np_clip(s, 0.0, p->length), &u);
     return u;
 }
 
@@ -441,7 +367,7 @@ static void path_tangent(const path_data *p, double s, double out[3])
 {
     double d[3], nrm;
     int i;
-    ppoly_eval(&p->dspline, path_param(p, s), d);
+    nmpc_ppoly_eval(&p->dspline, path_param(p, s), d);
     nrm = norm3(d);
     for (i = 0; i < 3; i++) out[i] = finite_or_zero(d[i] / nrm);
 }
@@ -451,8 +377,8 @@ static void path_curvature(const path_data *p, double s, double out[3])
 {
     double u = path_param(p, s), d1[3], d2[3], n2, q;
     int i;
-    ppoly_eval(&p->dspline, u, d1);
-    ppoly_eval(&p->d2spline, u, d2);
+    nmpc_ppoly_eval(&p->dspline, u, d1);
+    nmpc_ppoly_eval(&p->d2spline, u, d2);
     n2 = dot3(d1, d1);
     q = dot3(d2, d1) / n2;
     for (i = 0; i < 3; i++) out[i] = finite_or_zero((d2[i] - q * d1[i]) / n2);
@@ -527,7 +453,7 @@ static int path_build(path_data *p, const double *wp, int m, int k, char *error,
     for (g = 0; g + 1 < p->n; g++) {
         double lo = p->t_grid[g], hi = p->t_grid[g + 1], half = 0.5 * (hi - lo), sp[5], d[3];
         for (q = 0; q < 5; q++) {
-            ppoly_eval(&p->dspline, (lo + half) + half * gl_node(q), d);
+            nmpc_ppoly_eval(&p->dspline, (lo + half) + half * gl_node(q), d);
             sp[q] = norm3(d);
         }
         p->s_grid[g + 1] = p->s_grid[g] + half * gl_sum(sp);
@@ -536,12 +462,12 @@ static int path_build(path_data *p, const double *wp, int m, int k, char *error,
     /* speed_t = max(|P'(t)|, 1e-12); tangents = P' / speed_t; _t_of_s = Hermite(s, t, 1 / speed_t) */
     for (g = 0; g < p->n; g++) {
         double d[3], sp;
-        ppoly_eval(&p->dspline, p->t_grid[g], d);
+        nmpc_ppoly_eval(&p->dspline, p->t_grid[g], d);
         sp = norm3(d);
         sp = sp > MIN_SPEED ? sp : MIN_SPEED; /* numpy.maximum (no NaN here) */
         inv_speed[g] = 1.0 / sp;
         for (j = 0; j < 3; j++) p->tan[g * 3 + j] = d[j] / sp;
-        ppoly_eval(&p->spline, p->t_grid[g], p->pts + (size_t)g * 3);
+        nmpc_ppoly_eval(&p->spline, p->t_grid[g], p->pts + (size_t)g * 3);
     }
     if (hermite_coef(p->s_grid, p->t_grid, inv_speed, p->n, 1, p->t_coef) != 0) {
         set_error(error, error_size, "waypoints: the path's arc-length table is not increasing (degenerate path)");
@@ -595,7 +521,7 @@ static void bump_fn(double u, double *phi, double *dphi)
 /* _taper: smoothstep ramps over the first and last taper_length, and its derivative. */
 static void taper_fn(const detour *D, double s, double *tau, double *dtau)
 {
-    double ell = D->taper_length, a = np_clip(s / ell, 0.0, 1.0), b = np_clip((D->length - s) / ell, 0.0, 1.0);
+    double ell = D->taper_length, a = nmpc_np_clip(s / ell, 0.0, 1.0), b = nmpc_np_clip((D->length - s) / ell, 0.0, 1.0);
     double fa = a * a * (3.0 - 2.0 * a), fb = b * b * (3.0 - 2.0 * b);
     double da = (s > 0.0 && s < ell) ? 6.0 * a * (1.0 - a) / ell : 0.0;
     double db = (D->length - s > 0.0 && D->length - s < ell) ? -6.0 * b * (1.0 - b) / ell : 0.0;
@@ -1108,7 +1034,7 @@ static void yaw_from_tangents(const double *tangents /* n x 3 */, int n, double 
     prev_raw = yaw[0];
     for (g = 1; g < n; g++) {
         double raw = yaw[g], dd = raw - prev_raw;
-        double ddmod = np_mod(dd - (-REF_PI), 2.0 * REF_PI) + (-REF_PI), ph;
+        double ddmod = nmpc_np_mod(dd - (-REF_PI), 2.0 * REF_PI) + (-REF_PI), ph;
         if (ddmod == -REF_PI && dd > 0.0) ddmod = REF_PI;
         ph = ddmod - dd;
         if (fabs(dd) < REF_PI) ph = 0.0;
@@ -1116,26 +1042,6 @@ static void yaw_from_tangents(const double *tangents /* n x 3 */, int n, double 
         yaw[g] = raw + cum;
         prev_raw = raw;
     }
-}
-
-/* numpy.interp(x, xp, fp) for an increasing xp. */
-static double np_interp(double x, const double *xp, const double *fp, int n)
-{
-    int j;
-    double slope, r;
-    if (isnan(x)) return x;
-    if (x < xp[0]) return fp[0];
-    if (x > xp[n - 1]) return fp[n - 1];
-    j = find_interval(xp, n, x, 0);
-    if (x == xp[n - 1]) return fp[n - 1];
-    if (xp[j] == x) return fp[j];
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
-    r = slope * (x - xp[j]) + fp[j];
-    if (isnan(r)) {
-        r = slope * (x - xp[j + 1]) + fp[j + 1];
-        if (isnan(r) && fp[j] == fp[j + 1]) r = fp[j];
-    }
-    return r;
 }
 
 /* ------------------------------------------------------------------ input checks */
@@ -1344,14 +1250,14 @@ void odin_reference_pose(const odin_reference *ref, double t, double pose[6])
     ppoly points = {ref->s_grid, ref->ref_coef, ref->n, 4, 3, 0};
     double s;
     /* s_at: the time law at clip(t, 0, end_time), then min(max(s, 0), length) */
-    ppoly_eval(&time_law, np_clip(t, 0.0, ref->end_time), &s);
+    nmpc_ppoly_eval(&time_law, nmpc_np_clip(t, 0.0, ref->end_time), &s);
     s = py_min(py_max(s, 0.0), ref->length);
     /* reference_point and reference_yaw at clip(s, 0, length) */
-    s = np_clip(s, 0.0, ref->length);
-    ppoly_eval(&points, s, pose);
+    s = nmpc_np_clip(s, 0.0, ref->length);
+    nmpc_ppoly_eval(&points, s, pose);
     pose[3] = 0.0;
     pose[4] = 0.0;
-    pose[5] = np_interp(s, ref->s_grid, ref->ref_yaw, ref->n);
+    pose[5] = nmpc_np_interp(s, ref->s_grid, ref->ref_yaw, ref->n);
 }
 
 double odin_reference_end_time(const odin_reference *ref) { return ref->end_time; }

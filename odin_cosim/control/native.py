@@ -7,6 +7,8 @@ this module compiles that C once into the helper cache and calls it through
 :mod:`ctypes`, so that the Python controller and the exported FMU compute
 alike:
 
+* :class:`ReferenceHorizon` (``planning.c`` over ``ppoly.c``): the reference
+  poses of a horizon, from the reference path's own spline tables;
 * :class:`SolveInputs` (``planning.c``): what an update computes before its
   solve -- the OCP's parameter vector (the nearest obstacles in its slots, the
   terminal target), the shifted warm start and the clearance rows in reach;
@@ -33,7 +35,7 @@ import numpy as np
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 
-__all__ = ["nmpc_sources_dir", "controller_library", "SolveInputs", "Actuation", "ObserverStep"]
+__all__ = ["nmpc_sources_dir", "controller_library", "ReferenceHorizon", "SolveInputs", "Actuation", "ObserverStep"]
 
 LOG = logging.getLogger(__name__)
 
@@ -82,16 +84,16 @@ class _SolveInputs(ctypes.Structure):
                 ("tau_d", ctypes.c_void_p), ("w_prev", ctypes.c_void_p)]
 
 
-_SOURCES = ("actuation.c", "planning.c", "observer.c")
-_HEADERS = ("actuation.h", "planning.h", "observer.h")
+_SOURCES = ("actuation.c", "planning.c", "observer.c", "ppoly.c")
+_HEADERS = ("actuation.h", "planning.h", "observer.h", "ppoly.h")
 MAX_SLOTS = 64
 """The most obstacle slots ``planning.c`` sorts into (its stack tables)."""
 
 
 @functools.lru_cache(maxsize=None)
 def controller_library() -> ctypes.CDLL | None:
-    """``actuation.c``, ``planning.c`` and ``observer.c`` compiled once into ``OTHERS/controller-kernels``, or None
-    (logged once) where they cannot be."""
+    """``actuation.c``, ``planning.c``, ``observer.c`` and ``ppoly.c`` compiled once into
+    ``OTHERS/controller-kernels`` (about 0.5 s), or None (logged once) where they cannot be."""
     folder = nmpc_sources_dir()
     if folder is None:
         LOG.warning("the controller's C (fmus/odin_nmpc) is not installed; the controller's update runs in numpy")
@@ -106,6 +108,9 @@ def controller_library() -> ctypes.CDLL | None:
         library.nmpc_solve_inputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
                                               ctypes.c_void_p]
         library.nmpc_solve_inputs.restype = ctypes.c_int
+        library.nmpc_reference_horizon.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_int,
+                                                   ctypes.c_void_p]
+        library.nmpc_reference_horizon.restype = None
         for name in ("nmpc_observer_measured", "nmpc_observer_commanded"):
             getattr(library, name).argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             getattr(library, name).restype = None
@@ -359,3 +364,71 @@ class ObserverStep:
         """The thrusts of the coming period (8)."""
         self._u[:] = thrust
         self._commanded(self._address, self._u_address)
+
+
+class _PPoly(ctypes.Structure):
+    """``ppoly`` of ``ppoly.h``."""
+
+    _fields_ = [("x", ctypes.c_void_p), ("c", ctypes.c_void_p), ("nx", ctypes.c_int), ("order", ctypes.c_int),
+                ("dim", ctypes.c_int), ("periodic", ctypes.c_int)]
+
+
+class _Horizon(ctypes.Structure):
+    """``NmpcHorizon`` of ``planning.h``."""
+
+    _fields_ = [("time_law", _PPoly), ("points", _PPoly), ("s_grid", ctypes.c_void_p), ("yaw", ctypes.c_void_p),
+                ("n_grid", ctypes.c_int), ("end_time", ctypes.c_double), ("length", ctypes.c_double)]
+
+
+class ReferenceHorizon:
+    """``ReferencePath.horizon`` in one C call (``nmpc_reference_horizon``), from the path's own tables.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        :func:`controller_library`.
+    time_law, points : scipy.interpolate.PPoly
+        The time law ``s(t)`` (1-D) and the detoured reference ``points(s)`` (3-D), extrapolated.
+    s_grid, yaw : numpy.ndarray
+        The yaw's grid and values (``numpy.interp``).
+    end_time, length : float
+        Where ``t`` and ``s`` are clipped.
+
+    Raises
+    ------
+    ValueError
+        A spline is not extrapolated, or its shape is not a cubic's of that dimension.
+    """
+
+    def __init__(self, library: ctypes.CDLL, time_law, points, s_grid, yaw, end_time: float, length: float) -> None:
+        self._function = library.nmpc_reference_horizon
+        self._keep = []
+        pieces = []
+        for spline, dim in ((time_law, 1), (points, 3)):
+            c = np.ascontiguousarray(spline.c, dtype=float).reshape(spline.c.shape[0], spline.c.shape[1], -1)
+            x = np.ascontiguousarray(spline.x, dtype=float)
+            if spline.extrapolate is not True or c.shape[2] != dim or c.shape[1] != x.size - 1:
+                raise ValueError(f"a spline of the reference is not an extrapolated {dim}-D piecewise polynomial")
+            self._keep += [c, x]
+            pieces.append(_PPoly(x=_pointer(x), c=_pointer(c), nx=x.size, order=c.shape[0], dim=dim, periodic=0))
+        self._s_grid = np.ascontiguousarray(s_grid, dtype=float).copy()
+        self._yaw = np.ascontiguousarray(yaw, dtype=float).copy()
+        if self._s_grid.shape != self._yaw.shape or self._s_grid.size < 2:
+            raise ValueError(f"the yaw grid has {self._s_grid.size} points and {self._yaw.size} values")
+        self._h = _Horizon(time_law=pieces[0], points=pieces[1], s_grid=_pointer(self._s_grid),
+                           yaw=_pointer(self._yaw), n_grid=self._s_grid.size, end_time=float(end_time),
+                           length=float(length))
+        self._address = ctypes.addressof(self._h)
+        self._offsets = None
+        self._out = None
+
+    def __call__(self, t0: float, offsets: np.ndarray) -> np.ndarray:
+        """The poses (n x 6, a new array) at ``t0 + offsets`` (the same array from call to call is the fast case)."""
+        if offsets is not self._offsets:
+            self._offsets = offsets
+            self._offsets_c = np.ascontiguousarray(offsets, dtype=float)
+            self._out = np.empty((self._offsets_c.size, 6))
+            self._args = (_pointer(self._offsets_c), self._offsets_c.size, _pointer(self._out))
+        pointer, n, out = self._args
+        self._function(self._address, t0, pointer, n, out)
+        return self._out.copy()

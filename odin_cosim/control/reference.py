@@ -52,6 +52,7 @@ except ImportError:  # pragma: no cover - a SciPy that moved it: the public call
     _ppoly_evaluate = None
 
 from odin_cosim.control.detour import Detour
+from odin_cosim.control.native import ReferenceHorizon, controller_library
 from odin_cosim.model.parameters import HULL_RADIUS
 from odin_cosim.scenario.controller_settings import ControllerSettings
 
@@ -325,6 +326,7 @@ class ReferencePath:
         self._s_of_time = CubicHermiteSpline(self._time_grid, sg, self.speed / stretch)
         self._s_of_time_fast = _HermiteEvaluator(self._s_of_time)
         self._horizon_offsets: tuple | None = None  # ((type(dt), dt, n), dt * arange(n)) of the last horizon
+        self._horizon_in_c = None  # the horizon in C (native.ReferenceHorizon), made at the first; False: numpy
         self._reference_of_s_fast = _HermiteEvaluator(self._reference_of_s)
 
     @classmethod
@@ -512,6 +514,17 @@ class ReferencePath:
         out[:, 5] = self.reference_yaw(s1)
         return out if np.ndim(t) else out[0]
 
+    def _c_horizon(self):
+        """:meth:`horizon`'s C (planning.c, the same numbers: scipy's and numpy's operations), or False."""
+        library = controller_library()
+        if library is None:
+            return False
+        try:
+            return ReferenceHorizon(library, self._s_of_time, self._reference_of_s, self._s_grid,
+                                    self._ref_yaw_grid, self.end_time, self.length)
+        except ValueError:
+            return False
+
     def horizon(self, t0: float, dt: float, n: int) -> np.ndarray:
         """Reference poses at ``t0 + k dt`` for ``k = 0 .. n-1``: (n, 6).
 
@@ -525,6 +538,11 @@ class ReferencePath:
         if offsets is None or offsets[0] != (type(dt), dt, n):  # dt * arange(n), made once for the controller's (dt, n)
             _check_number("dt", dt, low=0.0)
             offsets = self._horizon_offsets = ((type(dt), dt, n), dt * np.arange(int(n)))
+        kernel = self._horizon_in_c
+        if kernel is None:
+            kernel = self._horizon_in_c = self._c_horizon()
+        if kernel is not False:
+            return kernel(t0, offsets[1])
         t = t0 + offsets[1]
         # pose_at(t) step by step: s_at clips t and s, reference_point and reference_yaw clip s again (a no-op)
         s = _clip(self._s_of_time_fast(_clip(t, 0.0, self.end_time)).reshape(-1), 0.0, self.length)

@@ -84,13 +84,13 @@ _INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc_nmpc"
 _CHECKOUT_INCLUDE = _PACKAGE_DIR.parent / "fmus" / "odin" / "include"
 _INSTALLED_INCLUDE = _PACKAGE_DIR / "fmu" / "csrc" / "include"
 _HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "planning.h", "planning.c",
-                 "observer.h", "observer.c", "resources.h", "resources.c", "reference.h", "reference.c",
-                 "cosimulation.h", "cosimulation.c", "solver.h", "solver.c", "solver_loader.h", "solver_loader.c")
+                 "observer.h", "observer.c", "ppoly.h", "ppoly.c", "resources.h", "resources.c", "reference.h",
+                 "reference.c", "cosimulation.h", "cosimulation.c", "solver.h", "solver.c", "solver_loader.h", "solver_loader.c")
 _C_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "planning.c", "observer.c", "resources.c",
-              "reference.c", "solver_loader.c", "odin_nmpc_observer.c", "solver.c", "odin_nmpc_casadi.c")
+              "reference.c", "ppoly.c", "solver_loader.c", "odin_nmpc_observer.c", "solver.c", "odin_nmpc_casadi.c")
 """What a build from ``sources/`` compiles into the one library (``buildDescription.xml``), after ``fmiN.c``."""
 _GLUE_SOURCES = ("cosimulation.c", "controller.c", "actuation.c", "planning.c", "observer.c", "resources.c",
-                 "reference.c", "solver_loader.c", "odin_nmpc_observer.c")
+                 "reference.c", "ppoly.c", "solver_loader.c", "odin_nmpc_observer.c")
 """What the binary's ``ODIN_NMPC.so`` is compiled from, after ``fmiN.c`` (with ``NMPC_SPLIT_SOLVER``)."""
 _SOLVER_SOURCES = ("solver.c", "odin_nmpc_casadi.c")
 """What the binary's ``libodin_nmpc_solver.so`` is compiled from (with ``NMPC_SOLVER_LIBRARY``)."""
