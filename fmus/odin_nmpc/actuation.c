@@ -227,14 +227,21 @@ void nmpc_allocation_bounded(const double e[48], const double e_pinv[48], const 
     redistributed(e, tau, limit, u);
 }
 
-void nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
-                  double u_applied[8]) {
+static int finite8(const double v[8]) {
+    for (int j = 0; j < 8; j++) {
+        if (!isfinite(v[j])) return 0;
+    }
+    return 1;
+}
+
+int nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
+                 double u_applied[8]) {
     double tau[6], tau_apf[3];
     int j;
     for (j = 0; j < 8; j++) u_applied[j] = nmpc_clip(u_nmpc[j], a->lo[j], a->hi[j]);
     if (!a->apf_on) {
         memcpy(thrust, u_applied, 8 * sizeof(double));
-        return;
+        return finite8(u_nmpc) && finite8(thrust);
     }
     nmpc_apf_body_force(&a->apf, x, a->centers, a->radii, a->n_obstacles, tau_apf);
     nmpc_allocation_tau(a->e, u_applied, tau);
@@ -245,4 +252,5 @@ void nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmp
     } else {
         nmpc_allocation_bounded(a->e, a->e_pinv, tau, a->limit, thrust);
     }
+    return finite8(u_nmpc) && finite8(thrust);
 }

@@ -60,8 +60,8 @@ typedef struct {
 
 /* NMPCController._apply: the move u_nmpc saturated to [lo, hi] (u_applied); then, with the APF, the thrust that
    realises E u_applied plus the APF's body force at x, allocated within the bounds (thrust); without the APF the
-   thrust is u_applied. */
-void nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
-                  double u_applied[8]);
+   thrust is u_applied.  1 when u_nmpc and the thrust are finite (the saturation would hide an inf), else 0. */
+int nmpc_actuate(const NmpcActuation *a, const double x[12], const double u_nmpc[8], double thrust[8],
+                 double u_applied[8]);
 
 #endif /* ODIN_NMPC_ACTUATION_H */

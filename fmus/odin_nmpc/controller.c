@@ -276,21 +276,9 @@ static int rows_in_reach(const NmpcController *c, const double x[NX], const doub
  * Solving (FastSolver.solve and NMPCController._call, with no IPOPT rescue)
  * ------------------------------------------------------------------------- */
 
-static int within_magnitude(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; i++) {
-        if (!(fabs(v[i]) <= NMPC_MAX_MAGNITUDE)) return 0;
-    }
-    return 1;
-}
+static int within_magnitude(const double *v, int n) { return nmpc_within_magnitude(v, n, NMPC_MAX_MAGNITUDE); }
 
-static int all_finite(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; i++) {
-        if (!isfinite(v[i])) return 0;
-    }
-    return 1;
-}
+static int all_finite(const double *v, int n) { return nmpc_all_finite(v, n); }
 
 /* np.clip(w, lbw, ubw) of the known faults' bounds, NaN kept */
 static void clip_to_bounds(const NmpcController *c, double *w) {
@@ -445,11 +433,11 @@ static Solve feedback(NmpcController *c, const double x[NX]) {
  * ------------------------------------------------------------------------- */
 
 /* _apply: (thrust, clipped move) from the NMPC's move: saturation, then the APF's body force through the allocation */
-static void apply(const NmpcController *c, const double x[NX], const double u_nmpc[NU], double thrust[NU],
-                  double u_applied[NU]) {
+static int apply(const NmpcController *c, const double x[NX], const double u_nmpc[NU], double thrust[NU],
+                 double u_applied[NU]) {
     const NmpcActuation a = {nmpc_allocation, nmpc_allocation_pinv, c->u_lo, c->u_hi, NMPC_THRUST_LIMIT, c->bounded,
                              c->apf_on, c->apf, c->centers, c->radii, c->n_obstacles};
-    nmpc_actuate(&a, x, u_nmpc, thrust, u_applied); /* -+limit bounds but for faults */
+    return nmpc_actuate(&a, x, u_nmpc, thrust, u_applied); /* -+limit bounds but for faults */
 }
 
 /* _fallback: the last plan's next move, else LQR station keeping at the pose where the plan ran out */
@@ -477,8 +465,7 @@ static int fallback(NmpcController *c, const double x[NX], double u[NU]) {
 
 static int accept(NmpcController *c, const double x[NX], double thrust[NU], double u_applied[NU]) {
     const double *move = c->w + NMPC_W_U;
-    apply(c, x, move, thrust, u_applied);
-    if (!all_finite(move, NU) || !all_finite(thrust, NU)) return 0;
+    if (!apply(c, x, move, thrust, u_applied)) return 0; /* a move or a thrust that is not finite */
     memcpy(c->w_last, c->w, sizeof(c->w_last));
     memcpy(c->plan, move, sizeof(c->plan));
     c->have_w = c->have_lam = c->have_plan = 1;

@@ -6,20 +6,14 @@
 #include <string.h>
 
 #include "observer.h"
+#include "planning.h"
 
 #define NX 12
 #define NU 8
 
-static int finite_all(const double *v, int n) {
-    for (int i = 0; i < n; i++) {
-        if (!isfinite(v[i])) return 0;
-    }
-    return 1;
-}
-
 void nmpc_observer_measured(NmpcObserver *o, const double x[NX]) {
     int i, j;
-    if (o->have_x && o->have_u && finite_all(x, NX)) {
+    if (o->have_x && o->have_u && nmpc_all_finite(x, NX)) {
         double in[NX + NU + 6 + 3 + NMPC_OBSERVER_MAX_PARAMS + 1], predicted[NX], correction[6];
         memcpy(in, o->x, NX * sizeof(double));
         memcpy(in + NX, o->u, NU * sizeof(double));
@@ -35,7 +29,7 @@ void nmpc_observer_measured(NmpcObserver *o, const double x[NX]) {
                 for (j = 0; j < 6; j++) s += o->gain[6 * i + j] * (x[6 + j] - predicted[6 + j]);
                 correction[i] = s;
             }
-            if (finite_all(correction, 6)) {
+            if (nmpc_all_finite(correction, 6)) {
                 for (i = 0; i < 6; i++) o->d[i] = o->d[i] + correction[i];
             }
         }

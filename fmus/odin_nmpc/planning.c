@@ -15,6 +15,20 @@
 #define NX 12
 #define NU 8
 
+int nmpc_within_magnitude(const double *v, int n, double limit) {
+    for (int i = 0; i < n; i++) {
+        if (!(fabs(v[i]) <= limit)) return 0;
+    }
+    return 1;
+}
+
+int nmpc_all_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++) {
+        if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
 static double nan_to_num(double v) {
     if (isnan(v)) return 0.0;
     if (isinf(v)) return v > 0 ? DBL_MAX : -DBL_MAX;

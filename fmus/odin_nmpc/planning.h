@@ -29,6 +29,12 @@ typedef struct {
     double d_safe, clearance_margin, obstacle_reach, vehicle_radius; /* m */
 } NmpcLayout;
 
+/* 1 when every v[i] is within +-limit (NaN is not): FastSolver's bad-input check of p and the guess. */
+int nmpc_within_magnitude(const double *v, int n, double limit);
+
+/* 1 when every v[i] is finite. */
+int nmpc_all_finite(const double *v, int n);
+
 /* numpy.nan_to_num of x[0:3]: the position with NaN as 0 and +-inf as +-DBL_MAX. */
 void nmpc_finite_position(const double x[3], double pos[3]);
 

@@ -585,7 +585,9 @@ class NMPCController:
         if out.success:
             plan = self.problem.controls(out.w)
             thrust, u_applied = self._apply(x, plan[0])
-            if np.isfinite(plan[0]).all() and np.isfinite(thrust).all():  # (clipping would hide an inf)
+            finite = (self._actuation.finite if self._actuation is not None else  # (clipping would hide an inf)
+                      np.isfinite(plan[0]).all() and np.isfinite(thrust).all())
+            if finite:
                 self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
                 self._plan, self._plan_age, self._hold_state = plan, 0, None
             else:

@@ -116,6 +116,7 @@ from odin_cosim.control._hpipm_driver import driver_source, problem_tables
 from odin_cosim.control._ocp_structure import _analyse, _build_functions
 from odin_cosim.control.codegen_cache import CacheResult, load_or_build
 from odin_cosim.control.ocp import NLPProblem
+from odin_cosim.control.native import controller_library
 from odin_cosim.control.solver_base import SolveOutput
 from odin_cosim.errors import SolverError
 
@@ -613,6 +614,10 @@ class FastSolver:
         self._lam_g = np.zeros(problem.lbg.size)
         self._info = np.zeros(_N_INFO)
         self._args = [self._handle] + [_pointer(a) for a in (self._w0, self._p, self._run, self._w, self._lam_x, self._lam_g, self._info)]
+        library = controller_library()  # the vector checks in C (planning.c), the controller FMU's own; else numpy
+        self._within = None if library is None else library.nmpc_within_magnitude
+        self._finite = None if library is None else library.nmpc_all_finite
+        self._w_pointer = _pointer(self._w)
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None  # the runtime bounds the driver holds (None: compiled)
         # real-time iteration: the predicted initial state of the prepared QP (None: nothing prepared)
         self._x0_block = problem.layout["p"].get("x0")
@@ -816,7 +821,9 @@ class FastSolver:
         self._set_bounds(bounds)
         start = time.perf_counter()
         # one pass per vector: NaN fails the comparison too
-        if not (np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
+        within = self._within
+        if not (within(w0.ctypes.data, w0.size, MAX_MAGNITUDE) and within(p.ctypes.data, p.size, MAX_MAGNITUDE)
+                if within is not None else np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
             finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
             self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
             return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
@@ -835,7 +842,8 @@ class FastSolver:
         if status_code == 2:
             status = f"{STATUS_QP_FAILED}:{_HPIPM_STATUS.get(int(info[3]), int(info[3]))}"
         w = self._w.copy()
-        success = status_code in (0, 1) and bool(np.isfinite(w).all())
+        success = status_code in (0, 1) and bool(self._finite(self._w_pointer, w.size) if self._finite is not None
+                                                 else np.isfinite(w).all())
         if status_code in (0, 1) and not success:
             status = STATUS_NON_FINITE
         self._last_info = {}

@@ -104,7 +104,11 @@ def controller_library() -> ctypes.CDLL | None:
                               depends=[folder / f for f in _HEADERS])
         library = ctypes.CDLL(str(path))
         library.nmpc_actuate.argtypes = [ctypes.c_void_p] * 5
-        library.nmpc_actuate.restype = None
+        library.nmpc_actuate.restype = ctypes.c_int
+        library.nmpc_within_magnitude.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+        library.nmpc_within_magnitude.restype = ctypes.c_int
+        library.nmpc_all_finite.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        library.nmpc_all_finite.restype = ctypes.c_int
         library.nmpc_solve_inputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
                                               ctypes.c_void_p]
         library.nmpc_solve_inputs.restype = ctypes.c_int
@@ -158,6 +162,8 @@ class Actuation:
         self._s = _Actuation(e=_pointer(self._e), e_pinv=_pointer(self._e_pinv), limit=self._limit)
         self._args = (ctypes.addressof(self._s), _pointer(self._x), _pointer(self._u), _pointer(self._thrust),
                       _pointer(self._applied))
+        self.finite = True
+        """Whether the move and the thrust of the last call were finite (the saturation would hide an inf)."""
         self.set_bounds(None, None)
         self.set_apf(None)
 
@@ -186,7 +192,7 @@ class Actuation:
         """(thrust to apply, saturated move) of the move ``u_nmpc`` (8) at the state ``x`` (12); new arrays."""
         self._x[:] = x
         self._u[:] = u_nmpc
-        self._function(*self._args)
+        self.finite = bool(self._function(*self._args))
         return self._thrust.copy(), self._applied.copy()
 
 
