@@ -154,3 +154,27 @@ def test_the_reference_horizon_in_c_is_the_numpy_one():
             assert np.array_equal(in_c, in_numpy), (t0, np.abs(in_c - in_numpy).max())
             compared += 1
     assert compared == 600
+
+
+def test_the_update_in_one_call_is_the_update_in_steps():
+    """nmpc_update (horizon, inputs, the driver's solve, actuation in one C call) against the same update made call
+    by call through FastSolver.solve: the same commands and statuses bit for bit, bad states included."""
+    one = ctl.make_controller(_scenario())
+    steps = ctl.make_controller(_scenario())
+    assert one._step is not None
+    steps._step = None
+    rng = np.random.default_rng(5)
+    x = np.zeros(12)
+    seen = set()
+    for k in range(80):
+        t = 0.1 * k
+        x = np.concatenate([one.reference.horizon(t, 0.1, 1)[0] + rng.normal(0.0, 0.05, 6), rng.normal(0.0, 0.05, 6)])
+        if k in (30, 31):
+            x[2] = np.nan  # bad input: nothing solved, the rescue and the fallback follow
+        if k == 50:
+            x[0] = 2e8
+        a, b = one.update(t, x), steps.update(t, x)
+        assert np.array_equal(a.thrust, b.thrust) and np.array_equal(a.reference, b.reference), k
+        assert (a.status, a.solver_status) == (b.status, b.solver_status), k
+        seen.add(a.status)
+    assert {"ok", "fallback_shifted"} <= seen, seen

@@ -66,6 +66,8 @@ def test_a_failing_run_leaves_later_runs_unchanged(fmu_path, monkeypatch):
         return original(self, p, w0, lam_x0, lam_g0, **options)
 
     monkeypatch.setattr(FastSolver, "solve", poisoned)
+    # every update through FastSolver.solve (the update in one C call makes the same driver call, not this one)
+    monkeypatch.setattr(ctl.NMPCController, "_update_step", lambda self: None)
     failing = run_scenario(_scenario("field_a", 3.0, vehicle="paper"))
     assert len(seen) > 10 and len(failing.trajectory) > 1
     # A itself recovers: its solver starts the next solve from fresh workspaces
@@ -205,10 +207,14 @@ def test_first_update_is_warm():
         return out
 
     c.solver.solve = spy
+    in_one_call = ctl.make_controller(_scenario("warm", 5.0))
+    c._step = None  # through FastSolver.solve, where the spy sees the call
     d = c.update(0.0, np.zeros(12))
     assert d.status == "ok"
     warm, iterations = calls[0]
     assert warm and iterations <= 2, calls
+    assert in_one_call._step is not None  # the update in one C call starts from the same warm-up: the same command
+    assert np.array_equal(in_one_call.update(0.0, np.zeros(12)).thrust, d.thrust)
     cold = ctl.make_controller(_scenario("warm", 5.0))
     cold._warm = None
     # both stop once the first move changes by less than the solver's tol; the two

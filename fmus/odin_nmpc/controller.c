@@ -234,7 +234,7 @@ int nmpc_controller_reset(NmpcController *c) {
 
 /* the compiled design as planning.c reads it */
 static const NmpcLayout layout = {
-    NMPC_N, NMPC_NC, NMPC_NW, NMPC_SLOTS, NMPC_W_X, NMPC_W_U,
+    NMPC_N, NMPC_NC, NMPC_NW, NMPC_NP, NMPC_SLOTS, NMPC_W_X, NMPC_W_U,
 #ifdef NMPC_W_S
     NMPC_W_S, NMPC_NW - NMPC_W_S,
 #else

@@ -9,7 +9,6 @@
 #include <math.h>
 #include <string.h>
 
-#include "actuation.h"
 #include "planning.h"
 
 #define NX 12
@@ -146,4 +145,22 @@ void nmpc_reference_horizon(const NmpcHorizon *h, double t0, const double *offse
         pose[4] = 0.0;
         pose[5] = nmpc_np_interp(s, h->s_grid, h->yaw, h->n_grid);
     }
+}
+
+int nmpc_update(NmpcUpdate *u, double t, int shift) {
+    const NmpcLayout *l = u->layout;
+    int rows, status;
+    nmpc_reference_horizon(u->horizon, t, u->offsets, l->n + 1, u->ref);
+    rows = nmpc_solve_inputs(l, u->in, shift, u->p, u->w0);
+    if (!nmpc_within_magnitude(u->w0, l->n_w, u->max_magnitude)
+        || !nmpc_within_magnitude(u->p, l->n_p, u->max_magnitude)) {
+        return NMPC_UPDATE_BAD_INPUT;
+    }
+    u->run[8] = u->count_rows && rows >= 0 ? (double)rows : -1.0;
+    u->driver_code = u->solve(u->handle, u->w0, u->p, u->run, u->w, u->lam_x, u->lam_g, u->info);
+    if (u->driver_code != 0) return NMPC_UPDATE_DRIVER_ERROR;
+    status = (int)u->info[0];
+    if (!((status == 0 || status == 1) && nmpc_all_finite(u->w, l->n_w))) return NMPC_UPDATE_NOT_SOLVED;
+    return nmpc_actuate(u->actuation, u->in->x, u->w + l->w_u, u->thrust, u->u_applied) ? NMPC_UPDATE_ACCEPTED
+                                                                                          : NMPC_UPDATE_NON_FINITE_CONTROL;
 }

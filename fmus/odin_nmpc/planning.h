@@ -11,6 +11,7 @@
 #ifndef ODIN_NMPC_PLANNING_H
 #define ODIN_NMPC_PLANNING_H
 
+#include "actuation.h"
 #include "ppoly.h"
 
 /* The tracking OCP's shape (NLPProblem.layout) and the settings these functions read. */
@@ -18,6 +19,7 @@ typedef struct {
     int n;         /* intervals of the horizon (N) */
     int nc;        /* control horizon (moves in w) */
     int n_w;       /* entries of w */
+    int n_p;       /* entries of p */
     int slots;     /* obstacle slots of p */
     int w_x, w_u;  /* offsets of the blocks X ((N + 1) x 12) and U (nc x 8) of w */
     int w_s, n_s;  /* offset and size of the slack block S (n_s = 0: none) */
@@ -94,5 +96,41 @@ typedef struct {
 /* NMPCController.update up to its solve: p (nmpc_parameters), the guess w0 (w_prev shifted when shift is 1, else
    w0 as given) with x as its first state, and the return value nmpc_rows_in_reach's. */
 int nmpc_solve_inputs(const NmpcLayout *l, const NmpcSolveInputs *in, int shift, double *p, double *w0);
+
+/* odin_sqp_solve of the fast solver's compiled library (odin_cosim/control/odin_sqp.c). */
+typedef int (*NmpcSqpSolve)(void *handle, const double *w0, const double *p, const double *run, double *x,
+                            double *lam_x, double *lam_g, double *info);
+
+/* One update of the Python controller with the fast solver, from the state to the thrust (nmpc_update). */
+typedef struct {
+    const NmpcLayout *layout;
+    const NmpcHorizon *horizon;
+    const double *offsets;         /* sample_time * k, k = 0 .. N */
+    const NmpcSolveInputs *in;     /* its ref is `ref` below */
+    double *ref;                   /* out: the reference horizon ((N + 1) x 6) */
+    double *p, *w0;                /* out: the parameters and the guess */
+    NmpcSqpSolve solve;            /* the driver and its instance's buffers */
+    void *handle;
+    double *run, *w, *lam_x, *lam_g, *info;
+    double max_magnitude;          /* FastSolver's bad-input bound */
+    int count_rows;                /* 1: the rows in reach go to the driver, 0: every row */
+    const NmpcActuation *actuation;
+    double *thrust, *u_applied;    /* out */
+    int driver_code;               /* out: the driver's return value (0 unless NMPC_UPDATE_DRIVER_ERROR) */
+} NmpcUpdate;
+
+enum {
+    NMPC_UPDATE_ACCEPTED = 0,          /* solved, the first move and the thrust finite: thrust and u_applied hold */
+    NMPC_UPDATE_BAD_INPUT = 1,         /* p or the guess beyond max_magnitude or not finite: nothing solved */
+    NMPC_UPDATE_NOT_SOLVED = 2,        /* the driver's status is not a success, or its solution not finite */
+    NMPC_UPDATE_NON_FINITE_CONTROL = 3, /* solved, but the move or the thrust is not finite */
+    NMPC_UPDATE_DRIVER_ERROR = 4       /* the driver returned an error (driver_code), nothing solved */
+};
+
+/* NMPCController.update with the fast solver in one call: the reference horizon at t, nmpc_solve_inputs (w_prev
+   shifted when shift is 1), the bad-input check, the driver's solve (run[0] and the bounds as the caller set them),
+   the check of its solution and nmpc_actuate of its first move.  One of NMPC_UPDATE_*; on anything but
+   NMPC_UPDATE_ACCEPTED the caller goes on from what the outputs hold as the Python code would. */
+int nmpc_update(NmpcUpdate *u, double t, int shift);
 
 #endif /* ODIN_NMPC_PLANNING_H */

@@ -23,8 +23,10 @@ import numpy as np
 
 from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_body_to_inertial
 from odin_cosim.control.decision import ControlDecision
+from odin_cosim.control.fast_solver import MAX_MAGNITUDE
 from odin_cosim.control.lqr import terminal_weight
-from odin_cosim.control.native import MAX_SLOTS, Actuation, SolveInputs, controller_library
+from odin_cosim.control import native
+from odin_cosim.control.native import MAX_SLOTS, Actuation, SolveInputs, UpdateStep, controller_library
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
 from odin_cosim.control.problem_memo import tracking_problem
@@ -208,6 +210,10 @@ class NMPCController:
         ``len(obstacles)``.
     """
 
+    parameters_seen = None
+    """A function ``(controller, t, p)`` set on the class, called with the parameter vector of every update
+    that solves in full, once it is made (the peer benchmark records the updates with it); None: none."""
+
     def __init__(self, model: VehicleParameters, settings: ControllerSettings, path, obstacles=(),
                  current=(0.0, 0.0, 0.0), *, start_state=None, obstacle_capacity: int | None = None) -> None:
         cfg = self.config = settings
@@ -274,6 +280,7 @@ class NMPCController:
                 self._solve_inputs = SolveInputs(library, self.problem, self.settings, self.sample_time,
                                                  self._param_vector, self.current, self._obstacle_rows, FAR_AWAY)
                 self._solve_inputs.set_obstacles(self.centers, self.radii)
+        self._step = self._update_step()  # the whole update in one C call where nothing goes wrong
         self._warm_up(np.zeros(N_STATES) if start_state is None else start_state)
 
     def observe_obstacles(self, obstacles, t: float = 0.0) -> None:
@@ -294,6 +301,7 @@ class NMPCController:
             self._actuation.set_apf(self.apf)
         if self._solve_inputs is not None:
             self._solve_inputs.set_obstacles(self.centers, self.radii)
+        self._step = self._update_step()  # for the new reference
         self._slot_order = None
         self._slot_quiet = None
         self._prepared = None  # prepared for the obstacles known before
@@ -438,9 +446,11 @@ class NMPCController:
         clearance = np.sqrt(np.add.reduce(d * d, axis=1)) - radii - st.vehicle_radius
         return int(np.count_nonzero((radii > 0) & (clearance <= reach)))
 
-    def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None) -> tuple[SolveOutput, str]:
-        """The configured solver, then IPOPT on the same problem when it fails; never raises."""
-        out = self._call(self.solver, p, w0, rows)
+    def _solve(self, p: np.ndarray, w0: np.ndarray, rows: int | None = None, *,
+               first: SolveOutput | None = None) -> tuple[SolveOutput, str]:
+        """The configured solver (or its result ``first``, made already), then IPOPT on the same problem when it
+        fails; never raises."""
+        out = self._call(self.solver, p, w0, rows) if first is None else first
         if out.success or self._rescue is None:
             return out, STATUS_OK
         if self._rescue is False:
@@ -516,6 +526,8 @@ class NMPCController:
         if prepared is not None and abs(prepared[0] - t) <= 1e-9 * max(1.0, abs(t)) and self.solver.prepared:
             return self._rti_update(t, x, prepared[1])
         if self._solve_inputs is not None:
+            if self._step is not None and self.solver is self._step[1] and self._bounds is None:
+                return self._update_step_in_c(t, x)
             return self._update_in_c(t, x)
         position = _finite_position(x)
         p, ref = self._parameters(t, x, position)
@@ -529,7 +541,63 @@ class NMPCController:
         else:
             w0 = pr.shifted(self._w)
         w0[self._x0_rows] = x
+        if self.parameters_seen is not None:
+            self.parameters_seen(t, p)
         out, status = self._solve(p, w0, self._rows_in_reach(x, w0, p, position))
+        return self._decide(t, x, ref, out, status)
+
+    def _update_step(self):
+        """(:class:`~odin_cosim.control.native.UpdateStep`, the solver it calls) of the fast solver in full over a
+        :class:`ReferencePath` with its horizon in C, else None."""
+        entry = getattr(self.solver, "driver_entry", None)
+        if self._solve_inputs is None or self._actuation is None or self._rti or entry is None \
+                or getattr(self.solver, "name", None) != "fast" or type(self.reference) is not ReferencePath:
+            return None
+        horizon = self.reference.horizon_kernel()
+        if horizon is None:
+            return None
+        offsets = self.sample_time * np.arange(self.problem.n_intervals + 1)  # ReferencePath.horizon's own
+        step = UpdateStep(controller_library(), horizon, offsets, self._solve_inputs, self._actuation, entry(),
+                          MAX_MAGNITUDE, self._obstacle_rows)
+        return step, self.solver
+
+    def _update_step_in_c(self, t: float, x: np.ndarray) -> ControlDecision:
+        """:meth:`update` with the fast solver in full, in one C call (``nmpc_update``) when nothing goes wrong;
+        otherwise it goes on from the C's results as :meth:`_update_in_c` would (the retry, the IPOPT rescue, the
+        fallback), the same numbers either way."""
+        step, solver = self._step
+        w_prev = w0 = None
+        if self._warm is not None:
+            # the first update: the warm-up's solution (same time, no shift) and its multipliers
+            _, w0, self._lam_x, self._lam_g = self._warm
+            self._warm = None
+        elif self._w is None:
+            w0 = self._initial_guess(x)
+        else:
+            w_prev = self._w
+        solver.start_solve(self._lam_g is not None)
+        start = time.perf_counter()
+        code = step(t, x, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
+        p, w0, ref = step.p, step.w0, step.ref.copy()
+        if self.parameters_seen is not None:
+            self.parameters_seen(t, p)
+        if code == native.UPDATE_ACCEPTED:
+            out = solver.outcome(p, w0, None, start)
+            self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
+            self._plan, self._plan_age, self._hold_state = self.problem.controls(out.w), 0, None
+            thrust, self._u_prev = step.thrust.copy(), step.u_applied.copy()
+            return ControlDecision(thrust, ref[0].copy(), STATUS_OK, out.status, out.solve_ms, 0.0)
+        if code == native.UPDATE_BAD_INPUT:
+            first = solver.bad_input(p, w0)
+        elif code == native.UPDATE_DRIVER_ERROR:
+            message = f"the compiled NMPC driver returned {step.driver_code} (bad argument or out of memory)"
+            LOG.warning("solver %s raised SolverError: %s", solver.name, message)
+            first = SolveOutput(w=w0.copy(), lam_x=np.zeros(self.problem.n_w), lam_g=np.zeros(self.problem.lbg.size),
+                                success=False, status=f"exception:SolverError: {message}",
+                                solve_ms=(time.perf_counter() - start) * 1e3, iterations=0)
+        else:  # not solved (the retry after a failed QP is the solver's), or a first move that is not finite
+            first = solver.outcome(p, w0, None, start)
+        out, status = self._solve(p, w0, first=first)
         return self._decide(t, x, ref, out, status)
 
     def _update_in_c(self, t: float, x: np.ndarray) -> ControlDecision:
@@ -545,6 +613,8 @@ class NMPCController:
         else:
             w_prev = self._w
         p, w0, rows = self._solve_inputs(x, ref, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
+        if self.parameters_seen is not None:
+            self.parameters_seen(t, p)
         if getattr(self.solver, "name", None) != "fast":  # only FastSolver (also "rti") takes the rows in reach
             rows = None
         out, status = self._solve(p, w0, rows)

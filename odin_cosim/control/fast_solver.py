@@ -695,6 +695,20 @@ class FastSolver:
             raise SolverError(f"the compiled NMPC driver refused the bounds ({code})")
         self._bounds = (lbw, ubw)
 
+    def driver_entry(self) -> tuple:
+        """(address of ``odin_sqp_solve``, the instance's handle, and its buffers ``run``, ``w``, ``lam_x``,
+        ``lam_g``, ``info``): what a caller needs that makes the driver's call from C
+        (:class:`~odin_cosim.control.native.UpdateStep`); the buffers are this instance's own."""
+        address = ctypes.cast(self._lib.odin_sqp_solve, ctypes.c_void_p).value
+        return address, self._handle.value, self._run, self._w, self._lam_x, self._lam_g, self._info
+
+    def start_solve(self, warm: bool) -> None:
+        """What :meth:`solve` sets before its driver call, for a caller that makes the call itself: the iteration
+        budget (warm: multipliers given), no runtime bounds, no prepared QP."""
+        self._set_bounds(None)
+        self._x0_pred = None
+        self._run[0] = self.max_iter if warm else self.cold_max_iter
+
     @property
     def prepared(self) -> bool:
         """Whether a QP prepared by :meth:`prepare` waits for its :meth:`feedback`."""
@@ -824,9 +838,7 @@ class FastSolver:
         within = self._within
         if not (within(w0.ctypes.data, w0.size, MAX_MAGNITUDE) and within(p.ctypes.data, p.size, MAX_MAGNITUDE)
                 if within is not None else np.abs(w0).max() <= MAX_MAGNITUDE and np.abs(p).max() <= MAX_MAGNITUDE):
-            finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
-            self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
-            return SolveOutput(w0.copy(), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False, STATUS_BAD_INPUT, 0.0, 0)
+            return self.bad_input(p, w0)
         self._x0_pred = None  # the driver discards a prepared QP
         np.copyto(self._w0, w0)
         np.copyto(self._p, p)
@@ -835,6 +847,21 @@ class FastSolver:
         code = self._lib.odin_sqp_solve(*self._args)
         if code != 0:
             raise SolverError(f"the compiled NMPC driver returned {code} (bad argument or out of memory)")
+        return self.outcome(p, w0, bounds, start)
+
+    def bad_input(self, p, w0) -> SolveOutput:
+        """The failed :class:`SolveOutput` of inputs beyond :data:`MAX_MAGNITUDE` or not finite (nothing solved)."""
+        pr = self.problem
+        finite = bool(np.all(np.isfinite(w0)) and np.all(np.isfinite(p)))
+        self.last_info = {"qp_iterations": 0, "qp_status": -1, "reason": "non-finite" if not finite else "too large"}
+        return SolveOutput(np.array(w0, dtype=float), np.zeros(pr.n_w), np.zeros(pr.lbg.size), False,
+                           STATUS_BAD_INPUT, 0.0, 0)
+
+    def outcome(self, p, w0, bounds, start: float) -> SolveOutput:
+        """The :class:`SolveOutput` of the driver's solve just made from ``p`` and ``w0`` (its buffers read as
+        :meth:`solve` leaves them; ``start`` its :func:`time.perf_counter`): the status, and after a failed QP
+        the robust retry.  :meth:`solve` ends with it, and so does a caller that made the driver's call itself
+        (:class:`~odin_cosim.control.native.UpdateStep`)."""
         info = self._info
         solve_ms = (time.perf_counter() - start) * 1e3
         status_code = int(info[0])

@@ -14,6 +14,8 @@ alike:
   terminal target), the shifted warm start and the clearance rows in reach;
 * :class:`Actuation` (``actuation.c``): what it computes after -- the
   saturation, the APF's body force and the thruster allocation;
+* :class:`UpdateStep` (``planning.c``): all of these and the fast solver's
+  driver call in one, for the update where nothing goes wrong;
 * :class:`ObserverStep` (``observer.c``): the disturbance observer of
   offset-free control, around its generated prediction.
 
@@ -35,7 +37,9 @@ import numpy as np
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 
-__all__ = ["nmpc_sources_dir", "controller_library", "ReferenceHorizon", "SolveInputs", "Actuation", "ObserverStep"]
+__all__ = ["nmpc_sources_dir", "controller_library", "ReferenceHorizon", "SolveInputs", "Actuation", "UpdateStep",
+           "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
+           "UPDATE_DRIVER_ERROR"]
 
 LOG = logging.getLogger(__name__)
 
@@ -69,7 +73,7 @@ class _Layout(ctypes.Structure):
     """``NmpcLayout`` of ``planning.h``."""
 
     _fields_ = [(name, ctypes.c_int) for name in (
-        "n", "nc", "n_w", "slots", "w_x", "w_u", "w_s", "n_s", "p_x0", "p_ref", "p_x_terminal", "p_u_ref", "p_u_prev",
+        "n", "nc", "n_w", "n_p", "slots", "w_x", "w_u", "w_s", "n_s", "p_x0", "p_ref", "p_x_terminal", "p_u_ref", "p_u_prev",
         "p_centers", "p_radii", "p_v_c", "p_params", "p_tau_d", "n_params", "constraints")] + [
         (name, ctypes.c_double) for name in (
             "sample_time", "far_away", "d_safe", "clearance_margin", "obstacle_reach", "vehicle_radius")]
@@ -115,6 +119,8 @@ def controller_library() -> ctypes.CDLL | None:
         library.nmpc_reference_horizon.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_int,
                                                    ctypes.c_void_p]
         library.nmpc_reference_horizon.restype = None
+        library.nmpc_update.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_int]
+        library.nmpc_update.restype = ctypes.c_int
         for name in ("nmpc_observer_measured", "nmpc_observer_commanded"):
             getattr(library, name).argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             getattr(library, name).restype = None
@@ -236,7 +242,8 @@ class SolveInputs:
         tau_d = lay_p.get("tau_d")
         self._params = np.array(params, dtype=float)
         self._layout = _Layout(
-            n=problem.n_intervals, nc=problem.n_controls, n_w=problem.n_w, slots=problem.obstacle_slots,
+            n=problem.n_intervals, nc=problem.n_controls, n_w=problem.n_w, n_p=problem.n_p,
+            slots=problem.obstacle_slots,
             w_x=lay_w["X"].start, w_u=lay_w["U"].start, w_s=0 if s is None else s.start,
             n_s=0 if s is None else s.stop - s.start, p_tau_d=-1 if tau_d is None else tau_d.start,
             n_params=self._params.size, constraints=int(bool(count_rows)), sample_time=float(sample_time),
@@ -281,19 +288,22 @@ class SolveInputs:
         two is given), with ``x`` as its first state; the rows are None when
         not counted or when every row is needed.
         """
-        self._x[:] = x
         self._ref[:] = ref
+        shift = self.take(x, u_ref, u_prev, tau_d, w_prev, w0)
+        rows = self._function(self._layout_address, self._in_address, shift, self._p_address, self._w0_address)
+        return self.p, self.w0, (rows if rows >= 0 and self._count_rows else None)
+
+    def take(self, x, u_ref, u_prev, tau_d, w_prev=None, w0=None) -> int:
+        """Copy an update's inputs into the C's arrays; 1: ``w_prev`` is to be shifted, 0: ``w0`` is the guess."""
+        self._x[:] = x
         self._u_ref[:] = u_ref
         self._u_prev[:] = u_prev
         self._tau_d[:] = tau_d
         if w_prev is not None:
             self._w_prev[:] = w_prev
-            shift = 1
-        else:
-            self.w0[:] = w0
-            shift = 0
-        rows = self._function(self._layout_address, self._in_address, shift, self._p_address, self._w0_address)
-        return self.p, self.w0, (rows if rows >= 0 and self._count_rows else None)
+            return 1
+        self.w0[:] = w0
+        return 0
 
 
 MAX_OBSERVER_PARAMS = 128
@@ -438,3 +448,81 @@ class ReferenceHorizon:
         pointer, n, out = self._args
         self._function(self._address, t0, pointer, n, out)
         return self._out.copy()
+
+
+UPDATE_ACCEPTED, UPDATE_BAD_INPUT, UPDATE_NOT_SOLVED, UPDATE_NON_FINITE_CONTROL, UPDATE_DRIVER_ERROR = range(5)
+"""What :class:`UpdateStep` returns (``NMPC_UPDATE_*`` of ``planning.h``)."""
+
+
+class _Update(ctypes.Structure):
+    """``NmpcUpdate`` of ``planning.h``."""
+
+    _fields_ = [(name, ctypes.c_void_p) for name in (
+        "layout", "horizon", "offsets", "inputs", "ref", "p", "w0", "solve", "handle", "run", "w", "lam_x", "lam_g",
+        "info")] + [("max_magnitude", ctypes.c_double), ("count_rows", ctypes.c_int), ("actuation", ctypes.c_void_p),
+                    ("thrust", ctypes.c_void_p), ("u_applied", ctypes.c_void_p), ("driver_code", ctypes.c_int)]
+
+
+class UpdateStep:
+    """``NMPCController.update`` with the fast solver in one C call (``nmpc_update``), for the update where nothing
+    goes wrong: the reference horizon, the solve's inputs, the driver's solve and the actuation of its first move.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        :func:`controller_library`.
+    horizon : ReferenceHorizon
+        The reference's horizon in C.
+    offsets : numpy.ndarray
+        ``sample_time * k``, k = 0 .. N (the horizon's times after ``t``).
+    inputs : SolveInputs
+        The parameter vector's and the guess's C (its arrays are this step's).
+    actuation : Actuation
+        The saturation, APF and allocation of the first move.
+    driver : tuple
+        :meth:`odin_cosim.control.fast_solver.FastSolver.driver_entry` of the solver.
+    max_magnitude : float
+        The solver's bad-input bound.
+    count_rows : bool
+        Give the driver the clearance rows in reach (as :class:`SolveInputs` counts them).
+
+    Notes
+    -----
+    After a call, :attr:`ref`, :attr:`p`, :attr:`w0` hold the horizon, the
+    parameters and the guess, and on :data:`UPDATE_ACCEPTED` :attr:`thrust`
+    and :attr:`u_applied` the command; the driver's own buffers hold its
+    solution as after :meth:`FastSolver.solve`'s call.  Not thread-safe.
+    """
+
+    def __init__(self, library: ctypes.CDLL, horizon: ReferenceHorizon, offsets, inputs: SolveInputs,
+                 actuation: Actuation, driver: tuple, max_magnitude: float, count_rows: bool) -> None:
+        self._function = library.nmpc_update
+        self._inputs, self._horizon, self._actuation = inputs, horizon, actuation  # kept alive: the C reads them
+        self._offsets = np.ascontiguousarray(offsets, dtype=float).copy()
+        self.ref = inputs._ref
+        """The reference horizon of the last call ((N + 1) x 6; the C's array)."""
+        self.p, self.w0 = inputs.p, inputs.w0
+        self.thrust = np.zeros(8)
+        self.u_applied = np.zeros(8)
+        address, handle, run, w, lam_x, lam_g, info = driver
+        self._driver_buffers = (run, w, lam_x, lam_g, info)
+        self._u = _Update(
+            layout=ctypes.addressof(inputs._layout), horizon=horizon._address, offsets=_pointer(self._offsets),
+            inputs=ctypes.addressof(inputs._in), ref=_pointer(self.ref), p=_pointer(self.p), w0=_pointer(self.w0),
+            solve=address, handle=handle, run=_pointer(run), w=_pointer(w), lam_x=_pointer(lam_x),
+            lam_g=_pointer(lam_g), info=_pointer(info), max_magnitude=float(max_magnitude),
+            count_rows=int(bool(count_rows)), actuation=ctypes.addressof(actuation._s),
+            thrust=_pointer(self.thrust), u_applied=_pointer(self.u_applied))
+        if self._offsets.size != self.ref.shape[0]:
+            raise ValueError(f"{self._offsets.size} horizon times for a reference of {self.ref.shape[0]} poses")
+        self._address = ctypes.addressof(self._u)
+
+    @property
+    def driver_code(self) -> int:
+        """The driver's return value of the last call (0 unless :data:`UPDATE_DRIVER_ERROR`)."""
+        return int(self._u.driver_code)
+
+    def __call__(self, t: float, x, u_ref, u_prev, tau_d, w_prev=None, w0=None) -> int:
+        """One update at ``t`` from ``x`` (the guess ``w_prev`` shifted, else ``w0``): an ``UPDATE_*`` code."""
+        shift = self._inputs.take(x, u_ref, u_prev, tau_d, w_prev, w0)
+        return self._function(self._address, t, shift)

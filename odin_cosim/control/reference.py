@@ -514,6 +514,13 @@ class ReferencePath:
         out[:, 5] = self.reference_yaw(s1)
         return out if np.ndim(t) else out[0]
 
+    def horizon_kernel(self):
+        """:meth:`horizon`'s C (:class:`~odin_cosim.control.native.ReferenceHorizon`), or None where it cannot be."""
+        kernel = self._horizon_in_c
+        if kernel is None:
+            kernel = self._horizon_in_c = self._c_horizon()
+        return kernel or None
+
     def _c_horizon(self):
         """:meth:`horizon`'s C (planning.c, the same numbers: scipy's and numpy's operations), or False."""
         library = controller_library()

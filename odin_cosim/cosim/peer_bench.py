@@ -70,24 +70,22 @@ def _recorded_loop(scenario, solver: str):
     from odin_cosim.cosim.master import run_scenario
 
     updates = []
-    original = control.NMPCController._parameters
 
-    def recording(self, t, x, position=None):
-        p, ref = original(self, t, x, position)
-        if np.all(np.isfinite(x)) and (not updates or t > updates[-1]["t"] + 1e-9):
-            lay = self.problem.layout["p"]
+    def recording(controller, t, p):
+        x0 = p[controller.problem.layout["p"]["x0"]]
+        if np.all(np.isfinite(x0)) and (not updates or t > updates[-1]["t"] + 1e-9):
+            lay = controller.problem.layout["p"]
             updates.append({"t": float(t), **{name: p[lay[name]].tolist() for name in
                                                ("x0", "x_terminal", "u_ref", "u_prev", "centers", "radii", "v_c")},
-                            "ref": ref.tolist()})
-        return p, ref
+                            "ref": p[lay["ref"]].reshape(-1, 6).tolist()})
 
     sc = scenario.replace(controller=scenario.controller.replace(solver=solver))
-    # the controller is made inside run_scenario: its class's parameter packing is wrapped for this run only
-    control.NMPCController._parameters = recording
+    # the controller is made inside run_scenario: its class's hook records the parameters of this run only
+    control.NMPCController.parameters_seen = recording
     try:
         result = run_scenario(sc)
     finally:
-        control.NMPCController._parameters = original
+        control.NMPCController.parameters_seen = None
     return result, updates
 
 
