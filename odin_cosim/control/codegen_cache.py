@@ -208,6 +208,16 @@ def _library_sha256(path: Path) -> str:
     return digest
 
 
+def _rehashed_not(path: Path, digest: str) -> None:
+    """After :func:`~odin_cosim.caches.mark_used` of a library just checked: its new time with the same digest, so
+    that the next check in this process does not read the whole file again (about 1 ms per solver made)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return
+    _HASHED[str(path)] = (st.st_ino, st.st_size, st.st_mtime_ns, digest)
+
+
 def _load(entry: Path, names: list[str], key: str, lib_sha256: str, result: CacheResult) -> CompiledFunctions:
     """Every function of the entry's library, loaded once per process from a private copy.
 
@@ -261,6 +271,7 @@ def _check(entry: Path, key: str, names: list[str]) -> tuple[str, CompiledFuncti
     try:
         loaded = _load(entry, names, key, expected, CacheResult(entry, key, False, "hit", 0.0))
         mark_used(lib)  # its last use, for odin-cosim cache prune
+        _rehashed_not(lib, expected)  # our own touch changed its time, not its bytes
         return "hit", loaded
     except (RuntimeError, ValueError) as exc:
         LOG.warning("cache entry %s does not load (%s); rebuilding", entry, exc)
