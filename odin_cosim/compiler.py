@@ -146,7 +146,7 @@ def run_compiler(
 
 
 def cached_library(source: Path | Sequence[Path], folder: Path, stem: str, flags: Sequence[str], *, what: str,
-                   depends: Sequence[Path] = ()) -> Path:
+                   depends: Sequence[Path] = (), prebuilt: Path | None = None) -> Path:
     """The shared library of the C file ``source`` (or files), compiled once into ``folder``.
 
     The file is ``folder/<stem>_<key>.so``, ``key`` a hash of the source, the
@@ -169,6 +169,10 @@ def cached_library(source: Path | Sequence[Path], folder: Path, stem: str, flags
         What the build is, for the messages (e.g. ``"building the CSV writer"``).
     depends : sequence of pathlib.Path
         The headers ``source`` includes (their text is part of the key).
+    prebuilt : pathlib.Path, optional
+        A folder of libraries built before (``odin-cosim fmu build`` installs
+        some beside the plant FMU): one of the same name, hence the same key,
+        is copied into ``folder`` instead of compiled.
 
     Returns
     -------
@@ -190,7 +194,10 @@ def cached_library(source: Path | Sequence[Path], folder: Path, stem: str, flags
         library.parent.mkdir(parents=True, exist_ok=True)
         tmp = temporary_name(library)
         try:
-            run_compiler([*flags, *map(str, sources), "-o", str(tmp), "-lm"], what=what)
+            if prebuilt is not None and (Path(prebuilt) / library.name).is_file():
+                shutil.copyfile(Path(prebuilt) / library.name, tmp)
+            else:
+                run_compiler([*flags, *map(str, sources), "-o", str(tmp), "-lm"], what=what)
             os.replace(tmp, library)
         finally:
             tmp.unlink(missing_ok=True)

@@ -6,6 +6,7 @@ import logging
 from pathlib import Path
 
 import casadi as ca
+import pytest
 
 from odin_cosim.cli import main
 from odin_cosim.control import codegen_cache
@@ -39,3 +40,28 @@ def test_fmu_build_prepares_the_builtin_solvers(monkeypatch, tmp_path, capsys, f
     seen.clear()
     assert main(["fmu", "build", "--no-solvers"]) == 0
     assert seen == []
+
+
+def test_a_prebuilt_helper_is_copied_not_compiled(tmp_path, monkeypatch):
+    """cached_library takes a library of the same key from the prebuilt folder (what odin-cosim fmu build installs
+    beside the plant FMU) instead of running the compiler."""
+    from odin_cosim import compiler
+    from odin_cosim.compiler import cached_library
+
+    source = tmp_path / "one.c"
+    source.write_text("double odin_one(void) { return 1.0; }\n")
+    flags = ("-O1", "-fPIC", "-shared")
+    built = cached_library(source, tmp_path / "first", "odin_one", flags, what="building one")
+    prebuilt = tmp_path / "prebuilt"
+    prebuilt.mkdir()
+    (prebuilt / built.name).write_bytes(built.read_bytes())
+
+    def no_compiler(*args, **kwargs):
+        raise AssertionError("the compiler ran although the library was prebuilt")
+
+    monkeypatch.setattr(compiler, "run_compiler", no_compiler)
+    copied = cached_library(source, tmp_path / "second", "odin_one", flags, what="building one", prebuilt=prebuilt)
+    assert copied.name == built.name and copied.read_bytes() == built.read_bytes()
+    source.write_text("double odin_one(void) { return 2.0; }\n")  # another source, another key: compiled
+    with pytest.raises(AssertionError, match="the compiler ran"):
+        cached_library(source, tmp_path / "second", "odin_one", flags, what="building one", prebuilt=prebuilt)

@@ -44,8 +44,16 @@ def fmu_command(args: argparse.Namespace) -> int:
 
             from odin_cosim.control.codegen_cache import install_objects, prebuilt_objects_dir
 
+            from odin_cosim.control.codegen_cache import install_helpers
+            from odin_cosim.control.native import controller_library_path
+            from odin_cosim.cosim.metrics import distances_library_path
+
             prepare_solvers(load_scenario(name) for name in builtin_names())
-            if install_objects():  # their compiled units beside the FMU: a first run with an empty cache links them
+            # their compiled units beside the FMU, which a first run with an empty cache links, and the controller's
+            # C and the clearance metrics, which it copies instead of compiling
+            installed = install_objects()
+            installed += install_helpers([controller_library_path(), distances_library_path()])
+            if installed:
                 print(prebuilt_objects_dir())
         return 0
     if args.fmu_command == "export":

@@ -84,6 +84,8 @@ __all__ = [
     "compile_count",
     "compiler_command",
     "install_objects",
+    "install_helpers",
+    "prebuilt_helpers_dir",
     "load_or_build",
     "prebuilt_objects_dir",
 ]
@@ -293,6 +295,33 @@ def prebuilt_objects_dir() -> Path | None:
     from odin_cosim.fmu.build import default_fmu_path
 
     return default_fmu_path().parent / "solver-objects"
+
+
+HELPERS_DIR = "helpers"
+"""The sub-folder of :func:`prebuilt_objects_dir` with the helper libraries a run compiles once
+(:func:`odin_cosim.compiler.cached_library`'s ``prebuilt``): the controller's C, the clearance metrics."""
+
+
+def prebuilt_helpers_dir() -> Path | None:
+    """:data:`HELPERS_DIR` of :func:`prebuilt_objects_dir`, or None (``$ODIN_COSIM_PREBUILT=none``)."""
+    objects = prebuilt_objects_dir()
+    return None if objects is None else objects / HELPERS_DIR
+
+
+def install_helpers(libraries, directory=None) -> int:
+    """Copy the helper ``libraries`` (paths of :func:`~odin_cosim.compiler.cached_library`'s results) into
+    ``directory`` (default :func:`prebuilt_helpers_dir`), so that a first run with an empty cache copies them
+    instead of compiling them; returns how many were copied (those already there are kept)."""
+    target = prebuilt_helpers_dir() if directory is None else Path(directory)
+    if target is None:
+        return 0
+    target.mkdir(parents=True, exist_ok=True)
+    copied = 0
+    for path in map(Path, libraries):
+        if path.is_file() and not (target / path.name).is_file():
+            atomic_write_bytes(target / path.name, path.read_bytes())
+            copied += 1
+    return copied
 
 
 def install_objects(directory=None) -> int:

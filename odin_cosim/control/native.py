@@ -37,7 +37,7 @@ import numpy as np
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 
-__all__ = ["nmpc_sources_dir", "controller_library", "ReferenceHorizon", "SolveInputs", "Actuation", "UpdateStep",
+__all__ = ["nmpc_sources_dir", "controller_library", "controller_library_path", "ReferenceHorizon", "SolveInputs", "Actuation", "UpdateStep",
            "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
            "UPDATE_DRIVER_ERROR"]
 
@@ -94,19 +94,34 @@ MAX_SLOTS = 64
 """The most obstacle slots ``planning.c`` sorts into (its stack tables)."""
 
 
-@functools.lru_cache(maxsize=None)
-def controller_library() -> ctypes.CDLL | None:
-    """``actuation.c``, ``planning.c``, ``observer.c`` and ``ppoly.c`` compiled once into
-    ``OTHERS/controller-kernels`` (about 0.5 s), or None (logged once) where they cannot be."""
+def controller_library_path() -> Path:
+    """The library of ``actuation.c``, ``planning.c``, ``observer.c`` and ``ppoly.c``, compiled once into
+    ``OTHERS/controller-kernels`` (about 0.5 s), or copied from :func:`~odin_cosim.control.codegen_cache.\
+prebuilt_helpers_dir` where ``odin-cosim fmu build`` left it.
+
+    Raises
+    ------
+    odin_cosim.compiler.CompilerError
+        The compiler is missing or fails.
+    FileNotFoundError
+        The C sources are not installed.
+    """
+    from odin_cosim.control.codegen_cache import prebuilt_helpers_dir
+
     folder = nmpc_sources_dir()
     if folder is None:
-        LOG.warning("the controller's C (fmus/odin_nmpc) is not installed; the controller's update runs in numpy")
-        return None
+        raise FileNotFoundError(f"the controller's C (controller.c) is in neither of {[str(d) for d in SOURCE_CANDIDATES]}")
+    return cached_library([folder / f for f in _SOURCES], helper_cache_root() / "controller-kernels",
+                          "odin_controller", _FLAGS, what="building the controller's update in C",
+                          depends=[folder / f for f in _HEADERS], prebuilt=prebuilt_helpers_dir())
+
+
+@functools.lru_cache(maxsize=None)
+def controller_library() -> ctypes.CDLL | None:
+    """:func:`controller_library_path` loaded, its functions typed; None (logged once) where it cannot be made:
+    the controller then computes its update in numpy."""
     try:
-        path = cached_library([folder / f for f in _SOURCES], helper_cache_root() / "controller-kernels",
-                              "odin_controller", _FLAGS, what="building the controller's update in C",
-                              depends=[folder / f for f in _HEADERS])
-        library = ctypes.CDLL(str(path))
+        library = ctypes.CDLL(str(controller_library_path()))
         library.nmpc_actuate.argtypes = [ctypes.c_void_p] * 5
         library.nmpc_actuate.restype = ctypes.c_int
         library.nmpc_within_magnitude.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
@@ -124,7 +139,7 @@ def controller_library() -> ctypes.CDLL | None:
         for name in ("nmpc_observer_measured", "nmpc_observer_commanded"):
             getattr(library, name).argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             getattr(library, name).restype = None
-    except (CompilerError, OSError, AttributeError) as exc:
+    except (CompilerError, OSError, AttributeError) as exc:  # FileNotFoundError is an OSError
         LOG.warning("the controller's update in C is not available (%s); it runs in numpy", exc)
         return None
     return library

@@ -14,11 +14,12 @@ import numpy as np
 
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
+from odin_cosim.control.codegen_cache import prebuilt_helpers_dir
 from odin_cosim.cosim.columns import RESOLVED_STATUSES
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
 from odin_cosim.model.geometry import VehicleShape, pod_clearance
 
-__all__ = ["columns_of", "obstacle_distances", "compute_metrics", "time_to_goal", "net_weight", "summary_notes",
+__all__ = ["columns_of", "obstacle_distances", "distances_library_path", "compute_metrics", "time_to_goal", "net_weight", "summary_notes",
            "RESOLVED_STATUSES", "tracking_errors", "free_tracking_rmse"]
 
 
@@ -66,14 +67,19 @@ _CLEARANCE_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
 _LOG = logging.getLogger(__name__)
 
 
+def distances_library_path() -> Path:
+    """``clearance.c`` compiled once into ``OTHERS/clearance`` (or copied from
+    :func:`~odin_cosim.control.codegen_cache.prebuilt_helpers_dir`); raises CompilerError as the compiler does."""
+    return cached_library(_CLEARANCE_SOURCE, helper_cache_root() / "clearance", "odin_clearance", _CLEARANCE_FLAGS,
+                          what="building the clearance metrics", prebuilt=prebuilt_helpers_dir())
+
+
 @functools.lru_cache(maxsize=None)
 def _distances_in_c():
-    """``odin_obstacle_distances`` of ``clearance.c`` (compiled once into ``OTHERS/clearance``): a run's distances
-    in one pass, about 1 ms for a 46 s run against 15 ms in numpy; None (numpy, one warning) where it cannot be."""
+    """``odin_obstacle_distances`` of ``clearance.c`` (:func:`distances_library_path`): a run's distances in one
+    pass, about 1 ms for a 46 s run against 15 ms in numpy; None (numpy, one warning) where it cannot be."""
     try:
-        library = cached_library(_CLEARANCE_SOURCE, helper_cache_root() / "clearance", "odin_clearance",
-                                 _CLEARANCE_FLAGS, what="building the clearance metrics")
-        function = ctypes.CDLL(str(library)).odin_obstacle_distances
+        function = ctypes.CDLL(str(distances_library_path())).odin_obstacle_distances
     except (CompilerError, OSError, AttributeError) as exc:
         _LOG.warning("the clearance metrics in C are not available (%s); numpy computes them", exc)
         return None
