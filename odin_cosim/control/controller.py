@@ -561,20 +561,24 @@ class NMPCController:
                           MAX_MAGNITUDE, self._obstacle_rows)
         return step, self.solver
 
+    def _guess_source(self, x: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(the solution to shift, or None; the guess as it is, or None) of the update from ``x``: the first update
+        takes the warm-up's solution (same time, no shift) and its multipliers, one after a fallback to station
+        keeping the initial guess, the others the last solution shifted."""
+        if self._warm is not None:
+            _, w0, self._lam_x, self._lam_g = self._warm
+            self._warm = None
+            return None, w0
+        if self._w is None:
+            return None, self._initial_guess(x)
+        return self._w, None
+
     def _update_step_in_c(self, t: float, x: np.ndarray) -> ControlDecision:
         """:meth:`update` with the fast solver in full, in one C call (``nmpc_update``) when nothing goes wrong;
         otherwise it goes on from the C's results as :meth:`_update_in_c` would (the retry, the IPOPT rescue, the
         fallback), the same numbers either way."""
         step, solver = self._step
-        w_prev = w0 = None
-        if self._warm is not None:
-            # the first update: the warm-up's solution (same time, no shift) and its multipliers
-            _, w0, self._lam_x, self._lam_g = self._warm
-            self._warm = None
-        elif self._w is None:
-            w0 = self._initial_guess(x)
-        else:
-            w_prev = self._w
+        w_prev, w0 = self._guess_source(x)
         solver.start_solve(self._lam_g is not None)
         start = time.perf_counter()
         code = step(t, x, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
@@ -603,15 +607,7 @@ class NMPCController:
     def _update_in_c(self, t: float, x: np.ndarray) -> ControlDecision:
         """:meth:`update`'s full solve with its parameters, guess and rows in reach from ``planning.c``."""
         ref = self.reference.horizon(t, self.sample_time, self.problem.n_intervals + 1)
-        w_prev = w0 = None
-        if self._warm is not None:
-            # the first update: the warm-up's solution (same time, no shift) and its multipliers
-            _, w0, self._lam_x, self._lam_g = self._warm
-            self._warm = None
-        elif self._w is None:
-            w0 = self._initial_guess(x)
-        else:
-            w_prev = self._w
+        w_prev, w0 = self._guess_source(x)
         p, w0, rows = self._solve_inputs(x, ref, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
         if self.parameters_seen is not None:
             self.parameters_seen(t, p)
