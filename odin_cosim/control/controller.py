@@ -25,8 +25,8 @@ from odin_cosim.control.apf import RepulsiveField, paper_apf_force, rotation_bod
 from odin_cosim.control.decision import ControlDecision
 from odin_cosim.control.fast_solver import MAX_MAGNITUDE
 from odin_cosim.control.lqr import terminal_weight
-from odin_cosim.control import native
-from odin_cosim.control.native import MAX_SLOTS, Actuation, SolveInputs, UpdateStep, controller_library
+from odin_cosim.control.native import (MAX_SLOTS, UPDATE_ACCEPTED, UPDATE_BAD_INPUT, UPDATE_DRIVER_ERROR, Actuation,
+                                       SolveInputs, UpdateStep, controller_library)
 from odin_cosim.control.ocp import FAR_AWAY, MAX_OBSTACLES, OCPSettings, build_paper_ocp, build_tracking_ocp
 from odin_cosim.control.ocp_settings import obstacle_slots_for
 from odin_cosim.control.problem_memo import tracking_problem
@@ -472,17 +472,21 @@ class NMPCController:
                 return solver.solve(p, w0, self._lam_x, self._lam_g, path_rows=rows)
             return solver.solve(p, w0, self._lam_x, self._lam_g)
         except _SOLVER_ERRORS as exc:
-            LOG.warning("solver %s raised %s: %s", getattr(solver, "name", solver), type(exc).__name__, exc)
-            pr = self.problem
-            return SolveOutput(
-                w=w0.copy(),
-                lam_x=np.zeros(pr.n_w),
-                lam_g=np.zeros(pr.lbg.size),
-                success=False,
-                status=f"exception:{type(exc).__name__}: {exc}",
-                solve_ms=(time.perf_counter() - start) * 1e3,
-                iterations=0,
-            )
+            return self._raised(solver, w0, exc, start)
+
+    def _raised(self, solver, w0: np.ndarray, exc: Exception, start: float) -> SolveOutput:
+        """The failed solve of ``solver`` that raised ``exc`` (logged), from the guess ``w0`` at ``start``."""
+        LOG.warning("solver %s raised %s: %s", getattr(solver, "name", solver), type(exc).__name__, exc)
+        pr = self.problem
+        return SolveOutput(
+            w=w0.copy(),
+            lam_x=np.zeros(pr.n_w),
+            lam_g=np.zeros(pr.lbg.size),
+            success=False,
+            status=f"exception:{type(exc).__name__}: {exc}",
+            solve_ms=(time.perf_counter() - start) * 1e3,
+            iterations=0,
+        )
 
     def _fallback(self, x: np.ndarray) -> tuple[np.ndarray, str]:
         """The move when no solve is usable: the last plan's next move, else LQR station keeping."""
@@ -558,7 +562,7 @@ class NMPCController:
             return None
         offsets = self.sample_time * np.arange(self.problem.n_intervals + 1)  # ReferencePath.horizon's own
         step = UpdateStep(controller_library(), horizon, offsets, self._solve_inputs, self._actuation, entry(),
-                          MAX_MAGNITUDE, self._obstacle_rows)
+                          MAX_MAGNITUDE)
         return step, self.solver
 
     def _guess_source(self, x: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -582,23 +586,20 @@ class NMPCController:
         solver.start_solve(self._lam_g is not None)
         start = time.perf_counter()
         code = step(t, x, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
-        p, w0, ref = step.p, step.w0, step.ref.copy()
+        p, w0, ref = step.p, step.w0, step.ref  # the step's arrays, unchanged until its next call
         if self.parameters_seen is not None:
             self.parameters_seen(t, p)
-        if code == native.UPDATE_ACCEPTED:
+        if code == UPDATE_ACCEPTED:
             out = solver.outcome(p, w0, None, start)
             self._w, self._lam_x, self._lam_g = out.w, out.lam_x, out.lam_g
             self._plan, self._plan_age, self._hold_state = self.problem.controls(out.w), 0, None
             thrust, self._u_prev = step.thrust.copy(), step.u_applied.copy()
             return ControlDecision(thrust, ref[0].copy(), STATUS_OK, out.status, out.solve_ms, 0.0)
-        if code == native.UPDATE_BAD_INPUT:
+        if code == UPDATE_BAD_INPUT:
             first = solver.bad_input(p, w0)
-        elif code == native.UPDATE_DRIVER_ERROR:
-            message = f"the compiled NMPC driver returned {step.driver_code} (bad argument or out of memory)"
-            LOG.warning("solver %s raised SolverError: %s", solver.name, message)
-            first = SolveOutput(w=w0.copy(), lam_x=np.zeros(self.problem.n_w), lam_g=np.zeros(self.problem.lbg.size),
-                                success=False, status=f"exception:SolverError: {message}",
-                                solve_ms=(time.perf_counter() - start) * 1e3, iterations=0)
+        elif code == UPDATE_DRIVER_ERROR:  # what FastSolver.solve raises for it
+            error = SolverError(f"the compiled NMPC driver returned {step.driver_code} (bad argument or out of memory)")
+            first = self._raised(solver, w0, error, start)
         else:  # not solved (the retry after a failed QP is the solver's), or a first move that is not finite
             first = solver.outcome(p, w0, None, start)
         out, status = self._solve(p, w0, first=first)

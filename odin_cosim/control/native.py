@@ -21,7 +21,7 @@ alike:
 
 The C follows the Python operation by operation; where numpy's matrix
 products sum in another order (BLAS) the commands differ by round-off
-(``tests/control/test_native.py`` bounds it).  Where no compiler works, the
+(``tests/test_controller_native.py`` bounds it).  Where no compiler works, the
 controller keeps its numpy code, with one warning.
 """
 
@@ -37,8 +37,8 @@ import numpy as np
 from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 
-__all__ = ["nmpc_sources_dir", "controller_library", "controller_library_path", "ReferenceHorizon", "SolveInputs", "Actuation", "UpdateStep",
-           "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
+__all__ = ["nmpc_sources_dir", "controller_library", "controller_library_path", "ReferenceHorizon", "SolveInputs",
+           "Actuation", "UpdateStep", "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
            "UPDATE_DRIVER_ERROR"]
 
 LOG = logging.getLogger(__name__)
@@ -498,11 +498,10 @@ class UpdateStep:
         :meth:`odin_cosim.control.fast_solver.FastSolver.driver_entry` of the solver.
     max_magnitude : float
         The solver's bad-input bound.
-    count_rows : bool
-        Give the driver the clearance rows in reach (as :class:`SolveInputs` counts them).
 
     Notes
     -----
+    The driver gets the clearance rows in reach where ``inputs`` counts them, else every row.
     After a call, :attr:`ref`, :attr:`p`, :attr:`w0` hold the horizon, the
     parameters and the guess, and on :data:`UPDATE_ACCEPTED` :attr:`thrust`
     and :attr:`u_applied` the command; the driver's own buffers hold its
@@ -510,7 +509,7 @@ class UpdateStep:
     """
 
     def __init__(self, library: ctypes.CDLL, horizon: ReferenceHorizon, offsets, inputs: SolveInputs,
-                 actuation: Actuation, driver: tuple, max_magnitude: float, count_rows: bool) -> None:
+                 actuation: Actuation, driver: tuple, max_magnitude: float) -> None:
         self._function = library.nmpc_update
         self._inputs, self._horizon, self._actuation = inputs, horizon, actuation  # kept alive: the C reads them
         self._offsets = np.ascontiguousarray(offsets, dtype=float).copy()
@@ -526,7 +525,7 @@ class UpdateStep:
             inputs=ctypes.addressof(inputs._in), ref=_pointer(self.ref), p=_pointer(self.p), w0=_pointer(self.w0),
             solve=address, handle=handle, run=_pointer(run), w=_pointer(w), lam_x=_pointer(lam_x),
             lam_g=_pointer(lam_g), info=_pointer(info), max_magnitude=float(max_magnitude),
-            count_rows=int(bool(count_rows)), actuation=ctypes.addressof(actuation._s),
+            count_rows=int(inputs._count_rows), actuation=ctypes.addressof(actuation._s),
             thrust=_pointer(self.thrust), u_applied=_pointer(self.u_applied))
         if self._offsets.size != self.ref.shape[0]:
             raise ValueError(f"{self._offsets.size} horizon times for a reference of {self.ref.shape[0]} poses")

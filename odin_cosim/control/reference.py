@@ -545,10 +545,8 @@ class ReferencePath:
         if offsets is None or offsets[0] != (type(dt), dt, n):  # dt * arange(n), made once for the controller's (dt, n)
             _check_number("dt", dt, low=0.0)
             offsets = self._horizon_offsets = ((type(dt), dt, n), dt * np.arange(int(n)))
-        kernel = self._horizon_in_c
-        if kernel is None:
-            kernel = self._horizon_in_c = self._c_horizon()
-        if kernel is not False:
+        kernel = self.horizon_kernel()
+        if kernel is not None:
             return kernel(t0, offsets[1])
         t = t0 + offsets[1]
         # pose_at(t) step by step: s_at clips t and s, reference_point and reference_yaw clip s again (a no-op)

@@ -62,6 +62,7 @@ from odin_cosim.control.estimator import observer_step_function
 from odin_cosim.control.fast_solver import generate_code
 from odin_cosim.errors import FMUError, InputError, ScenarioError
 from odin_cosim.files import atomic_write_bytes, cache_home, temporary_name
+from odin_cosim.control.native import SOURCE_CANDIDATES, nmpc_sources_dir
 from odin_cosim.exchange import _controller_design as design_mod
 from odin_cosim.fmu import _description
 from odin_cosim.fmu.build import FMI_VERSIONS, _check_platform
@@ -79,8 +80,6 @@ EXPORTABLE_SOLVERS = ("fast", "rti")
 iteration (``NMPC_RTI``: the preparation after an update's command, the feedback at the next update)."""
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
-_CHECKOUT_SOURCES = _PACKAGE_DIR.parent / "fmus" / "odin_nmpc"
-_INSTALLED_SOURCES = Path(__file__).resolve().parent / "csrc_nmpc"
 _CHECKOUT_INCLUDE = _PACKAGE_DIR.parent / "fmus" / "odin" / "include"
 _INSTALLED_INCLUDE = _PACKAGE_DIR / "fmu" / "csrc" / "include"
 _HAND_WRITTEN = ("controller.h", "controller.c", "actuation.h", "actuation.c", "planning.h", "planning.c",
@@ -140,11 +139,12 @@ class ExportResult:
 
 def controller_sources_dir() -> Path:
     """The folder of the controller FMU's hand-written C (``fmus/odin_nmpc`` or the wheel's package data)."""
-    for candidate in (_CHECKOUT_SOURCES, _INSTALLED_SOURCES):
-        if (candidate / "controller.c").is_file():
-            return candidate
-    raise FMUError(f"the controller FMU's C sources are missing: neither {_CHECKOUT_SOURCES} nor "
-                   f"{_INSTALLED_SOURCES} holds controller.c (reinstall odin-cosim)")
+    found = nmpc_sources_dir()
+    if found is None:
+        checkout, installed = SOURCE_CANDIDATES
+        raise FMUError(f"the controller FMU's C sources are missing: neither {checkout} nor {installed} holds "
+                       "controller.c (reinstall odin-cosim)")
+    return found
 
 
 def _fmi_include_dir() -> Path:
