@@ -13,6 +13,7 @@ folder                         what                                             
 ``OTHERS/plant-loop``          the plant's stepping loop (:mod:`odin_cosim.fmu.plant`)          a file
 ``OTHERS/controller-kernels``  the controller's update in C (:mod:`odin_cosim.control.native`)  a file
 ``OTHERS/clearance``           the clearance metrics (:mod:`odin_cosim.cosim.metrics`)          a file
+``OTHERS/period-loop``         the master's periods in C (:mod:`odin_cosim.cosim.period_loop`)  a file
 ``HOME/controller-fmu``        the controller FMU's compiled libraries per design               the folder
 =============================  ===============================================================  =================
 
@@ -80,7 +81,7 @@ class CacheItem:
     """The folder or file."""
     kind: str
     """``"solver"``, ``"objects"``, ``"problems"``, ``"plotly"``, ``"csv"``, ``"plant-loop"``,
-    ``"controller-kernels"``, ``"clearance"`` or ``"controller-fmu"``."""
+    ``"controller-kernels"``, ``"clearance"``, ``"period-loop"`` or ``"controller-fmu"``."""
     size: int
     """Bytes on disk (every file under a folder)."""
     last_used: float
@@ -141,11 +142,11 @@ def _scan(path: Path) -> tuple[int, float]:
 
 def _flat_folders() -> list[Path]:
     """The folders whose files are items one by one: the solver cache's units and problems, and the plotly.js,
-    CSV-writer, plant-loop, controller-kernel and clearance caches (:func:`helper_cache_root`)."""
+    CSV-writer, plant-loop, controller-kernel, clearance and period-loop caches (:func:`helper_cache_root`)."""
     root = solver_cache_root()
     others = helper_cache_root()
     return [root / "objects", root / "problems", others / "plotly", others / "csv", others / "plant-loop",
-            others / "controller-kernels", others / "clearance"]
+            others / "controller-kernels", others / "clearance", others / "period-loop"]
 
 
 def cache_items() -> list[CacheItem]:

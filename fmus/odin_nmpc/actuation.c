@@ -69,6 +69,16 @@ void nmpc_apf_body_force(const NmpcApf *apf, const double eta[6], const double *
     }
 }
 
+void nmpc_offset_free_reference(const double e_pinv[48], const double u_hover[8], const double tau_d[6],
+                                 double u_ref[8]) {
+    int i, j;
+    for (j = 0; j < 8; j++) {
+        double s = 0.0;
+        for (i = 0; i < 6; i++) s += e_pinv[6 * j + i] * tau_d[i];
+        u_ref[j] = u_hover[j] - s;
+    }
+}
+
 void nmpc_allocation_tau(const double e[48], const double u[8], double tau[6]) {
     int i, j;
     for (i = 0; i < 6; i++) {

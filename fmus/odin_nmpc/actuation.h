@@ -29,6 +29,11 @@ NmpcApf nmpc_apf(double k_rep, double influence, double sensor_range, double hul
 void nmpc_apf_body_force(const NmpcApf *apf, const double eta[6], const double *centers, const double *radii,
                          int n_obstacles, double force[3]);
 
+/* NMPCController.set_disturbance: the input cost's reference of offset-free control, the thrust that holds the
+   vehicle against the disturbance tau_d: u_hover - E^+ tau_d (e_pinv: 8 x 6, row-major). */
+void nmpc_offset_free_reference(const double e_pinv[48], const double u_hover[8], const double tau_d[6],
+                                double u_ref[8]);
+
 /* tau = E u (E: 6 x 8, row-major). */
 void nmpc_allocation_tau(const double e[48], const double u[8], double tau[6]);
 

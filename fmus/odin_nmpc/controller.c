@@ -481,16 +481,11 @@ static int accept(NmpcController *c, const double x[NX], double thrust[NU], doub
 /* measured: the state at the start of a period corrects the estimate with the last period's prediction error
    (the prediction from the last state and command, with the current input); then set_disturbance */
 static void observe(NmpcController *c, const double x[NX], const double current[3]) {
-    int i, j;
     c->obs.current = current;
     nmpc_observer_measured(&c->obs, x);
     if (all_finite(c->obs.d, 6)) { /* set_disturbance: tau_d, and the thrust that holds the vehicle against it */
         memcpy(c->tau_d, c->obs.d, sizeof(c->tau_d));
-        for (j = 0; j < NU; j++) {
-            double s = 0.0;
-            for (i = 0; i < 6; i++) s += nmpc_allocation_pinv[6 * j + i] * c->tau_d[i];
-            c->u_ref[j] = nmpc_u_hover[j] - s;
-        }
+        nmpc_offset_free_reference(nmpc_allocation_pinv, nmpc_u_hover, c->tau_d, c->u_ref);
     }
 }
 

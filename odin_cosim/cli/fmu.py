@@ -47,12 +47,13 @@ def fmu_command(args: argparse.Namespace) -> int:
             from odin_cosim.control.codegen_cache import install_helpers
             from odin_cosim.control.native import controller_library_path
             from odin_cosim.cosim.metrics import distances_library_path
+            from odin_cosim.cosim.period_loop import period_library_path
 
             prepare_solvers(load_scenario(name) for name in builtin_names())
             # their compiled units beside the FMU, which a first run with an empty cache links, and the controller's
-            # C and the clearance metrics, which it copies instead of compiling
+            # C, the clearance metrics and the master's period loop, which it copies instead of compiling
             installed = install_objects()
-            installed += install_helpers([controller_library_path(), distances_library_path()])
+            installed += install_helpers([controller_library_path(), distances_library_path(), period_library_path()])
             if installed:
                 print(prebuilt_objects_dir())
         return 0

@@ -381,7 +381,10 @@ class NMPCController:
         if tau_d.shape != (6,) or not np.isfinite(tau_d).all():
             return
         self._tau_d = tau_d.copy()
-        self._u_ref = self.u_hover - self.allocator.minimum_norm(tau_d)
+        if self._actuation is not None:  # the C's sum, as the controller FMU's and the master's period loop's
+            self._u_ref = self._actuation.offset_free_reference(self.u_hover, tau_d)
+        else:
+            self._u_ref = self.u_hover - self.allocator.minimum_norm(tau_d)
 
     def _nearest_obstacles(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(slots x 3 centres, slots radii): the nearest obstacles first, then far-away empty slots (read only)."""
@@ -586,6 +589,57 @@ class NMPCController:
         solver.start_solve(self._lam_g is not None)
         start = time.perf_counter()
         code = step(t, x, self._u_ref, self._u_prev, self._tau_d, w_prev, w0)
+        return self.finish_update(t, x, code, start)
+
+    def next_update_in_c(self):
+        """(:class:`~odin_cosim.control.native.UpdateStep`, its :class:`FastSolver`) when the next :meth:`update`
+        is the one C call from the last solution shifted (what a caller making that call itself needs), else None.
+
+        A caller that makes the call (the master's period loop in C) does what :meth:`update` would: the guess is
+        the step's ``w_prev`` (the last solution), ``u_ref``, ``u_prev`` and ``tau_d`` are :meth:`held`'s, the run's
+        budget that of a warm solve; it ends with :meth:`continue_after_c` and, for an update not accepted, with
+        :meth:`finish_update`.
+        """
+        if self._step is None or self.solver is not self._step[1] or self._bounds is not None or self._w is None \
+                or self._warm is not None or self._lam_g is None or self._prepared is not None \
+                or self.parameters_seen is not None:
+            return None
+        return self._step
+
+    def update_in_one_call(self):
+        """(:class:`~odin_cosim.control.native.UpdateStep`, its :class:`FastSolver`) of the update in one C call,
+        None where this controller has none (see :meth:`next_update_in_c` for when an update is one)."""
+        return self._step
+
+    @property
+    def offset_free(self) -> bool:
+        """Whether the predictions take the disturbance estimate (:meth:`set_disturbance`)."""
+        return self._offset_free
+
+    def offset_free_reference_entry(self) -> tuple[int, int] | None:
+        """(the address of ``nmpc_offset_free_reference``, of the pseudo-inverse it takes): :meth:`set_disturbance`'s
+        input reference for a caller in C; None where the controller computes it in numpy."""
+        return None if self._actuation is None else self._actuation.reference_entry()
+
+    def held(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(u_ref, u_prev, tau_d, the last solution): what the controller holds between updates (read only)."""
+        return self._u_ref, self._u_prev, self._tau_d, self._w
+
+    def continue_after_c(self, u_ref, u_prev, tau_d, accepted: bool) -> None:
+        """After a caller of :meth:`next_update_in_c` made updates (and their disturbance estimates) in C: the
+        input reference, the last applied move and the disturbance it left (copied), and where it ``accepted``
+        updates, the last one's solution and multipliers (from the solver's buffers), as :meth:`update` keeps them."""
+        if accepted:
+            self._w, self._lam_x, self._lam_g = self._step[1].accepted()
+            self._plan, self._plan_age, self._hold_state = self.problem.controls(self._w), 0, None
+        self._u_ref, self._u_prev = np.array(u_ref, dtype=float), np.array(u_prev, dtype=float)
+        self._tau_d = np.array(tau_d, dtype=float)
+
+    def finish_update(self, t: float, x: np.ndarray, code: int, start: float) -> ControlDecision:
+        """The decision of the update whose one C call (:meth:`next_update_in_c`) returned ``code`` (an
+        ``UPDATE_*``; the call began at :func:`time.perf_counter` ``start``): the accepted command, else the retry,
+        the IPOPT rescue or the fallback, as :meth:`update` goes on."""
+        step, solver = self._step
         p, w0, ref = step.p, step.w0, step.ref  # the step's arrays, unchanged until its next call
         if self.parameters_seen is not None:
             self.parameters_seen(t, p)

@@ -496,6 +496,11 @@ class DisturbanceObserver:
         """The estimated generalized body force disturbance (6: N, N m; a copy)."""
         return (self._d if self._native is None else self._native.disturbance).copy()
 
+    @property
+    def native(self) -> ObserverStep | None:
+        """The :class:`~odin_cosim.control.native.ObserverStep` that computes the estimate (None: numpy does)."""
+        return self._native
+
     def commanded(self, thrust) -> None:
         """The thrusts commanded for the coming period."""
         if self._native is not None:

@@ -849,6 +849,15 @@ class FastSolver:
             raise SolverError(f"the compiled NMPC driver returned {code} (bad argument or out of memory)")
         return self.outcome(p, w0, bounds, start)
 
+    def accepted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(w, lam_x, lam_g), copies of the buffers of the driver's last solve, for a caller that made its calls
+        itself (:meth:`start_solve`, :meth:`driver_entry`) and accepted their results: :meth:`outcome`'s arrays,
+        without its status (the caller checked it)."""
+        self._last_info = {}
+        self._last_info_array = self._info.copy()
+        self._x0_pred = None
+        return self._w.copy(), self._lam_x.copy(), self._lam_g.copy()
+
     def bad_input(self, p, w0) -> SolveOutput:
         """The failed :class:`SolveOutput` of inputs beyond :data:`MAX_MAGNITUDE` or not finite (nothing solved)."""
         pr = self.problem

@@ -136,6 +136,8 @@ def controller_library() -> ctypes.CDLL | None:
         library.nmpc_reference_horizon.restype = None
         library.nmpc_update.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_int]
         library.nmpc_update.restype = ctypes.c_int
+        library.nmpc_offset_free_reference.argtypes = [ctypes.c_void_p] * 4
+        library.nmpc_offset_free_reference.restype = None
         for name in ("nmpc_observer_measured", "nmpc_observer_commanded"):
             getattr(library, name).argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             getattr(library, name).restype = None
@@ -185,8 +187,23 @@ class Actuation:
                       _pointer(self._applied))
         self.finite = True
         """Whether the move and the thrust of the last call were finite (the saturation would hide an inf)."""
+        self._reference = library.nmpc_offset_free_reference
+        self._hover, self._tau_d = np.zeros(8), np.zeros(6)
         self.set_bounds(None, None)
         self.set_apf(None)
+
+    def reference_entry(self) -> tuple[int, int]:
+        """(the address of ``nmpc_offset_free_reference``, of the pseudo-inverse it takes): for a caller in C."""
+        return ctypes.cast(self._reference, ctypes.c_void_p).value, _pointer(self._e_pinv)
+
+    def offset_free_reference(self, u_hover, tau_d) -> np.ndarray:
+        """``u_hover - E^+ tau_d`` (a new array; ``nmpc_offset_free_reference``): offset-free control's input
+        reference, the thrust that holds the vehicle against the disturbance ``tau_d``."""
+        self._hover[:] = u_hover
+        self._tau_d[:] = tau_d
+        u_ref = np.empty(8)
+        self._reference(_pointer(self._e_pinv), _pointer(self._hover), _pointer(self._tau_d), _pointer(u_ref))
+        return u_ref
 
     def set_bounds(self, lo, hi) -> None:
         """Each thruster's bounds (N) of a known fault; ``None``: +-limit (no fault)."""
@@ -386,6 +403,12 @@ class ObserverStep:
         self.disturbance = np.ctypeslib.as_array(self._s.d)
         """The estimate (6: N, N m), a view of the C state."""
 
+    def entry(self) -> tuple[int, int, int, int]:
+        """What a caller that makes this observer's calls from C needs: the addresses of its ``NmpcObserver``,
+        of ``nmpc_observer_measured`` and ``nmpc_observer_commanded``, and of the estimate (6 doubles)."""
+        return (self._address, ctypes.cast(self._measured, ctypes.c_void_p).value,
+                ctypes.cast(self._commanded, ctypes.c_void_p).value, self._address + _Observer.d.offset)
+
     def measured(self, x) -> None:
         """The state at the start of a period (12)."""
         self._x[:] = x
@@ -530,6 +553,15 @@ class UpdateStep:
         if self._offsets.size != self.ref.shape[0]:
             raise ValueError(f"{self._offsets.size} horizon times for a reference of {self.ref.shape[0]} poses")
         self._address = ctypes.addressof(self._u)
+
+    def entry(self) -> tuple:
+        """What a caller that makes this step's call from C needs: (the address of ``nmpc_update``, of its
+        ``NmpcUpdate``, and the arrays it reads and writes: the inputs ``x``, ``u_ref``, ``u_prev``, ``tau_d``,
+        ``w_prev`` (the solution to shift), the driver's ``run`` and ``w``, the outputs ``thrust``, ``u_applied``
+        and ``ref``)."""
+        inputs, (run, w, _, _, _) = self._inputs, self._driver_buffers
+        return (ctypes.cast(self._function, ctypes.c_void_p).value, self._address, inputs._x, inputs._u_ref,
+                inputs._u_prev, inputs._tau_d, inputs._w_prev, run, w, self.thrust, self.u_applied, self.ref)
 
     @property
     def driver_code(self) -> int:

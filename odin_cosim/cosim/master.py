@@ -24,7 +24,9 @@ the controller's commands are kept in ``thrust_cmd_1..8``.
 :func:`run_scenario` sets the run up (the controller, then the plant:
 :func:`_open_plant`), hands it to the loop (:func:`_closed_loop`, which writes
 into a :class:`_Recorder` and reports faults and solver failures to an
-:class:`_EventLog`) and assembles the result (:func:`_run_result`).
+:class:`_EventLog`) and assembles the result (:func:`_run_result`).  Where the run is the common one (our
+NMPC's update in one C call over the ODIN FMU, no sensors, drift or hooks), the loop's periods are made in
+C (:class:`~odin_cosim.cosim.period_loop.PeriodLoop`) until one needs Python, the same numbers either way.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ from odin_cosim.cosim.results import (
 )
 from odin_cosim.errors import ControllerError, FMUError
 from odin_cosim.fmu.plant import Plant
+from odin_cosim.cosim.period_loop import (PERIODS_CHECK, PERIODS_DONE, PERIODS_PENDING, PERIODS_PLANT,
+                                          PERIODS_THRUST, PeriodLoop)
 from odin_cosim.fmu.user_plant import open_plant
 from odin_cosim.model.allocation import allocation_matrix
 from odin_cosim.world import build_world
@@ -212,6 +216,11 @@ class _LoopPlan:
     """Time (s) the reference reaches the goal."""
 
 
+PERIODS_PER_CALL = 200
+"""Controller periods the period loop in C makes per call at most (about 0.1 s): Ctrl-C and the progress bar
+are seen between two calls."""
+
+
 def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _EventLog, bar, world=None,
                  hooks=None) -> float:
     """Step the plant and run the controller every ``plan.ratio`` steps until the end or a fault.
@@ -222,6 +231,8 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     gets of the state and what current the plant meets, every period; ``hooks``
     (:class:`~odin_cosim.world.loop_hooks.WorldHooks`, None without ``[perception]``,
     ``[[faults]]`` and ``delay_s``) scans before each update and takes the command to the plant.
+    Where :class:`~odin_cosim.cosim.period_loop.PeriodLoop` applies, it makes the periods in which nothing but
+    the update, the observer and the plant's steps happen; the Python loop goes on from where it stops.
     """
     n_steps, ratio, h, lo, hi, divergence = plan.n_steps, plan.ratio, plan.h, plan.lo, plan.hi, plan.divergence
     stop_at_goal, goal, tolerance, reference_end = plan.stop_at_goal, plan.goal, plan.goal_tolerance, plan.reference_end
@@ -239,88 +250,119 @@ def _closed_loop(plan: _LoopPlan, controller, plant, x, rec: _Recorder, log: _Ev
     pending = True  # a measured state not yet recorded
     after = np.zeros((ratio, 12))  # the states after each step of a controller period
     stepping = False  # inside plant.advance
+    periods = PeriodLoop.of(plan, controller, plant, world, hooks, rec, after)
     k = 0
     try:
         while k < n_steps:  # one controller period per pass: its update at step k, then its plant steps
+            made_in_c = PERIODS_CHECK  # how far the period loop in C went into this period (CHECK: nowhere)
+            if periods is not None and periods.ready():
+                made_in_c = periods.run(k, x, PERIODS_PER_CALL)
+                controller_s += periods.controller_s
+                if periods.accepted:  # the last accepted update's command, and the state it was made from
+                    u, ref, code, failed_in_row = periods.thrust(), periods.reference(), periods.ok_code, 0
+                    x_c, error_c = estimates[periods.last_update_step].copy(), 0.0
+                if periods.periods:
+                    k, x = periods.k, periods.state()
+                    recorded, pending = k - 1, True
+                if bar is not None:
+                    bar.at(k)
+                if made_in_c == PERIODS_DONE:
+                    continue
             t = k * h
-            if hooks is not None and hooks.sonar is not None:  # the detours, and so the end, follow what is seen
-                reference_end = controller.reference.end_time
-            if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
-                break
-            if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
-                fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
-                break
-            tick = time.perf_counter()
-            try:
-                x_c = x if world is None else world.observe(t, x)
-                if hooks is not None:  # the sonar scans the true state; the controller is told what changed
-                    hooks.before_update(t, x, controller)
-                decision = controller.update(t, x_c)
-            except ControllerError as exc:  # a user's controller: its message says what, when and where
+            if made_in_c == PERIODS_CHECK:
+                if hooks is not None and hooks.sonar is not None:  # the detours, and so the end, follow what is seen
+                    reference_end = controller.reference.end_time
+                if stop_at_goal and t >= reference_end and np.linalg.norm(x[0:3] - goal) <= tolerance:
+                    break
+                if not ((x >= lo) & (x <= hi)).all():  # also False for NaN
+                    fault("divergence", k, f"the run diverged: {_why_diverged(x, lo, hi, divergence)}")
+                    break
+            if made_in_c <= PERIODS_PENDING:  # the update, or its end after the C's call
+                tick = time.perf_counter()
+                try:
+                    if made_in_c == PERIODS_PENDING:  # the C observed and called: the controller goes on from there
+                        x_c = x
+                        decision = controller.finish_update(t, x, periods.update_code, tick - periods.update_ms * 1e-3)
+                    else:
+                        x_c = x if world is None else world.observe(t, x)
+                        if hooks is not None:  # the sonar scans the true state; the controller is told what changed
+                            hooks.before_update(t, x, controller)
+                        decision = controller.update(t, x_c)
+                except ControllerError as exc:  # a user's controller: its message says what, when and where
+                    controller_s += time.perf_counter() - tick
+                    fault("controller_error", k, str(exc))
+                    break
+                except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
+                    controller_s += time.perf_counter() - tick
+                    fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
+                    break
                 controller_s += time.perf_counter() - tick
-                fault("controller_error", k, str(exc))
-                break
-            except Exception as exc:  # noqa: BLE001 - a controller exception ends the run, recorded
-                controller_s += time.perf_counter() - tick
-                fault("controller_error", k, f"controller raised {type(exc).__name__}: {exc}")
-                break
-            controller_s += time.perf_counter() - tick
-            u_new = np.asarray(decision.thrust, dtype=float)
-            if u_new.shape != (8,) or not np.isfinite(u_new).all():
-                fault(
-                    "controller_error",
-                    k,
-                    f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
-                    f"(status {decision.status}, solver {decision.solver_status}); not applied",
-                )
-                break
-            u = u_new
-            ref = decision.reference
-            solve_ms[k] = decision.solve_ms
-            rec.prep_ms.append(float(getattr(decision, "prep_ms", 0.0)))
-            code = rec.status_code(decision.status)
-            if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
-                failed_in_row += 1
-                log.solver_failure(t, decision)
-            else:
-                failed_in_row = 0
-            if bar is not None:
-                bar.at(k)
-            try:
-                if hooks is None:  # with the world's hooks the thrust is set through its delay and faults
-                    plant.set_thrust(u)
-                if world is not None:
-                    world.commanded(u)
-                    current = world.current()
-                    if current is not None:
-                        plant.set_current(current)
-            except FMUError as exc:
-                fault("fmu_error", k, str(exc))
-                break
-            if failed_in_row >= divergence.consecutive_failed_updates:
-                fault(
-                    "divergence",
-                    k,
-                    f"persistent solver failure: {failed_in_row} control updates in a row failed "
-                    f"(limit {divergence.consecutive_failed_updates})",
-                )
-                break
-            # the period's rows: the state before each step, the command and reference held over the period
+                u_new = np.asarray(decision.thrust, dtype=float)
+                if u_new.shape != (8,) or not np.isfinite(u_new).all():
+                    fault(
+                        "controller_error",
+                        k,
+                        f"controller returned a non-finite thrust {np.array2string(u_new, precision=4)} "
+                        f"(status {decision.status}, solver {decision.solver_status}); not applied",
+                    )
+                    break
+                u = u_new
+                ref = decision.reference
+                solve_ms[k] = decision.solve_ms
+                rec.prep_ms.append(float(getattr(decision, "prep_ms", 0.0)))
+                code = rec.status_code(decision.status)
+                if decision.status not in RESOLVED_STATUSES:  # an IPOPT rescue is a solve, not a failure
+                    failed_in_row += 1
+                    log.solver_failure(t, decision)
+                else:
+                    failed_in_row = 0
+                if bar is not None:
+                    bar.at(k)
+            else:  # PERIODS_THRUST, PERIODS_PLANT: the C made this period's update and accepted it
+                x_c = x
             m = min(ratio, n_steps - k)
-            states[k] = x
-            commands[k : k + m] = u
-            refs[k : k + m] = ref
-            estimates[k : k + m] = x_c
-            if world is not None:
-                error_c = math.dist(x_c[0:3].tolist(), x[0:3].tolist())  # the same floats, without iterating arrays
-                nav_error[k : k + m] = error_c
-            status_index[k : k + m] = code
-            if hooks is not None:
-                hooks.hold(k, m)
+            if made_in_c != PERIODS_PLANT:  # the thrust, the rows and the steps (the C set the thrust: its status)
+                try:
+                    if made_in_c == PERIODS_THRUST:
+                        plant.check_thrust_status(periods.status)
+                    elif hooks is None:  # with the world's hooks the thrust is set through its delay and faults
+                        plant.set_thrust(u)
+                    if world is not None:
+                        world.commanded(u)
+                        current = world.current()
+                        if current is not None:
+                            plant.set_current(current)
+                except FMUError as exc:
+                    fault("fmu_error", k, str(exc))
+                    break
+                if failed_in_row >= divergence.consecutive_failed_updates:
+                    fault(
+                        "divergence",
+                        k,
+                        f"persistent solver failure: {failed_in_row} control updates in a row failed "
+                        f"(limit {divergence.consecutive_failed_updates})",
+                    )
+                    break
+                # the period's rows: the state before each step, the command and reference held over the period
+                states[k] = x
+                commands[k : k + m] = u
+                refs[k : k + m] = ref
+                estimates[k : k + m] = x_c
+                if world is not None:
+                    error_c = math.dist(x_c[0:3].tolist(), x[0:3].tolist())  # the same floats, without iterating arrays
+                    nav_error[k : k + m] = error_c
+                status_index[k : k + m] = code
+                if hooks is not None:
+                    hooks.hold(k, m)
             recorded = k
             pending = False
             stepping = True
-            made, error = plant.advance(h, after[:m]) if hooks is None else hooks.advance(plant, k, m, u, h, after)
+            if made_in_c == PERIODS_PLANT:  # the C made the rows and stopped at a plant call that was not OK
+                made, error = plant.advance_from(h, after[:m], periods.made, periods.status, periods.failed_call)
+            elif hooks is None:
+                made, error = plant.advance(h, after[:m])
+            else:
+                made, error = hooks.advance(plant, k, m, u, h, after)
             stepping = False
             if made:
                 states[k + 1 : k + min(made, m - 1) + 1] = after[: min(made, m - 1)]

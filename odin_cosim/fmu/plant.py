@@ -451,37 +451,85 @@ class Plant(Closable):
             self._steps_made = i + 1
         return len(states), None
 
-    def _advance_in_c(self, h: float, states: np.ndarray) -> tuple[int, FMUError | None]:
+    def _advance_in_c(self, h: float, states: np.ndarray, made: int = 0,
+                      stopped: tuple[int, int] | None = None) -> tuple[int, FMUError | None]:
         """:meth:`_advance`'s loop made by ``plant_loop.c``: the same calls in the same order, one ctypes crossing
-        per period; a call that returns other than OK is checked here as the loop in Python checks it."""
+        per period; a call that returns other than OK is checked here as the loop in Python checks it.  ``made``
+        steps may have been made already, the last call having returned ``stopped`` (status, which call: 1 the
+        step, 2 the read of the states; :meth:`advance_from`)."""
         loop, version, do_step, get_real, time_cell, status, failed_call = self._loop
         names = self._calls.names
         n, n_vr, vr, component = len(states), len(self._vr_state), self._vr_state, self._component
         row_bytes = states.strides[0]
         base = states.ctypes.data
-        i = 0
+        i = made
+        self._steps_made = i
         while i < n:
-            time_cell.value = self._time
-            made = loop(version, do_step, get_real, component, time_cell, h, n - i, vr, n_vr,
-                        base + i * row_bytes, status, failed_call)
-            self._time = time_cell.value
-            i += made
-            self._steps_made = i
-            if i == n:
-                break
+            if stopped is None:
+                time_cell.value = self._time
+                made = loop(version, do_step, get_real, component, time_cell, h, n - i, vr, n_vr,
+                            base + i * row_bytes, status, failed_call)
+                self._time = time_cell.value
+                i += made
+                self._steps_made = i
+                if i == n:
+                    break
+                code, call = status.value, failed_call.value
+            else:
+                (code, call), stopped = stopped, None
             try:  # a warning is logged and the period goes on; an error ends it
-                if failed_call.value == 1:
-                    self._check(names["do_step"], status.value)
+                if call == 1:
+                    self._check(names["do_step"], code)
                     self._time += h
                     self._check(f"{names['get_real']}(states)", self._getReal(component, vr, n_vr, self._state_buf))
                     states[i] = self._state_view
                 else:
-                    self._check(f"{names['get_real']}(states)", status.value)
+                    self._check(f"{names['get_real']}(states)", code)
             except FMUError as exc:
                 return i, exc
             i += 1
             self._steps_made = i
         return n, None
+
+    # -- the master's period loop in C (odin_cosim.cosim.period_loop) -----------------------
+
+    def period_calls(self) -> tuple | None:
+        """What the master's period loop in C needs to make this plant's calls itself: (FMI version, the raw
+        ``set_real``, ``do_step`` and ``get_real`` functions, the instance, ``odin_plant_advance``, the thrust's and
+        the states' value references, the thrust's buffer, the time cell); None where :meth:`advance` would not
+        use the stepping loop in C (a subclass's own step or state, no compiled loop)."""
+        cls = type(self)
+        if self._loop is None or self._component is None or cls.step is not _OWN_STEP or cls.state is not _OWN_STATE \
+                or cls.set_thrust is not _OWN_SET_THRUST or cls.advance is not _OWN_ADVANCE:
+            return None
+        set_real = getattr(self._instance.dll, self._calls.names["set_real"], None)
+        if set_real is None:
+            return None
+        loop, version, do_step, get_real, time_cell, _, _ = self._loop
+        return (version, ctypes.cast(set_real, ctypes.c_void_p).value, do_step.value, get_real.value, self._component,
+                ctypes.cast(loop, ctypes.c_void_p).value, self._vr_thrust, self._vr_state, self._thrust_buf, time_cell)
+
+    def lend_time(self) -> None:
+        """Before the period loop's steps: the plant's time into the cell it advances (:meth:`period_calls`)."""
+        self._loop[4].value = self._time
+
+    def take_time(self) -> None:
+        """After the period loop's steps: the time its cell holds."""
+        self._time = self._loop[4].value
+
+    def check_thrust_status(self, status: int) -> None:
+        """The status the period loop's ``set_real`` of the thrust returned, checked as :meth:`set_thrust` checks
+        its own (a warning is logged, an error raises FMUError)."""
+        self._check(f"{self._calls.names['set_real']}(thrust)", status)
+
+    def advance_from(self, h: float, states: np.ndarray, made: int, status: int, failed_call: int) -> tuple[int, FMUError | None]:
+        """The rest of an :meth:`advance` of ``len(states)`` steps whose first ``made`` the period loop made, its
+        last call having returned ``status`` (``failed_call`` 1: the step, 2: the read of the states after it)."""
+        try:
+            return self._advance_in_c(h, states, made, (status, failed_call))
+        except KeyboardInterrupt as exc:  # Ctrl-C: the caller keeps the rows of the steps made before it
+            exc.steps_made = getattr(self, "_steps_made", 0)
+            raise
 
     @property
     def state(self) -> np.ndarray:
@@ -587,3 +635,7 @@ class Plant(Closable):
 _OWN_STEP = Plant.step
 _OWN_STATE = Plant.__dict__["state"]
 """Plant's own :meth:`~Plant.step` and :attr:`~Plant.state`: :meth:`Plant.advance` calls the FMU directly only with these."""
+_OWN_SET_THRUST = Plant.set_thrust
+_OWN_ADVANCE = Plant.advance
+"""And its own :meth:`~Plant.set_thrust` and :meth:`~Plant.advance`: the master's period loop makes their calls only
+with these (:meth:`Plant.period_calls`)."""
