@@ -14,6 +14,10 @@ identical apart from the timing columns; the benchmark says so or exits 1.
     .venv/bin/python tests/bench_campaign_throughput.py --runs 200 --repeat 2 --out reports/throughput.json
     .venv/bin/python tests/bench_campaign_throughput.py --runs 100 --ceiling   # and the machine's own limit
 
+``--floor`` runs as many tasks through the campaign's own Dask executor on two workers, each burning 0.2 s
+of CPU instead of a run: its time against the ideal is what Dask itself costs (the cluster's start, the
+scheduler's and client's work on the two busy cores).
+
 ``--ceiling`` also runs the same fields without Dask: in one process, then split between two processes
 started together (every other field each), each warmed by one run that is not timed, ``--repeat`` times
 in turn.  The median ratio is what two workers can reach on this machine at best (the cores share caches,
@@ -133,6 +137,41 @@ def _ceiling(campaign: Path, env: dict, repeat: int) -> dict:
             "ceiling": round(statistics.median(ratios), 3)}
 
 
+def _burn(task) -> dict:
+    """A task that keeps a core busy for BURN_S of CPU time and returns a row of a run's size (``--floor``)."""
+    start = time.process_time()
+    while time.process_time() - start < BURN_S:
+        pass
+    return {"config": task.config, "idx": task.idx, "status": "ok", "scenario_toml": "#" * 1600, "wall_s": BURN_S}
+
+
+BURN_S = 0.2
+"""CPU seconds of one ``--floor`` task (about a default field's run)."""
+
+
+def _floor(campaign: Path, runs: int) -> dict:
+    """The campaign's Dask executor (``run_dask``, 2 workers) on ``runs`` tasks that each burn :data:`BURN_S` of CPU:
+    its wall time against the ideal ``runs * BURN_S / 2``, and the client process's CPU time meanwhile."""
+    import resource
+
+    from odin_cosim.fmu.build import ensure_fmu
+    from odin_cosim.verify.campaign.executor import run_dask
+    from odin_cosim.verify.campaign.runner import iter_tasks
+    from odin_cosim.verify.campaign.spec import load_campaign
+
+    def cpu() -> float:  # user + system of this process, every thread
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return usage.ru_utime + usage.ru_stime
+
+    fmu = ensure_fmu().read_bytes()
+    cpu_start, start = cpu(), time.perf_counter()
+    run_dask(iter_tasks(load_campaign(campaign)), lambda row: None, fmu_bytes=fmu, workers=2, total=runs,
+             task_function=_burn)
+    wall = time.perf_counter() - start
+    return {"tasks": runs, "burn_s": BURN_S, "wall_s": round(wall, 2), "ideal_s": round(runs * BURN_S / 2, 2),
+            "client_cpu_s": round(cpu() - cpu_start, 2)}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=60, help="fields (default 60)")
@@ -144,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ceiling", action="store_true",
                         help="also run the fields without Dask in one process, then split between two processes "
                              "at once: the scaling this machine allows two workers")
+    parser.add_argument("--floor", action="store_true",
+                        help="also run as many tasks that each burn 0.2 s of CPU through the campaign's Dask executor "
+                             "on 2 workers: what Dask itself costs beside the runs")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.repeat < 1 or min(args.workers) < 1:
         parser.error("--runs, --repeat and --workers must be >= 1")
@@ -168,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"per run, load {result['load_before'][0]} -> {result['load_after'][0]}, rows identical: "
                       f"{result['rows_identical']})", flush=True)
         ceiling = _ceiling(campaign, env, args.repeat) if args.ceiling else None
+        floor = _floor(campaign, args.runs) if args.floor else None
         probe_after = _speed_probe()
     by_workers = {w: statistics.median(r["runs_per_min"] for r in results if r["workers"] == w) for w in args.workers}
     print(f"machine: {os.cpu_count()} cores; a Python loop of 10^7 additions took {probe_before:.2f} s before and "
@@ -179,10 +222,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"without Dask: {ceiling['one_process_runs_per_min']} runs/min in one process, "
               f"{ceiling['two_processes_runs_per_min']} in two at once ({ceiling['ceiling']:.2f}x: what two workers "
               "can reach on this machine)")
+    if floor is not None:
+        print(f"Dask alone: {floor['tasks']} tasks of {floor['burn_s']} s of CPU on 2 workers took {floor['wall_s']} s "
+              f"(ideal {floor['ideal_s']} s); the client process used {floor['client_cpu_s']} s of CPU meanwhile")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"runs": args.runs, "solver": args.solver, "results": results, "median_runs_per_min": by_workers,
-                                        "speed_probe_s": [probe_before, probe_after], "ceiling": ceiling}, indent=2))
+                                        "speed_probe_s": [probe_before, probe_after], "ceiling": ceiling,
+                                        "floor": floor}, indent=2))
     return 0 if all(r["rows_identical"] for r in results) else 1
 
 
