@@ -154,6 +154,12 @@ def test_the_period_loop_makes_the_python_loops_rows(monkeypatch, fmu_path, name
     assert with_c.metrics["error"] is None and with_c.metrics["goal_reached"] == python.metrics["goal_reached"]
 
 
+def test_the_period_loop_makes_fmi3_calls_as_the_python_loop_does(monkeypatch, fmu_path):
+    with_c, codes, python = _both(monkeypatch, lambda: run_scenario("paper-xy", fmi_version=3, stop_at_goal=True))
+    _assert_same(with_c, python)
+    assert codes.accepted >= with_c.metrics["control_updates"] - 2
+
+
 def test_without_offset_free_control_the_world_is_none_and_the_rows_the_same(monkeypatch, fmu_path):
     text = SCENARIO + "[controller]\noffset_free = false\n"
     with_c, codes, python = _both(monkeypatch, lambda: run_scenario(_scenario(text), fmu_path=fmu_path))
