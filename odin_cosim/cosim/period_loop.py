@@ -95,6 +95,7 @@ def _address(a: np.ndarray) -> int:
 def _observer_of(world, controller):
     """(the world's observer step or None, offset-free) when the world is one the period loop makes (no sensors,
     no drift, at most our disturbance observer in C feeding the controller); None when it is another."""
+    from odin_cosim.control.controller import NMPCController
     from odin_cosim.control.estimator import DisturbanceObserver
     from odin_cosim.world.world import World
 
@@ -111,7 +112,7 @@ def _observer_of(world, controller):
     if feed is None:
         return estimator.native, False
     if getattr(feed, "__self__", None) is not controller or getattr(feed, "__func__", None) is not \
-            type(controller).set_disturbance:
+            NMPCController.set_disturbance:  # a subclass's own set_disturbance is Python's to call
         return None
     return estimator.native, bool(controller.offset_free)
 
