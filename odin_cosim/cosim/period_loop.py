@@ -182,7 +182,9 @@ class PeriodLoop:
 
         if hooks is not None or not isinstance(controller, NMPCController) or not isinstance(plant, Plant):
             return None
-        if type(controller).update is not NMPCController.update or controller.update_in_one_call() is None \
+        kind = type(controller)
+        if kind.update is not NMPCController.update or kind._update_step_in_c is not NMPCController._update_step_in_c \
+                or controller.update_in_one_call() is None \
                 or controller.offset_free_reference_entry() is None:
             return None
         if not (after.flags.c_contiguous and after.dtype == np.float64 and after.shape == (plan.ratio, 12)):
