@@ -47,6 +47,7 @@ def fmu3(scenario, tmp_path_factory):
 def python_updates(scenario):
     updates, result = record_python_updates(scenario)
     assert result.error is None
+    assert len(updates) == result.metrics["control_updates"] > 100  # every update, none made past the recorder
     return updates
 
 
@@ -232,7 +233,7 @@ def test_commands_equal_the_python_controllers_on_a_random_field(tmp_path, solve
     field = field.replace(controller=field.controller.replace(solver=solver))
     assert len(field.obstacles) >= 5
     updates, result = record_python_updates(field)
-    assert result.error is None
+    assert result.error is None and len(updates) == result.metrics["control_updates"]
     fmu = export_controller(field, tmp_path)
     cmp = compare_updates(updates, replay_in_fmu(fmu, updates, current=field.current))
     assert cmp.rescues == [] and cmp.compared == len(updates)

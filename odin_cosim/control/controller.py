@@ -46,6 +46,7 @@ __all__ = [
     "NMPCController",
     "PaperController",
     "make_controller",
+    "runs_own_update",
     "matlab_cost_weights",
     "PAPER_RATE_WEIGHT",
     "STATUS_OK",
@@ -961,3 +962,16 @@ def prepare_solvers(scenarios) -> int:
         count += 1
     prepare_observer()  # the disturbance observer every run without [navigation] steps, compiled once too
     return count
+
+
+_OWN_METHODS = {name: NMPCController.__dict__[name] for name in ("update", "_update_step_in_c", "set_disturbance")}
+"""NMPCController's own update, one-call update and set_disturbance, as defined (before anyone wraps them)."""
+
+
+def runs_own_update(controller) -> bool:
+    """Whether ``controller``'s update, one-call update and ``set_disturbance`` are :class:`NMPCController`'s own: not
+    a subclass's, nor a wrapper a benchmark put in their place to see every update (the master's period loop in C
+    makes a run's periods only for such a controller)."""
+    kind = type(controller)
+    return isinstance(controller, NMPCController) and all(
+        getattr(kind, name) is method for name, method in _OWN_METHODS.items())

@@ -95,7 +95,6 @@ def _address(a: np.ndarray) -> int:
 def _observer_of(world, controller):
     """(the world's observer step or None, offset-free) when the world is one the period loop makes (no sensors,
     no drift, at most our disturbance observer in C feeding the controller); None when it is another."""
-    from odin_cosim.control.controller import NMPCController
     from odin_cosim.control.estimator import DisturbanceObserver
     from odin_cosim.world.world import World
 
@@ -112,7 +111,7 @@ def _observer_of(world, controller):
     if feed is None:
         return estimator.native, False
     if getattr(feed, "__self__", None) is not controller or getattr(feed, "__func__", None) is not \
-            NMPCController.set_disturbance:  # a subclass's own set_disturbance is Python's to call
+            type(controller).set_disturbance:  # which runs_own_update says is NMPCController's
         return None
     return estimator.native, bool(controller.offset_free)
 
@@ -177,14 +176,12 @@ class PeriodLoop:
         faults, delay), a world with sensors or drift, another controller than our NMPC with the fast solver's
         update in one call, another plant than the ODIN FMU through :class:`~odin_cosim.fmu.plant.Plant`'s own
         calls, or no compiler."""
-        from odin_cosim.control.controller import NMPCController
+        from odin_cosim.control.controller import runs_own_update
         from odin_cosim.fmu.plant import Plant
 
-        if hooks is not None or not isinstance(controller, NMPCController) or not isinstance(plant, Plant):
+        if hooks is not None or not isinstance(plant, Plant):
             return None
-        kind = type(controller)
-        if kind.update is not NMPCController.update or kind._update_step_in_c is not NMPCController._update_step_in_c \
-                or controller.update_in_one_call() is None \
+        if not runs_own_update(controller) or controller.update_in_one_call() is None \
                 or controller.offset_free_reference_entry() is None:
             return None
         if not (after.flags.c_contiguous and after.dtype == np.float64 and after.shape == (plan.ratio, 12)):
