@@ -233,3 +233,20 @@ def test_what_the_period_loop_hands_back_goes_on_as_in_python(shim, monkeypatch,
         assert error is not None and error["kind"] == "fmu_error"
     else:
         assert error is None
+
+
+def test_a_wrapped_update_sees_every_period(monkeypatch, fmu_path):
+    from odin_cosim.control.controller import NMPCController
+
+    seen = []
+    original = NMPCController.update
+
+    def wrapped(self, t, x):
+        seen.append(t)
+        return original(self, t, x)
+
+    monkeypatch.setattr(NMPCController, "update", wrapped)
+    codes = _Codes(monkeypatch)
+    result = run_scenario("paper-xy", fmu_path=fmu_path, stop_at_goal=True)
+    assert len(seen) == result.metrics["control_updates"] and codes.codes == []
+

@@ -972,6 +972,6 @@ def runs_own_update(controller) -> bool:
     """Whether ``controller``'s update, one-call update and ``set_disturbance`` are :class:`NMPCController`'s own: not
     a subclass's, nor a wrapper a benchmark put in their place to see every update (the master's period loop in C
     makes a run's periods only for such a controller)."""
-    kind = type(controller)
+    kind, own = type(controller), getattr(controller, "__dict__", {})
     return isinstance(controller, NMPCController) and all(
-        getattr(kind, name) is method for name, method in _OWN_METHODS.items())
+        getattr(kind, name) is method and name not in own for name, method in _OWN_METHODS.items())
