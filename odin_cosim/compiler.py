@@ -17,19 +17,21 @@ compiler and fail alike:
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
+import logging
 import os
 import shlex
 import shutil
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from odin_cosim.errors import OdinCosimError
 from odin_cosim.files import temporary_name
 
 __all__ = ["CompilerError", "DEFAULT_TIMEOUT_S", "compiler_command", "compiler_version", "run_compiler",
-           "cached_library"]
+           "cached_library", "optional_function"]
 
 DEFAULT_TIMEOUT_S = 600.0
 """How long one compiler run may take (s) before it is stopped and reported."""
@@ -202,3 +204,19 @@ def cached_library(source: Path | Sequence[Path], folder: Path, stem: str, flags
         finally:
             tmp.unlink(missing_ok=True)
     return library
+
+
+def optional_function(library_path: Callable[[], Path], name: str, argtypes, restype, *, what: str, instead: str,
+                      log: logging.Logger):
+    """The function ``name`` of the library ``library_path()`` builds (a :func:`cached_library`), typed with
+    ``argtypes`` and ``restype``; None where it cannot be built or loaded, with one warning on ``log``: ``what`` is
+    not available, and ``instead`` what runs in its place (the caller caches the answer)."""
+    try:
+        function = getattr(ctypes.CDLL(str(library_path())), name)
+    except (CompilerError, OSError, AttributeError) as exc:  # FileNotFoundError is an OSError
+        log.warning("%s is not available (%s); %s", what, exc, instead)
+        return None
+    function.argtypes = argtypes
+    function.restype = restype
+    return function
+

@@ -15,7 +15,6 @@ import math
 import textwrap
 import tomllib
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -189,9 +188,7 @@ def _through_the_shim(shim, monkeypatch) -> None:
             self._setReal = set_real
 
         def period_calls(self):
-            calls = list(super().period_calls())
-            calls[1] = _address(set_real)
-            return tuple(calls)
+            return super().period_calls()._replace(set_real=_address(set_real))
 
     real_make = controller_module.make_controller
 

@@ -437,7 +437,7 @@ class NMPCController:
         """
         if not (self._obstacle_rows and getattr(self.solver, "name", None) == "fast"):  # FastSolver (also "rti")
             return None
-        pr, st = self.problem, self.settings
+        st = self.settings
         centers = p[self._p_centers].reshape(-1, 3)
         radii = p[self._p_radii]
         pos = _finite_position(x) if position is None else position
@@ -534,7 +534,7 @@ class NMPCController:
         if prepared is not None and abs(prepared[0] - t) <= 1e-9 * max(1.0, abs(t)) and self.solver.prepared:
             return self._rti_update(t, x, prepared[1])
         if self._solve_inputs is not None:
-            if self._step is not None and self.solver is self._step[1] and self._bounds is None:
+            if self._in_one_call():
                 return self._update_step_in_c(t, x)
             return self._update_in_c(t, x)
         position = _finite_position(x)
@@ -601,11 +601,15 @@ class NMPCController:
         budget that of a warm solve; it ends with :meth:`continue_after_c` and, for an update not accepted, with
         :meth:`finish_update`.
         """
-        if self._step is None or self.solver is not self._step[1] or self._bounds is not None or self._w is None \
-                or self._warm is not None or self._lam_g is None or self._prepared is not None \
-                or self.parameters_seen is not None:
+        if not self._in_one_call() or self._w is None or self._warm is not None or self._lam_g is None \
+                or self._prepared is not None or self.parameters_seen is not None:
             return None
         return self._step
+
+    def _in_one_call(self) -> bool:
+        """Whether an update now is :meth:`_update_step_in_c`'s one C call: the fast solver built at construction,
+        no runtime bounds (no known fault)."""
+        return self._step is not None and self.solver is self._step[1] and self._bounds is None
 
     def update_in_one_call(self):
         """(:class:`~odin_cosim.control.native.UpdateStep`, its :class:`FastSolver`) of the update in one C call,

@@ -31,6 +31,7 @@ import ctypes
 import functools
 import logging
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from odin_cosim.caches import helper_cache_root
 from odin_cosim.compiler import CompilerError, cached_library
 
 __all__ = ["nmpc_sources_dir", "controller_library", "controller_library_path", "ReferenceHorizon", "SolveInputs",
-           "Actuation", "UpdateStep", "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
+           "Actuation", "UpdateStep", "UpdateEntry", "ObserverStep", "UPDATE_ACCEPTED", "UPDATE_BAD_INPUT", "UPDATE_NOT_SOLVED", "UPDATE_NON_FINITE_CONTROL",
            "UPDATE_DRIVER_ERROR"]
 
 LOG = logging.getLogger(__name__)
@@ -501,6 +502,27 @@ class _Update(ctypes.Structure):
                     ("thrust", ctypes.c_void_p), ("u_applied", ctypes.c_void_p), ("driver_code", ctypes.c_int)]
 
 
+class UpdateEntry(NamedTuple):
+    """:meth:`UpdateStep.entry`: the call and the arrays it reads (``x`` .. ``w_prev``, the solution to shift) and
+    writes (the driver's ``run`` budget and solution ``w``, the command ``thrust`` and ``u_applied``, the horizon
+    ``ref``)."""
+
+    call: int
+    """Address of ``nmpc_update``."""
+    update: int
+    """Address of the step's ``NmpcUpdate``."""
+    x: np.ndarray
+    u_ref: np.ndarray
+    u_prev: np.ndarray
+    tau_d: np.ndarray
+    w_prev: np.ndarray
+    run: np.ndarray
+    w: np.ndarray
+    thrust: np.ndarray
+    u_applied: np.ndarray
+    ref: np.ndarray
+
+
 class UpdateStep:
     """``NMPCController.update`` with the fast solver in one C call (``nmpc_update``), for the update where nothing
     goes wrong: the reference horizon, the solve's inputs, the driver's solve and the actuation of its first move.
@@ -554,14 +576,12 @@ class UpdateStep:
             raise ValueError(f"{self._offsets.size} horizon times for a reference of {self.ref.shape[0]} poses")
         self._address = ctypes.addressof(self._u)
 
-    def entry(self) -> tuple:
-        """What a caller that makes this step's call from C needs: (the address of ``nmpc_update``, of its
-        ``NmpcUpdate``, and the arrays it reads and writes: the inputs ``x``, ``u_ref``, ``u_prev``, ``tau_d``,
-        ``w_prev`` (the solution to shift), the driver's ``run`` and ``w``, the outputs ``thrust``, ``u_applied``
-        and ``ref``)."""
+    def entry(self) -> UpdateEntry:
+        """What a caller that makes this step's call from C needs (the arrays are this step's own)."""
         inputs, (run, w, _, _, _) = self._inputs, self._driver_buffers
-        return (ctypes.cast(self._function, ctypes.c_void_p).value, self._address, inputs._x, inputs._u_ref,
-                inputs._u_prev, inputs._tau_d, inputs._w_prev, run, w, self.thrust, self.u_applied, self.ref)
+        return UpdateEntry(ctypes.cast(self._function, ctypes.c_void_p).value, self._address, inputs._x,
+                           inputs._u_ref, inputs._u_prev, inputs._tau_d, inputs._w_prev, run, w, self.thrust,
+                           self.u_applied, self.ref)
 
     @property
     def driver_code(self) -> int:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from odin_cosim.caches import helper_cache_root
-from odin_cosim.compiler import CompilerError, cached_library
+from odin_cosim.compiler import cached_library, optional_function
 from odin_cosim.control.codegen_cache import prebuilt_helpers_dir
 from odin_cosim.cosim.columns import RESOLVED_STATUSES
 from odin_cosim.cosim.metric_definitions import CONTRACT_KEYS, METRICS
@@ -78,16 +78,12 @@ def distances_library_path() -> Path:
 def _distances_in_c():
     """``odin_obstacle_distances`` of ``clearance.c`` (:func:`distances_library_path`): a run's distances in one
     pass, about 1 ms for a 46 s run against 15 ms in numpy; None (numpy, one warning) where it cannot be."""
-    try:
-        function = ctypes.CDLL(str(distances_library_path())).odin_obstacle_distances
-    except (CompilerError, OSError, AttributeError) as exc:
-        _LOG.warning("the clearance metrics in C are not available (%s); numpy computes them", exc)
-        return None
-    function.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                         ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
-                         ctypes.c_void_p, ctypes.c_void_p]
-    function.restype = None
-    return function
+    return optional_function(
+        distances_library_path, "odin_obstacle_distances",
+        [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+         ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
+         ctypes.c_void_p],
+        None, what="the clearance metrics in C", instead="numpy computes them", log=_LOG)
 
 
 def _hull_minimum(frame) -> float | None:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from odin_cosim.caches import helper_cache_root
-from odin_cosim.compiler import CompilerError, cached_library
+from odin_cosim.compiler import cached_library, optional_function
 
 __all__ = ["PeriodLoop", "PERIODS_DONE", "PERIODS_CHECK", "PERIODS_PENDING", "PERIODS_THRUST", "PERIODS_PLANT",
            "period_library_path"]
@@ -78,14 +78,8 @@ def period_library_path() -> Path:
 @functools.lru_cache(maxsize=None)
 def _periods_function():
     """``odin_periods`` of :func:`period_library_path`, typed; None (logged once) where it cannot be made."""
-    try:
-        function = ctypes.CDLL(str(period_library_path())).odin_periods
-    except (CompilerError, OSError, AttributeError) as exc:
-        LOG.warning("the master's period loop in C is not available (%s); every period runs in Python", exc)
-        return None
-    function.argtypes = [_P, _P, ctypes.c_int]
-    function.restype = ctypes.c_int
-    return function
+    return optional_function(period_library_path, "odin_periods", [_P, _P, ctypes.c_int], ctypes.c_int,
+                             what="the master's period loop in C", instead="every period runs in Python", log=LOG)
 
 
 def _address(a: np.ndarray) -> int:
@@ -127,7 +121,7 @@ class PeriodLoop:
     """
 
     def __init__(self, function, plan, controller, plant, world, rec, after, observer, offset_free: bool,
-                 calls: tuple) -> None:
+                 calls) -> None:
         from odin_cosim.control.controller import STATUS_OK
 
         self._function = function
@@ -139,14 +133,13 @@ class PeriodLoop:
         self._u_ref, self._u_prev, self._tau_d = np.zeros(8), np.zeros(8), np.zeros(6)
         self._u_hover = np.array(controller.u_hover, dtype=float)
         step, solver = controller.update_in_one_call()
-        update_call, update, in_x, in_u_ref, in_u_prev, in_tau_d, in_w_prev, run, w, thrust, u_applied, ref = step.entry()
-        self._in_w_prev, self._thrust, self._ref = in_w_prev, thrust, ref
+        update = step.entry()
+        self._in_w_prev, self._thrust, self._ref = update.w_prev, update.thrust, update.ref
         reference_call, e_pinv = controller.offset_free_reference_entry()
-        version, set_real, do_step, get_real, instance, advance, vr_thrust, vr_state, thrust_buf, time_cell = calls
         goal = ctypes.c_double * 3
         if STATUS_OK not in rec.status_names:
             rec.status_names.append(STATUS_OK)
-        self._keep = (step, observer, vr_thrust, vr_state, thrust_buf, time_cell)  # the C reads them
+        self._keep = (step, observer, calls)  # the C reads their memory
         s = self._s = _Periods(
             n_steps=plan.n_steps, ratio=plan.ratio, h=plan.h, lo=_address(self._lo), hi=_address(self._hi),
             stop_at_goal=int(plan.stop_at_goal), goal=goal(*np.asarray(plan.goal, dtype=float)[:3]),
@@ -156,15 +149,16 @@ class PeriodLoop:
             estimates=_address(rec.estimates), nav_error=_address(rec.nav_error) if world is not None else None,
             solve_ms=_address(rec.solve_ms), status_index=_address(rec.status_index),
             ok_code=rec.status_names.index(STATUS_OK), after=_address(after),
-            update=update, update_call=update_call, in_x=_address(in_x), in_u_ref=_address(in_u_ref),
-            in_u_prev=_address(in_u_prev), in_tau_d=_address(in_tau_d), in_w_prev=_address(in_w_prev),
-            run=_address(run), w=_address(w), thrust=_address(thrust), u_applied=_address(u_applied),
-            ref=_address(ref), max_iter=float(solver.max_iter), n_w=w.size, u_ref=_address(self._u_ref),
-            u_prev=_address(self._u_prev), tau_d=_address(self._tau_d),
+            update=update.update, update_call=update.call, in_x=_address(update.x), in_u_ref=_address(update.u_ref),
+            in_u_prev=_address(update.u_prev), in_tau_d=_address(update.tau_d), in_w_prev=_address(update.w_prev),
+            run=_address(update.run), w=_address(update.w), thrust=_address(update.thrust),
+            u_applied=_address(update.u_applied), ref=_address(update.ref), max_iter=float(solver.max_iter),
+            n_w=update.w.size, u_ref=_address(self._u_ref), u_prev=_address(self._u_prev), tau_d=_address(self._tau_d),
             offset_free=int(offset_free), reference=reference_call, e_pinv=e_pinv, u_hover=_address(self._u_hover),
-            fmi_version=version, set_real=set_real, do_step=do_step, get_real=get_real, instance=instance,
-            advance=advance, vr_thrust=ctypes.addressof(vr_thrust), vr_state=ctypes.addressof(vr_state),
-            n_vr=len(vr_state), thrust_buf=ctypes.addressof(thrust_buf), time=ctypes.addressof(time_cell))
+            fmi_version=calls.fmi_version, set_real=calls.set_real, do_step=calls.do_step, get_real=calls.get_real,
+            instance=calls.instance, advance=calls.advance, vr_thrust=ctypes.addressof(calls.vr_thrust),
+            vr_state=ctypes.addressof(calls.vr_state), n_vr=len(calls.vr_state),
+            thrust_buf=ctypes.addressof(calls.thrust_buf), time=ctypes.addressof(calls.time_cell))
         if observer is not None:
             s.observer, s.measured, s.commanded, s.observer_d = observer.entry()
         self._address = ctypes.addressof(s)

@@ -29,20 +29,21 @@ import functools
 import logging
 import math
 import weakref
+from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
 from odin_cosim.caches import helper_cache_root
-from odin_cosim.compiler import CompilerError, cached_library
+from odin_cosim.compiler import cached_library, optional_function
 from odin_cosim.errors import FMUError, InputError
 from odin_cosim.fmu.instance import CO_SIMULATION, Calls, Closable, FMUInstance, closed_call, shared_unzipped
 from odin_cosim.fmu.interface import PlantInterface, check_plant_fmu
 from odin_cosim.model.dynamics import N_CURRENT, N_STATES, N_THRUSTERS
 from odin_cosim.model.parameters import PARAMETER_NAMES, VehicleParameters
 
-__all__ = ["Plant", "PlantInterface", "SavedState"]
+__all__ = ["Plant", "PlantInterface", "SavedState", "PeriodCalls"]
 
 _LOG = logging.getLogger(__name__)
 _ODIN_TIME_VR = 0  # the ODIN FMU leaves its independent variable implicit; its C code answers vr 0
@@ -62,17 +63,35 @@ _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 def _stepping_loop():
     """``odin_plant_advance`` of ``plant_loop.c`` (compiled once into ``OTHERS/plant-loop``), or None where the
     compiler fails: :meth:`Plant.advance` then makes its calls from Python (the same calls, slower)."""
-    try:
-        library = cached_library(_LOOP_SOURCE, helper_cache_root() / "plant-loop", "odin_plant_loop", _LOOP_FLAGS,
-                                 what="building the plant's stepping loop")
-        function = ctypes.CDLL(str(library)).odin_plant_advance
-    except (CompilerError, OSError, AttributeError) as exc:
-        _LOG.warning("the plant's stepping loop in C is not available (%s); the steps are made from Python", exc)
-        return None
-    function.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, ctypes.c_double,
-                         ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, _INT_P, _INT_P]
-    function.restype = ctypes.c_int
-    return function
+    return optional_function(
+        lambda: cached_library(_LOOP_SOURCE, helper_cache_root() / "plant-loop", "odin_plant_loop", _LOOP_FLAGS,
+                               what="building the plant's stepping loop"),
+        "odin_plant_advance",
+        [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, _DOUBLE_P, ctypes.c_double, ctypes.c_int,
+         ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, _INT_P, _INT_P],
+        ctypes.c_int, what="the plant's stepping loop in C", instead="the steps are made from Python", log=_LOG)
+
+
+class PeriodCalls(NamedTuple):
+    """What the master's period loop in C needs to make a plant's calls itself (:meth:`Plant.period_calls`)."""
+
+    fmi_version: int
+    set_real: int
+    """Address of the raw ``fmi2SetReal`` / ``fmi3SetFloat64``."""
+    do_step: int
+    """Address of the raw ``fmi2DoStep`` / ``fmi3DoStep``."""
+    get_real: int
+    """Address of the raw ``fmi2GetReal`` / ``fmi3GetFloat64``."""
+    instance: object
+    """The FMU instance (its component pointer)."""
+    advance: int
+    """Address of ``odin_plant_advance`` (``plant_loop.c``)."""
+    vr_thrust: ctypes.Array
+    vr_state: ctypes.Array
+    thrust_buf: ctypes.Array
+    """The thrust's buffer, which :meth:`Plant.set_thrust` fills too."""
+    time_cell: ctypes.c_double
+    """The plant's time while the loop steps (:meth:`Plant.lend_time`, :meth:`Plant.take_time`)."""
 
 
 def _as_vector(values, n: int, what: str) -> np.ndarray:
@@ -493,11 +512,10 @@ class Plant(Closable):
 
     # -- the master's period loop in C (odin_cosim.cosim.period_loop) -----------------------
 
-    def period_calls(self) -> tuple | None:
-        """What the master's period loop in C needs to make this plant's calls itself: (FMI version, the raw
-        ``set_real``, ``do_step`` and ``get_real`` functions, the instance, ``odin_plant_advance``, the thrust's and
-        the states' value references, the thrust's buffer, the time cell); None where :meth:`advance` would not
-        use the stepping loop in C (a subclass's own step or state, no compiled loop)."""
+    def period_calls(self) -> PeriodCalls | None:
+        """What the master's period loop in C needs to make this plant's calls itself; None where :meth:`advance`
+        would not use the stepping loop in C (a subclass's own step, state, set_thrust or advance, no compiled
+        loop)."""
         cls = type(self)
         if self._loop is None or self._component is None or cls.step is not _OWN_STEP or cls.state is not _OWN_STATE \
                 or cls.set_thrust is not _OWN_SET_THRUST or cls.advance is not _OWN_ADVANCE:
@@ -506,8 +524,9 @@ class Plant(Closable):
         if set_real is None:
             return None
         loop, version, do_step, get_real, time_cell, _, _ = self._loop
-        return (version, ctypes.cast(set_real, ctypes.c_void_p).value, do_step.value, get_real.value, self._component,
-                ctypes.cast(loop, ctypes.c_void_p).value, self._vr_thrust, self._vr_state, self._thrust_buf, time_cell)
+        return PeriodCalls(version, ctypes.cast(set_real, ctypes.c_void_p).value, do_step.value, get_real.value,
+                           self._component, ctypes.cast(loop, ctypes.c_void_p).value, self._vr_thrust, self._vr_state,
+                           self._thrust_buf, time_cell)
 
     def lend_time(self) -> None:
         """Before the period loop's steps: the plant's time into the cell it advances (:meth:`period_calls`)."""
